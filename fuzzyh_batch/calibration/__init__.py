@@ -1,0 +1,1 @@
+"""Calibration: rail marks in, named homography matrices out."""

@@ -1,0 +1,1 @@
+"""The `fuzzyh-batch` command."""

@@ -1,0 +1,1 @@
+"""Detector stages: objects (people first) in a frame."""

@@ -1,0 +1,1 @@
+"""Distance estimator stages: homography, range matrices, FuzzyH and baselines."""

@@ -1,0 +1,1 @@
+"""Pipeline files: the declarative description of a batch run."""

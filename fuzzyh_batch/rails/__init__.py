@@ -1,0 +1,1 @@
+"""Rail finder stages and the on-track test."""

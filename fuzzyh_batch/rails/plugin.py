@@ -1,0 +1,8 @@
+"""Built-in rail finders, registered exactly as a third-party plugin registers its stages."""
+
+from fuzzyh_batch import hookimpl
+
+
+@hookimpl
+def register_rail_finders(register):
+    pass

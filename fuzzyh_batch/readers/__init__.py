@@ -1,0 +1,1 @@
+"""Reader stages: recordings in, frames out."""

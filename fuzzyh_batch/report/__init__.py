@@ -1,0 +1,1 @@
+"""`fuzzyh-batch report`: accuracy and agreement of the estimators over a run."""

@@ -1,0 +1,1 @@
+"""The batch runner: recordings through the stages, results and a manifest out."""

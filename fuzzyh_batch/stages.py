@@ -1,0 +1,80 @@
+"""What each kind of stage must provide: the protocols the runner calls.
+
+A factory registered through a hook (see :mod:`fuzzyh_batch.hookspecs`) returns an object with
+these methods. The runner builds fresh stage instances for every recording, so a stage may keep
+state (a tracker, the rails of the previous frame) in plain attributes.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+from typing import Iterator, Protocol, runtime_checkable
+
+from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult, Rails, RecordingInfo
+
+
+class FrameSource(Protocol):
+    """One opened recording. Iterating yields frames one at a time (never the whole recording
+    in memory). ``skipped`` counts frames left out, by reason; ``partial`` is a reason string
+    when the recording ended early because of damage (frames before it were yielded)."""
+
+    skipped: Counter
+    partial: str | None
+
+    def __iter__(self) -> Iterator[Frame]: ...
+
+    def close(self) -> None: ...
+
+    @property
+    def frame_count(self) -> int | None:
+        """How many frames iteration will yield, if known cheaply (for progress bars)."""
+
+
+@runtime_checkable
+class Reader(Protocol):
+    def recordings(self, path: Path) -> list[Path]:
+        """The recordings found at an input path (a file, or a folder to look into)."""
+
+    def open(self, path: Path) -> FrameSource:
+        """Open one recording; raise :class:`fuzzyh_batch.errors.RecordingError` if impossible."""
+
+
+@runtime_checkable
+class Detector(Protocol):
+    def detect(self, frame: Frame, rails_hint: Rails | None) -> Detections:
+        """Objects in the frame. ``rails_hint`` is the rails of the previous frame, if any."""
+
+
+@runtime_checkable
+class RailFinder(Protocol):
+    def find(self, frame: Frame) -> Rails | None:
+        """Both rails in the frame, or None when they are not found."""
+
+
+@runtime_checkable
+class Estimator(Protocol):
+    def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
+        """A distance (or NaN and a reason) for every detection, in order. The runner sets the
+        estimator's pipeline name on the result."""
+
+
+class OutputFiles(Protocol):
+    """Where writers put files. ``path(name)`` gives a temporary path for the final file
+    ``<output>/<name>``; the runner renames it when the recording completes and removes it
+    if the recording fails."""
+
+    directory: Path
+
+    def path(self, name: str) -> Path: ...
+
+
+@runtime_checkable
+class Writer(Protocol):
+    def open(self, recording: RecordingInfo, outputs: OutputFiles) -> None: ...
+
+    def write(self, result: FrameResult) -> None: ...
+
+    def close(self) -> None:
+        """Finish the files (flush, write footers). Called only when the recording succeeded
+        or is partial; on failure the runner calls ``abort`` if the writer has it."""

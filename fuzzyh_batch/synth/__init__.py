@@ -1,0 +1,1 @@
+"""Scenario generator: synthetic thermal railway footage with exact ground truth."""

@@ -1,0 +1,299 @@
+"""The shared data model: what flows between the stages of a pipeline.
+
+One module, so that every stage, writer and plugin speaks the same types. Per-frame
+collections (``Detections``, ``DistanceEstimates``) are column-oriented numpy arrays, in the
+style of supervision's ``Detections``: stages work on all objects of a frame at once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator, Sequence
+
+import numpy as np
+
+# Reasons a distance is NaN or to be read with care. Estimators use these names; writers
+# and reports rely on them.
+REASON_ABOVE_HORIZON = "above_horizon"  # foot point at/above the horizon or behind the camera
+REASON_EXTRAPOLATED = "extrapolated"  # outside the calibrated range: value given, trust less
+REASON_NO_RAILS = "no_rails"  # the estimator needs rails and the frame has none
+REASON_OFF_TRACK = "off_track"  # the foot point is not near the rails the estimator needs
+REASON_INVALID = "invalid"  # the estimator produced a negative or non-finite number
+REASON_UNSUPPORTED = "unsupported"  # e.g. no height known for this label
+
+
+@dataclass(slots=True)
+class Frame:
+    """One image of a recording.
+
+    ``image`` is what detectors see: 8-bit after a reader's normalisation, else as read
+    (uint8 or uint16, HxW mono or HxWx3 BGR). ``raw`` keeps the frame as it came from the
+    recording (e.g. 16-bit radiometric counts) when normalisation changed it, else None.
+    """
+
+    recording: str
+    index: int
+    timestamp_ns: int
+    image: np.ndarray
+    raw: np.ndarray | None = None
+
+    @property
+    def timestamp_s(self) -> float:
+        return self.timestamp_ns * 1e-9
+
+    @property
+    def height(self) -> int:
+        return int(self.image.shape[0])
+
+    @property
+    def width(self) -> int:
+        return int(self.image.shape[1])
+
+    @property
+    def is_colour(self) -> bool:
+        return self.image.ndim == 3 and self.image.shape[2] >= 3
+
+
+@dataclass(slots=True, frozen=True)
+class Detection:
+    """One detected object: a box in pixels (x1, y1) top-left, (x2, y2) bottom-right."""
+
+    x1: float
+    y1: float
+    x2: float
+    y2: float
+    score: float
+    label: str
+    track_id: int | None = None
+
+    @property
+    def foot_point(self) -> tuple[float, float]:
+        """Where the object meets the ground: the bottom centre of its box."""
+        return ((self.x1 + self.x2) / 2.0, self.y2)
+
+    @property
+    def height(self) -> float:
+        return self.y2 - self.y1
+
+    @property
+    def width(self) -> float:
+        return self.x2 - self.x1
+
+
+class Detections:
+    """All detections of one frame as columns: ``xyxy`` (N, 4), ``score`` (N,),
+    ``label`` (N,) str, ``track_id`` (N,) int64 with -1 for "no track"."""
+
+    __slots__ = ("xyxy", "score", "label", "track_id")
+
+    def __init__(
+        self,
+        xyxy: np.ndarray | Sequence[Sequence[float]] | None = None,
+        score: np.ndarray | Sequence[float] | None = None,
+        label: np.ndarray | Sequence[str] | None = None,
+        track_id: np.ndarray | Sequence[int] | None = None,
+    ):
+        self.xyxy = np.asarray(xyxy if xyxy is not None else np.zeros((0, 4)), dtype=np.float64).reshape(-1, 4)
+        n = len(self.xyxy)
+        self.score = np.asarray(score if score is not None else np.ones(n), dtype=np.float64).reshape(n)
+        if label is None:
+            label = ["object"] * n
+        self.label = np.asarray(label, dtype=object).reshape(n)
+        self.track_id = (
+            np.full(n, -1, dtype=np.int64) if track_id is None else np.asarray(track_id, dtype=np.int64).reshape(n)
+        )
+
+    @classmethod
+    def empty(cls) -> "Detections":
+        return cls()
+
+    @classmethod
+    def from_list(cls, items: Sequence[Detection]) -> "Detections":
+        if not items:
+            return cls()
+        return cls(
+            xyxy=[(d.x1, d.y1, d.x2, d.y2) for d in items],
+            score=[d.score for d in items],
+            label=[d.label for d in items],
+            track_id=[-1 if d.track_id is None else d.track_id for d in items],
+        )
+
+    def __len__(self) -> int:
+        return len(self.xyxy)
+
+    def __iter__(self) -> Iterator[Detection]:
+        for i in range(len(self)):
+            yield self[i]
+
+    def __getitem__(self, index):
+        if isinstance(index, (int, np.integer)):
+            x1, y1, x2, y2 = (float(v) for v in self.xyxy[index])
+            tid = int(self.track_id[index])
+            return Detection(x1, y1, x2, y2, float(self.score[index]), str(self.label[index]), None if tid < 0 else tid)
+        return Detections(self.xyxy[index], self.score[index], self.label[index], self.track_id[index])
+
+    def __repr__(self) -> str:
+        return f"Detections(n={len(self)})"
+
+    @property
+    def foot_points(self) -> np.ndarray:
+        """(N, 2) array of (u, v): bottom centre of each box."""
+        return np.stack([(self.xyxy[:, 0] + self.xyxy[:, 2]) * 0.5, self.xyxy[:, 3]], axis=1)
+
+    @property
+    def heights(self) -> np.ndarray:
+        return self.xyxy[:, 3] - self.xyxy[:, 1]
+
+    @property
+    def widths(self) -> np.ndarray:
+        return self.xyxy[:, 2] - self.xyxy[:, 0]
+
+    @staticmethod
+    def concatenate(parts: Sequence["Detections"]) -> "Detections":
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            return Detections()
+        return Detections(
+            np.concatenate([p.xyxy for p in parts]),
+            np.concatenate([p.score for p in parts]),
+            np.concatenate([p.label for p in parts]),
+            np.concatenate([p.track_id for p in parts]),
+        )
+
+
+@dataclass(slots=True)
+class Rails:
+    """The two rails of the track in the image, as polylines of (u, v) points.
+
+    Each polyline is an (K, 2) array sorted by increasing v (top of the image first); the rail
+    is known between its first and last row. ``gauge_m`` is the real distance between the rails,
+    which converts metres to pixels at a given row. ``clearance_m`` is how far beyond each rail
+    an object still counts as on the track (set by the rail finder from its parameters).
+    """
+
+    left: np.ndarray
+    right: np.ndarray
+    gauge_m: float = 1.435
+    clearance_m: float = 0.0
+
+    def __post_init__(self):
+        self.left = _sorted_polyline(self.left)
+        self.right = _sorted_polyline(self.right)
+
+    @property
+    def top_row(self) -> float:
+        """The farthest (smallest) image row where both rails are known."""
+        return float(max(self.left[0, 1], self.right[0, 1]))
+
+    @property
+    def bottom_row(self) -> float:
+        return float(min(self.left[-1, 1], self.right[-1, 1]))
+
+    def u_at(self, v) -> tuple[np.ndarray, np.ndarray]:
+        """u of the left and right rail at row(s) v; NaN outside the rows where the rail is known."""
+        v = np.asarray(v, dtype=np.float64)
+        return _interp(self.left, v), _interp(self.right, v)
+
+    def gauge_px(self, v) -> np.ndarray:
+        """Distance between the rails in pixels at row(s) v (NaN where unknown)."""
+        ul, ur = self.u_at(v)
+        return ur - ul
+
+    def contains(self, u, v, clearance_m: float | None = None) -> np.ndarray:
+        """Whether point(s) (u, v) lie between the rails, widened on each side by the clearance
+        (metres, converted to pixels at that row through the gauge). False where the rails are
+        not known at that row."""
+        clearance = self.clearance_m if clearance_m is None else clearance_m
+        u = np.asarray(u, dtype=np.float64)
+        ul, ur = self.u_at(v)
+        margin = (ur - ul) * (clearance / self.gauge_m)
+        with np.errstate(invalid="ignore"):
+            return (u >= ul - margin) & (u <= ur + margin)
+
+
+def _sorted_polyline(points) -> np.ndarray:
+    arr = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if len(arr) < 2:
+        raise ValueError("a rail polyline needs at least two points")
+    return arr[np.argsort(arr[:, 1], kind="stable")]
+
+
+def _interp(polyline: np.ndarray, v: np.ndarray) -> np.ndarray:
+    vs, us = polyline[:, 1], polyline[:, 0]
+    out = np.interp(v, vs, us)
+    outside = (v < vs[0]) | (v > vs[-1])
+    return np.where(outside, np.nan, out)
+
+
+@dataclass(slots=True, frozen=True)
+class DistanceEstimate:
+    """One estimator's distance for one object: metres, or NaN with a reason."""
+
+    estimator: str
+    metres: float
+    reason: str | None = None
+
+    @property
+    def valid(self) -> bool:
+        return math.isfinite(self.metres)
+
+
+class DistanceEstimates:
+    """One estimator's distances for all detections of a frame: ``metres`` (N,) float64 with
+    NaN where there is no estimate, ``reasons`` (N,) object, None or a reason name."""
+
+    __slots__ = ("estimator", "metres", "reasons")
+
+    def __init__(self, estimator: str, metres, reasons=None):
+        self.estimator = estimator
+        self.metres = np.asarray(metres, dtype=np.float64).reshape(-1)
+        n = len(self.metres)
+        self.reasons = np.full(n, None, dtype=object) if reasons is None else np.asarray(reasons, dtype=object).reshape(n)
+
+    def __len__(self) -> int:
+        return len(self.metres)
+
+    def __getitem__(self, i: int) -> DistanceEstimate:
+        r = self.reasons[i]
+        return DistanceEstimate(self.estimator, float(self.metres[i]), None if r is None else str(r))
+
+    def sanitised(self) -> "DistanceEstimates":
+        """The same estimates with every negative or non-finite number turned to NaN, so that
+        no wrong number reaches a writer; such entries get reason ``invalid`` unless they
+        already carry one."""
+        bad = ~np.isfinite(self.metres) | (self.metres < 0)
+        if not bad.any():
+            return self
+        metres = self.metres.copy()
+        reasons = self.reasons.copy()
+        metres[bad] = np.nan
+        missing = bad & np.array([r is None or r == REASON_EXTRAPOLATED for r in reasons], dtype=bool)
+        reasons[missing] = REASON_INVALID
+        return DistanceEstimates(self.estimator, metres, reasons)
+
+
+@dataclass(slots=True)
+class FrameResult:
+    """Everything the pipeline found in one frame, as the writers receive it.
+
+    ``estimates`` maps estimator name to its estimates, in pipeline order. ``on_track`` is a
+    bool per detection, or None when the frame has no rails.
+    """
+
+    frame: Frame
+    detections: Detections
+    rails: Rails | None
+    estimates: dict[str, DistanceEstimates]
+    on_track: np.ndarray | None = None
+
+
+@dataclass(slots=True)
+class RecordingInfo:
+    """What a stage may know about the recording it processes."""
+
+    id: str
+    path: Path | None
+    pipeline_name: str
+    estimator_names: list[str] = field(default_factory=list)

@@ -1,0 +1,1 @@
+"""Writer stages: a recording's results to files."""
