@@ -1,0 +1,88 @@
+"""The validated pipeline: which stages, with which parameters, over which inputs."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fuzzyh_batch.params import StageParams
+from fuzzyh_batch.plugins.manager import StageSpec
+
+TOP_LEVEL_KEYS = ("name", "inputs", "reader", "detector", "rails", "estimators", "writers", "output")
+SINGLE_STAGE_KEYS = {"reader": "reader", "detector": "detector", "rails": "rails"}
+LIST_STAGE_KEYS = {"estimators": "estimator", "writers": "writer"}
+
+
+@dataclass(frozen=True)
+class StageConfig:
+    """One configured stage of a pipeline."""
+
+    kind: str
+    use: str
+    name: str
+    spec: StageSpec
+    params: StageParams
+    where: str  # how error messages name it, e.g. "estimators[1] (fuzzyh)"
+
+    def build(self) -> Any:
+        """A fresh instance of the stage (the runner calls this once per recording)."""
+        return self.spec.build(self.params)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"use": self.use}
+        if self.name != self.use:
+            out["name"] = self.name
+        out.update(self.params.model_dump(mode="json"))
+        return out
+
+
+@dataclass(frozen=True)
+class Pipeline:
+    name: str
+    source: str  # the pipeline file (or a description of where the text came from)
+    base_dir: Path
+    inputs: tuple[str, ...]
+    reader: StageConfig
+    detector: StageConfig
+    rails: StageConfig | None
+    estimators: tuple[StageConfig, ...]
+    writers: tuple[StageConfig, ...]
+    output: Path
+    raw: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def estimator_names(self) -> list[str]:
+        return [e.name for e in self.estimators]
+
+    def stages(self) -> list[StageConfig]:
+        out = [self.reader, self.detector]
+        if self.rails is not None:
+            out.append(self.rails)
+        return out + list(self.estimators) + list(self.writers)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The effective pipeline: every stage with every parameter, defaults filled in."""
+        return {
+            "name": self.name,
+            "inputs": list(self.inputs),
+            "reader": self.reader.to_dict(),
+            "detector": self.detector.to_dict(),
+            "rails": None if self.rails is None else self.rails.to_dict(),
+            "estimators": [e.to_dict() for e in self.estimators],
+            "writers": [w.to_dict() for w in self.writers],
+            "output": str(self.output),
+        }
+
+    def hash(self) -> str:
+        """A hash of what decides a recording's results: the stages and their parameters
+        (not the inputs or the output folder, so that adding recordings keeps ``--resume``
+        valid for those already done)."""
+        effective = self.to_dict()
+        effective.pop("inputs")
+        effective.pop("output")
+        effective.pop("name")
+        text = json.dumps(effective, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
