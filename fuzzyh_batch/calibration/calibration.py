@@ -1,0 +1,382 @@
+"""Named homography matrices from rail marks, and the calibration file that holds them.
+
+A calibration file is the rail marks file (``image_size``, ``gauge_m``, ``marks``, same schema)
+plus the matrices computed from it::
+
+    image_size: [640, 480]
+    gauge_m: 1.435
+    marks: [...]                     # exactly the rail marks file's list
+    full_range: H400-950
+    matrices:
+      H400-950: {range_m: [400, 950], method: ends, marks_m: [400, 950],
+                 H: [[h11, h12, h13], [h21, h22, h23], [h31, h32, 1.0]]}
+      H400-600: {...}
+
+``H`` maps the track plane (x, y, 1) to the image (u, v, 1), x across the track, y = distance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal, Sequence
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from fuzzyh_batch.calibration import homography
+from fuzzyh_batch.calibration.marks import RailMark, RailMarks
+from fuzzyh_batch.errors import CalibrationError
+
+Method = Literal["ends", "lstsq"]
+METHODS: tuple[str, ...] = ("ends", "lstsq")
+
+# The paper's baseline matrix and its five range matrices (metres).
+PAPER_FULL_RANGE: tuple[float, float] = (400.0, 950.0)
+PAPER_RANGES: tuple[tuple[float, float], ...] = ((400, 600), (500, 700), (600, 800), (700, 900), (800, 950))
+
+# A foot point closer than this to a plane's horizon (pixels) counts as on it.
+HORIZON_MARGIN_PX = 1e-6
+
+
+def matrix_name(near: float, far: float) -> str:
+    """``H400-950`` for the range 400..950 m."""
+    return f"H{near:g}-{far:g}"
+
+
+class NamedMatrix:
+    """One named homography of a calibration, with the range of distances it was fitted on.
+
+    ``H`` maps world (x, y, 1) to image (u, v, 1), scaled so ``H[2, 2] == 1`` (where that entry
+    is numerically zero, e.g. for a perfectly level camera, it has unit norm instead).
+    ``H_inv`` maps image (u, v, 1) to the track plane, scaled so ``H_inv[2, 2] == 1`` where
+    possible (else unit norm): every matrix of a calibration is then scaled alike, so their
+    inverses can be blended. Because that scaling may flip the sign of the homogeneous
+    coordinate, ``front_sign`` (+1 or -1) is the sign of ``(H_inv @ (u, v, 1))[2]`` for image
+    points of the track in front of the camera; the other sign is above the horizon.
+    """
+
+    __slots__ = ("name", "H", "H_inv", "range_m", "method", "marks_m", "front_sign", "_horizon")
+
+    def __init__(self, name: str, H, range_m: Sequence[float], method: str = "ends", marks_m: Sequence[float] = ()):
+        h = np.asarray(H, dtype=np.float64)
+        if h.shape != (3, 3) or not np.all(np.isfinite(h)):
+            raise CalibrationError("H must be a 3x3 matrix of finite numbers")
+        near, far = (float(r) for r in range_m)
+        if not (0 < near < far):
+            raise CalibrationError(f"range_m must be [near, far] with 0 < near < far, got {list(range_m)}")
+        self.name = name
+        self.H = homography.normalise_h33(h)
+        self.H_inv = homography.inverse(self.H)
+        self.range_m = (near, far)
+        self.method = method
+        self.marks_m = tuple(float(d) for d in marks_m)
+        # H_inv @ H = k * I; world points in front of the camera project with the sign of the
+        # homogeneous coordinate that the range's own centre line has.
+        k = (self.H_inv @ self.H)[2, 2]
+        ends = homography.apply(self.H, np.array([[0.0, near], [0.0, far]]))[:, 2]
+        if np.sign(ends[0]) != np.sign(ends[1]) or ends[0] == 0:
+            raise CalibrationError("its range ends lie on both sides of the horizon")
+        self.front_sign = float(np.sign(k) * np.sign(ends[0]))
+        line = self.H_inv[2]
+        self._horizon = line / math.hypot(line[0], line[1]) if math.hypot(line[0], line[1]) > 0 else line
+
+    def __repr__(self) -> str:
+        return f"NamedMatrix({self.name!r}, range_m={self.range_m}, method={self.method!r})"
+
+    @property
+    def rows(self) -> tuple[float, float]:
+        """Image rows (v_near, v_far) of the ends of the range on the track centre line."""
+        uv = self.project([[0.0, self.range_m[0]], [0.0, self.range_m[1]]])
+        return float(uv[0, 1]), float(uv[1, 1])
+
+    @property
+    def centre_m(self) -> float:
+        return 0.5 * (self.range_m[0] + self.range_m[1])
+
+    def project(self, xy) -> np.ndarray:
+        """Image points (N, 2) of track-plane points (N, 2) = (x across, y along)."""
+        q = homography.apply(self.H, xy)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return q[:, :2] / q[:, 2:3]
+
+    def horizon_offset(self, uv) -> np.ndarray:
+        """Signed distance in pixels of image points from this plane's horizon: positive on the
+        side of the track in front of the camera (below the horizon for an upright camera)."""
+        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        return self.front_sign * (uv @ self._horizon[:2] + self._horizon[2])
+
+    def world(self, uv) -> np.ndarray:
+        """Track-plane points (N, 2) = (x, y) of image points (N, 2); NaN rows where the point
+        is at or above the horizon or maps behind the camera (y <= 0)."""
+        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        q = homography.apply(self.H_inv, uv)
+        front = self.horizon_offset(uv) > HORIZON_MARGIN_PX
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xy = q[:, :2] / q[:, 2:3]
+        ok = front & np.isfinite(xy).all(axis=1) & (xy[:, 1] > 0)
+        xy[~ok] = np.nan
+        return xy
+
+    def distance(self, uv) -> np.ndarray:
+        """Distance along the track (N,) in metres of image foot points (N, 2): the y of
+        ``H_inv @ (u, v, 1)``; NaN at/above the horizon or behind the camera."""
+        return self.world(uv)[:, 1]
+
+    def horizon_v(self, u) -> np.ndarray:
+        """Image row of the horizon of this plane at column(s) u (NaN if the horizon is vertical)."""
+        u = np.asarray(u, dtype=np.float64)
+        a, b, c = self._horizon
+        if b == 0:
+            return np.full(u.shape, np.nan)
+        return -(a * u + c) / b
+
+    def in_range(self, distance_m, tolerance_m: float = 1e-6) -> np.ndarray:
+        """Whether distances lie inside this matrix's range (NaN counts as not)."""
+        d = np.asarray(distance_m, dtype=np.float64)
+        with np.errstate(invalid="ignore"):
+            return (d >= self.range_m[0] - tolerance_m) & (d <= self.range_m[1] + tolerance_m)
+
+    def to_dict(self) -> dict:
+        return {
+            "range_m": [self.range_m[0], self.range_m[1]],
+            "method": self.method,
+            "marks_m": list(self.marks_m),
+            "H": [[float(x) for x in row] for row in self.H],
+        }
+
+
+@dataclass
+class Calibration:
+    """Rail marks plus the named matrices computed from them (full-range matrix first)."""
+
+    marks: RailMarks
+    matrices: dict[str, NamedMatrix]
+    full_range_name: str
+    source: Path | None = field(default=None, compare=False)
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return self.marks.image_size
+
+    @property
+    def gauge_m(self) -> float:
+        return self.marks.gauge_m
+
+    @property
+    def full_range(self) -> NamedMatrix:
+        return self.matrices[self.full_range_name]
+
+    def matrix(self, name: str | None = None) -> NamedMatrix:
+        """A matrix by name (None = the full-range one); unknown names are a CalibrationError."""
+        if name is None:
+            return self.full_range
+        try:
+            return self.matrices[name]
+        except KeyError:
+            where = f"{self.source}: " if self.source else ""
+            raise CalibrationError(
+                f"{where}no matrix {name!r} in the calibration; it has: {', '.join(self.matrices)}"
+            ) from None
+
+    def range_matrices(self) -> list[NamedMatrix]:
+        """The range matrices (every matrix but the full-range one), ordered by range."""
+        ranged = [m for n, m in self.matrices.items() if n != self.full_range_name]
+        return sorted(ranged, key=lambda m: m.range_m)
+
+    def focal_px(self) -> float:
+        """Focal length in pixels derived from the marks: the median over marks of
+        ``gauge_px * distance_m / gauge_m`` (pinhole, square pixels, depth ~ distance)."""
+        return focal_from_marks(self.marks)
+
+    def to_dict(self) -> dict:
+        m = self.marks
+        return {
+            "image_size": list(m.image_size),
+            "gauge_m": float(m.gauge_m),
+            "marks": [
+                {"distance_m": float(k.distance_m), "left": [float(c) for c in k.left], "right": [float(c) for c in k.right]}
+                for k in m.marks
+            ],
+            "full_range": self.full_range_name,
+            "matrices": {name: mat.to_dict() for name, mat in self.matrices.items()},
+        }
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None, width=200))
+
+
+def focal_from_marks(marks: RailMarks) -> float:
+    gauge_px = np.array([math.dist(k.left, k.right) for k in marks.marks])
+    return float(np.median(gauge_px * marks.distances / marks.gauge_m))
+
+
+# ---------------------------------------------------------------- computing the matrices
+
+
+def validate_marks(marks: RailMarks) -> None:
+    """The checks every calibration needs, whatever the method: at least two distances, no
+    repeated distance or point, every point on the image, left rail left of the right one."""
+    distances = marks.distances
+    if len(np.unique(distances)) < 2:
+        raise CalibrationError(f"need rail marks at two or more distances, got {len(np.unique(distances))}")
+    values, counts = np.unique(distances, return_counts=True)
+    if (counts > 1).any():
+        raise CalibrationError(f"duplicate marks: more than one mark at {values[counts > 1][0]:g} m")
+    w, h = marks.image_size
+    for k in marks.marks:
+        for side in ("left", "right"):
+            u, v = getattr(k, side)
+            if not (0 <= u <= w and 0 <= v <= h):
+                raise CalibrationError(
+                    f"mark at {k.distance_m:g} m: {side} point ({u:g}, {v:g}) is outside the {w}x{h} image"
+                )
+        if math.dist(k.left, k.right) < homography.COLLINEAR_TOLERANCE_PX:
+            raise CalibrationError(f"duplicate points: mark at {k.distance_m:g} m has the same left and right point")
+        if k.left[0] > k.right[0]:
+            raise CalibrationError(
+                f"mark at {k.distance_m:g} m: the left rail point is right of the right rail point (swapped?)"
+            )
+    pts = marks.image_points()
+    gap = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+    np.fill_diagonal(gap, np.inf)
+    i, j = np.unravel_index(np.argmin(gap), gap.shape)
+    if gap[i, j] < homography.COLLINEAR_TOLERANCE_PX:
+        raise CalibrationError(f"duplicate points: {_point_label(marks, i)} and {_point_label(marks, j)} coincide")
+
+
+def _point_label(marks: RailMarks, index: int) -> str:
+    return f"{marks.marks[index // 2].distance_m:g} m {'left' if index % 2 == 0 else 'right'}"
+
+
+def fit_range(marks: RailMarks, near: float, far: float, method: str = "ends") -> NamedMatrix:
+    """The matrix for one range: from the marks at its two ends (``ends``, the paper's way) or
+    from every mark inside it by least squares (``lstsq``)."""
+    name = matrix_name(near, far)
+    if not near < far:
+        raise CalibrationError(f"range {near:g}-{far:g} m: near must be less than far")
+    try:
+        if method == "ends":
+            used = RailMarks(image_size=marks.image_size, gauge_m=marks.gauge_m, marks=[marks.at(near), marks.at(far)])
+            labels = [_point_label(used, i) for i in range(4)]
+            H = homography.fit_exact(used.world_points(), used.image_points(), labels)
+        elif method == "lstsq":
+            inside = [k for k in marks.marks if near - 1e-6 <= k.distance_m <= far + 1e-6]
+            if len({k.distance_m for k in inside}) < 2:
+                raise CalibrationError(f"least squares needs marks at two or more distances inside {near:g}-{far:g} m")
+            used = RailMarks(image_size=marks.image_size, gauge_m=marks.gauge_m, marks=inside)
+            H = homography.fit_least_squares(used.world_points(), used.image_points())
+        else:
+            raise CalibrationError(f"unknown method {method!r}; use one of: {', '.join(METHODS)}")
+        return NamedMatrix(name, H, (near, far), method, [k.distance_m for k in used.marks])
+    except CalibrationError as exc:
+        raise CalibrationError(f"{name}: {exc}") from None
+
+
+def consecutive_ranges(marks: RailMarks) -> list[tuple[float, float]]:
+    """Every pair of consecutive mark distances, nearest first."""
+    d = np.unique(marks.distances)
+    return [(float(a), float(b)) for a, b in zip(d[:-1], d[1:])]
+
+
+def calibrate(
+    marks: RailMarks,
+    full_range: tuple[float, float] | None = None,
+    ranges: Sequence[tuple[float, float]] | None = None,
+    method: str = "ends",
+    consecutive: bool = False,
+    source: str | Path | None = None,
+) -> Calibration:
+    """Compute the full-range matrix and the range matrices from rail marks.
+
+    ``full_range`` None: the paper's 400-950 m if there are marks at both ends, else the
+    nearest to the farthest mark. ``ranges`` None: the paper's five ranges if there are marks at
+    all their ends, else none. ``consecutive`` adds a matrix for every pair of consecutive marks.
+    ``source`` (the marks file) prefixes error messages.
+    """
+    try:
+        validate_marks(marks)
+        marks = marks.sorted()
+        have = set(marks.distances.tolist())
+        if full_range is None:
+            full_range = PAPER_FULL_RANGE if set(PAPER_FULL_RANGE) <= have else (min(have), max(have))
+        if ranges is None:
+            ranges = [r for r in PAPER_RANGES] if all(set(r) <= have for r in PAPER_RANGES) else []
+        wanted = [tuple(map(float, full_range))] + [tuple(map(float, r)) for r in ranges]
+        if consecutive:
+            wanted += consecutive_ranges(marks)
+        matrices: dict[str, NamedMatrix] = {}
+        for near, far in wanted:
+            name = matrix_name(near, far)
+            if name not in matrices:
+                matrices[name] = fit_range(marks, near, far, method)
+    except CalibrationError as exc:
+        if source is None:
+            raise
+        raise CalibrationError(f"{source}: {exc}") from None
+    return Calibration(marks, matrices, matrix_name(*wanted[0]))
+
+
+# ---------------------------------------------------------------- the calibration file
+
+
+class _MatrixEntry(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    range_m: tuple[float, float] = Field(description="near and far distance of the range, metres")
+    H: list[list[float]] = Field(description="3x3 track plane -> image homography")
+    method: Method = "ends"
+    marks_m: list[float] = Field(default_factory=list, description="distances of the marks it was fitted on, metres")
+
+    @field_validator("H")
+    @classmethod
+    def _three_by_three(cls, h):
+        if len(h) != 3 or any(len(row) != 3 for row in h) or not all(math.isfinite(x) for row in h for x in row):
+            raise ValueError("must be a 3x3 matrix of finite numbers")
+        return h
+
+
+class _CalibrationFile(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    image_size: tuple[int, int]
+    gauge_m: float = Field(1.435, gt=0)
+    marks: list[RailMark]
+    full_range: str | None = None
+    matrices: dict[str, _MatrixEntry]
+
+
+def load_calibration(path: str | Path) -> Calibration:
+    """Read a calibration file; any problem is a one-line CalibrationError naming the file and key."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise CalibrationError(f"{path}: cannot read calibration: {exc.strerror or exc}") from None
+    except yaml.YAMLError as exc:
+        raise CalibrationError(f"{path}: not valid YAML: {str(exc).splitlines()[0]}") from None
+    if not isinstance(data, dict):
+        raise CalibrationError(f"{path}: a calibration file is a mapping with image_size, gauge_m, marks and matrices")
+    try:
+        parsed = _CalibrationFile.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(str(p) for p in err["loc"])
+        raise CalibrationError(f"{path}: {where}: {err['msg']}") from None
+    if not parsed.matrices:
+        raise CalibrationError(f"{path}: matrices: the calibration has no matrix")
+    marks = RailMarks(image_size=parsed.image_size, gauge_m=parsed.gauge_m, marks=parsed.marks)
+    matrices = {}
+    for name, entry in parsed.matrices.items():
+        try:
+            matrices[name] = NamedMatrix(name, entry.H, entry.range_m, entry.method, entry.marks_m)
+        except CalibrationError as exc:
+            raise CalibrationError(f"{path}: matrices.{name}: {exc}") from None
+    full = parsed.full_range or next(iter(matrices))
+    if full not in matrices:
+        raise CalibrationError(f"{path}: full_range: no matrix named {full!r}; matrices: {', '.join(matrices)}")
+    # Full-range matrix first, then the others in file order.
+    matrices = {full: matrices[full], **{n: m for n, m in matrices.items() if n != full}}
+    return Calibration(marks, matrices, full, source=path)

@@ -1,0 +1,69 @@
+"""An exact pinhole camera over a flat, straight track: the ground truth for calibration tests.
+
+World: x across the track (right positive), y along it (distance), z up; the rails lie in the
+plane z = 0 at x = -gauge/2 and +gauge/2. The camera sits at (x0, 0, height) looking along +y,
+pitched down by ``pitch_deg``, turned right by ``yaw_deg`` and rolled by ``roll_deg``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from fuzzyh_batch.calibration import RailMarks
+
+
+@dataclass(frozen=True)
+class FlatTrackCamera:
+    focal_px: float = 6000.0
+    cx: float = 320.0
+    cy: float = 240.0
+    width: int = 640
+    height: int = 480
+    camera_height_m: float = 3.0
+    pitch_deg: float = 1.146
+    yaw_deg: float = 0.0
+    roll_deg: float = 0.0
+    x0_m: float = 0.0
+    gauge_m: float = 1.435
+
+    def rotation(self) -> np.ndarray:
+        """World -> camera rotation (camera axes: x right, y down, z forward)."""
+        p, y, r = (math.radians(a) for a in (self.pitch_deg, self.yaw_deg, self.roll_deg))
+        # Level camera looking along +y: camera x = world x, camera y = -world z, camera z = world y.
+        base = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
+        yaw = np.array([[math.cos(y), -math.sin(y), 0], [math.sin(y), math.cos(y), 0], [0, 0, 1]])  # about world z
+        pitch = np.array([[1, 0, 0], [0, math.cos(p), -math.sin(p)], [0, math.sin(p), math.cos(p)]])  # about camera x
+        roll = np.array([[math.cos(r), -math.sin(r), 0], [math.sin(r), math.cos(r), 0], [0, 0, 1]])  # about camera z
+        return roll @ pitch @ base @ yaw.T
+
+    def camera_points(self, xyz) -> np.ndarray:
+        xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
+        centre = np.array([self.x0_m, 0.0, self.camera_height_m])
+        return (xyz - centre) @ self.rotation().T
+
+    def project(self, xyz) -> np.ndarray:
+        c = self.camera_points(xyz)
+        return np.stack([self.cx + self.focal_px * c[:, 0] / c[:, 2], self.cy + self.focal_px * c[:, 1] / c[:, 2]], axis=1)
+
+    def ground(self, x, y) -> np.ndarray:
+        """Image points of track-plane points (x, y)."""
+        x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
+        return self.project(np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1))
+
+    def marks(self, distances) -> RailMarks:
+        half = self.gauge_m / 2
+        items = []
+        for d in distances:
+            left, right = self.ground([-half, half], [d, d])
+            items.append({"distance_m": float(d), "left": tuple(left), "right": tuple(right)})
+        return RailMarks(image_size=(self.width, self.height), gauge_m=self.gauge_m, marks=items)
+
+    def horizon_v(self, u) -> np.ndarray:
+        """Row of the horizon of the ground plane at column(s) u (vanishing line)."""
+        far = 1e9
+        a, b = self.ground([-far, far], [far, far])
+        u = np.asarray(u, dtype=np.float64)
+        return a[1] + (u - a[0]) * (b[1] - a[1]) / (b[0] - a[0])
