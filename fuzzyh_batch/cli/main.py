@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "run": "fuzzyh_batch.cli.run:run",
     "validate": "fuzzyh_batch.cli.run:validate",
     "plugins": "fuzzyh_batch.cli.plugins:plugins",
+    "calibrate": "fuzzyh_batch.cli.calibrate:calibrate",
 }
 
 EXIT_OK, EXIT_RECORDING_FAILED, EXIT_USAGE = 0, 1, 2
