@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib
+import os
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable
 
@@ -77,17 +79,24 @@ class Registry:
             raise PipelineError(f"unknown {kind} stage {name!r}; registered {KIND_TITLES[kind]}: {known}") from None
 
 
-def _plugin_name(pm: pluggy.PluginManager, plugin: object) -> str:
-    return pm.get_name(plugin) or getattr(plugin, "__name__", repr(plugin))
+PLUGINS_ENV = "FUZZYH_BATCH_PLUGINS"
+
+
+def _plugin_name(pm: pluggy.PluginManager, plugin: object, dists: dict[int, str]) -> str:
+    """``distribution:entry point`` for installed plugins, else the registered name."""
+    name = pm.get_name(plugin) or getattr(plugin, "__name__", repr(plugin))
+    dist = dists.get(id(plugin))
+    return f"{dist}:{name}" if dist else name
 
 
 def collect_registry(pm: pluggy.PluginManager) -> Registry:
     """Ask every plugin to register its stages, remembering which plugin gave which."""
     registry = Registry()
+    dists = {id(plugin): dist.metadata["name"] for plugin, dist in pm.list_plugin_distinfo()}
     for kind, hook_name in KINDS.items():
         hook = getattr(pm.hook, hook_name)
         for impl in hook.get_hookimpls():
-            plugin_name = _plugin_name(pm, impl.plugin)
+            plugin_name = _plugin_name(pm, impl.plugin, dists)
 
             def register(
                 name: str,
@@ -112,17 +121,33 @@ def collect_registry(pm: pluggy.PluginManager) -> Registry:
 
 def get_plugin_manager(*, load_entry_points: bool = True, extra_plugins: Iterable[object] = ()) -> pluggy.PluginManager:
     """A plugin manager with the hookspecs, every plugin installed under the entry point group
-    ``fuzzyh_batch`` (the built-in stages among them) and any ``extra_plugins``."""
+    ``fuzzyh_batch`` (the built-in stages among them), the modules named in the environment
+    variable ``FUZZYH_BATCH_PLUGINS`` (comma-separated, importable; for trying a plugin without
+    installing it) and any ``extra_plugins``."""
     pm = pluggy.PluginManager(hookspecs.PROJECT)
     pm.add_hookspecs(hookspecs)
     if load_entry_points:
         pm.load_setuptools_entrypoints(hookspecs.PROJECT)
+    for module_name in filter(None, (m.strip() for m in os.environ.get(PLUGINS_ENV, "").split(","))):
+        try:
+            module = importlib.import_module(module_name)
+        except ImportError as exc:
+            raise PluginError(f"{PLUGINS_ENV}: cannot import plugin module {module_name!r}: {exc}") from None
+        if not pm.is_registered(module):
+            pm.register(module, name=module_name)
     for plugin in extra_plugins:
-        pm.register(plugin)
+        if not pm.is_registered(plugin):
+            pm.register(plugin)
     return pm
 
 
 _default_registry: Registry | None = None
+
+
+def clear_registry_cache() -> None:
+    """Forget the cached registry (after installing a plugin or changing FUZZYH_BATCH_PLUGINS)."""
+    global _default_registry
+    _default_registry = None
 
 
 def get_registry(extra_plugins: Iterable[object] = ()) -> Registry:

@@ -1,0 +1,50 @@
+"""Output files written under temporary names and renamed once the recording is done, so an
+interrupted run never leaves a file that looks complete."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+PARTIAL_SUFFIX = ".partial"
+
+
+class AtomicOutputs:
+    """Implements :class:`fuzzyh_batch.stages.OutputFiles` for one recording."""
+
+    def __init__(self, directory: Path):
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self._pending: dict[Path, Path] = {}  # temporary -> final
+
+    def path(self, name: str) -> Path:
+        final = self.directory / name
+        if final.parent != self.directory:
+            final.parent.mkdir(parents=True, exist_ok=True)
+        temporary = final.with_name(final.name + PARTIAL_SUFFIX)
+        self._pending[temporary] = final
+        return temporary
+
+    @property
+    def final_paths(self) -> list[Path]:
+        return list(self._pending.values())
+
+    def commit(self) -> list[Path]:
+        """Rename every temporary file to its final name; returns the final paths."""
+        done = []
+        for temporary, final in self._pending.items():
+            if temporary.exists():
+                os.replace(temporary, final)
+                done.append(final)
+        self._pending.clear()
+        return done
+
+    def discard(self) -> None:
+        """Remove the final files of an earlier run of this recording: they are out of date once
+        it has failed now. The temporary files stay, named as incomplete, for inspection."""
+        for final in self._pending.values():
+            if final.exists():
+                final.unlink()
+
+    def leftovers(self) -> list[Path]:
+        return [t for t in self._pending if t.exists()]
