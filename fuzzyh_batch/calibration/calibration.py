@@ -368,6 +368,10 @@ def load_calibration(path: str | Path) -> Calibration:
     if not parsed.matrices:
         raise CalibrationError(f"{path}: matrices: the calibration has no matrix")
     marks = RailMarks(image_size=parsed.image_size, gauge_m=parsed.gauge_m, marks=parsed.marks)
+    try:
+        validate_marks(marks)
+    except CalibrationError as exc:
+        raise CalibrationError(f"{path}: marks: {exc}") from None
     matrices = {}
     for name, entry in parsed.matrices.items():
         try:

@@ -1,0 +1,27 @@
+"""The ``homography`` estimator: one named matrix of the calibration, H^-1 applied to the foot point."""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from fuzzyh_batch.calibration import load_calibration
+from fuzzyh_batch.estimators.ground import CalibratedParams, plane_estimates
+from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, Rails
+
+
+class HomographyParams(CalibratedParams):
+    matrix: str | None = Field(
+        None, description="name of the calibration matrix to use, e.g. H400-600 (default: the full-range one)"
+    )
+
+
+class HomographyEstimator:
+    """Distance = y of H^-1 (u, v, 1) for the foot point (u, v) of each box."""
+
+    def __init__(self, params: HomographyParams):
+        self.calibration = load_calibration(params.calibration)
+        self.matrix = self.calibration.matrix(params.matrix)
+
+    def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
+        d = self.matrix.distance(detections.foot_points)
+        return plane_estimates("homography", d, self.matrix.in_range(d))

@@ -1,0 +1,107 @@
+"""The ``rail-gauge`` estimator: distance from the gauge in pixels between the rails at the foot row.
+
+The rails are gauge_m apart, so at depth Z they are g = f * gauge_m / Z pixels apart. Distance
+along the track is then d = a / g + b: with ``focal_px`` set, a = focal_px * gauge_m and b = 0;
+otherwise a and b are fitted (least squares) to the calibration's rail marks, which also takes
+up the camera's pitch and height (on a flat straight track d is exactly a / g + b).
+
+The gauge at the foot row comes from the frame's rails when the rail finder found them at that
+row, else from the calibration's marks: g is linear in the image row on a flat track, so it is
+interpolated linearly between the marks (and extrapolated from the two end marks beyond them).
+A gauge of zero or less is at or above the vanishing point: NaN, ``above_horizon``. Distances
+outside the marked distances are ``extrapolated``; with neither rails at that row nor a
+calibration, NaN with ``no_rails``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from fuzzyh_batch.calibration import RailMarks, load_calibration
+from fuzzyh_batch.params import InputPath, StageParams
+from fuzzyh_batch.types import (
+    REASON_ABOVE_HORIZON,
+    REASON_EXTRAPOLATED,
+    REASON_NO_RAILS,
+    Detections,
+    DistanceEstimates,
+    Frame,
+    Rails,
+)
+
+
+class RailGaugeParams(StageParams):
+    calibration: InputPath | None = Field(
+        None, description="calibration file: its rail marks give the gauge-to-distance law and the gauge where the frame has no rails"
+    )
+    focal_px: float | None = Field(None, gt=0, description="focal length, pixels: d = focal_px * gauge_m / gauge_px (default: fitted to the marks)")
+    gauge_m: float | None = Field(None, gt=0, description="distance between the rails, metres (default: the calibration's, else 1.435)")
+    use_frame_rails: bool = Field(True, description="measure the gauge on the frame's rails where they are found")
+
+    @model_validator(mode="after")
+    def _need_law(self):
+        if self.focal_px is None and self.calibration is None:
+            raise ValueError("set focal_px or calibration (to fit the gauge-to-distance law to its rail marks)")
+        return self
+
+
+class MarkGauge:
+    """Gauge in pixels as a function of the image row, from rail marks (linear between marks)."""
+
+    def __init__(self, marks: RailMarks):
+        rows = np.array([(k.left[1] + k.right[1]) / 2 for k in marks.marks])
+        gauges = np.array([math.dist(k.left, k.right) for k in marks.marks])
+        order = np.argsort(rows)
+        self.rows, self.gauges = rows[order], gauges[order]
+        self.distances = marks.distances[order]
+
+    def __call__(self, v) -> np.ndarray:
+        v = np.asarray(v, dtype=np.float64)
+        g = np.interp(v, self.rows, self.gauges)
+        # Beyond the end marks: the straight line through the two outermost marks at that end.
+        r, k = self.rows, self.gauges
+        low = k[0] + (v - r[0]) * (k[1] - k[0]) / (r[1] - r[0])
+        high = k[-1] + (v - r[-1]) * (k[-1] - k[-2]) / (r[-1] - r[-2])
+        return np.where(v < r[0], low, np.where(v > r[-1], high, g))
+
+
+class RailGaugeEstimator:
+    def __init__(self, params: RailGaugeParams):
+        cal = load_calibration(params.calibration) if params.calibration is not None else None
+        self.gauge_m = params.gauge_m or (cal.gauge_m if cal else 1.435)
+        self.use_frame_rails = params.use_frame_rails
+        self.mark_gauge = MarkGauge(cal.marks) if cal else None
+        self.range_m = (float(cal.marks.distances.min()), float(cal.marks.distances.max())) if cal else None
+        if params.focal_px is not None:
+            self.a, self.b = params.focal_px * self.gauge_m, 0.0
+        else:
+            # d = a / g + b, least squares over the marks.
+            g = self.mark_gauge.gauges
+            design = np.stack([1.0 / g, np.ones_like(g)], axis=1)
+            (self.a, self.b), *_ = np.linalg.lstsq(design, self.mark_gauge.distances, rcond=None)
+
+    def gauge_px(self, v: np.ndarray, rails: Rails | None) -> np.ndarray:
+        """Gauge at each row: the frame's rails where known there, else the marks' (NaN if neither)."""
+        g = np.full(len(v), np.nan)
+        if rails is not None and self.use_frame_rails:
+            g = rails.gauge_px(v)
+        if self.mark_gauge is not None:
+            g = np.where(np.isnan(g), self.mark_gauge(v), g)
+        return g
+
+    def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
+        v = detections.foot_points[:, 1]
+        g = self.gauge_px(v, rails)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = np.where(g > 0, self.a / g + self.b, np.nan)
+        reasons = np.full(len(d), None, dtype=object)
+        if self.range_m is not None:
+            with np.errstate(invalid="ignore"):
+                reasons[(d < self.range_m[0] - 1e-6) | (d > self.range_m[1] + 1e-6)] = REASON_EXTRAPOLATED
+        reasons[~(g > 0) | ~(d > 0)] = REASON_ABOVE_HORIZON
+        reasons[np.isnan(g)] = REASON_NO_RAILS
+        d[reasons == REASON_ABOVE_HORIZON] = np.nan
+        return DistanceEstimates("rail-gauge", d, reasons).sanitised()
