@@ -12,6 +12,7 @@ from pydantic import Field, model_validator
 
 from fuzzyh_batch.errors import RecordingError
 from fuzzyh_batch.params import StageParams
+from fuzzyh_batch.readers.normalize import NormalizeParams, Normalizer, normalize_field
 from fuzzyh_batch.types import Frame
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".m4v", ".webm", ".mpg", ".mpeg", ".ts")
@@ -29,6 +30,7 @@ class VideoParams(StageParams):
     suffixes: list[str] = Field(
         list(VIDEO_SUFFIXES), description="file endings taken as videos when an input is a folder"
     )
+    normalize: NormalizeParams | None = normalize_field()
 
     @model_validator(mode="after")
     def _stop_after_start(self):
@@ -67,6 +69,7 @@ class VideoSource:
         self._count = count if count > 0 else None
         fps = self._cap.get(cv2.CAP_PROP_FPS)
         self.fps = fps if fps and np.isfinite(fps) and fps > 0 else None
+        self._normalize = Normalizer(params.normalize).frame if params.normalize is not None else None
 
     @property
     def frame_count(self) -> int | None:
@@ -103,7 +106,8 @@ class VideoSource:
                     to_mono = bool(np.array_equal(image[..., 0], image[..., 1]) and np.array_equal(image[..., 1], image[..., 2]))
                 if to_mono:
                     image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-            yield Frame(recording, index, ns, image)
+            frame = Frame(recording, index, ns, image)
+            yield frame if self._normalize is None else self._normalize(frame)
             index += 1
             for _ in range(p.stride - 1):
                 if p.stop is not None and index >= p.stop:

@@ -1,0 +1,116 @@
+"""Writing frames to an image topic of a ROS bag (ROS 1, ROS 2 sqlite3 or MCAP) with rosbags.
+
+The inverse of the ``rosbag`` reader, for making test and benchmark bags (e.g. from synthetic
+scenarios): ``sensor_msgs/Image`` in any of the reader's encodings, or ``CompressedImage``
+(jpeg/png) with the ``format`` string image_transport writes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Iterable, Literal
+
+import cv2
+import numpy as np
+from rosbags.rosbag1 import Writer as Ros1Writer
+from rosbags.rosbag2 import StoragePlugin, Writer as Ros2Writer
+from rosbags.typesys import Stores, get_typestore
+
+from fuzzyh_batch.readers.ros_images import COMPRESSED_TYPE, IMAGE_TYPE
+
+Storage = Literal["ros1", "sqlite3", "mcap"]
+
+# encoding -> (channels, numpy type, conversion from BGR (or mono) to the encoding's order)
+_FROM_BGR = {
+    "mono8": (1, np.uint8, None),
+    "8UC1": (1, np.uint8, None),
+    "mono16": (1, np.uint16, None),
+    "16UC1": (1, np.uint16, None),
+    "bgr8": (3, np.uint8, None),
+    "rgb8": (3, np.uint8, cv2.COLOR_BGR2RGB),
+    "bgra8": (4, np.uint8, cv2.COLOR_BGR2BGRA),
+    "rgba8": (4, np.uint8, cv2.COLOR_BGR2RGBA),
+}
+
+
+def image_payload(image: np.ndarray, encoding: str, *, bigendian: bool = False, row_padding: int = 0) -> dict:
+    """The Image message fields (height, width, encoding, is_bigendian, step, data) for a
+    mono or BGR image; rows padded with ``row_padding`` bytes to test ``step`` handling."""
+    channels, dtype, convert = _FROM_BGR[encoding]
+    image = np.asarray(image, dtype=dtype)
+    if convert is not None:
+        image = cv2.cvtColor(image, convert)
+    if bigendian and image.dtype.itemsize > 1:
+        image = image.astype(image.dtype.newbyteorder(">"))
+    height, width = image.shape[:2]
+    rows = np.ascontiguousarray(image).view(np.uint8).reshape(height, -1)
+    if row_padding:
+        rows = np.concatenate([rows, np.full((height, row_padding), 0xAB, np.uint8)], axis=1)
+    return {
+        "height": height,
+        "width": width,
+        "encoding": encoding,
+        "is_bigendian": int(bigendian),
+        "step": rows.shape[1],
+        "data": rows.reshape(-1),
+    }
+
+
+def compressed_payload(image: np.ndarray, encoding: str, codec: Literal["jpeg", "png"]) -> dict:
+    """CompressedImage fields as image_transport's compressed publisher writes them: colour
+    images are compressed from BGR and say so (``"rgb8; jpeg compressed bgr8"``), mono ones
+    carry nothing after "compressed" (``"16UC1; png compressed "``)."""
+    ok, buf = cv2.imencode(".jpg" if codec == "jpeg" else ".png", image)
+    if not ok:
+        raise ValueError(f"cannot {codec}-encode a {image.dtype} image of shape {image.shape}")
+    colour = image.ndim == 3
+    fmt = f"{encoding}; {codec} compressed " + ("bgr8" if colour else "")
+    return {"format": fmt, "data": buf.reshape(-1)}
+
+
+def write_image_bag(
+    path: Path,
+    images: Iterable[np.ndarray],
+    *,
+    storage: Storage = "mcap",
+    topic: str = "/camera/image",
+    encoding: str = "mono16",
+    compressed: Literal["jpeg", "png"] | None = None,
+    start_ns: int = 1_700_000_000_000_000_000,
+    period_ns: int = 16_666_667,
+    stamp_offset_ns: int = 0,
+    bigendian: bool = False,
+    row_padding: int = 0,
+) -> Path:
+    """Write ``images`` (mono or BGR arrays) as one message each; log time of message i is
+    ``start_ns + i * period_ns``, its header stamp that plus ``stamp_offset_ns``. Returns the
+    bag path (a .bag file for ros1, a folder otherwise)."""
+    path = Path(path)
+    ros1 = storage == "ros1"
+    typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    types = typestore.types
+    msgtype = COMPRESSED_TYPE if compressed else IMAGE_TYPE
+    if ros1:
+        writer = Ros1Writer(path)
+    else:
+        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+        writer = Ros2Writer(path, version=9, storage_plugin=plugin)
+    serialize = typestore.serialize_ros1 if ros1 else typestore.serialize_cdr
+    with writer:
+        conn = writer.add_connection(topic, msgtype, typestore=typestore)
+        for i, image in enumerate(images):
+            t = start_ns + i * period_ns
+            stamp = types["builtin_interfaces/msg/Time"](
+                sec=(t + stamp_offset_ns) // 1_000_000_000, nanosec=(t + stamp_offset_ns) % 1_000_000_000
+            )
+            header_fields = {"stamp": stamp, "frame_id": "camera"}
+            if ros1:
+                header_fields["seq"] = i
+            header = types["std_msgs/msg/Header"](**header_fields)
+            if compressed:
+                fields = compressed_payload(image, encoding, compressed)
+            else:
+                fields = image_payload(image, encoding, bigendian=bigendian, row_padding=row_padding)
+            msg = types[msgtype](header=header, **fields)
+            writer.write(conn, t, serialize(msg, msgtype))
+    return path
