@@ -2,8 +2,12 @@
 
 from fuzzyh_batch import hookimpl
 from fuzzyh_batch.writers.csv_writer import CsvParams, CsvWriter
+from fuzzyh_batch.writers.mcap_writer import McapParams, McapWriter
+from fuzzyh_batch.writers.video_writer import VideoParams, VideoWriter
 
 
 @hookimpl
 def register_writers(register):
     register("csv", CsvWriter, description="One CSV per recording: a row per object per frame, a distance column per estimator", params=CsvParams)
+    register("mcap", McapWriter, description="One MCAP per recording for Foxglove: frames, box/rail annotations, per-object distances, calibration", params=McapParams)
+    register("video", VideoWriter, description="One annotated MP4 per recording: boxes, distances, rails, on-track highlight", params=VideoParams)

@@ -1,0 +1,143 @@
+"""What the viewers draw over a frame: boxes, labels with distances, rails.
+
+One description of the overlay (:class:`Overlay`), built once per frame by :func:`overlay_for`,
+rendered two ways: as Foxglove ``ImageAnnotations`` by the mcap writer and burnt into pixels
+by :func:`draw` for the video writer. Colours and label texts live here only, so both outputs
+look the same.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+from fuzzyh_batch.errors import StageError
+from fuzzyh_batch.types import FrameResult
+from fuzzyh_batch.writers.images import stretch_to_8bit
+
+# Colours as RGB in [0, 1] (Foxglove's convention); draw() converts to BGR 0-255.
+COLOUR_OFF_TRACK = (1.0, 0.85, 0.0)  # amber: near the track
+COLOUR_ON_TRACK = (1.0, 0.15, 0.15)  # red: between the rails (with clearance)
+COLOUR_UNKNOWN = (0.3, 0.8, 1.0)  # light blue: frame without rails
+COLOUR_RAILS = (0.1, 0.9, 0.3)  # green
+COLOUR_TEXT_BACKGROUND = (0.0, 0.0, 0.0)
+
+BOX_THICKNESS_PX = 2.0
+RAIL_THICKNESS_PX = 2.0
+FONT_SIZE_PX = 12.0
+
+
+@dataclass(slots=True)
+class Box:
+    """One detection as drawn: its box, colour and text lines (top line first)."""
+
+    xyxy: tuple[float, float, float, float]
+    on_track: bool | None
+    lines: list[str]
+
+    @property
+    def colour(self) -> tuple[float, float, float]:
+        if self.on_track is None:
+            return COLOUR_UNKNOWN
+        return COLOUR_ON_TRACK if self.on_track else COLOUR_OFF_TRACK
+
+
+@dataclass(slots=True)
+class Overlay:
+    """Everything drawn over one frame."""
+
+    boxes: list[Box] = field(default_factory=list)
+    rails: list[np.ndarray] = field(default_factory=list)  # polylines (K, 2) of (u, v)
+
+
+def object_ids(result: FrameResult) -> list[str]:
+    """The name of each detection, as every output (csv too) gives it: its track id when it
+    has one, else its index in the frame."""
+    return [str(int(t)) if t >= 0 else str(i) for i, t in enumerate(result.detections.track_id)]
+
+
+def check_label_estimators(stage: str, chosen: Sequence[str] | None, known: Sequence[str]) -> None:
+    """Raise a one-line StageError when ``estimators_in_labels`` names an estimator the
+    pipeline does not have (unchecked when the pipeline's names are not known)."""
+    if not chosen or not known:
+        return
+    unknown = [e for e in chosen if e not in known]
+    if unknown:
+        raise StageError(
+            f"{stage}: estimators_in_labels names {', '.join(map(repr, unknown))}, not an estimator of the "
+            f"pipeline ({', '.join(known)})"
+        )
+
+
+def format_distance(metres: float) -> str:
+    return "-" if not math.isfinite(metres) else f"{metres:.0f} m"
+
+
+def overlay_for(result: FrameResult, estimators: Sequence[str] | None = None) -> Overlay:
+    """The overlay of one frame. ``estimators`` picks whose distances the labels show, in that
+    order (None = every estimator of the frame; names missing from the frame are left out)."""
+    dets = result.detections
+    names = list(result.estimates) if estimators is None else [e for e in estimators if e in result.estimates]
+    ids = object_ids(result)
+    on_track = result.on_track
+    boxes = []
+    for i in range(len(dets)):
+        head = f"{dets.label[i]} #{ids[i]} {dets.score[i]:.2f}"
+        lines = [head] + [f"{n}: {format_distance(result.estimates[n].metres[i])}" for n in names]
+        flag = None if on_track is None else bool(on_track[i])
+        boxes.append(Box(tuple(float(v) for v in dets.xyxy[i]), flag, lines))
+    rails = [] if result.rails is None else [result.rails.left, result.rails.right]
+    return Overlay(boxes, rails)
+
+
+def text_origins(box: Box, line_height: float) -> list[tuple[float, float]]:
+    """Top-left corner of each text line: stacked above the box (below its top edge when the
+    box touches the top of the image)."""
+    x1, y1 = box.xyxy[0], box.xyxy[1]
+    n = len(box.lines)
+    top = y1 - n * line_height - 2.0
+    if top < 0:
+        top = y1 + 2.0
+    return [(x1, top + k * line_height) for k in range(n)]
+
+
+def to_display(image: np.ndarray) -> np.ndarray:
+    """An 8-bit BGR copy of a frame to draw on (16-bit frames are stretched to 8 bit)."""
+    image = stretch_to_8bit(image)
+    if image.ndim == 2:
+        return cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    if image.shape[2] == 4:
+        return cv2.cvtColor(image, cv2.COLOR_BGRA2BGR)
+    if image.shape[2] == 1:
+        return cv2.cvtColor(image[:, :, 0], cv2.COLOR_GRAY2BGR)
+    return image.copy()
+
+
+def _bgr(rgb: tuple[float, float, float]) -> tuple[int, int, int]:
+    return (int(rgb[2] * 255), int(rgb[1] * 255), int(rgb[0] * 255))
+
+
+def draw(image: np.ndarray, overlay: Overlay, font_scale: float = 0.4) -> np.ndarray:
+    """The frame as 8-bit BGR with the overlay burnt in (a new array)."""
+    canvas = to_display(image)
+    rail_colour = _bgr(COLOUR_RAILS)
+    for rail in overlay.rails:
+        pts = np.round(rail).astype(np.int32).reshape(-1, 1, 2)
+        cv2.polylines(canvas, [pts], False, rail_colour, int(RAIL_THICKNESS_PX), cv2.LINE_AA)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    (_, text_h), baseline = cv2.getTextSize("Ag", font, font_scale, 1)
+    line_h = text_h + baseline + 2
+    for box in overlay.boxes:
+        colour = _bgr(box.colour)
+        x1, y1, x2, y2 = (int(round(v)) for v in box.xyxy)
+        cv2.rectangle(canvas, (x1, y1), (x2, y2), colour, int(BOX_THICKNESS_PX), cv2.LINE_AA)
+        for text, (tx, ty) in zip(box.lines, text_origins(box, line_h)):
+            (w, _), _ = cv2.getTextSize(text, font, font_scale, 1)
+            org = (int(tx), int(ty))
+            cv2.rectangle(canvas, org, (org[0] + w + 2, org[1] + line_h), (0, 0, 0), -1)
+            cv2.putText(canvas, text, (org[0] + 1, org[1] + text_h + 1), font, font_scale, colour, 1, cv2.LINE_AA)
+    return canvas

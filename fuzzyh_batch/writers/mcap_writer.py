@@ -1,0 +1,333 @@
+"""The ``mcap`` writer: one MCAP file per recording that Foxglove opens as it is.
+
+Channels (Foxglove's well-known schemas in protobuf, plus JSON with a JSON Schema for our own
+records, both of which Foxglove decodes with no extension):
+
+- ``/camera/image``: ``foxglove.RawImage`` (mono8, mono16, bgr8) or ``foxglove.CompressedImage``
+  (png, jpeg), one per frame;
+- ``/camera/annotations``: ``foxglove.ImageAnnotations``, one per frame: boxes as line loops
+  (on-track objects red), a text label per box with the chosen estimators' distances, the
+  rails as line strips;
+- ``/distances``: JSON, one message per object per frame, with one number per estimator under
+  ``distance_m`` (null where the estimator gave none) and the reason under ``reason``;
+  plottable in the Plot panel as ``/distances{object=="3"}.distance_m.fuzzyh``;
+- ``/calibration``: JSON, the calibration file's content, once at the first frame's time
+  (also attached as a file and as a metadata record).
+
+Every message is stamped (log and publish time, and the ``timestamp`` fields) with the
+frame's own ``timestamp_ns``, never the wall clock.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import yaml
+from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
+from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+from foxglove_schemas_protobuf.Point2_pb2 import Point2
+from foxglove_schemas_protobuf.PointsAnnotation_pb2 import PointsAnnotation
+from foxglove_schemas_protobuf.RawImage_pb2 import RawImage
+from foxglove_schemas_protobuf.TextAnnotation_pb2 import TextAnnotation
+from google.protobuf.timestamp_pb2 import Timestamp
+from mcap.writer import CompressionType, Writer
+from mcap_protobuf.schema import build_file_descriptor_set
+from pydantic import Field
+
+from fuzzyh_batch import __version__
+from fuzzyh_batch.errors import StageError
+from fuzzyh_batch.params import InputPath, StageParams
+from fuzzyh_batch.stages import OutputFiles
+from fuzzyh_batch.types import FrameResult, RecordingInfo
+from fuzzyh_batch.writers import annotate
+from fuzzyh_batch.writers.images import ImageSource, encode_compressed, frame_pixels, raw_encoding
+
+STAGE = "writer 'mcap'"
+TOPIC_IMAGE = "/camera/image"
+TOPIC_ANNOTATIONS = "/camera/annotations"
+TOPIC_DISTANCES = "/distances"
+TOPIC_CALIBRATION = "/calibration"
+FRAME_ID = "camera"
+DISTANCE_SCHEMA_NAME = "fuzzyh_batch.ObjectDistance"
+CALIBRATION_SCHEMA_NAME = "fuzzyh_batch.Calibration"
+
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+
+
+class McapParams(StageParams):
+    image_format: Literal["raw", "jpeg", "png"] = Field(
+        "jpeg",
+        description="how frames are stored: jpeg (foxglove.CompressedImage, small, lossy, 8-bit), raw "
+        "(foxglove.RawImage mono8/mono16/bgr8, lossless, about 4x larger) or png (lossless, 8 or 16 bit, "
+        "about 10 ms a 640x480 frame)",
+    )
+    image_source: ImageSource = Field(
+        "image",
+        description="which pixels to store: image (the 8-bit frame the detectors saw) or raw (the recording's "
+        "own counts, e.g. 16-bit, when the reader normalised the frame)",
+    )
+    jpeg_quality: int = Field(90, ge=1, le=100, description="JPEG quality, 1-100 (image_format jpeg)")
+    png_compression: int = Field(1, ge=0, le=9, description="PNG compression level, 0-9 (image_format png)")
+    chunk_compression: Literal["lz4", "zstd", "none"] = Field(
+        "lz4", description="compression of the MCAP chunks (lz4 is fast, zstd smaller)"
+    )
+    chunk_size: int = Field(4 * 1024 * 1024, ge=1024, description="target size of an MCAP chunk, in bytes")
+    estimators_in_labels: list[str] | None = Field(
+        None, description="estimators whose distances the box labels show, in this order (null = all)"
+    )
+    calibration: InputPath | None = Field(
+        None, description="calibration file (YAML) to store in the MCAP: attachment, metadata and /calibration"
+    )
+
+
+def _stamp(ns: int) -> Timestamp:
+    return Timestamp(seconds=ns // 1_000_000_000, nanos=ns % 1_000_000_000)
+
+
+def _colour(rgb: tuple[float, float, float], alpha: float = 1.0) -> Color:
+    return Color(r=rgb[0], g=rgb[1], b=rgb[2], a=alpha)
+
+
+def _json_number(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
+def distance_schema(estimators: list[str]) -> dict:
+    """JSON Schema of a ``/distances`` message for these estimator names."""
+    number = {"type": ["number", "null"], "description": "metres"}
+    return {
+        "title": DISTANCE_SCHEMA_NAME,
+        "description": "one detected object in one frame, with every estimator's distance",
+        "type": "object",
+        "properties": {
+            "timestamp": {
+                "type": "object",
+                "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
+            },
+            "recording": {"type": "string"},
+            "frame": {"type": "integer"},
+            "object": {"type": "string", "description": "track id, or the index in the frame for an untracked detection"},
+            "label": {"type": "string"},
+            "score": {"type": "number"},
+            "on_track": {"type": ["boolean", "null"]},
+            "foot_u": {"type": "number"},
+            "foot_v": {"type": "number"},
+            "distance_m": {"type": "object", "properties": {e: number for e in estimators}},
+            "reason": {"type": "object", "properties": {e: {"type": ["string", "null"]} for e in estimators}},
+        },
+    }
+
+
+class McapWriter:
+    """Writes one ``<recording id>.mcap`` per recording (see the module docstring)."""
+
+    def __init__(self, params: McapParams):
+        self.params = params
+        self._file = None
+        self._writer: Writer | None = None
+        self._path: Path | None = None
+        self._wrote_first = False
+        self._recording: RecordingInfo | None = None
+        self._calibration: tuple[bytes, dict] | None = None
+
+    # -- lifecycle -------------------------------------------------------------------------
+    def open(self, recording: RecordingInfo, outputs: OutputFiles) -> None:
+        p = self.params
+        known = recording.estimator_names
+        annotate.check_label_estimators(STAGE, p.estimators_in_labels, known)
+        if p.calibration is not None:
+            self._calibration = self._load_calibration(p.calibration)
+        self._recording = recording
+        self._path = outputs.path(f"{recording.id}.mcap")
+        self._file = open(self._path, "wb")
+        self._writer = w = Writer(self._file, chunk_size=p.chunk_size, compression=_COMPRESSION[p.chunk_compression])
+        w.start(profile="", library=f"fuzzyh-batch {__version__}")
+        image_type = RawImage if p.image_format == "raw" else CompressedImage
+        self._image_channel = self._protobuf_channel(TOPIC_IMAGE, image_type)
+        self._annotation_channel = self._protobuf_channel(TOPIC_ANNOTATIONS, ImageAnnotations)
+        estimators = list(known)
+        self._distance_channel = self._json_channel(TOPIC_DISTANCES, DISTANCE_SCHEMA_NAME, distance_schema(estimators))
+        self._calibration_channel = None
+        if self._calibration is not None:
+            schema = {"title": CALIBRATION_SCHEMA_NAME, "type": "object"}
+            self._calibration_channel = self._json_channel(TOPIC_CALIBRATION, CALIBRATION_SCHEMA_NAME, schema)
+        w.add_metadata(
+            "recording",
+            {
+                "id": recording.id,
+                "source": "" if recording.path is None else str(recording.path),
+                "pipeline": recording.pipeline_name,
+                "estimators": ",".join(estimators),
+                "writer": f"fuzzyh-batch {__version__}",
+            },
+        )
+
+    def write(self, result: FrameResult) -> None:
+        w = self._writer
+        frame = result.frame
+        t = frame.timestamp_ns
+        if not self._wrote_first:
+            self._wrote_first = True
+            self._write_calibration(t)
+        stamp = _stamp(t)
+        w.add_message(self._image_channel, t, self._image_message(result, stamp).SerializeToString(), t)
+        w.add_message(self._annotation_channel, t, self._annotations(result, stamp).SerializeToString(), t)
+        for payload in self._distance_messages(result, stamp):
+            w.add_message(self._distance_channel, t, payload, t)
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.finish()
+            self._writer = None
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def abort(self) -> None:
+        """The recording failed: finish the file if possible, so that the runner's leftover
+        ``.partial`` file is a valid MCAP up to the failure, for inspection."""
+        try:
+            self.close()
+        except Exception:  # the file is broken beyond finishing; the recording failed anyway
+            self._writer = None
+            if self._file is not None:
+                self._file.close()
+                self._file = None
+
+    # -- channels ----------------------------------------------------------------------------
+    def _protobuf_channel(self, topic: str, message_type) -> int:
+        fds = build_file_descriptor_set(message_type)
+        schema_id = self._writer.register_schema(
+            name=message_type.DESCRIPTOR.full_name, encoding="protobuf", data=fds.SerializeToString()
+        )
+        return self._writer.register_channel(topic=topic, message_encoding="protobuf", schema_id=schema_id)
+
+    def _json_channel(self, topic: str, name: str, schema: dict) -> int:
+        schema_id = self._writer.register_schema(name=name, encoding="jsonschema", data=json.dumps(schema).encode())
+        return self._writer.register_channel(topic=topic, message_encoding="json", schema_id=schema_id)
+
+    # -- messages ----------------------------------------------------------------------------
+    def _image_message(self, result: FrameResult, stamp: Timestamp):
+        p = self.params
+        pixels = frame_pixels(result.frame, p.image_source)
+        if p.image_format == "raw":
+            encoding = raw_encoding(pixels)
+            if encoding is None:
+                raise StageError(
+                    f"{STAGE}: image_format 'raw' cannot store a {pixels.dtype} image of shape {pixels.shape} "
+                    f"(recording {result.frame.recording!r}, frame {result.frame.index})"
+                )
+            h, w = pixels.shape[:2]
+            data = pixels.astype(pixels.dtype.newbyteorder("<"), copy=False).tobytes()
+            return RawImage(
+                timestamp=stamp, frame_id=FRAME_ID, width=w, height=h, encoding=encoding,
+                step=len(data) // h, data=data,
+            )  # fmt: skip
+        if p.image_format == "jpeg" or pixels.dtype in (np.uint8, np.uint16):
+            data = encode_compressed(pixels, p.image_format, p.jpeg_quality, p.png_compression)
+            return CompressedImage(timestamp=stamp, frame_id=FRAME_ID, data=data, format=p.image_format)
+        raise StageError(
+            f"{STAGE}: image_format 'png' cannot store a {pixels.dtype} image (recording "
+            f"{result.frame.recording!r}, frame {result.frame.index})"
+        )
+
+    def _annotations(self, result: FrameResult, stamp: Timestamp) -> ImageAnnotations:
+        overlay = annotate.overlay_for(result, self.params.estimators_in_labels)
+        msg = ImageAnnotations()
+        rails_colour = _colour(annotate.COLOUR_RAILS)
+        for rail in overlay.rails:
+            msg.points.append(
+                PointsAnnotation(
+                    timestamp=stamp, type=PointsAnnotation.LINE_STRIP, outline_color=rails_colour,
+                    thickness=annotate.RAIL_THICKNESS_PX, points=[Point2(x=float(u), y=float(v)) for u, v in rail],
+                )
+            )  # fmt: skip
+        text_colour = Color(r=1.0, g=1.0, b=1.0, a=1.0)
+        background = _colour(annotate.COLOUR_TEXT_BACKGROUND, 0.6)
+        line_height = annotate.FONT_SIZE_PX * 1.25
+        for box in overlay.boxes:
+            x1, y1, x2, y2 = box.xyxy
+            colour = _colour(box.colour)
+            msg.points.append(
+                PointsAnnotation(
+                    timestamp=stamp, type=PointsAnnotation.LINE_LOOP, outline_color=colour,
+                    thickness=annotate.BOX_THICKNESS_PX,
+                    points=[Point2(x=x1, y=y1), Point2(x=x2, y=y1), Point2(x=x2, y=y2), Point2(x=x1, y=y2)],
+                )
+            )  # fmt: skip
+            for text, (tx, ty) in zip(box.lines, annotate.text_origins(box, line_height)):
+                # Foxglove anchors text at its baseline-left corner
+                msg.texts.append(
+                    TextAnnotation(
+                        timestamp=stamp, position=Point2(x=tx, y=ty + annotate.FONT_SIZE_PX), text=text,
+                        font_size=annotate.FONT_SIZE_PX, text_color=text_colour if box.on_track is None else colour,
+                        background_color=background,
+                    )
+                )  # fmt: skip
+        return msg
+
+    def _distance_messages(self, result: FrameResult, stamp: Timestamp) -> list[bytes]:
+        dets = result.detections
+        if not len(dets):
+            return []
+        ids = annotate.object_ids(result)
+        feet = dets.foot_points
+        frame = result.frame
+        ts = {"sec": stamp.seconds, "nsec": stamp.nanos}
+        out = []
+        for i in range(len(dets)):
+            msg = {
+                "timestamp": ts,
+                "recording": frame.recording,
+                "frame": frame.index,
+                "object": ids[i],
+                "label": str(dets.label[i]),
+                "score": float(dets.score[i]),
+                "on_track": None if result.on_track is None else bool(result.on_track[i]),
+                "foot_u": float(feet[i, 0]),
+                "foot_v": float(feet[i, 1]),
+                "distance_m": {n: _json_number(e.metres[i]) for n, e in result.estimates.items()},
+                "reason": {n: (None if e.reasons[i] is None else str(e.reasons[i])) for n, e in result.estimates.items()},
+            }
+            out.append(json.dumps(msg, allow_nan=False).encode())
+        return out
+
+    # -- calibration -------------------------------------------------------------------------
+    @staticmethod
+    def _load_calibration(path: Path) -> tuple[bytes, dict]:
+        try:
+            raw = Path(path).read_bytes()
+            content = yaml.safe_load(raw)
+        except (OSError, yaml.YAMLError) as exc:
+            raise StageError(f"{STAGE}: cannot read calibration file {path} (key 'calibration'): {exc}") from None
+        if not isinstance(content, dict):
+            raise StageError(f"{STAGE}: calibration file {path} (key 'calibration') is not a YAML mapping")
+        return raw, content
+
+    def _write_calibration(self, t: int) -> None:
+        if self._calibration is None:
+            return
+        raw, content = self._calibration
+        name = Path(self.params.calibration).name
+        self._writer.add_attachment(create_time=0, log_time=t, name=name, media_type="application/yaml", data=raw)
+        self._writer.add_metadata("calibration", {"file": name, "yaml": raw.decode("utf-8", errors="replace")})
+        payload = json.dumps(_jsonable(content), allow_nan=False).encode()
+        self._writer.add_message(self._calibration_channel, t, payload, t)
+
+
+def _jsonable(value):
+    """YAML content as strict JSON (NaN/inf become null; dates and other scalars become text)."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    return str(value)
