@@ -84,7 +84,9 @@ PLUGINS_ENV = "FUZZYH_BATCH_PLUGINS"
 
 def _plugin_name(pm: pluggy.PluginManager, plugin: object, dists: dict[int, str]) -> str:
     """``distribution:entry point`` for installed plugins, else the registered name."""
-    name = pm.get_name(plugin) or getattr(plugin, "__name__", repr(plugin))
+    name = pm.get_name(plugin)
+    if not name or name == str(id(plugin)):  # registered without a name: say what it is
+        name = getattr(plugin, "__name__", None) or f"{type(plugin).__module__}.{type(plugin).__qualname__}"
     dist = dists.get(id(plugin))
     return f"{dist}:{name}" if dist else name
 
