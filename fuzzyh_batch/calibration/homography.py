@@ -8,9 +8,11 @@ Two ways to fit one:
 * ``ends``: the four points at the two ends of a range (left and right rail at each end),
   solved exactly, as the FuzzyH paper does. The direct linear transform (DLT) on four points in
   general position has a one-dimensional null space, so the solution is exact.
-* ``lstsq``: every mark inside the range, least squares. The inverse mapping image -> track plane
-  is fitted with OpenCV's ``findHomography`` (method 0: DLT then Levenberg-Marquardt on the
-  world-plane error, i.e. on the metres the estimators report), then inverted.
+* ``lstsq``: every mark inside the range, least squares, with OpenCV's ``findHomography``
+  (method 0: normalised DLT, then Levenberg-Marquardt on the reprojection error in the image).
+  Minimising the error where the noise is (the clicked or detected image points) averages it
+  best; minimising it in metres instead lets the far marks, where a tenth of a pixel is metres,
+  pull the fit (measured: twice the RMS distance error on noisy marks).
 """
 
 from __future__ import annotations
@@ -90,15 +92,18 @@ def fit_exact(world: np.ndarray, image: np.ndarray, labels: list[str]) -> np.nda
 
 
 def fit_least_squares(world: np.ndarray, image: np.ndarray) -> np.ndarray:
-    """World -> image homography fitted to four or more point pairs, minimising the error in
-    the track plane (h33 = 1)."""
+    """World -> image homography fitted to four or more point pairs, minimising the
+    reprojection error in the image (h33 = 1)."""
     world = np.asarray(world, dtype=np.float64).reshape(-1, 2)
     image = np.asarray(image, dtype=np.float64).reshape(-1, 2)
-    _dlt(world, image)  # raises on degenerate point sets with a clear message
-    h_inv, _ = cv2.findHomography(image, world, 0)
-    if h_inv is None:
+    centred = image - image.mean(axis=0)
+    if np.linalg.svd(centred, compute_uv=False)[-1] < COLLINEAR_TOLERANCE_PX:
+        raise CalibrationError("collinear points: every image point lies on one line")
+    _dlt(world, image)  # raises on other degenerate point sets
+    h, _ = cv2.findHomography(world, image, 0)
+    if h is None:
         raise CalibrationError("least-squares fit failed: the points do not determine a homography")
-    return _finish(_invert(h_inv))
+    return _finish(h)
 
 
 def _invert(h: np.ndarray) -> np.ndarray:
