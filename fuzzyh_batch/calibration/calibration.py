@@ -24,10 +24,10 @@ from typing import Literal, Sequence
 
 import numpy as np
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from fuzzyh_batch.calibration import homography
-from fuzzyh_batch.calibration.marks import RailMark, RailMarks
+from fuzzyh_batch.calibration.marks import RailMark, RailMarks, read_yaml_model
 from fuzzyh_batch.errors import CalibrationError
 
 Method = Literal["ends", "lstsq"]
@@ -351,20 +351,7 @@ class _CalibrationFile(BaseModel):
 def load_calibration(path: str | Path) -> Calibration:
     """Read a calibration file; any problem is a one-line CalibrationError naming the file and key."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise CalibrationError(f"{path}: cannot read calibration: {exc.strerror or exc}") from None
-    except yaml.YAMLError as exc:
-        raise CalibrationError(f"{path}: not valid YAML: {str(exc).splitlines()[0]}") from None
-    if not isinstance(data, dict):
-        raise CalibrationError(f"{path}: a calibration file is a mapping with image_size, gauge_m, marks and matrices")
-    try:
-        parsed = _CalibrationFile.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        where = ".".join(str(p) for p in err["loc"])
-        raise CalibrationError(f"{path}: {where}: {err['msg']}") from None
+    parsed = read_yaml_model(path, _CalibrationFile, "calibration", "image_size, gauge_m, marks and matrices")
     if not parsed.matrices:
         raise CalibrationError(f"{path}: matrices: the calibration has no matrix")
     marks = RailMarks(image_size=parsed.image_size, gauge_m=parsed.gauge_m, marks=parsed.marks)

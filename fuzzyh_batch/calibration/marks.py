@@ -89,20 +89,26 @@ class RailMarks(BaseModel):
         Path(path).write_text(yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
 
 
-def load_marks(path: str | Path) -> RailMarks:
-    """Read a rail marks file; any problem is a one-line :class:`CalibrationError`."""
+def read_yaml_model(path: str | Path, model: type[BaseModel], what: str, keys: str):
+    """Read a YAML mapping and validate it with ``model``; any problem is a one-line
+    CalibrationError naming the file and the key (``what``/``keys`` word the messages)."""
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
     except OSError as exc:
-        raise CalibrationError(f"{path}: cannot read rail marks: {exc.strerror or exc}") from None
+        raise CalibrationError(f"{path}: cannot read {what}: {exc.strerror or exc}") from None
     except yaml.YAMLError as exc:
         raise CalibrationError(f"{path}: not valid YAML: {str(exc).splitlines()[0]}") from None
     if not isinstance(data, dict):
-        raise CalibrationError(f"{path}: a rail marks file is a mapping with image_size, gauge_m and marks")
+        raise CalibrationError(f"{path}: a {what} file is a mapping with {keys}")
     try:
-        return RailMarks.model_validate(data)
+        return model.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
         where = ".".join(str(p) for p in err["loc"])
         raise CalibrationError(f"{path}: {where}: {err['msg']}") from None
+
+
+def load_marks(path: str | Path) -> RailMarks:
+    """Read a rail marks file; any problem is a one-line :class:`CalibrationError`."""
+    return read_yaml_model(path, RailMarks, "rail marks", "image_size, gauge_m and marks")
