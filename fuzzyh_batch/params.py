@@ -87,8 +87,9 @@ def describe_type(annotation: Any) -> str:
     return str(annotation).replace("typing.", "")
 
 
-def describe_params(model: type[StageParams]) -> list[dict[str, Any]]:
-    """Every parameter of a model: name, type, default (or required), description."""
+def describe_params(model: type[BaseModel], prefix: str = "") -> list[dict[str, Any]]:
+    """Every parameter of a model: name, type, default (or required), description. The fields
+    of a nested model follow it, named with dots (``normalize.agc``)."""
     out = []
     for name, info in model.model_fields.items():
         required = info.is_required()
@@ -99,14 +100,28 @@ def describe_params(model: type[StageParams]) -> list[dict[str, Any]]:
             default = str(default)
         out.append(
             {
-                "name": name,
+                "name": prefix + name,
                 "type": describe_type(info.annotation if not info.metadata else Annotated[(info.annotation, *info.metadata)]),
                 "required": required,
                 "default": _jsonable(default),
                 "description": info.description or "",
             }
         )
+        nested = _nested_model(info.annotation)
+        if nested is not None:
+            out.extend(describe_params(nested, prefix=f"{prefix}{name}."))
     return out
+
+
+def _nested_model(annotation: Any) -> type[BaseModel] | None:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType, Annotated):
+        for arg in typing.get_args(annotation):
+            found = _nested_model(arg)
+            if found is not None:
+                return found
+    return None
 
 
 def _jsonable(value: Any) -> Any:

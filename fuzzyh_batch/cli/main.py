@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "run": "fuzzyh_batch.cli.run:run",
     "validate": "fuzzyh_batch.cli.run:validate",
     "plugins": "fuzzyh_batch.cli.plugins:plugins",
+    "docs": "fuzzyh_batch.cli.docs:docs",
     "calibrate": "fuzzyh_batch.cli.calibrate:calibrate",
 }
 

@@ -11,7 +11,18 @@ from typing import Any
 from fuzzyh_batch.params import StageParams
 from fuzzyh_batch.plugins.manager import StageSpec
 
-TOP_LEVEL_KEYS = ("name", "inputs", "reader", "detector", "rails", "estimators", "writers", "output")
+# The keys of a pipeline file, with what each means (listed in the generated reference).
+TOP_LEVEL_DOCS = {
+    "name": "name of the run (default: the file name); recorded in the manifest",
+    "inputs": "recordings: files, folders or globs, relative to the pipeline file; `--input` replaces them",
+    "reader": "the reader stage: `{use: NAME, ...parameters}`; required",
+    "detector": "the detector stage; required",
+    "rails": "the rail finder stage; optional (without it `on_track` is empty)",
+    "estimators": "list of distance estimators, all run on every detection; `name:` (default the `use` value) must be unique and names the CSV column `distance_<name>`",
+    "writers": "list of writer stages (default `[{use: csv}]`)",
+    "output": "output folder, relative to the pipeline file (default `out`); `--output` replaces it",
+}
+TOP_LEVEL_KEYS = tuple(TOP_LEVEL_DOCS)
 SINGLE_STAGE_KEYS = {"reader": "reader", "detector": "detector", "rails": "rails"}
 LIST_STAGE_KEYS = {"estimators": "estimator", "writers": "writer"}
 
