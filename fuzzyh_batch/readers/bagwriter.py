@@ -81,10 +81,13 @@ def write_image_bag(
     stamp_offset_ns: int = 0,
     bigendian: bool = False,
     row_padding: int = 0,
+    ros1_compression: Literal["none", "bz2", "lz4"] = "none",
+    ros1_chunk_bytes: int | None = None,
 ) -> Path:
     """Write ``images`` (mono or BGR arrays) as one message each; log time of message i is
     ``start_ns + i * period_ns``, its header stamp that plus ``stamp_offset_ns``. Returns the
-    bag path (a .bag file for ros1, a folder otherwise)."""
+    bag path (a .bag file for ros1, a folder otherwise). ROS 1 bags may have their chunks
+    compressed and a chunk size other than rosbags' 1 MiB."""
     path = Path(path)
     ros1 = storage == "ros1"
     typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
@@ -92,6 +95,10 @@ def write_image_bag(
     msgtype = COMPRESSED_TYPE if compressed else IMAGE_TYPE
     if ros1:
         writer = Ros1Writer(path)
+        if ros1_compression != "none":
+            writer.set_compression(Ros1Writer.CompressionFormat[ros1_compression.upper()])
+        if ros1_chunk_bytes is not None:
+            writer.chunk_threshold = ros1_chunk_bytes
     else:
         plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
         writer = Ros2Writer(path, version=9, storage_plugin=plugin)

@@ -120,6 +120,13 @@ class RosbagSource(FrameSourceBase):
         for bag in self._damaged:
             for topic, msgtype in bag.topics().items():
                 found.setdefault(topic, msgtype)
+        if not found:
+            damage = next((b.damage for b in self._damaged if b.damage), "no records")
+            self._close()
+            raise RecordingError(
+                f"rosbag reader: {self.path}: cannot open the bag ({_one_line(err)}), and nothing readable "
+                f"before the damage ({damage})"
+            )
         try:
             self.topic = self._choose_topic(found)
         except BaseException:
