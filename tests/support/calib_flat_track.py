@@ -61,9 +61,14 @@ class FlatTrackCamera:
             items.append({"distance_m": float(d), "left": tuple(left), "right": tuple(right)})
         return RailMarks(image_size=(self.width, self.height), gauge_m=self.gauge_m, marks=items)
 
+    def vanishing_point(self, direction) -> np.ndarray:
+        """Image point where lines of the given world direction meet."""
+        c = self.rotation() @ np.asarray(direction, dtype=np.float64)
+        return np.array([self.cx + self.focal_px * c[0] / c[2], self.cy + self.focal_px * c[1] / c[2]])
+
     def horizon_v(self, u) -> np.ndarray:
-        """Row of the horizon of the ground plane at column(s) u (vanishing line)."""
-        far = 1e9
-        a, b = self.ground([-far, far], [far, far])
+        """Row of the horizon of the ground plane at column(s) u: the line through the
+        vanishing points of two directions in the plane."""
+        a, b = self.vanishing_point([0, 1, 0]), self.vanishing_point([1, 1, 0])
         u = np.asarray(u, dtype=np.float64)
         return a[1] + (u - a[0]) * (b[1] - a[1]) / (b[0] - a[0])
