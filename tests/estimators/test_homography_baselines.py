@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from calib_flat_track import FlatTrackCamera
+from calib_flat_track import FlatTrackCamera, build_estimator as build
 from pydantic import ValidationError
 
 from fuzzyh_batch.calibration import calibrate
@@ -22,11 +22,6 @@ CAM = FlatTrackCamera()  # pitch only: the gauge law is exact
 FRAME = Frame("rec", 0, 0, np.zeros((480, 640), np.uint8))
 
 
-def build(name, **params):
-    spec = get_registry().get("estimator", name)
-    return spec.build(spec.params.model_validate(params))
-
-
 @pytest.fixture
 def cal_path(tmp_path):
     path = tmp_path / "cal.yaml"
@@ -34,12 +29,8 @@ def cal_path(tmp_path):
     return path
 
 
-def boxes_at(distances, lateral=0.0, height_m=1.75, labels=None):
-    d = np.asarray(distances, dtype=float)
-    x = np.broadcast_to(np.asarray(lateral, dtype=float), d.shape)
-    foot = CAM.ground(x, d)
-    head = CAM.project(np.c_[x, d, np.full(d.shape, height_m)])
-    return Detections(np.c_[foot[:, 0] - 2, head[:, 1], foot[:, 0] + 2, foot[:, 1]], label=labels or ["person"] * len(d))
+def boxes_at(distances, lateral=0.0):
+    return CAM.person_boxes(distances, lateral)
 
 
 def depth(d):

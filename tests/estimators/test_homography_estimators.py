@@ -2,20 +2,14 @@
 
 import numpy as np
 import pytest
-from calib_flat_track import FlatTrackCamera
+from calib_flat_track import FlatTrackCamera, build_estimator as build
 
 from fuzzyh_batch.calibration import calibrate
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.plugins import get_registry
 from fuzzyh_batch.types import REASON_ABOVE_HORIZON, REASON_EXTRAPOLATED, Detections, Frame
 
 CAM = FlatTrackCamera(roll_deg=0.5, yaw_deg=0.2)
 FRAME = Frame("rec", 0, 0, np.zeros((480, 640), np.uint8))
-
-
-def build(name, **params):
-    spec = get_registry().get("estimator", name)
-    return spec.build(spec.params.model_validate(params))
 
 
 @pytest.fixture
@@ -25,14 +19,8 @@ def cal_path(tmp_path):
     return path
 
 
-def people(distances, lateral=0.0, height_m=1.75, cam=CAM):
-    """Detections of people standing at (lateral, distance): exact projected boxes."""
-    d = np.asarray(distances, dtype=float)
-    x = np.broadcast_to(np.asarray(lateral, dtype=float), d.shape)
-    foot = cam.ground(x, d)
-    head = cam.project(np.c_[x, d, np.full(d.shape, height_m)])
-    half = 0.25 * (foot[:, 1] - head[:, 1])
-    return Detections(np.c_[foot[:, 0] - half, head[:, 1], foot[:, 0] + half, foot[:, 1]], label=["person"] * len(d))
+def people(distances, lateral=0.0, cam=CAM):
+    return cam.person_boxes(distances, lateral)
 
 
 def test_homography_is_exact_with_reasons(cal_path):

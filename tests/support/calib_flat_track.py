@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fuzzyh_batch.calibration import RailMarks
+from fuzzyh_batch.plugins import get_registry
+from fuzzyh_batch.types import Detections
 
 
 @dataclass(frozen=True)
@@ -72,3 +74,19 @@ class FlatTrackCamera:
         a, b = self.vanishing_point([0, 1, 0]), self.vanishing_point([1, 1, 0])
         u = np.asarray(u, dtype=np.float64)
         return a[1] + (u - a[0]) * (b[1] - a[1]) / (b[0] - a[0])
+
+    def person_boxes(self, distances, lateral=0.0, height_m: float = 1.75) -> Detections:
+        """Detections of people standing on the track plane at (lateral, distance): the exact
+        projected boxes (foot at the bottom centre, width a quarter of the height)."""
+        d = np.asarray(distances, dtype=float).reshape(-1)
+        x = np.broadcast_to(np.asarray(lateral, dtype=float), d.shape)
+        foot = self.ground(x, d)
+        head = self.project(np.c_[x, d, np.full(d.shape, height_m)])
+        half = 0.125 * (foot[:, 1] - head[:, 1])
+        return Detections(np.c_[foot[:, 0] - half, head[:, 1], foot[:, 0] + half, foot[:, 1]], label=["person"] * len(d))
+
+
+def build_estimator(name: str, **params):
+    """An estimator built through the registry from its validated parameters, as a pipeline would."""
+    spec = get_registry().get("estimator", name)
+    return spec.build(spec.params.model_validate(params))
