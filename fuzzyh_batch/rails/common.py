@@ -1,0 +1,49 @@
+"""What every rail finder shares: the on-track clearance, polarity and the ridge threshold."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from fuzzyh_batch.params import InputPath, StageParams
+
+Polarity = Literal["auto", "white-hot", "black-hot"]
+
+
+class RailFinderParams(StageParams):
+    clearance_m: float = Field(
+        0.8,
+        ge=0,
+        description="how far beyond each rail (metres, converted to pixels through the gauge at the foot "
+        "point's row) a foot point still counts as on the track",
+    )
+
+
+class RidgeFinderParams(RailFinderParams):
+    """Finders that look for the rails in the image."""
+
+    calibration: InputPath | None = Field(
+        None,
+        description="rail marks file or calibration file (both have image_size, gauge_m, marks): where the rails "
+        "are expected, and the gauge; optional",
+    )
+    gauge_m: float = Field(1.435, gt=0, description="track gauge in metres (the calibration's gauge_m wins when given)")
+    polarity: Polarity = Field(
+        "auto",
+        description="'white-hot': rails warmer (brighter) than the ballast; 'black-hot': colder (darker); "
+        "'auto': whichever gives the stronger pair of rails",
+    )
+    threshold_sigma: float = Field(
+        3.0, gt=0, description="ridge response a row needs to count as rail, in noise standard deviations"
+    )
+    rail_width_m: float = Field(0.072, gt=0, description="width of the rail head seen from above, metres")
+    min_gauge_px: float = Field(
+        3.0, gt=0, description="the rails are followed up to the row where they are this close together, pixels"
+    )
+    min_rows: int = Field(20, ge=2, description="a rail found on fewer image rows than this is not reported, rows")
+
+
+def sign_options(polarity: Polarity) -> tuple[float, ...]:
+    """Ridge signs to try: +1 finds warm rails, -1 cold ones."""
+    return {"white-hot": (1.0,), "black-hot": (-1.0,), "auto": (1.0, -1.0)}[polarity]

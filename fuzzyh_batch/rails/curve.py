@@ -1,0 +1,70 @@
+"""A rail as one u per image row, over consecutive rows."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fuzzyh_batch.rails.fit import robust_line
+
+
+@dataclass(slots=True)
+class RailCurve:
+    """u of a rail on rows v0, v0+1, ... (no gaps, finite)."""
+
+    v0: int
+    u: np.ndarray
+
+    @property
+    def v(self) -> np.ndarray:
+        return np.arange(self.v0, self.v0 + len(self.u), dtype=np.float64)
+
+    @property
+    def top(self) -> int:
+        return self.v0
+
+    @property
+    def bottom(self) -> int:
+        return self.v0 + len(self.u) - 1
+
+    @classmethod
+    def from_polyline(cls, points: np.ndarray, v_min: float | None = None, v_max: float | None = None) -> "RailCurve":
+        pts = np.asarray(points, dtype=np.float64)
+        lo = int(np.ceil(pts[0, 1] if v_min is None else max(pts[0, 1], v_min)))
+        hi = int(np.floor(pts[-1, 1] if v_max is None else min(pts[-1, 1], v_max)))
+        v = np.arange(lo, hi + 1, dtype=np.float64)
+        return cls(lo, np.interp(v, pts[:, 1], pts[:, 0]))
+
+    @classmethod
+    def line(cls, u_at_v_ref: float, slope: float, v_ref: float, v_top: int, v_bottom: int) -> "RailCurve":
+        v = np.arange(v_top, v_bottom + 1, dtype=np.float64)
+        return cls(v_top, u_at_v_ref + slope * (v - v_ref))
+
+    def at(self, v: np.ndarray, end_rows: int = 12) -> np.ndarray:
+        """u at rows v: interpolated inside, continued along the line of the nearest
+        ``end_rows`` rows outside."""
+        v = np.asarray(v, dtype=np.float64)
+        vv = self.v
+        out = np.interp(v, vv, self.u)
+        above, below = v < vv[0], v > vv[-1]
+        if above.any():
+            out[above] = self._end_line(slice(0, end_rows), v[above])
+        if below.any():
+            out[below] = self._end_line(slice(max(len(vv) - end_rows, 0), len(vv)), v[below])
+        return out
+
+    def _end_line(self, rows: slice, v: np.ndarray) -> np.ndarray:
+        vv, uu = self.v[rows], self.u[rows]
+        fit = robust_line(vv, uu, min_points=2)
+        if fit is None:
+            return np.full(len(v), uu[0] if len(uu) else np.nan)
+        a, b = fit
+        return a + b * v
+
+    def polyline(self, step: int = 1) -> np.ndarray:
+        """(K, 2) points (u, v), every ``step`` rows plus the last row."""
+        idx = np.arange(0, len(self.u), step)
+        if idx[-1] != len(self.u) - 1:
+            idx = np.append(idx, len(self.u) - 1)
+        return np.stack([self.u[idx], self.v[idx]], axis=1)

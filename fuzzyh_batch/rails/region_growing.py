@@ -1,0 +1,342 @@
+"""`region-growing`: the paper's rail finder, made to follow the rails from frame to frame.
+
+1. Seeds: the two rails as lines in a strip at the bottom of the frame (or where the
+   calibration marks put them).
+2. Growing: each rail is followed upwards, a chunk of rows at a time, along its ridge in a
+   narrow band around the line extrapolated from the rows already found; the chunk grows
+   with the gauge in pixels. A rail is lost at a gap longer than ``max_gap_gauges`` gauges
+   without ridge, or where the rails come closer than ``min_gauge_px``.
+3. Fit: a robust local linear fit u(v) per rail, windows a third of a gauge tall.
+4. Next frame: the rails of this frame are the prediction. Every row is searched at once in
+   a band around it (after measuring the frame's shift on the near rows), then growing
+   continues above the top if the rails reach farther now. When the rails are lost, the
+   finder starts again from seeds in the same frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import Field
+
+from fuzzyh_batch.rails.common import RidgeFinderParams, sign_options
+from fuzzyh_batch.rails.curve import RailCurve
+from fuzzyh_batch.rails.fit import extent_from_bottom, robust_line, robust_smooth, trim_sparse_top
+from fuzzyh_batch.rails.marks_rails import check_image_size, load_rail_marks, rails_from_marks
+from fuzzyh_batch.rails.ridge import RidgeHits, search_band, working_image
+from fuzzyh_batch.rails.seeds import find_seed_pairs
+from fuzzyh_batch.types import Frame, Rails
+
+
+class RegionGrowingParams(RidgeFinderParams):
+    seed_rows: int = Field(40, ge=8, description="height of the strip at the bottom of the frame searched for seeds, rows")
+    max_shift_px: float = Field(
+        8.0, gt=0, description="how far the rails may move between consecutive frames near the camera, pixels"
+    )
+    max_gap_gauges: float = Field(
+        1.5,
+        gt=0,
+        description="longest stretch without ridge a rail is followed across (an obstacle on the rail), "
+        "in gauges at that row (at least 6 rows)",
+    )
+
+
+@dataclass(slots=True)
+class _Measured:
+    """One rail measured on consecutive rows: hits and the robust fit through them."""
+
+    v: np.ndarray
+    u_hit: np.ndarray
+    found: np.ndarray
+    fit: np.ndarray
+    strength: np.ndarray
+
+    def curve(self, top: int, bottom: int) -> RailCurve | None:
+        u = self.fit[top : bottom + 1]
+        if bottom < top or not np.isfinite(u).any():
+            return None
+        ok = np.isfinite(u)
+        vv = self.v[top : bottom + 1]
+        u = np.interp(vv, vv[ok], u[ok])  # short gaps of the fit: straight across
+        return RailCurve(int(vv[0]), u)
+
+
+class RailTracker:
+    """Finds the rails in one frame after another of a recording, keeping the last rails."""
+
+    def __init__(self, params: RegionGrowingParams, gauge_m: float, hint: Rails | None):
+        self.p = params
+        self.gauge_m = gauge_m
+        self.hint = hint
+        self.previous: tuple[RailCurve, RailCurve] | None = None
+        self.sign: float | None = None
+        self._noise: dict[int, float] = {}  # ridge response sigma per scale, for this frame
+
+    # ------------------------------------------------------------------ per frame
+
+    def find(self, image: np.ndarray) -> tuple[RailCurve, RailCurve] | None:
+        result = None
+        self._noise = {}
+        if self.previous is not None and self.sign is not None:
+            result = self._follow(image, *self.previous, self.sign, self.p.max_shift_px)
+        if result is None:
+            result, sign = self._acquire(image)
+            self.sign = sign if result is not None else self.sign
+        self.previous = result
+        return result
+
+    def _acquire(self, image: np.ndarray) -> tuple[tuple[RailCurve, RailCurve] | None, float | None]:
+        """Start afresh: from the calibration hint if there is one, else from seeds."""
+        signs = sign_options(self.p.polarity)
+        if self.sign is not None and self.sign in signs:  # the polarity seen last is the likeliest
+            signs = (self.sign,) + tuple(s for s in signs if s != self.sign)
+        candidates = []
+        if self.hint is not None:
+            h = image.shape[0]
+            left = RailCurve.from_polyline(self.hint.left, 0, h - 1)
+            right = RailCurve.from_polyline(self.hint.right, 0, h - 1)
+            for sign in signs:
+                got = self._follow(image, left, right, sign, 2.0 * self.p.max_shift_px)
+                if got is not None:
+                    candidates.append((self._quality(got), got, sign))
+        if not candidates:
+            h = image.shape[0]
+            for pair in find_seed_pairs(image, signs, self.p.seed_rows):
+                top = h - self.p.seed_rows
+                left = RailCurve.line(pair.left_u, pair.left_slope, pair.v_ref, top, h - 1)
+                right = RailCurve.line(pair.right_u, pair.right_slope, pair.v_ref, top, h - 1)
+                got = self._follow(image, left, right, pair.sign, 3.0)
+                if got is not None:
+                    candidates.append((self._quality(got), got, pair.sign))
+        if not candidates:
+            return None, None
+        _, best, sign = max(candidates, key=lambda c: c[0])
+        return best, sign
+
+    @staticmethod
+    def _quality(rails: tuple[RailCurve, RailCurve]) -> float:
+        return float(len(rails[0].u) + len(rails[1].u))
+
+    # ------------------------------------------------------------------ measuring
+
+    def _rail_width(self, gauge_px: np.ndarray) -> np.ndarray:
+        return np.maximum(gauge_px, 0.0) * (self.p.rail_width_m / self.gauge_m)
+
+    def _measure(self, image, v, u_pred, gauge, sign, search) -> RidgeHits:
+        return search_band(
+            image, v, u_pred, search, self._rail_width(gauge), sign, self.p.threshold_sigma, noise=self._noise
+        )
+
+    def _smooth(self, v, hits: RidgeHits, gauge) -> _Measured:
+        half = np.clip(0.35 * gauge, 2.0, 40.0)
+        reject = np.clip(0.15 * gauge, 0.75, 3.0)
+        fit, inliers = robust_smooth(v, hits.u, hits.found, half, reject)
+        return _Measured(v, np.where(inliers, hits.u, np.nan), inliers, fit, hits.strength)
+
+    def _max_gap(self, gauge: np.ndarray) -> np.ndarray:
+        return np.maximum(6.0, self.p.max_gap_gauges * np.nan_to_num(gauge, nan=0.0))
+
+    def _follow(self, image, pred_l: RailCurve, pred_r: RailCurve, sign: float, max_shift: float):
+        """Both rails near a prediction: shift measured on the near rows, every row searched,
+        robust fit, extent, then growing above the top. None if the rails are not there."""
+        h, w = image.shape
+        v_top = min(pred_l.top, pred_r.top)
+        # Look a gap's height above the last top at once: the rails may reach farther now.
+        top_gauge = float(pred_r.at(np.array([v_top]))[0] - pred_l.at(np.array([v_top]))[0])
+        v_top = max(v_top - int(self._max_gap(np.array([top_gauge]))[0]), 0)
+        v = np.arange(v_top, h, dtype=np.float64)
+        ul, ur = pred_l.at(v), pred_r.at(v)
+        gauge = ur - ul
+        usable = np.flatnonzero(gauge >= self.p.min_gauge_px)
+        if usable.size < self.p.min_rows // 2:
+            return None
+        first = usable[0]
+        v, ul, ur, gauge = v[first:], ul[first:], ur[first:], gauge[first:]
+
+        # Pass 1: how far has the frame moved? Wide search on rows with a comfortable gauge.
+        near = gauge >= 8.0
+        if near.sum() >= 8:
+            ul = ul + self._shift(image, v, ul, gauge, near, sign, max_shift)
+            ur = ur + self._shift(image, v, ur, gauge, near, sign, max_shift)
+            gauge = ur - ul
+
+        # Pass 2: every row, narrow band around the corrected prediction.
+        search = np.clip(0.3 * gauge, 1.0, 4.0)
+        left = self._smooth(v, self._measure(image, v, ul, gauge, sign, search), gauge)
+        right = self._smooth(v, self._measure(image, v, ur, gauge, sign, search), gauge)
+        if left.found.sum() < self.p.min_rows // 2 or right.found.sum() < self.p.min_rows // 2:
+            return None
+        left, right = self._grow(image, left, right, sign)
+        return self._finish(left, right)
+
+    def _shift(self, image, v, u_pred, gauge, rows, sign, max_shift) -> np.ndarray:
+        """The prediction's error on every row, as a line in v fitted to the near rows' hits."""
+        vv, uu, gg = v[rows][::2], u_pred[rows][::2], gauge[rows][::2]
+        hits = self._measure(image, vv, uu, gg, sign, np.clip(0.4 * gg, 2.0, max_shift))
+        fit = robust_line(vv[hits.found], (hits.u - uu)[hits.found], min_points=6)
+        if fit is None:
+            return np.zeros_like(v)
+        a, b = fit
+        return a + b * v
+
+    # ------------------------------------------------------------------ growing upwards
+
+    def _grow(self, image, left: _Measured, right: _Measured, sign: float) -> tuple[_Measured, _Measured]:
+        """Extend both rails upwards from the top of the searched rows, chunk by chunk, while
+        each keeps finding its ridge."""
+        rails = [left, right]
+        active = [True, True]
+        for _ in range(200):  # bounded: each pass moves up at least 2 rows
+            if not any(active):
+                break
+            tops = [self._hit_top(r) for r in rails]
+            if None in tops:
+                break
+            gauge_top = self._gauge_near_top(rails)
+            if gauge_top is None or gauge_top < self.p.min_gauge_px:
+                break
+            chunk = int(np.clip(round(0.5 * gauge_top), 2, 24))
+            for k, r in enumerate(rails):
+                if not active[k]:
+                    continue
+                searched_top = int(r.v[0])
+                hit_top = int(tops[k])
+                if searched_top <= 0 or hit_top - searched_top > self._max_gap(np.array([gauge_top]))[0]:
+                    active[k] = False
+                    continue
+                grown = self._grow_chunk(image, r, rails[1 - k], searched_top, chunk, sign)
+                if grown is None:
+                    active[k] = False
+                    continue
+                rails[k] = grown
+        return rails[0], rails[1]
+
+    @staticmethod
+    def _hit_top(r: _Measured) -> float | None:
+        idx = np.flatnonzero(r.found)
+        return float(r.v[idx[0]]) if idx.size else None
+
+    def _gauge_near_top(self, rails) -> float | None:
+        """Gauge (px) at the higher of the two rails' tops, from lines through each rail's top hits."""
+        lines = [self._top_line(r) for r in rails]
+        if None in lines:
+            return None
+        v = max(self._hit_top(r) for r in rails)
+        (al, bl), (ar, br) = lines
+        return (ar + br * v) - (al + bl * v)
+
+    def _top_line(self, r: _Measured, count: int = 12) -> tuple[float, float] | None:
+        idx = np.flatnonzero(r.found)[:count]
+        if idx.size < 3:
+            return None
+        return robust_line(r.v[idx], r.u_hit[idx], min_points=3)
+
+    def _grow_chunk(self, image, r: _Measured, other: _Measured, searched_top: int, chunk: int, sign: float):
+        """Search ``chunk`` rows above ``searched_top`` along the rail's top line; a few known
+        rows below go along so that the smoothing along the rail has context."""
+        line, other_line = self._top_line(r, count=max(12, chunk * 2)), self._top_line(other)
+        if line is None or other_line is None:
+            return None
+        new_top = max(searched_top - chunk, 0)
+        context = 6
+        v = np.arange(new_top, searched_top + context, dtype=np.float64)
+        u_pred = line[0] + line[1] * v
+        gauge = np.abs((other_line[0] + other_line[1] * v) - u_pred)
+        if gauge[0] < self.p.min_gauge_px or u_pred[0] < 0 or u_pred[0] > image.shape[1] - 1:
+            return None
+        hits = self._measure(image, v, u_pred, gauge, sign, np.clip(0.35 * gauge, 1.0, 4.0))
+        n_new = searched_top - new_top
+        keep = slice(0, n_new)
+        found = hits.found[keep] & (gauge[keep] >= self.p.min_gauge_px)
+        return _Measured(
+            np.concatenate([v[keep], r.v]),
+            np.concatenate([np.where(found, hits.u[keep], np.nan), r.u_hit]),
+            np.concatenate([found, r.found]),
+            np.concatenate([np.full(n_new, np.nan), r.fit]),
+            np.concatenate([hits.strength[keep], r.strength]),
+        )
+
+    # ------------------------------------------------------------------ result
+
+    def _finish(self, left: _Measured, right: _Measured) -> tuple[RailCurve, RailCurve] | None:
+        """Final robust fit of each rail over all rows, and the rows where it really is."""
+        # Both rails on a common row grid (the grown parts may differ in height).
+        v0 = int(min(left.v[0], right.v[0]))
+        v1 = int(max(left.v[-1], right.v[-1]))
+        v = np.arange(v0, v1 + 1, dtype=np.float64)
+        ul, fl = _on_rows(left, v)
+        ur, fr = _on_rows(right, v)
+        # Gauge on every row from a first fit of each rail (straight across its gaps).
+        gl = _fill(robust_smooth(v, ul, fl, np.full(len(v), 8.0), 2.0)[0])
+        gr = _fill(robust_smooth(v, ur, fr, np.full(len(v), 8.0), 2.0)[0])
+        gauge = gr - gl
+        if not np.isfinite(gauge).any():
+            return None
+        gauge = np.where(np.isfinite(gauge), gauge, 0.0)
+        out = []
+        for u, f in ((ul, fl), (ur, fr)):
+            hits = RidgeHits(v, u, np.zeros(len(v)), f & (gauge >= self.p.min_gauge_px))
+            m = self._smooth(v, hits, np.maximum(gauge, self.p.min_gauge_px))
+            top = extent_from_bottom(m.found, self._max_gap(gauge))
+            top = trim_sparse_top(m.found, top)
+            hit_rows = np.flatnonzero(m.found)
+            if top >= len(v) or hit_rows.size == 0:
+                return None
+            bottom = int(hit_rows[-1])
+            if bottom - top + 1 < self.p.min_rows:
+                return None
+            curve = m.curve(top, bottom)
+            if curve is None:
+                return None
+            out.append(curve)
+        left_c, right_c = out
+        # The left rail must stay left of the right one wherever both are known.
+        lo, hi = max(left_c.top, right_c.top), min(left_c.bottom, right_c.bottom)
+        if hi - lo + 1 < self.p.min_rows:
+            return None
+        vv = np.arange(lo, hi + 1, dtype=np.float64)
+        if np.any(right_c.at(vv) - left_c.at(vv) <= 0):
+            return None
+        return left_c, right_c
+
+
+def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    u = np.full(len(v), np.nan)
+    f = np.zeros(len(v), dtype=bool)
+    idx = (m.v - v[0]).astype(np.int64)
+    u[idx] = m.u_hit
+    f[idx] = m.found
+    return u, f
+
+
+def _fill(u: np.ndarray) -> np.ndarray:
+    ok = np.isfinite(u)
+    if not ok.any():
+        return u
+    idx = np.arange(len(u))
+    return np.interp(idx, idx[ok], u[ok])
+
+
+class RegionGrowingFinder:
+    """The `region-growing` stage: one per recording (it keeps the last frame's rails)."""
+
+    def __init__(self, params: RegionGrowingParams):
+        self.params = params
+        self._marks = load_rail_marks(params.calibration) if params.calibration is not None else None
+        self.gauge_m = self._marks.gauge_m if self._marks is not None else params.gauge_m
+        self._tracker: RailTracker | None = None
+
+    def find(self, frame: Frame) -> Rails | None:
+        image = working_image(frame)
+        if self._tracker is None:
+            hint = None
+            if self._marks is not None:
+                check_image_size(self._marks, frame.width, frame.height, self.params.calibration, "region-growing")
+                hint = rails_from_marks(self._marks, frame.height)
+            self._tracker = RailTracker(self.params, self.gauge_m, hint)
+        found = self._tracker.find(image)
+        if found is None:
+            return None
+        left, right = found
+        return Rails(left.polyline(), right.polyline(), gauge_m=self.gauge_m, clearance_m=self.params.clearance_m)

@@ -1,0 +1,164 @@
+"""Ridge search along a predicted rail: the measuring step every rail finder shares.
+
+A rail in a thermal frame is a thin line a few counts warmer (white-hot) or colder (black-hot)
+than the ballast. Across the rail, the image profile is a ridge; its centre is where the
+second derivative across it is most negative (warm) or most positive (cold).
+
+Rather than filtering the whole frame, the image is resampled into a *straightened band*
+around the predicted rail: row i of the band holds the pixels u_pred(v_i) + k - b, k = 0..2b.
+Smoothing the band along its rows' direction is then smoothing along the rail itself (curved
+or not), and the ridge filter runs on a few thousand pixels instead of the whole frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from fuzzyh_batch.types import Frame
+
+# Scales (Gaussian sigma, pixels) of the across-rail second-derivative filter. Each row uses
+# the one nearest to the rail's expected width there: sub-pixel far away, several px near.
+SCALES = np.array([0.8, 1.3, 2.1, 3.4], dtype=np.float64)
+# Smoothing along the rail (rows) for each scale: thin far rails are faint and nearly
+# straight in the band, so they are averaged over more rows.
+ALONG_SIGMAS = np.array([3.0, 2.0, 1.5, 1.5], dtype=np.float64)
+MAD_TO_SIGMA = 1.4826
+
+
+def working_image(frame_or_image) -> np.ndarray:
+    """The frame as a float32 grey image. 16-bit counts stay counts: every threshold is in
+    units of the measured noise, so no scaling to 8 bits (and no loss of precision) is needed."""
+    image = frame_or_image.image if isinstance(frame_or_image, Frame) else np.asarray(frame_or_image)
+    if image.ndim == 3:
+        if image.shape[2] == 1:
+            image = image[:, :, 0]
+        else:
+            image = image[:, :, :3]
+            if image.dtype not in (np.uint8, np.uint16, np.float32):
+                image = image.astype(np.float32)
+            image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    return np.ascontiguousarray(image, dtype=np.float32)
+
+
+def scale_index(rail_width_px: np.ndarray) -> np.ndarray:
+    """Index into SCALES for rails of the given width (px): sigma ~ width / 2, at least the
+    smallest scale (thin rails are blurred by the optics anyway)."""
+    target = np.clip(np.asarray(rail_width_px, dtype=np.float64) * 0.5, SCALES[0], SCALES[-1])
+    return np.abs(np.log(target)[:, None] - np.log(SCALES)[None, :]).argmin(axis=1)
+
+
+def _kernels(sigma: float) -> np.ndarray:
+    r = int(np.ceil(3.5 * sigma))
+    x = np.arange(-r, r + 1, dtype=np.float64)
+    g = np.exp(-0.5 * (x / sigma) ** 2)
+    g /= g.sum()
+    # Scale-normalised negative second derivative: a warm ridge gives a positive peak.
+    d2 = -(x**2 / sigma**4 - 1.0 / sigma**2) * g * sigma**2
+    d2 -= d2.mean()  # zero DC: flat ground gives exactly zero
+    return d2.astype(np.float32)
+
+
+_D2 = [_kernels(s) for s in SCALES]
+_ALONG = [cv2.getGaussianKernel(int(2 * np.ceil(3 * s) + 1), s).astype(np.float32) for s in ALONG_SIGMAS]
+_NONE = np.ones((1, 1), np.float32)
+
+
+def ridge_filter(patch: np.ndarray, scale: int, along: bool = True) -> np.ndarray:
+    """Across-rail ridge response of a (straightened) patch at SCALES[scale]: smoothing along
+    axis 0 (unless ``along`` is False), negative second derivative along axis 1 (positive on
+    warm ridges)."""
+    ky = _ALONG[scale] if along else _NONE
+    return cv2.sepFilter2D(patch, cv2.CV_32F, _D2[scale], ky, borderType=cv2.BORDER_REFLECT)
+
+
+def robust_sigma(values: np.ndarray, max_samples: int = 4000) -> float:
+    """Noise level of a response: median absolute deviation, as a Gaussian sigma (on an
+    evenly spread subsample of at most ``max_samples`` values: it is a noise level, not a
+    statistic that needs every pixel)."""
+    values = values.ravel()
+    if values.size > max_samples:
+        values = values[:: values.size // max_samples + 1]
+    med = np.median(values)
+    s = float(np.median(np.abs(values - med))) * MAD_TO_SIGMA
+    return s if s > 1e-9 else 1e-9
+
+
+@dataclass(slots=True)
+class RidgeHits:
+    """What a band search found on each searched row: ``u`` sub-pixel rail centre (NaN where
+    nothing), ``strength`` the ridge response in noise sigmas, ``found`` a usable hit."""
+
+    v: np.ndarray
+    u: np.ndarray
+    strength: np.ndarray
+    found: np.ndarray
+
+
+def sample_band(image: np.ndarray, v: np.ndarray, u_pred: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray]:
+    """The straightened band: (len(v), 2*half+1) samples at u_pred(v) + k - half (bilinear),
+    and a mask of samples that fall inside the image."""
+    offsets = np.arange(-half, half + 1, dtype=np.float32)
+    map_x = (u_pred.astype(np.float32)[:, None] + offsets[None, :]).astype(np.float32)
+    map_y = np.broadcast_to(v.astype(np.float32)[:, None], map_x.shape).astype(np.float32)
+    band = cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    inside = (map_x >= 0) & (map_x <= image.shape[1] - 1)
+    return band, inside
+
+
+def search_band(
+    image: np.ndarray,
+    v: np.ndarray,
+    u_pred: np.ndarray,
+    search_px: np.ndarray,
+    rail_width_px: np.ndarray,
+    sign: float,
+    threshold: float,
+    half: int | None = None,
+    noise: dict[int, float] | None = None,
+) -> RidgeHits:
+    """Find the rail's ridge on consecutive rows ``v`` within ``search_px`` of ``u_pred``.
+
+    ``sign`` +1 looks for warm rails, -1 for cold ones. A hit must be a local maximum of the
+    response, inside the search window, at least ``threshold`` noise sigmas strong.
+    Fully vectorised: one remap, one small filter per scale, masked argmax per row.
+    ``noise`` (scale index -> response sigma) is measured on this band where missing and
+    filled in, so that a caller can reuse it for the other searches of a frame.
+    """
+    v = np.asarray(v, dtype=np.float64)
+    u_pred = np.asarray(u_pred, dtype=np.float64)
+    n = len(v)
+    search = np.clip(np.rint(np.asarray(search_px, dtype=np.float64)), 1, None).astype(np.int64)
+    if half is None:
+        half = int(search.max()) + int(np.ceil(3.5 * SCALES[-1])) + 1
+    search = np.minimum(search, half - 1)
+    band, inside = sample_band(image, v, u_pred, half)
+    scales = scale_index(rail_width_px)
+    response = np.empty_like(band)
+    noise = {} if noise is None else noise
+    for s in np.unique(scales):
+        s = int(s)
+        r = ridge_filter(band, s)
+        rows = scales == s
+        # Noise of this scale, measured on the band: thresholds hold for any bit depth/gain.
+        if s not in noise:
+            noise[s] = robust_sigma(r)
+        response[rows] = sign * r[rows] / noise[s]
+    k = np.arange(2 * half + 1)
+    window = (np.abs(k[None, :] - half) <= search[:, None]) & inside
+    masked = np.where(window, response, -np.inf)
+    best = masked.argmax(axis=1)
+    rows = np.arange(n)
+    centre = response[rows, best]
+    left = response[rows, np.maximum(best - 1, 0)]
+    right = response[rows, np.minimum(best + 1, 2 * half)]
+    local_max = (centre >= left) & (centre >= right) & window[rows, best]
+    curvature = left - 2.0 * centre + right
+    with np.errstate(divide="ignore", invalid="ignore"):
+        delta = np.where(curvature < 0, 0.5 * (left - right) / curvature, 0.0)
+    delta = np.clip(delta, -0.5, 0.5)
+    u = u_pred + (best - half) + delta
+    found = local_max & (centre >= threshold) & np.isfinite(centre)
+    return RidgeHits(v=v, u=np.where(found, u, np.nan), strength=np.where(np.isfinite(centre), centre, 0.0), found=found)
