@@ -2,26 +2,21 @@
 
 from __future__ import annotations
 
-from collections import Counter
 from pathlib import Path
 from typing import Iterator, Literal
 
 import cv2
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field
 
 from fuzzyh_batch.errors import RecordingError
-from fuzzyh_batch.params import StageParams
-from fuzzyh_batch.readers.normalize import NormalizeParams, Normalizer, normalize_field
+from fuzzyh_batch.readers.common import FrameRangeParams, FrameSourceBase, recording_id
 from fuzzyh_batch.types import Frame
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mkv", ".mov", ".m4v", ".webm", ".mpg", ".mpeg", ".ts")
 
 
-class VideoParams(StageParams):
-    start: int = Field(0, ge=0, description="first frame to read (index into the video, frames)")
-    stop: int | None = Field(None, ge=0, description="stop before this frame index (frames); null: to the end")
-    stride: int = Field(1, ge=1, description="keep every n-th frame from start (frames)")
+class VideoParams(FrameRangeParams):
     colour: Literal["auto", "mono", "bgr"] = Field(
         "auto",
         description="auto: grey videos (all channels equal in the first frame) give mono frames, others BGR; "
@@ -30,13 +25,6 @@ class VideoParams(StageParams):
     suffixes: list[str] = Field(
         list(VIDEO_SUFFIXES), description="file endings taken as videos when an input is a folder"
     )
-    normalize: NormalizeParams | None = normalize_field()
-
-    @model_validator(mode="after")
-    def _stop_after_start(self):
-        if self.stop is not None and self.stop <= self.start:
-            raise ValueError(f"stop ({self.stop}) must be greater than start ({self.start})")
-        return self
 
 
 class VideoReader:
@@ -54,12 +42,10 @@ class VideoReader:
         return VideoSource(Path(path), self.params)
 
 
-class VideoSource:
+class VideoSource(FrameSourceBase):
     def __init__(self, path: Path, params: VideoParams):
+        super().__init__(recording_id(path), params)
         self.path = path
-        self.params = params
-        self.skipped: Counter = Counter()
-        self.partial: str | None = None
         if not path.is_file():
             raise RecordingError(f"{path}: no such video file")
         self._cap = cv2.VideoCapture(str(path))
@@ -69,19 +55,13 @@ class VideoSource:
         self._count = count if count > 0 else None
         fps = self._cap.get(cv2.CAP_PROP_FPS)
         self.fps = fps if fps and np.isfinite(fps) and fps > 0 else None
-        self._normalize = Normalizer(params.normalize).frame if params.normalize is not None else None
 
     @property
     def frame_count(self) -> int | None:
-        if self._count is None:
-            return None
-        p = self.params
-        end = self._count if p.stop is None else min(p.stop, self._count)
-        return max(0, -(-(end - p.start) // p.stride))
+        return None if self._count is None else self.params.count(self._count)
 
-    def __iter__(self) -> Iterator[Frame]:
+    def _frames(self) -> Iterator[Frame]:
         cap, p = self._cap, self.params
-        recording = self.path.stem
         index = 0
         # Skip by grabbing, not seeking: seeking in compressed video lands on key frames.
         while index < p.start:
@@ -90,7 +70,7 @@ class VideoSource:
             index += 1
         to_mono: bool | None = {"mono": True, "bgr": False}.get(p.colour)
         last_ns = -1
-        while p.stop is None or index < p.stop:
+        while not p.done(index):
             ok, image = cap.read()
             if not ok:
                 if self._count is not None and index < self._count - 1:
@@ -106,15 +86,12 @@ class VideoSource:
                     to_mono = bool(np.array_equal(image[..., 0], image[..., 1]) and np.array_equal(image[..., 1], image[..., 2]))
                 if to_mono:
                     image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-            frame = Frame(recording, index, ns, image)
-            yield frame if self._normalize is None else self._normalize(frame)
+            yield Frame(self.recording, index, ns, image)
             index += 1
-            for _ in range(p.stride - 1):
-                if p.stop is not None and index >= p.stop:
-                    return
-                if not cap.grab():
+            for _ in range(p.stride - 1):  # grab without decoding the frames left out
+                if p.done(index) or not cap.grab():
                     return
                 index += 1
 
-    def close(self) -> None:
+    def _close(self) -> None:
         self._cap.release()

@@ -15,7 +15,7 @@ def test_plugins_json_lists_every_kind_stage_and_parameter():
     listing = json.loads(result.output)
     video = next(s for s in listing if s["kind"] == "reader" and s["name"] == "video")
     stride = next(p for p in video["parameters"] if p["name"] == "stride")
-    assert stride == {"name": "stride", "type": "int", "required": False, "default": 1, "description": "keep every n-th frame from start (frames)"}
+    assert stride == {"name": "stride", "type": "int", "required": False, "default": 1, "description": "keep every n-th frame from start (1: every frame)"}
     assert {s["kind"] for s in listing} >= {"reader", "writer"}
 
 

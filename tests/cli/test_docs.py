@@ -28,4 +28,4 @@ def test_reference_lists_every_built_in_stage_with_its_parameters(tmp_path):
     CliRunner().invoke(cli, ["docs", str(tmp_path)])
     text = (tmp_path / "pipeline-reference.md").read_text()
     assert "### `video`" in text and "### `csv`" in text
-    assert "| `stride` | int | `1` | keep every n-th frame from start (frames) |" in text
+    assert "| `stride` | int | `1` | keep every n-th frame from start (1: every frame) |" in text
