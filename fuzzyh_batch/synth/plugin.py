@@ -5,4 +5,12 @@ from fuzzyh_batch import hookimpl
 
 @hookimpl
 def register_readers(register):
-    pass
+    # imported here so that listing plugins does not pay for the renderer's imports
+    from fuzzyh_batch.synth.reader import SyntheticParams, SyntheticReader
+
+    register(
+        "synthetic",
+        SyntheticReader,
+        description="renders a synthetic scenario (shipped name or YAML file) on the fly, with exact ground truth",
+        params=SyntheticParams,
+    )

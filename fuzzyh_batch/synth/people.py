@@ -1,0 +1,104 @@
+"""Upright people: a flat body silhouette standing on the track surface, facing the camera.
+
+The silhouette lies in the vertical plane through the foot point, square to the camera's line
+of sight. In plane coordinates (a across, h up, both as fractions of the body's width W and
+height H) it is a union of boxes (legs, hips, torso, arms, shoulders, neck) and an ellipse
+(head); it spans exactly a in [-W/2, W/2] and h in [0, H]. Each pixel of a person's patch is
+cast as ss x ss sub-pixel rays through the full camera model (distortion included), so the
+coverage is exact up to 1/ss^2 and far people keep their sub-pixel size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fuzzyh_batch.synth.camera import Camera
+
+# (a_min, a_max, h_min, h_max) boxes, mirrored about a = 0 where a_min > 0
+_BOXES = (
+    (0.03, 0.30, 0.00, 0.48),  # legs
+    (0.00, 0.30, 0.44, 0.50),  # hips
+    (0.00, 0.36, 0.46, 0.82),  # torso
+    (0.38, 0.50, 0.42, 0.80),  # arms
+    (0.00, 0.50, 0.76, 0.82),  # shoulders
+    (0.00, 0.08, 0.80, 0.88),  # neck
+)
+_HEAD = (0.0, 0.935, 0.16, 0.065)  # centre a, centre h, semi-axis a, semi-axis h
+
+
+def silhouette(a: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Whether normalised plane points (a/W, h/H) are inside the body."""
+    aa = np.abs(a)
+    inside = ((a - _HEAD[0]) / _HEAD[2]) ** 2 + ((h - _HEAD[1]) / _HEAD[3]) ** 2 <= 1.0
+    for a0, a1, h0, h1 in _BOXES:
+        inside |= (aa >= a0) & (aa <= a1) & (h >= h0) & (h < h1)
+    return inside
+
+
+def outline() -> np.ndarray:
+    """Normalised (a, h) points whose projections bound the projected silhouette."""
+    pts = []
+    for a0, a1, h0, h1 in _BOXES:
+        for a in (a0, a1, -a0, -a1):
+            pts += [(a, h0), (a, h1)]
+    ang = np.linspace(0, 2 * np.pi, 73)
+    pts += list(zip(_HEAD[0] + _HEAD[2] * np.cos(ang), _HEAD[1] + _HEAD[3] * np.sin(ang)))
+    return np.array(pts, dtype=np.float64)
+
+
+_OUTLINE = outline()
+
+
+@dataclass(frozen=True)
+class PlacedPerson:
+    """A person at one instant: foot point in the world and the axes of its plane."""
+
+    foot: np.ndarray  # (3,) world
+    normal: np.ndarray  # horizontal, from the camera towards the person
+    across: np.ndarray  # horizontal, to the person's left as the camera sees it (image right)
+    height_m: float
+    width_m: float
+
+    @classmethod
+    def facing(cls, foot: np.ndarray, camera_position: np.ndarray, height_m: float, width_m: float) -> "PlacedPerson":
+        n = np.array([foot[0] - camera_position[0], foot[1] - camera_position[1], 0.0])
+        n /= np.linalg.norm(n)
+        across = np.array([n[1], -n[0], 0.0])
+        return cls(np.asarray(foot, dtype=np.float64), n, across, float(height_m), float(width_m))
+
+    def world_points(self, normalised: np.ndarray) -> np.ndarray:
+        a = normalised[:, 0:1] * self.width_m
+        h = normalised[:, 1:2] * self.height_m
+        return self.foot + a * self.across + h * np.array([0.0, 0.0, 1.0])
+
+    def image_box(self, camera: Camera) -> tuple[float, float, float, float] | None:
+        uv = camera.project(self.world_points(_OUTLINE))
+        if not np.isfinite(uv).all():
+            return None
+        return float(uv[:, 0].min()), float(uv[:, 1].min()), float(uv[:, 0].max()), float(uv[:, 1].max())
+
+    def coverage(self, camera: Camera, cols: np.ndarray, rows: np.ndarray, ss: int) -> np.ndarray:
+        """Share of each pixel (rows x cols) covered by the body, from ss x ss rays per pixel."""
+        offsets = (np.arange(ss) + 0.5) / ss - 0.5
+        us = (cols[:, None] + offsets[None, :]).reshape(-1)
+        vs = (rows[:, None] + offsets[None, :]).reshape(-1)
+        uu, vv = np.meshgrid(us, vs)
+        d = camera.pixel_rays(uu, vv)
+        denom = d @ self.normal
+        t = ((self.foot - camera.position) @ self.normal) / denom
+        p = camera.position + t[..., None] * d - self.foot
+        a = (p @ self.across) / self.width_m
+        h = p[..., 2] / self.height_m
+        inside = silhouette(a, h) & (t > 0)
+        return inside.reshape(len(rows), ss, len(cols), ss).mean(axis=(1, 3))
+
+
+def supersampling(height_px: float) -> int:
+    """Rays per pixel side: more for small people, whose edges carry most of their size."""
+    if height_px < 24:
+        return 8
+    if height_px < 80:
+        return 5
+    return 3

@@ -1,0 +1,382 @@
+"""The renderer: frames, ground truth, rails and rail marks of a scenario.
+
+What is static is computed once: the scene as an ideal (undistorted) pinhole image of the
+undisturbed camera, with a margin for vibration and distortion; the distortion remap tables; the
+fixed-pattern noise; a pool of temporal noise. A frame then costs one homography warp (when the
+camera vibrates: a pitch change is a pure rotation, hence a homography), one remap (when the lens
+distorts), the people (ray-cast on small patches), blur and noise. Everything random comes from
+the scenario's seed and the frame index, so frames are byte-identical and can be rendered in any
+order.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from fuzzyh_batch.calibration.marks import RailMark, RailMarks
+from fuzzyh_batch.synth.background import render_background
+from fuzzyh_batch.synth.camera import Camera, rotation_world_to_camera
+from fuzzyh_batch.synth.people import PlacedPerson, supersampling
+from fuzzyh_batch.synth.scenario import PersonModel, Scenario
+from fuzzyh_batch.synth.track import Track
+from fuzzyh_batch.types import Frame, Rails
+
+KELVIN = 273.15
+CENTIKELVIN = 100.0  # 16-bit counts: 0.01 K per count, as radiometric cores' "TLinear" output
+CALIBRATION_DISTANCES = (400.0, 500.0, 600.0, 700.0, 800.0, 900.0, 950.0)
+
+
+@dataclass(frozen=True)
+class TruthObject:
+    """Ground truth of one object in one frame. Image coordinates as the camera module says
+    (pixel centres at integers); ``box`` is clipped to the image, ``truncated`` when clipping
+    cut it."""
+
+    object_id: int
+    label: str
+    distance_m: float
+    lateral_m: float
+    box: tuple[float, float, float, float]
+    foot: tuple[float, float]
+    height_px: float
+    truncated: bool = False
+
+
+class Renderer:
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        cam = scenario.camera
+        self.track = Track(scenario.track)
+        fx, fy = cam.focal
+        cx, cy = cam.principal_point
+        rotation = rotation_world_to_camera(cam.pitch_deg, cam.yaw_deg, cam.roll_deg)
+        self.camera = Camera(fx, fy, cx, cy, cam.k1, cam.k2, np.array([cam.lateral_m, 0.0, cam.height_m]), rotation)
+        self.width, self.height = cam.width, cam.height
+        self.fps = float(cam.fps)
+        self.frame_count = scenario.frame_count
+        self.recording = scenario.name
+        self._pitch = self._pitch_offsets()
+        self._setup_background()
+        self._setup_noise()
+
+    # ------------------------------------------------------------------ public contract
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return self.width, self.height
+
+    def timestamp_ns(self, index: int) -> int:
+        return int(round(index * 1e9 / self.fps))
+
+    def camera_at(self, index: int) -> Camera:
+        """The camera of frame ``index`` (the undisturbed camera with that frame's pitch jitter)."""
+        delta = float(self._pitch[index]) if len(self._pitch) else 0.0
+        if delta == 0.0:
+            return self.camera
+        c, s = math.cos(delta), math.sin(delta)
+        tilt = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])  # + = looking further down
+        return self.camera.with_rotation(tilt @ self.camera.rotation)
+
+    def frame(self, index: int, *, people: bool = True) -> Frame:
+        """Frame ``index``; ``people=False`` renders the empty scene (same noise)."""
+        self._check(index)
+        temps = self._temperatures(index, people)
+        sc = self.scenario
+        lo, hi = sc.scene.display_range_c
+        if sc.camera.bit_depth == 16:
+            raw = np.clip(np.rint((temps + KELVIN) * CENTIKELVIN), 0, 65535).astype(np.uint16)
+            image = self._display(temps, lo, hi)
+            return Frame(self.recording, index, self.timestamp_ns(index), image, raw)
+        return Frame(self.recording, index, self.timestamp_ns(index), self._display(temps, lo, hi), None)
+
+    def truth(self, index: int) -> list["TruthObject"]:
+        """Every person visible in frame ``index``, nearest last."""
+        self._check(index)
+        cam = self.camera_at(index)
+        t = index / self.fps
+        out = []
+        for pid, person, placed, (lat, dist) in self._people_at(t):
+            box = placed.image_box(cam)
+            if box is None:
+                continue
+            x1, y1, x2, y2 = box
+            cx1, cy1 = max(x1, -0.5), max(y1, -0.5)
+            cx2, cy2 = min(x2, self.width - 0.5), min(y2, self.height - 0.5)
+            if cx2 <= cx1 or cy2 <= cy1:
+                continue
+            foot = cam.project(placed.foot[None])[0]
+            out.append(
+                TruthObject(
+                    object_id=pid,
+                    label=person.label,
+                    distance_m=dist,
+                    lateral_m=lat,
+                    box=(cx1, cy1, cx2, cy2),
+                    foot=(float(foot[0]), float(foot[1])),
+                    height_px=y2 - y1,
+                    truncated=(cx1, cy1, cx2, cy2) != (x1, y1, x2, y2),
+                )
+            )
+        return out
+
+    def rails(self, index: int | None = None, step_px: float = 0.5) -> Rails | None:
+        """The rail centre lines as the camera of frame ``index`` sees them (undisturbed camera
+        when None), clipped to the image and to the visible track, with a vertex about every
+        ``step_px`` pixels along each rail; None when not visible."""
+        cam = self.camera if index is None else self.camera_at(index)
+        s = self._rail_samples()
+        half = self.track.gauge_m / 2.0
+        lines = []
+        for x in (-half, half):
+            uv = cam.project(self.track.to_world(np.full_like(s, x), s))
+            keep = self._visible_run(uv)
+            if keep.sum() < 2:
+                return None
+            lines.append(_decimate(uv[keep], step_px))
+        return Rails(lines[0], lines[1], gauge_m=self.track.gauge_m)
+
+    def _rail_samples(self) -> np.ndarray:
+        end = self.scenario.track.visible_length_m
+        near = 1.0 / np.linspace(1.0 / 1.0, 1.0 / min(50.0, end), 400)
+        far = np.arange(50.0, end, 0.25) if end > 50.0 else np.zeros(0)
+        return np.unique(np.concatenate([near, far, [end]]))
+
+    def marks(self, distances=None) -> RailMarks:
+        """Rail marks of the undisturbed camera: image points of both rails at known distances.
+        Default: every 50 m from 50 m to the track's visible end plus 400, 500, ..., 950 m;
+        only marks whose both points are inside the image and in view."""
+        end = self.scenario.track.visible_length_m
+        if distances is None:
+            distances = sorted(set(np.arange(50.0, end + 1e-9, 50.0).tolist()) | {d for d in CALIBRATION_DISTANCES if d <= end})
+        distances = np.asarray(sorted(float(d) for d in distances))
+        half = self.track.gauge_m / 2.0
+        left = self.project(np.stack([np.full_like(distances, -half), distances, np.zeros_like(distances)], axis=1))
+        right = self.project(np.stack([np.full_like(distances, half), distances, np.zeros_like(distances)], axis=1))
+        visible = self._visible_run(left, require_contiguous=False) & self._visible_run(right, require_contiguous=False)
+        visible &= self._unoccluded(distances)
+        marks = [
+            RailMark(distance_m=float(d), left=(float(lp[0]), float(lp[1])), right=(float(rp[0]), float(rp[1])))
+            for d, lp, rp, ok in zip(distances, left, right, visible)
+            if ok
+        ]
+        return RailMarks(image_size=self.image_size, gauge_m=self.track.gauge_m, marks=marks)
+
+    def project(self, xyz, index: int | None = None) -> np.ndarray:
+        """Track coordinates (N, 3): x across the track, y distance along it, z up from the track
+        surface -> (N, 2) image points of the undisturbed camera (or of frame ``index``);
+        NaN behind the camera."""
+        xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
+        cam = self.camera if index is None else self.camera_at(index)
+        return cam.project(self.track.to_world(xyz[:, 0], xyz[:, 1], xyz[:, 2]))
+
+    def backproject(self, uv, index: int | None = None) -> np.ndarray:
+        """Image points (N, 2) -> (N, 2) track-surface coordinates (lateral, distance) where the
+        rays meet the surface; NaN where they do not (above the horizon)."""
+        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        cam = self.camera if index is None else self.camera_at(index)
+        t, l, s = self.track.intersect(cam.position, cam.pixel_rays(uv[:, 0], uv[:, 1]))
+        return np.stack([np.where(np.isfinite(t), l, np.nan), np.where(np.isfinite(t), s, np.nan)], axis=1)
+
+    def __iter__(self):
+        for i in range(self.frame_count):
+            yield self.frame(i)
+
+    def __len__(self) -> int:
+        return self.frame_count
+
+    # ------------------------------------------------------------------ geometry helpers
+
+    def _check(self, index: int) -> None:
+        if not 0 <= index < self.frame_count:
+            raise IndexError(f"frame {index} out of range 0..{self.frame_count - 1}")
+
+    def _inside(self, uv: np.ndarray) -> np.ndarray:
+        return (
+            np.isfinite(uv).all(axis=1)
+            & (uv[:, 0] >= -0.5)
+            & (uv[:, 0] <= self.width - 0.5)
+            & (uv[:, 1] >= -0.5)
+            & (uv[:, 1] <= self.height - 0.5)
+        )
+
+    def _visible_run(self, uv: np.ndarray, require_contiguous: bool = True) -> np.ndarray:
+        """Points (ordered by distance) inside the image and not hidden behind a crest: on a
+        visible stretch the image row keeps decreasing with distance."""
+        inside = self._inside(uv)
+        v = np.where(np.isfinite(uv[:, 1]), uv[:, 1], np.inf)
+        running_min = np.minimum.accumulate(np.concatenate([[np.inf], v[:-1]]))
+        keep = inside & (v < running_min)
+        if require_contiguous and keep.any():
+            # the longest contiguous stretch, so a polyline never jumps across a gap
+            idx = np.flatnonzero(keep)
+            breaks = np.flatnonzero(np.diff(idx) > 1)
+            starts = np.concatenate([[0], breaks + 1])
+            ends = np.concatenate([breaks, [len(idx) - 1]])
+            best = np.argmax(ends - starts)
+            keep = np.zeros_like(keep)
+            keep[idx[starts[best]] : idx[ends[best]] + 1] = True
+        return keep
+
+    def _unoccluded(self, distances: np.ndarray) -> np.ndarray:
+        """Whether the track centre at each distance is seen (no crest of the profile in front)."""
+        s = 1.0 / np.linspace(1.0 / 2.0, 1.0 / max(float(distances.max()), 3.0), 2000)
+        uv = self.camera.project(self.track.to_world(np.zeros_like(s), s))
+        v = np.where(np.isfinite(uv[:, 1]), uv[:, 1], np.inf)
+        v_at = np.interp(distances, s, v)
+        min_before = np.array([v[s < d].min() if (s < d).any() else np.inf for d in distances])
+        return v_at <= min_before + 1e-9
+
+    # ------------------------------------------------------------------ people
+
+    def _people_at(self, t: float):
+        """(id, model, placed person, (lateral, distance)) of each person present at time t,
+        farthest first (the painter's order)."""
+        out = []
+        for pid, person in zip(self.scenario.person_ids, self.scenario.people):
+            where = _trajectory_at(person, t)
+            if where is None:
+                continue
+            lat, dist = where
+            foot = self.track.to_world(lat, dist)
+            placed = PlacedPerson.facing(foot, self.camera.position, person.height_m, person.width_m)
+            out.append((pid, person, placed, (lat, dist)))
+        out.sort(key=lambda item: -item[3][1])
+        return out
+
+    def _draw_people(self, temps: np.ndarray, index: int) -> None:
+        cam = self.camera_at(index)
+        sc = self.scenario.scene
+        for _, person, placed, _ in self._people_at(index / self.fps):
+            box = placed.image_box(cam)
+            if box is None:
+                continue
+            x1, y1, x2, y2 = box
+            c0, c1 = max(int(math.floor(x1 + 0.5)), 0), min(int(math.floor(x2 + 0.5)), self.width - 1)
+            r0, r1 = max(int(math.floor(y1 + 0.5)), 0), min(int(math.floor(y2 + 0.5)), self.height - 1)
+            if c1 < c0 or r1 < r0:
+                continue
+            cols = np.arange(c0, c1 + 1, dtype=np.float64)
+            rows = np.arange(r0, r1 + 1, dtype=np.float64)
+            alpha = placed.coverage(cam, cols, rows, supersampling(y2 - y1)).astype(np.float32)
+            distance = float(np.linalg.norm(placed.foot - cam.position))
+            tau = math.exp(-distance / sc.attenuation_length_m)
+            apparent = person.temperature_c * tau + sc.temperatures_c.atmosphere * (1.0 - tau)
+            patch = temps[r0 : r1 + 1, c0 : c1 + 1]
+            patch += alpha * (np.float32(apparent) - patch)
+
+    # ------------------------------------------------------------------ pixels
+
+    def _pitch_offsets(self) -> np.ndarray:
+        vib = self.scenario.camera.vibration
+        if not vib.active:
+            return np.zeros(0)
+        rng = np.random.default_rng([self.scenario.seed, 2])
+        t = np.arange(self.frame_count) / self.fps
+        phase = rng.uniform(0, 2 * np.pi)
+        jitter = np.clip(rng.standard_normal(self.frame_count), -4, 4) * vib.random_deg
+        return np.radians(vib.amplitude_deg * np.sin(2 * np.pi * vib.frequency_hz * t + phase) + jitter)
+
+    def _setup_background(self) -> None:
+        cam, w, h = self.camera, self.width, self.height
+        vib = self.scenario.camera.vibration
+        max_pitch = math.radians(vib.amplitude_deg + 4 * vib.random_deg)
+        margin = int(math.ceil(max_pitch * max(cam.fx, cam.fy))) + 3 if vib.active else 0
+        if cam.distorted:
+            # ideal-image positions of the output pixels: the canvas must hold all of them
+            uu, vv = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+            x, y = cam.undistort_normalized((uu - cam.cx) / cam.fx, (vv - cam.cy) / cam.fy)
+            iu, iv = x * cam.fx + cam.cx, y * cam.fy + cam.cy
+            margin += 2
+            ox, oy = math.floor(iu.min()) - margin, math.floor(iv.min()) - margin
+            cw, ch = math.ceil(iu.max()) - ox + margin + 1, math.ceil(iv.max()) - oy + margin + 1
+            self._remap = cv2.convertMaps((iu - ox).astype(np.float32), (iv - oy).astype(np.float32), cv2.CV_16SC2)
+        else:
+            ox, oy, cw, ch = -margin, -margin, w + 2 * margin, h + 2 * margin
+            self._remap = None
+        self._origin = (ox, oy)
+        self._canvas = render_background(self.scenario, cam, self.track, (ox, oy), (cw, ch))
+
+    def _background(self, index: int) -> np.ndarray:
+        """The empty scene as the camera of frame ``index`` sees it (float32, a fresh array)."""
+        canvas, (ox, oy) = self._canvas, self._origin
+        delta = float(self._pitch[index]) if len(self._pitch) else 0.0
+        w, h = self.width, self.height
+        if delta != 0.0:
+            cam = self.camera
+            K = cam.K
+            shift = np.array([[1.0, 0.0, -ox], [0.0, 1.0, -oy], [0.0, 0.0, 1.0]])
+            rotation = self.camera.rotation @ self.camera_at(index).rotation.T  # frame camera -> base camera
+            if self._remap is None:
+                # output pixel -> ray in frame camera -> base camera -> canvas pixel
+                M = shift @ K @ rotation @ np.linalg.inv(K)
+                return cv2.warpPerspective(canvas, M, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
+            M = shift @ K @ rotation @ np.linalg.inv(K) @ np.linalg.inv(shift)
+            canvas = cv2.warpPerspective(
+                canvas, M, (canvas.shape[1], canvas.shape[0]), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE
+            )
+        if self._remap is not None:
+            return cv2.remap(canvas, self._remap[0], self._remap[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return canvas[-oy : -oy + h, -ox : -ox + w].copy()
+
+    def _setup_noise(self) -> None:
+        cam = self.scenario.camera
+        rng = np.random.default_rng([self.scenario.seed, 3])
+        h, w = self.height, self.width
+        fpn = rng.standard_normal((h, w)) * 0.8 + rng.standard_normal((1, w)) * 0.6  # pixels + column stripes
+        self._fpn = (fpn * cam.fixed_pattern_k).astype(np.float32)
+        self._pool = None
+        if cam.noise_k > 0:
+            pad = 64
+            self._pool = (rng.standard_normal((2, h + pad, w + pad), dtype=np.float32) * np.float32(cam.noise_k / math.sqrt(2.0)))
+
+    def _temperatures(self, index: int, people: bool) -> np.ndarray:
+        temps = self._background(index)
+        if people:
+            self._draw_people(temps, index)
+        cam = self.scenario.camera
+        if cam.blur_px > 0:
+            temps = cv2.GaussianBlur(temps, (0, 0), cam.blur_px)
+        temps += self._fpn
+        if self._pool is not None:
+            # two windows of a noise pool at per-frame random offsets: white noise, cheaply
+            rng = np.random.default_rng([self.scenario.seed, 4, index])
+            pad = self._pool.shape[1] - self.height
+            oy, ox = rng.integers(0, pad + 1, size=(2, 2))
+            temps += self._pool[0, oy[0] : oy[0] + self.height, ox[0] : ox[0] + self.width]
+            temps += self._pool[1, oy[1] : oy[1] + self.height, ox[1] : ox[1] + self.width]
+        return temps
+
+    @staticmethod
+    def _display(temps: np.ndarray, lo: float, hi: float) -> np.ndarray:
+        scale = 255.0 / (hi - lo)
+        out = (temps - np.float32(lo)) * np.float32(scale) + np.float32(0.5)
+        np.clip(out, 0, 255, out=out)
+        return out.astype(np.uint8)
+
+
+def _trajectory_at(person: PersonModel, t: float):
+    """(lateral, distance) of a person at time t, or None when not present."""
+    way = person.trajectory
+    if len(way) == 1:
+        return way[0].lateral_m, way[0].distance_m
+    times = [w.t for w in way]
+    if t < times[0] - 1e-9 or t > times[-1] + 1e-9:
+        return None
+    dist = float(np.interp(t, times, [w.distance_m for w in way]))
+    lat = float(np.interp(t, times, [w.lateral_m for w in way]))
+    return lat, dist
+
+
+def _decimate(uv: np.ndarray, step_px: float) -> np.ndarray:
+    """Keep a vertex whenever the polyline has run ``step_px`` pixels since the last kept one
+    (and both ends)."""
+    seg = np.linalg.norm(np.diff(uv, axis=0), axis=1)
+    run = np.concatenate([[0.0], np.cumsum(seg)])
+    bucket = np.floor(run / step_px)
+    keep = np.concatenate([[True], bucket[1:] != bucket[:-1]])
+    keep[-1] = True
+    return uv[keep]

@@ -1,0 +1,51 @@
+# The paper's test site: a straight, level track of about 1 km, the camera on a stand centred
+# between the rails, people standing and walking between 400 and 950 m.
+name: paper-site
+description: straight level track, centred long-range camera, people static and walking at 400-950 m
+duration_s: 10
+seed: 1
+camera:
+  image_size: [640, 480]
+  fx: 5000
+  height_m: 3.5
+  pitch_deg: 2.0
+  fps: 60
+  bit_depth: 8
+  noise_k: 0.08
+  fixed_pattern_k: 0.05
+  blur_px: 0.4
+track:
+  gauge_m: 1.435
+  visible_length_m: 1100
+  profile:
+    - {from_m: 0, grade_pct: 0}
+scene:
+  temperatures_c: {sky_zenith: -25, sky_horizon: -3, ground: 4, ballast: 6.5, sleepers: 5, rails: 0.5, atmosphere: 2}
+  ground_texture_k: 1.2
+  attenuation_length_m: 6000
+  display_range_c: [-15, 35]
+people:
+  - {id: 1, height_m: 1.75, width_m: 0.5, temperature_c: 28, trajectory: [{t: 0, distance_m: 400, lateral_m: 0.0}]}
+  - {id: 2, height_m: 1.80, width_m: 0.52, temperature_c: 27, trajectory: [{t: 0, distance_m: 600, lateral_m: -1.2}]}
+  - {id: 3, height_m: 1.70, width_m: 0.48, temperature_c: 29, trajectory: [{t: 0, distance_m: 950, lateral_m: 0.0}]}
+  - id: 4
+    height_m: 1.75
+    width_m: 0.5
+    temperature_c: 28
+    trajectory:  # walks towards the camera along the track
+      - {t: 0, distance_m: 900, lateral_m: 0.3}
+      - {t: 10, distance_m: 885, lateral_m: 0.3}
+  - id: 5
+    height_m: 1.65
+    width_m: 0.46
+    temperature_c: 29
+    trajectory:  # crosses the track
+      - {t: 1, distance_m: 500, lateral_m: -5.0}
+      - {t: 9, distance_m: 500, lateral_m: 5.0}
+  - id: 6
+    height_m: 1.85
+    width_m: 0.55
+    temperature_c: 27
+    trajectory:  # walks away beside the track
+      - {t: 0, distance_m: 700, lateral_m: 2.6}
+      - {t: 10, distance_m: 714, lateral_m: 2.6}
