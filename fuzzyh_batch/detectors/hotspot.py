@@ -1,0 +1,268 @@
+"""``hotspot``: warm people against the night background, without a model.
+
+Per frame (all vectorised OpenCV/numpy):
+
+1. grey image I (colour converted; 8- or 16-bit as is), smoothed by a small box filter S
+   (a matched filter for small blobs);
+2. background B = grey opening of S with a square larger than a person (what remains once
+   every bright thing narrower than the square is removed); contrast C = S - B (white top-hat);
+3. noise: sigma = 1.4826 * MAD of C (median absolute deviation, robust to the people in it),
+   offset = median of C;
+4. hysteresis threshold: pixels with C > offset + grow_sigma * sigma are candidates, and a
+   connected blob of them is kept if it holds a seed pixel above threshold_sigma;
+5. a closing joins head and body; connected components give boxes, filtered on height, area,
+   aspect ratio (height / width) and fill, and optionally on the height a person would have
+   at that row from the calibration marks;
+6. score = sqrt(s_contrast * s_shape), s_contrast = peak / (peak + threshold) of the blob's
+   peak contrast in sigmas, s_shape = geometric mean of an aspect prior, a fill prior and
+   (with calibration) a height prior.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import cv2
+import numpy as np
+from pydantic import Field, field_validator, model_validator
+
+from fuzzyh_batch.detectors.longrange import LongRange, LongRangeParams
+from fuzzyh_batch.detectors.track import TrackProfile, load_track_marks
+from fuzzyh_batch.errors import FuzzyhError, StageError
+from fuzzyh_batch.params import InputPath, StageParams
+from fuzzyh_batch.types import Detections, Frame, Rails
+
+NOISE_SAMPLE_STEP = 4  # estimate the noise on every 4th row and column: 16x fewer pixels
+TYPICAL_ASPECT = 2.5  # height / width of a standing person
+ASPECT_SPREAD = 0.6  # log-normal spread of the aspect prior
+HEIGHT_SPREAD = 0.35  # log-normal spread of the height prior (calibration)
+
+
+class HotspotParams(StageParams):
+    polarity: Literal["white_hot", "black_hot"] = Field(
+        "white_hot", description="how warm shows in the image: bright (white_hot) or dark (black_hot)"
+    )
+    use_raw: bool = Field(
+        False, description="detect on Frame.raw (e.g. 16-bit counts) when the reader kept it, instead of the normalised image"
+    )
+    smooth_px: int = Field(3, ge=1, le=7, description="side of the box filter applied first, pixels (1 = none)")
+    background_px: int = Field(
+        31, ge=3, description="side of the square of the background opening, pixels; wider than the widest person"
+    )
+    threshold_sigma: float = Field(5.0, gt=0, description="seed threshold on the contrast, robust noise sigmas")
+    grow_sigma: float = Field(
+        2.5, gt=0, description="a blob extends over connected pixels with at least this contrast, robust noise sigmas"
+    )
+    min_noise: float = Field(
+        0.5, gt=0, description="least noise sigma assumed, grey levels of the (smoothed) image; guards noise-free frames"
+    )
+    close_px: int = Field(3, ge=1, description="side of the closing that joins head and body, pixels (1 = none)")
+    extent_level: float = Field(
+        0.5, gt=0, lt=1, description="a blob's box spans its pixels with at least this fraction of its peak contrast"
+    )
+    min_height_px: float = Field(3.0, ge=1, description="least box height, pixels")
+    max_height_px: float = Field(240.0, gt=0, description="greatest box height, pixels")
+    min_area_px: int = Field(3, ge=1, description="least blob area, pixels")
+    min_aspect: float = Field(0.7, gt=0, description="least box height / width (people stand upright)")
+    max_aspect: float = Field(8.0, gt=0, description="greatest box height / width")
+    min_fill: float = Field(0.2, ge=0, le=1, description="least blob area / box area (fraction)")
+    min_score: float = Field(0.0, ge=0, le=1, description="detections scoring below this are dropped (score in [0, 1])")
+    calibration: InputPath | None = Field(
+        None,
+        description="rail marks or calibration file: bounds the box height by the height a person has at that image row",
+    )
+    person_height_m: float = Field(1.75, gt=0, description="height of a person for the calibration bound, metres")
+    height_range: tuple[float, float] = Field(
+        (0.4, 1.8),
+        description="with calibration: box height allowed between these multiples of the expected person height (factors)",
+    )
+    label: str = Field("person", min_length=1, description="label given to every detection")
+    long_range: LongRangeParams = Field(
+        default_factory=LongRangeParams,
+        description="look closer along the far track (see docs/detectors.md); calibration defaults to this detector's",
+    )
+
+    @field_validator("calibration")
+    @classmethod
+    def _readable_marks(cls, value):
+        if value is not None and value.exists():
+            try:
+                load_track_marks(value)
+            except FuzzyhError as exc:
+                raise ValueError(str(exc)) from None
+        return value
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if self.grow_sigma > self.threshold_sigma:
+            raise ValueError("grow_sigma must not exceed threshold_sigma")
+        if self.min_aspect >= self.max_aspect:
+            raise ValueError("min_aspect must be less than max_aspect")
+        if self.min_height_px >= self.max_height_px:
+            raise ValueError("min_height_px must be less than max_height_px")
+        if not 0 < self.height_range[0] < self.height_range[1]:
+            raise ValueError("height_range must be [low, high] with 0 < low < high")
+        return self
+
+
+class HotspotDetector:
+    """The ``hotspot`` detector stage (see the module docstring for the method)."""
+
+    def __init__(self, params: HotspotParams | None = None):
+        self.params = p = params or HotspotParams()
+        marks = load_track_marks(p.calibration) if p.calibration is not None else None
+        self.profile = TrackProfile.from_marks(marks) if marks is not None else None
+        lr_marks = None if p.long_range.calibration is not None else marks
+        self.long_range = LongRange(p.long_range, lr_marks)
+        self._background_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (p.background_px, p.background_px))
+        self._close_kernel = (
+            cv2.getStructuringElement(cv2.MORPH_RECT, (p.close_px, p.close_px)) if p.close_px > 1 else None
+        )
+
+    def detect(self, frame: Frame, rails_hint: Rails | None) -> Detections:
+        image = frame.raw if self.params.use_raw and frame.raw is not None else frame.image
+        grey = self._grey(image, frame)
+        full = self.detect_array(grey, (0.0, 0.0), 1.0)
+        return self.long_range.detect(grey, rails_hint, full, self.detect_array)
+
+    def _grey(self, image: np.ndarray, frame: Frame) -> np.ndarray:
+        if image.ndim == 3:
+            if image.shape[2] == 1:
+                image = image[:, :, 0]
+            elif image.shape[2] in (3, 4):
+                image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY if image.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
+            else:
+                raise StageError(f"hotspot: frame {frame.index} of {frame.recording}: unsupported image shape {image.shape}")
+        if image.dtype not in (np.uint8, np.uint16, np.float32):
+            image = image.astype(np.float32)
+        if self.params.polarity == "black_hot":
+            image = cv2.bitwise_not(image) if image.dtype != np.float32 else -image
+        return image
+
+    def detect_array(self, grey: np.ndarray, origin: tuple[float, float], scale: float) -> Detections:
+        """Detections in a grey image whose pixel (x, y) is frame pixel origin + (x, y) / scale;
+        boxes are returned in frame pixels."""
+        p = self.params
+        tophat = self._tophat(grey)
+        contrast, unit = self._smoothed(tophat)
+        sigma, offset = self._noise(contrast, unit)
+        grow = cv2.compare(contrast, _below(offset + p.grow_sigma * sigma, contrast), cv2.CMP_GT)
+        if self._close_kernel is not None:
+            grow = cv2.morphologyEx(grow, cv2.MORPH_CLOSE, self._close_kernel)
+        count, labels = cv2.connectedComponentsWithAlgorithm(grow, 8, cv2.CV_32S, cv2.CCL_GRANA)
+        if count <= 1:
+            return Detections()
+        # A blob is a candidate when it holds a seed pixel (few of them: cheap to look up).
+        seeds = cv2.findNonZero(cv2.compare(contrast, _below(offset + p.threshold_sigma * sigma, contrast), cv2.CMP_GT))
+        if seeds is None:
+            return Detections()
+        candidate = np.zeros(count, dtype=bool)
+        seeds = seeds.reshape(-1, 2)
+        candidate[labels[seeds[:, 1], seeds[:, 0]]] = True
+        candidate[0] = False  # label 0 is the background
+        found = self._blobs(tophat, contrast, grow, labels, candidate)
+        if found is None:
+            return Detections()
+        box, area, peak = found
+        return self._select(box, area, (peak - offset) / sigma, origin, scale)
+
+    def _blobs(self, tophat, contrast, grow, labels, candidate):
+        """Box, area and peak smoothed contrast of each candidate blob. The box spans the
+        blob's pixels whose contrast in the unsmoothed image reaches ``extent_level`` of the
+        blob's peak: the smoothing and the low grow threshold would otherwise widen small
+        blobs by a pixel or two each side."""
+        pts = cv2.findNonZero(grow).reshape(-1, 2)  # (x, y) rows
+        xs, ys = pts[:, 0], pts[:, 1]
+        lab = labels[ys, xs]
+        sel = candidate[lab]
+        xs, ys, lab = xs[sel], ys[sel], lab[sel]
+        if len(lab) == 0:
+            return None
+        count = len(candidate)
+        smoothed = contrast[ys, xs].astype(np.float32)
+        peak = np.zeros(count, dtype=np.float32)
+        np.maximum.at(peak, lab, smoothed)
+        raw = tophat[ys, xs].astype(np.float32)
+        raw_peak = np.full(count, -np.inf, dtype=np.float32)
+        np.maximum.at(raw_peak, lab, raw)
+        inside = raw >= self.params.extent_level * raw_peak[lab]
+        xs, ys, lab = xs[inside], ys[inside], lab[inside]
+        # Per-blob min/max of x and y at once: sort by label, reduce over each run (every
+        # candidate keeps at least its raw peak pixel, so there is one run per candidate).
+        order = np.argsort(lab, kind="stable")
+        lab, xs, ys = lab[order], xs[order], ys[order]
+        starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+        box = np.stack(
+            [
+                np.minimum.reduceat(xs, starts),
+                np.minimum.reduceat(ys, starts),
+                np.maximum.reduceat(xs, starts) + 1,
+                np.maximum.reduceat(ys, starts) + 1,
+            ],
+            axis=1,
+        ).astype(np.float64)
+        area = np.diff(np.r_[starts, len(lab)]).astype(np.float64)
+        return box, area, peak[lab[starts]].astype(np.float64)
+
+    def _select(self, box, area, peak_sigma, origin, scale) -> Detections:
+        """Shape filters, calibration bound and score; boxes mapped to frame pixels."""
+        p = self.params
+        w = box[:, 2] - box[:, 0]
+        h = box[:, 3] - box[:, 1]
+        aspect = h / w
+        fill = area / (w * h)
+        keep = (h >= p.min_height_px) & (h <= p.max_height_px) & (area >= p.min_area_px)
+        keep &= (aspect >= p.min_aspect) & (aspect <= p.max_aspect) & (fill >= p.min_fill)
+        xyxy = box[keep] / scale + np.array([origin[0], origin[1], origin[0], origin[1]])
+        aspect, fill, peak_sigma = aspect[keep], fill[keep], peak_sigma[keep]
+        s_contrast = peak_sigma / (peak_sigma + p.threshold_sigma)
+        shape_terms = [
+            np.exp(-0.5 * (np.log(aspect / TYPICAL_ASPECT) / ASPECT_SPREAD) ** 2),
+            np.minimum(1.0, fill / 0.5),
+        ]
+        ok = np.ones(len(xyxy), dtype=bool)
+        if self.profile is not None:
+            expected = self.profile.height_px(xyxy[:, 3], p.person_height_m)
+            ratio = np.maximum(xyxy[:, 3] - xyxy[:, 1], 1e-9) / np.maximum(expected, 1e-9)
+            ok = (ratio >= p.height_range[0]) & (ratio <= p.height_range[1])
+            shape_terms.append(np.exp(-0.5 * (np.log(ratio) / HEIGHT_SPREAD) ** 2))
+        s_shape = np.prod(shape_terms, axis=0) ** (1.0 / len(shape_terms))
+        score = np.sqrt(s_contrast * s_shape)
+        ok &= score >= p.min_score
+        return Detections(xyxy[ok], score[ok], np.full(int(ok.sum()), p.label, dtype=object))
+
+    def _tophat(self, grey: np.ndarray) -> np.ndarray:
+        """Contrast above the background: the image minus its grey opening by the background
+        square (white top-hat). The image is extended by replication first so that the border
+        rows and columns get a fair background too."""
+        r = self.params.background_px // 2
+        padded = cv2.copyMakeBorder(grey, r, r, r, r, cv2.BORDER_REPLICATE)
+        tophat = cv2.morphologyEx(padded, cv2.MORPH_TOPHAT, self._background_kernel)
+        return tophat[r:-r, r:-r] if r else tophat
+
+    def _smoothed(self, tophat: np.ndarray) -> tuple[np.ndarray, float]:
+        """The box-filtered contrast, and how many of its grey levels one input grey level is."""
+        k = self.params.smooth_px
+        if k == 1:
+            return tophat, 1.0
+        if tophat.dtype == np.uint8:
+            # Sum (not mean) over the window, in 16 bits: exact and fast.
+            return cv2.boxFilter(tophat, cv2.CV_16U, (k, k), normalize=False), float(k * k)
+        return cv2.boxFilter(tophat, -1, (k, k)), 1.0
+
+    def _noise(self, contrast: np.ndarray, unit: float) -> tuple[float, float]:
+        """Robust noise sigma and offset of the contrast image: its median, and the distance
+        from the 15.87th percentile to the median (one sigma for normal noise; the lower half
+        is untouched by warm objects)."""
+        sample = contrast[::NOISE_SAMPLE_STEP, ::NOISE_SAMPLE_STEP].ravel()
+        n = len(sample)
+        lo, mid = int(n * 0.1587), n // 2
+        part = np.partition(sample, (lo, mid))
+        offset = float(part[mid])
+        return max(offset - float(part[lo]), self.params.min_noise * unit), offset
+
+
+def _below(threshold: float, image: np.ndarray) -> float:
+    """The value v such that ``image > v`` means ``image > threshold`` (integers compare to
+    the floor of a fractional threshold)."""
+    return float(np.floor(threshold)) if image.dtype != np.float32 else threshold
