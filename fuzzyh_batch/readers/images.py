@@ -70,7 +70,7 @@ class ImagesReader:
         path = Path(path)
         if _is_glob(path) and not path.exists():
             if not glob.glob(str(path)):
-                raise RecordingError(f"images reader: {path}: no file matches")
+                raise RecordingError(f"{path}: no file matches")
             return [path]
         if path.is_dir():
             if self._files_in(path):
@@ -78,7 +78,7 @@ class ImagesReader:
             return sorted((d for d in path.iterdir() if d.is_dir() and self._files_in(d)), key=natural_key)
         if path.is_file():
             return [path]
-        raise RecordingError(f"images reader: {path}: no such file or folder")
+        raise RecordingError(f"{path}: no such file or folder")
 
     def open(self, path: Path) -> "ImageSequence":
         path = Path(path)
@@ -92,9 +92,9 @@ class ImagesReader:
             files = [path]
             recording = path.stem
         else:
-            raise RecordingError(f"images reader: {path}: no such file or folder")
+            raise RecordingError(f"{path}: no such file or folder")
         if not files:
-            raise RecordingError(f"images reader: {path}: no frame files ({self._wanted()})")
+            raise RecordingError(f"{path}: no frame files ({self._wanted()})")
         return ImageSequence(recording, sorted(files, key=natural_key), self.params)
 
     def _files_in(self, folder: Path) -> list[Path]:
@@ -134,14 +134,14 @@ class ImageSequence(FrameSourceBase):
             m = regex.search(f.name)
             if m is None:
                 raise RecordingError(
-                    f"images reader: {f}: name_pattern {p.name_pattern!r} finds no time in the file name; "
+                    f"{f}: name_pattern {p.name_pattern!r} finds no time in the file name; "
                     "set fps or a name_pattern that matches"
                 )
             text = m.group("t") if "t" in regex.groupindex else m.group(0)
             try:
                 value = float(text) if "." in text else int(text)
             except ValueError:
-                raise RecordingError(f"images reader: {f}: {text!r} from the file name is not a number") from None
+                raise RecordingError(f"{f}: {text!r} from the file name is not a number") from None
             out.append(int(round(value * unit)) if isinstance(value, float) else value * unit)
         return out
 

@@ -63,8 +63,8 @@ class RosbagReader:
         if path.is_dir():
             return sorted((p for p in path.iterdir() if _is_bag(p)), key=natural_key)
         if path.is_file():
-            raise RecordingError(f"rosbag reader: {path}: not a bag (expected .bag, .mcap, .db3 or a ROS 2 bag folder)")
-        raise RecordingError(f"rosbag reader: {path}: no such file or folder")
+            raise RecordingError(f"{path}: not a bag (expected .bag, .mcap, .db3 or a ROS 2 bag folder)")
+        raise RecordingError(f"{path}: no such file or folder")
 
     def open(self, path: Path) -> "RosbagSource":
         return RosbagSource(Path(path), self.params)
@@ -115,7 +115,7 @@ class RosbagSource(FrameSourceBase):
             except Damage:
                 break  # later files are of no use without this one
         if not self._damaged:
-            raise RecordingError(f"rosbag reader: {self.path}: cannot open the bag: {_one_line(err)}") from None
+            raise RecordingError(f"{self.path}: cannot open the bag: {_one_line(err)}") from None
         found: dict[str, str] = {}
         for bag in self._damaged:
             for topic, msgtype in bag.topics().items():
@@ -124,7 +124,7 @@ class RosbagSource(FrameSourceBase):
             damage = next((b.damage for b in self._damaged if b.damage), "no records")
             self._close()
             raise RecordingError(
-                f"rosbag reader: {self.path}: cannot open the bag ({_one_line(err)}), and nothing readable "
+                f"{self.path}: cannot open the bag ({_one_line(err)}), and nothing readable "
                 f"before the damage ({damage})"
             )
         try:
@@ -143,22 +143,22 @@ class RosbagSource(FrameSourceBase):
                 return wanted
             if wanted in found:
                 raise RecordingError(
-                    f"rosbag reader: {self.path}: topic: {wanted!r} is {found[wanted]}, not an image topic; "
+                    f"{self.path}: topic: {wanted!r} is {found[wanted]}, not an image topic; "
                     f"image topics: {', '.join(images) or 'none'}"
                 )
             raise RecordingError(
-                f"rosbag reader: {self.path}: topic: {wanted!r} is not in the bag; "
+                f"{self.path}: topic: {wanted!r} is not in the bag; "
                 f"image topics: {', '.join(images) or 'none'}; all topics: {listing}"
             )
         if len(images) == 1:
             return images[0]
         if not images:
             raise RecordingError(
-                f"rosbag reader: {self.path}: no image topic (sensor_msgs/Image or CompressedImage); "
+                f"{self.path}: no image topic (sensor_msgs/Image or CompressedImage); "
                 f"the bag has: {listing}"
             )
         raise RecordingError(
-            f"rosbag reader: {self.path}: several image topics, set topic: to one of {', '.join(images)}"
+            f"{self.path}: several image topics, set topic: to one of {', '.join(images)}"
         )
 
     # -- reading ------------------------------------------------------------------------
