@@ -1,4 +1,5 @@
-"""`fuzzyh-batch calibrate`: rail marks in, calibration file (named homographies) out."""
+"""`fuzzyh-batch calibrate` (rail marks in, calibration file out) and `calibrate-footage`
+(frames of people standing at known distances in, rail marks out)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import click
 import numpy as np
 
 from fuzzyh_batch.calibration import Calibration, calibrate as compute_calibration, load_marks
+from fuzzyh_batch.errors import FuzzyhError
 
 
 def mark_errors(cal: Calibration) -> list[dict]:
@@ -72,3 +74,60 @@ def calibrate(marks_file: Path, output: Path, full_range, ranges, consecutive: b
         click.echo(line)
     cal.save(output)
     click.echo(f"wrote {output} ({len(cal.matrices)} matrices: {', '.join(cal.matrices)})")
+
+
+@click.command("calibrate-footage")
+@click.argument("pipeline", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("points_file", metavar="POINTS", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path), help="Rail marks file to write (YAML).")
+@click.option("--input", "inputs", multiple=True, metavar="PATH", help="The recording; replaces the pipeline's inputs.")
+@click.option("--set", "overrides", multiple=True, metavar="STAGE.KEY=VALUE", help="Override a stage parameter, as `run` does (repeatable).")
+@click.option("--label", default="person", show_default=True, help="Label of the people standing at the marks ('' = any label).")
+@click.option("--gauge", type=float, default=None, help="Track gauge in metres (default: the rail finder's).")
+@click.option("--calibration", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also compute a calibration file from the marks (default matrices, as `calibrate` does).")
+def calibrate_footage(pipeline: Path, points_file: Path, output: Path, inputs, overrides, label: str, gauge, calibration):
+    """Turn frames where people stand on the track at known distances into a rail marks file.
+
+    POINTS lists (frame, distance_m) pairs, YAML or CSV. The PIPELINE's reader opens the one
+    recording, its rail finder finds the rails and its detector the people; the rails at each
+    person's foot row become the rail mark at that distance."""
+    from fuzzyh_batch.calibration.footage import load_stand_points, marks_from_frames
+    from fuzzyh_batch.errors import PipelineError
+    from fuzzyh_batch.pipeline import load_pipeline
+    from fuzzyh_batch.runner import discover_recordings
+
+    points = load_stand_points(points_file)
+    # The estimators' calibration files may not exist yet: that is what this command is for.
+    pipe = load_pipeline(pipeline, overrides=overrides, inputs=inputs or None, check_files=False)
+    if pipe.rails is None:
+        raise PipelineError(f"{pipeline}: key 'rails': calibrating from footage needs a rail finder")
+    recordings = [r for r in discover_recordings(pipe) if r.path is not None or r.error]
+    errors = [r.error for r in recordings if r.error]
+    if errors:
+        raise PipelineError(errors[0])
+    if len(recordings) != 1:
+        raise PipelineError(f"{pipeline}: found {len(recordings)} recordings; name the one to use with --input")
+    source = pipe.reader.build().open(recordings[0].path)
+    try:
+        marks, found = marks_from_frames(
+            source, points, pipe.detector.build(), pipe.rails.build(), label=label or None, gauge_m=gauge
+        )
+    except FuzzyhError as exc:
+        raise type(exc)(f"{recordings[0].path}: {exc}") from None
+    finally:
+        source.close()
+    click.echo(f"{'frame':>6} {'distance_m':>10} {'foot_u':>8} {'foot_v':>8} {'left_u':>8} {'right_u':>8} {'gauge_px':>8} {'score':>6}")
+    for m in found:
+        click.echo(
+            f"{m.frame:>6} {m.distance_m:>10g} {m.foot[0]:>8.2f} {m.foot[1]:>8.2f} {m.left[0]:>8.2f} {m.right[0]:>8.2f} "
+            f"{m.right[0] - m.left[0]:>8.2f} {m.score:>6.2f}"
+        )
+    marks.save(output)
+    click.echo(f"wrote {output} ({len(marks.marks)} marks at {', '.join(f'{d:g}' for d in marks.distances)} m)")
+    if calibration is not None:
+        cal = compute_calibration(marks, source=output)
+        for line in format_report(cal):
+            click.echo(line)
+        cal.save(calibration)
+        click.echo(f"wrote {calibration} ({len(cal.matrices)} matrices: {', '.join(cal.matrices)})")

@@ -22,6 +22,7 @@ COMMANDS: dict[str, str] = {
     "plugins": "fuzzyh_batch.cli.plugins:plugins",
     "docs": "fuzzyh_batch.cli.docs:docs",
     "calibrate": "fuzzyh_batch.cli.calibrate:calibrate",
+    "calibrate-footage": "fuzzyh_batch.cli.calibrate:calibrate_footage",
 }
 
 EXIT_OK, EXIT_RECORDING_FAILED, EXIT_USAGE = 0, 1, 2
