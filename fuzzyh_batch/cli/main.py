@@ -23,6 +23,7 @@ COMMANDS: dict[str, str] = {
     "docs": "fuzzyh_batch.cli.docs:docs",
     "calibrate": "fuzzyh_batch.cli.calibrate:calibrate",
     "calibrate-footage": "fuzzyh_batch.cli.calibrate:calibrate_footage",
+    "report": "fuzzyh_batch.cli.report:report",
 }
 
 EXIT_OK, EXIT_RECORDING_FAILED, EXIT_USAGE = 0, 1, 2

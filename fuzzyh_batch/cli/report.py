@@ -1,0 +1,40 @@
+"""`fuzzyh-batch report`: accuracy and agreement of the estimators over a run."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from fuzzyh_batch.report.build import ReportConfig, make_report, parse_bands, write_report
+from fuzzyh_batch.report.matching import MatchConfig
+from fuzzyh_batch.report.metrics import DEFAULT_BANDS
+from fuzzyh_batch.report.render import terminal
+
+
+@click.command()
+@click.argument("run_dir", metavar="RUN_DIR", type=click.Path(path_type=Path))
+@click.option("--truth", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Ground truth CSV (recording,frame,timestamp_s,object,distance_m,lateral_m,x1,y1,x2,y2,foot_u,foot_v), "
+                   "e.g. the scenario generator's truth.csv. Without it: distributions and disagreement only.")
+@click.option("-o", "--output", required=True, type=click.Path(file_okay=False, path_type=Path),
+              help="Folder for report.md, its PNG plots and metrics.json.")
+@click.option("--bands", default=",".join(f"{b:g}" for b in DEFAULT_BANDS), show_default=True,
+              help="Edges of the distance bands, metres, comma-separated.")
+@click.option("--iou", "iou_threshold", type=click.FloatRange(0, 1, min_open=True), default=MatchConfig.iou_threshold,
+              show_default=True, help="Minimum IoU for a detection to match a true object.")
+@click.option("--tiny-box", "tiny_box_px", type=click.FloatRange(0), default=MatchConfig.tiny_box_px, show_default=True,
+              help="Boxes shorter than this (pixels) may also match by foot point.")
+@click.option("--foot-tolerance", "foot_tolerance_px", type=click.FloatRange(0), default=MatchConfig.foot_tolerance_px,
+              show_default=True, help="Foot-point match distance for tiny boxes, pixels (at least half the true box height).")
+def report(run_dir: Path, truth: Path | None, output: Path, bands: str, iou_threshold: float, tiny_box_px: float,
+           foot_tolerance_px: float):
+    """Compare the estimators over a run: with --truth, detection recall/precision and distance
+    errors (MAE, RMSE, bias, max/min, in metres and per cent) overall and per distance band;
+    always, the distribution of each estimator's distances and how much they disagree. Prints the
+    main tables and writes REPORT_DIR/report.md with plots."""
+    config = ReportConfig(parse_bands(bands), MatchConfig(iou_threshold, tiny_box_px, foot_tolerance_px))
+    result = make_report(run_dir, truth, config)
+    path = write_report(result, output)
+    click.echo(terminal(result))
+    click.echo(f"\nreport: {path}")

@@ -1,0 +1,218 @@
+"""Reading a run's results (the csv writer's files and ``manifest.json``) and a truth file,
+as column arrays."""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fuzzyh_batch.errors import FuzzyhError
+from fuzzyh_batch.writers.csv_writer import BASE_COLUMNS as RESULT_COLUMNS
+
+TRUTH_COLUMNS = (
+    "recording", "frame", "timestamp_s", "object", "distance_m", "lateral_m",
+    "x1", "y1", "x2", "y2", "foot_u", "foot_v",
+)  # fmt: skip
+DISTANCE_PREFIX = "distance_"
+MANIFEST_NAME = "manifest.json"
+
+
+class ReportError(FuzzyhError):
+    """A run folder or truth file the report cannot use."""
+
+
+@dataclass
+class Table:
+    """Rows of detections (a run) or of true objects (truth) as columns. ``keys`` pairs
+    (recording, frame) per row; ``xyxy`` (N, 4), ``foot`` (N, 2)."""
+
+    recording: np.ndarray
+    frame: np.ndarray
+    timestamp_s: np.ndarray
+    object: np.ndarray
+    xyxy: np.ndarray
+    foot: np.ndarray
+    label: np.ndarray | None = None
+    score: np.ndarray | None = None
+    on_track: np.ndarray | None = None  # float: 1, 0 or NaN (no rails)
+    distance_m: np.ndarray | None = None  # truth only
+    distances: dict[str, np.ndarray] = field(default_factory=dict)  # run only: estimator -> metres
+
+    def __len__(self) -> int:
+        return len(self.frame)
+
+    def take(self, index) -> "Table":
+        return Table(
+            self.recording[index], self.frame[index], self.timestamp_s[index], self.object[index],
+            self.xyxy[index], self.foot[index],
+            None if self.label is None else self.label[index], None if self.score is None else self.score[index],
+            None if self.on_track is None else self.on_track[index],
+            None if self.distance_m is None else self.distance_m[index],
+            {k: v[index] for k, v in self.distances.items()},
+        )  # fmt: skip
+
+    @property
+    def estimators(self) -> list[str]:
+        return list(self.distances)
+
+
+@dataclass
+class Run:
+    """A run folder: its detections, the CSV files read and what the manifest says."""
+
+    directory: Path
+    detections: Table
+    files: list[Path]
+    manifest: dict
+    failed: list[str]  # recording ids the manifest marks failed
+
+
+def _floats(values: list[str], where: str, column: str) -> np.ndarray:
+    try:
+        return np.array([float(v) if v.strip() != "" else np.nan for v in values], dtype=np.float64)
+    except ValueError as exc:
+        raise ReportError(f"{where}: column {column!r}: {exc}") from None
+
+
+def _read_csv(path: Path, required: tuple[str, ...]) -> tuple[list[str], dict[str, list[str]]] | None:
+    """Header and columns of a CSV, or None when its header lacks a required column."""
+    with open(path, newline="", encoding="utf-8") as f:
+        reader = csv.reader(f)
+        header = next(reader, None)
+        if header is None or not set(required) <= set(header):
+            return None
+        columns: dict[str, list[str]] = {h: [] for h in header}
+        for line, row in enumerate(reader, start=2):
+            if not row:
+                continue
+            if len(row) != len(header):
+                raise ReportError(f"{path}: line {line}: {len(row)} fields, the header has {len(header)}")
+            for h, v in zip(header, row):
+                columns[h].append(v)
+    return header, columns
+
+
+def _table(columns: dict[str, list[str]], where: str) -> Table:
+    n = len(columns["frame"])
+    xyxy = np.stack([_floats(columns[c], where, c) for c in ("x1", "y1", "x2", "y2")], axis=1).reshape(n, 4)
+    foot = np.stack([_floats(columns[c], where, c) for c in ("foot_u", "foot_v")], axis=1).reshape(n, 2)
+    frame = _floats(columns["frame"], where, "frame")
+    if np.isnan(frame).any():
+        raise ReportError(f"{where}: column 'frame' has an empty value")
+    return Table(
+        recording=np.array(columns["recording"], dtype=object),
+        frame=frame.astype(np.int64),
+        timestamp_s=_floats(columns["timestamp_s"], where, "timestamp_s"),
+        object=np.array(columns["object"], dtype=object),
+        xyxy=xyxy,
+        foot=foot,
+    )
+
+
+def concatenate(tables: list[Table], estimators: list[str]) -> Table:
+    """Join tables; an estimator a table lacks is NaN in its rows."""
+    if not tables:
+        empty = np.zeros(0)
+        return Table(
+            np.zeros(0, dtype=object), np.zeros(0, dtype=np.int64), empty, np.zeros(0, dtype=object),
+            np.zeros((0, 4)), np.zeros((0, 2)), np.zeros(0, dtype=object), empty, empty, None,
+            {e: empty for e in estimators},
+        )  # fmt: skip
+
+    def cat(attr):
+        return np.concatenate([getattr(t, attr) for t in tables])
+
+    distances = {
+        e: np.concatenate([t.distances.get(e, np.full(len(t), np.nan)) for t in tables]) for e in estimators
+    }
+    return Table(
+        cat("recording"), cat("frame"), cat("timestamp_s"), cat("object"), cat("xyxy"), cat("foot"),
+        cat("label"), cat("score"), cat("on_track"), None, distances,
+    )  # fmt: skip
+
+
+def read_manifest(run_dir: Path) -> dict:
+    """The run's manifest, or {} when there is none; a manifest that is not a JSON object is an
+    error (it means the folder is not what the user thinks)."""
+    path = run_dir / MANIFEST_NAME
+    if not path.exists():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ReportError(f"{path}: not readable as JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise ReportError(f"{path}: expected a JSON object, found {type(data).__name__}")
+    return data
+
+
+def _manifest_csvs(run_dir: Path, manifest: dict) -> tuple[list[Path], list[str]]:
+    """CSV files the manifest lists (resolved inside the run folder when the run was moved) and
+    the ids of failed recordings."""
+    files, failed = [], []
+    entries = manifest.get("recordings")
+    for entry in entries if isinstance(entries, list) else []:
+        if not isinstance(entry, dict):
+            continue
+        if entry.get("status") == "failed":
+            failed.append(str(entry.get("recording", "?")))
+        outputs = entry.get("outputs")
+        for out in outputs if isinstance(outputs, list) else []:
+            if isinstance(out, str) and out.endswith(".csv"):
+                p = Path(out)
+                files.append(p if p.exists() else run_dir / p.name)
+    return files, failed
+
+
+def load_run(run_dir: Path) -> Run:
+    """Every results CSV of a run folder: those the manifest lists, and any other ``*.csv`` in
+    the folder whose header is a results header."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ReportError(f"{run_dir}: not a folder (RUN_DIR is the output folder of `fuzzyh-batch run`)")
+    manifest = read_manifest(run_dir)
+    listed, failed = _manifest_csvs(run_dir, manifest)
+    candidates = list(dict.fromkeys([*listed, *sorted(run_dir.glob("*.csv"))]))
+    tables, files, estimators = [], [], []
+    for path in candidates:
+        if not path.exists():
+            continue
+        read = _read_csv(path, RESULT_COLUMNS)
+        if read is None:
+            continue  # e.g. a truth.csv kept beside the results
+        header, columns = read
+        table = _table(columns, str(path))
+        table.label = np.array(columns["label"], dtype=object)
+        table.score = _floats(columns["score"], str(path), "score")
+        table.on_track = _floats(columns["on_track"], str(path), "on_track")
+        for h in header:
+            if h.startswith(DISTANCE_PREFIX):
+                name = h[len(DISTANCE_PREFIX) :]
+                table.distances[name] = _floats(columns[h], str(path), h)
+                if name not in estimators:
+                    estimators.append(name)
+        tables.append(table)
+        files.append(path)
+    if not files:
+        raise ReportError(
+            f"{run_dir}: no results CSV found (a CSV with columns {','.join(RESULT_COLUMNS)},distance_<estimator>...; "
+            "add the csv writer to the pipeline)"
+        )
+    return Run(run_dir, concatenate(tables, estimators), files, manifest, failed)
+
+
+def load_truth(path: Path) -> Table:
+    path = Path(path)
+    if not path.is_file():
+        raise ReportError(f"{path}: truth file not found")
+    read = _read_csv(path, TRUTH_COLUMNS)
+    if read is None:
+        raise ReportError(f"{path}: not a truth file: the header must have the columns {','.join(TRUTH_COLUMNS)}")
+    _, columns = read
+    table = _table(columns, str(path))
+    table.distance_m = _floats(columns["distance_m"], str(path), "distance_m")
+    return table
