@@ -13,7 +13,7 @@ from typing import Iterable, Literal
 import cv2
 import numpy as np
 from rosbags.rosbag1 import Writer as Ros1Writer
-from rosbags.rosbag2 import StoragePlugin, Writer as Ros2Writer
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 
 from fuzzyh_batch.readers.ros_images import COMPRESSED_TYPE, IMAGE_TYPE
@@ -83,11 +83,13 @@ def write_image_bag(
     row_padding: int = 0,
     ros1_compression: Literal["none", "bz2", "lz4"] = "none",
     ros1_chunk_bytes: int | None = None,
+    ros2_compression: Literal["none", "file", "message"] = "none",
 ) -> Path:
     """Write ``images`` (mono or BGR arrays) as one message each; log time of message i is
     ``start_ns + i * period_ns``, its header stamp that plus ``stamp_offset_ns``. Returns the
     bag path (a .bag file for ros1, a folder otherwise). ROS 1 bags may have their chunks
-    compressed and a chunk size other than rosbags' 1 MiB."""
+    compressed (bz2, lz4) and a chunk size other than rosbags' 1 MiB; ROS 2 bags may be
+    zstd-compressed per file or per message."""
     path = Path(path)
     ros1 = storage == "ros1"
     typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
@@ -102,6 +104,8 @@ def write_image_bag(
     else:
         plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
         writer = Ros2Writer(path, version=9, storage_plugin=plugin)
+        if ros2_compression != "none":
+            writer.set_compression(CompressionMode[ros2_compression.upper()], CompressionFormat.ZSTD)
     serialize = typestore.serialize_ros1 if ros1 else typestore.serialize_cdr
     with writer:
         conn = writer.add_connection(topic, msgtype, typestore=typestore)

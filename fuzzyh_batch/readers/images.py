@@ -60,6 +60,9 @@ class ImagesParams(FrameRangeParams):
 class ImagesReader:
     """Reads a folder or glob of frame files as one recording."""
 
+    # a glob input names ONE recording: the runner should hand it over unexpanded
+    accepts_globs = True
+
     def __init__(self, params: ImagesParams | None = None):
         self.params = params or ImagesParams()
 

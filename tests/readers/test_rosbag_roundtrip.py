@@ -54,6 +54,25 @@ def test_raw_encodings_round_trip(tmp_path, storage, encoding):
         assert frame.raw is None
 
 
+@pytest.mark.parametrize(
+    "storage,options",
+    [
+        ("ros1", {"ros1_compression": "bz2"}),
+        ("ros1", {"ros1_compression": "lz4", "ros1_chunk_bytes": 1000}),
+        ("sqlite3", {"ros2_compression": "message"}),
+        ("mcap", {"ros2_compression": "message"}),
+        ("mcap", {"ros2_compression": "file"}),
+    ],
+)
+def test_compressed_bags_round_trip(tmp_path, storage, options):
+    images = make_images("mono16", n=4, h=24, w=32)
+    path = write_image_bag(bag_path(tmp_path, storage), images, storage=storage, encoding="16UC1", **options)
+    frames, source = read(path)
+    assert source.partial is None and len(frames) == 4
+    for frame, image in zip(frames, images):
+        np.testing.assert_array_equal(frame.image, image)
+
+
 @pytest.mark.parametrize("storage", STORAGES)
 def test_big_endian_and_padded_rows(tmp_path, storage):
     images = make_images("mono16")
