@@ -29,6 +29,7 @@ COLOUR_TEXT_BACKGROUND = (0.0, 0.0, 0.0)
 BOX_THICKNESS_PX = 2.0
 RAIL_THICKNESS_PX = 2.0
 FONT_SIZE_PX = 12.0
+RAIL_TOLERANCE_PX = 0.5  # rails are drawn through fewer points, within this of the original
 
 
 @dataclass(slots=True)
@@ -90,8 +91,15 @@ def overlay_for(result: FrameResult, estimators: Sequence[str] | None = None) ->
         lines = [head] + [f"{n}: {format_distance(result.estimates[n].metres[i])}" for n in names]
         flag = None if on_track is None else bool(on_track[i])
         boxes.append(Box(tuple(float(v) for v in dets.xyxy[i]), flag, lines))
-    rails = [] if result.rails is None else [result.rails.left, result.rails.right]
+    rails = [] if result.rails is None else [simplify(result.rails.left), simplify(result.rails.right)]
     return Overlay(boxes, rails)
+
+
+def simplify(polyline: np.ndarray, tolerance_px: float = RAIL_TOLERANCE_PX) -> np.ndarray:
+    """The polyline with the fewest points that stays within the tolerance of it
+    (Douglas-Peucker): a rail finder may give a point per image row, a viewer needs a few."""
+    pts = np.ascontiguousarray(polyline, dtype=np.float32).reshape(-1, 1, 2)
+    return cv2.approxPolyDP(pts, tolerance_px, False).reshape(-1, 2).astype(np.float64)
 
 
 def text_origins(box: Box, line_height: float) -> list[tuple[float, float]]:
