@@ -24,6 +24,7 @@ COMMANDS: dict[str, str] = {
     "calibrate": "fuzzyh_batch.cli.calibrate:calibrate",
     "calibrate-footage": "fuzzyh_batch.cli.calibrate:calibrate_footage",
     "report": "fuzzyh_batch.cli.report:report",
+    "synth": "fuzzyh_batch.cli.synth:synth",
 }
 
 EXIT_OK, EXIT_RECORDING_FAILED, EXIT_USAGE = 0, 1, 2

@@ -81,18 +81,39 @@ class PlacedPerson:
 
     def coverage(self, camera: Camera, cols: np.ndarray, rows: np.ndarray, ss: int) -> np.ndarray:
         """Share of each pixel (rows x cols) covered by the body, from ss x ss rays per pixel."""
-        offsets = (np.arange(ss) + 0.5) / ss - 0.5
-        us = (cols[:, None] + offsets[None, :]).reshape(-1)
-        vs = (rows[:, None] + offsets[None, :]).reshape(-1)
-        uu, vv = np.meshgrid(us, vs)
-        d = camera.pixel_rays(uu, vv)
-        denom = d @ self.normal
-        t = ((self.foot - camera.position) @ self.normal) / denom
-        p = camera.position + t[..., None] * d - self.foot
-        a = (p @ self.across) / self.width_m
-        h = p[..., 2] / self.height_m
+        # ideal normalised coordinates at the pixel corners (exact undistortion), bilinear in
+        # between: over one pixel the undistortion is affine far below 1e-6 px
+        cu = np.append(cols - 0.5, cols[-1] + 0.5)
+        cv = np.append(rows - 0.5, rows[-1] + 0.5)
+        uu, vv = np.meshgrid(cu, cv)
+        x, y = camera.undistort_normalized((uu - camera.cx) / camera.fx, (vv - camera.cy) / camera.fy)
+        f = (np.arange(ss) + 0.5) / ss
+        x = _subsample(x, f)
+        y = _subsample(y, f)
+        # ray d = R^T (x, y, 1); every quantity below is a linear form in (x, y, 1)
+        rel = self.foot - camera.position
+        n = camera.rotation @ self.normal
+        e = camera.rotation @ self.across
+        z = camera.rotation[:, 2]
+        dn = n[0] * x + n[1] * y + n[2]
+        t = (rel @ self.normal) / dn
+        a = (t * (e[0] * x + e[1] * y + e[2]) - rel @ self.across) / self.width_m
+        h = (t * (z[0] * x + z[1] * y + z[2]) - rel[2]) / self.height_m
         inside = silhouette(a, h) & (t > 0)
         return inside.reshape(len(rows), ss, len(cols), ss).mean(axis=(1, 3))
+
+
+def _subsample(corners: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """Bilinear values at fractions f of each cell of a corner grid: (R*ss, C*ss)."""
+    c00, c01 = corners[:-1, :-1], corners[:-1, 1:]
+    c10, c11 = corners[1:, :-1], corners[1:, 1:]
+    fy = f[None, :, None, None]
+    fx = f[None, None, None, :]
+    top = c00[:, None, :, None] * (1 - fx) + c01[:, None, :, None] * fx
+    bottom = c10[:, None, :, None] * (1 - fx) + c11[:, None, :, None] * fx
+    out = top * (1 - fy) + bottom * fy
+    r, c = c00.shape
+    return out.reshape(r * len(f), c * len(f))
 
 
 def supersampling(height_px: float) -> int:

@@ -293,7 +293,7 @@ class Renderer:
             margin += 2
             ox, oy = math.floor(iu.min()) - margin, math.floor(iv.min()) - margin
             cw, ch = math.ceil(iu.max()) - ox + margin + 1, math.ceil(iv.max()) - oy + margin + 1
-            self._remap = cv2.convertMaps((iu - ox).astype(np.float32), (iv - oy).astype(np.float32), cv2.CV_16SC2)
+            self._remap = ((iu - ox).astype(np.float32), (iv - oy).astype(np.float32))  # float maps remap faster than fixed-point here
         else:
             ox, oy, cw, ch = -margin, -margin, w + 2 * margin, h + 2 * margin
             self._remap = None

@@ -1,0 +1,51 @@
+"""`fuzzyh-batch synth SCENARIO -o DIR`: render a scenario to footage with exact ground truth."""
+
+from __future__ import annotations
+
+import click
+
+from fuzzyh_batch.synth.export import DEFAULT_TOPIC, FORMATS, export, output_names
+from fuzzyh_batch.synth.render import Renderer
+from fuzzyh_batch.synth.scenario import load_scenario, shipped_scenarios
+
+
+@click.command(
+    epilog="Shipped scenarios: " + ", ".join(shipped_scenarios()) + ". Scenario files are described in docs/scenarios.md."
+)
+@click.argument("scenario")
+@click.option("-o", "--output", "output", required=True, type=click.Path(file_okay=False), help="Output folder.")
+@click.option("--duration", type=click.FloatRange(min=0, min_open=True), help="Replace the scenario's duration, seconds.")
+@click.option("--seed", type=click.IntRange(min=0), help="Replace the scenario's random seed.")
+@click.option(
+    "--format",
+    "formats",
+    multiple=True,
+    type=click.Choice(FORMATS),
+    help="Write only these outputs (repeatable). Default: all of " + ", ".join(FORMATS) + ".",
+)
+@click.option("--topic", default=DEFAULT_TOPIC, show_default=True, help="Image topic in the bags.")
+@click.pass_context
+def synth(ctx, scenario, output, duration, seed, formats, topic):
+    """Render SCENARIO (a shipped scenario name or a scenario YAML file) into DIR: an MP4 video,
+    a ROS 2 bag (MCAP) and a ROS 1 bag of sensor_msgs/Image, truth.csv (every person in every
+    frame: distance, box, foot point), marks.yaml (rail marks for calibration) and the scenario
+    as rendered (scenario.yaml)."""
+    scn = load_scenario(scenario)
+    changes = {k: v for k, v in (("duration_s", duration), ("seed", seed)) if v is not None}
+    if changes:
+        scn = scn.with_overrides(**changes)
+    renderer = Renderer(scn)
+    quiet = bool(ctx.obj and ctx.obj.get("quiet"))
+    formats = formats or FORMATS
+    if quiet:
+        paths = export(renderer, output, formats, topic=topic)
+    else:
+        from tqdm import tqdm
+
+        with tqdm(total=renderer.frame_count, unit="frame", desc=scn.name, leave=False) as bar:
+            paths = export(renderer, output, formats, topic=topic, progress=bar.update)
+    names = output_names(scn.name)
+    click.echo(f"{scn.name}: {renderer.frame_count} frames {renderer.width}x{renderer.height} at {renderer.fps:g} fps -> {output}")
+    for fmt in formats:
+        click.echo(f"  {names[fmt]}")
+    click.echo(f"  {paths['scenario'].name}")
