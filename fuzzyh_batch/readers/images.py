@@ -87,7 +87,8 @@ class ImagesReader:
         path = Path(path)
         if _is_glob(path) and not path.exists():
             files = [Path(p) for p in glob.glob(str(path)) if Path(p).is_file()]
-            recording = path.parent.name or "images"
+            root = next((d for d in path.parents if not _is_glob(d)), Path("."))
+            recording = root.name or Path.cwd().name
         elif path.is_dir():
             files = self._files_in(path)
             recording = path.name

@@ -119,6 +119,8 @@ def test_recordings_folders_globs_and_files(tmp_path):
     with reader.open(pattern) as source:
         frames = list(source)
     assert len(frames) == 2 and frames[0].recording == "a"
+    with reader.open(tmp_path / "runs" / "*" / "*.png") as source:
+        assert source.recording == "runs" and len(list(source)) == 3
     single = tmp_path / "runs" / "a" / "1.png"
     assert reader.recordings(single) == [single]
     with pytest.raises(RecordingError, match="no file matches"):

@@ -125,6 +125,13 @@ def test_rosbag2_malformed_frames_are_skipped_with_reasons(bag):
     assert source.frame_count == 2
 
 
+def test_rosbag2_storage_files_read_directly():
+    for storage in ("test_bag_sqlite3/test_bag_sqlite3.db3", "test_bag_mcap/test_bag_mcap.mcap"):
+        frames, source = read_all(ROS2 / storage, topic="/test/sensor_msgs/image")
+        assert source.recording == Path(storage).stem
+        assert source.skipped == {"data_size_mismatch": 2}
+
+
 def test_rosbag2_with_two_image_topics_and_94_in_all():
     with pytest.raises(RecordingError) as err:
         RosbagReader(RosbagParams()).open(ROS2 / "test_bag_mcap")
