@@ -55,10 +55,10 @@ class Overlay:
     rails: list[np.ndarray] = field(default_factory=list)  # polylines (K, 2) of (u, v)
 
 
-def object_ids(result: FrameResult) -> list[str]:
-    """The name of each detection, as every output (csv too) gives it: its track id when it
+def object_ids(result: FrameResult) -> list[int]:
+    """The number of each detection, as every output (csv too) gives it: its track id when it
     has one, else its index in the frame."""
-    return [str(int(t)) if t >= 0 else str(i) for i, t in enumerate(result.detections.track_id)]
+    return [int(t) if t >= 0 else i for i, t in enumerate(result.detections.track_id.tolist())]
 
 
 def check_label_estimators(stage: str, chosen: Sequence[str] | None, known: Sequence[str]) -> None:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 from typing import Literal
 
@@ -97,9 +98,23 @@ def _json_number(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
 
+def field_names(estimators: list[str]) -> dict[str, str]:
+    """Estimator name -> its key in ``/distances`` messages: letters, digits and ``_`` only, as
+    Foxglove's message paths (Plot panel) accept (``H400-950`` -> ``H400_950``)."""
+    out: dict[str, str] = {}
+    for name in estimators:
+        key = re.sub(r"\W", "_", name, flags=re.ASCII) or "_"
+        base, k = key, 2
+        while key in out.values():
+            key, k = f"{base}_{k}", k + 1
+        out[name] = key
+    return out
+
+
 def distance_schema(estimators: list[str]) -> dict:
-    """JSON Schema of a ``/distances`` message for these estimator names."""
-    number = {"type": ["number", "null"], "description": "metres"}
+    """JSON Schema of a ``/distances`` message for these estimator names (keys from
+    :func:`field_names`, each titled with the estimator's own name)."""
+    keys = field_names(estimators)
     return {
         "title": DISTANCE_SCHEMA_NAME,
         "description": "one detected object in one frame, with every estimator's distance",
@@ -111,14 +126,20 @@ def distance_schema(estimators: list[str]) -> dict:
             },
             "recording": {"type": "string"},
             "frame": {"type": "integer"},
-            "object": {"type": "string", "description": "track id, or the index in the frame for an untracked detection"},
+            "object": {"type": "integer", "description": "track id, or the index in the frame for an untracked detection"},
             "label": {"type": "string"},
             "score": {"type": "number"},
             "on_track": {"type": ["boolean", "null"]},
             "foot_u": {"type": "number"},
             "foot_v": {"type": "number"},
-            "distance_m": {"type": "object", "properties": {e: number for e in estimators}},
-            "reason": {"type": "object", "properties": {e: {"type": ["string", "null"]} for e in estimators}},
+            "distance_m": {
+                "type": "object",
+                "properties": {keys[e]: {"type": ["number", "null"], "title": e, "description": "metres"} for e in estimators},
+            },
+            "reason": {
+                "type": "object",
+                "properties": {keys[e]: {"type": ["string", "null"], "title": e} for e in estimators},
+            },
         },
     }
 
@@ -151,6 +172,7 @@ class McapWriter:
         self._image_channel = self._protobuf_channel(TOPIC_IMAGE, image_type)
         self._annotation_channel = self._protobuf_channel(TOPIC_ANNOTATIONS, ImageAnnotations)
         estimators = list(known)
+        self._keys = field_names(estimators)
         self._distance_channel = self._json_channel(TOPIC_DISTANCES, DISTANCE_SCHEMA_NAME, distance_schema(estimators))
         self._calibration_channel = None
         if self._calibration is not None:
@@ -163,6 +185,7 @@ class McapWriter:
                 "source": "" if recording.path is None else str(recording.path),
                 "pipeline": recording.pipeline_name,
                 "estimators": ",".join(estimators),
+                "distance_fields": ",".join(self._keys[e] for e in estimators),
                 "writer": f"fuzzyh-batch {__version__}",
             },
         )
@@ -277,6 +300,11 @@ class McapWriter:
             return []
         ids = annotate.object_ids(result)
         feet = dets.foot_points
+        missing = [n for n in result.estimates if n not in self._keys]
+        if missing:  # estimators the recording info did not name: same rule, existing keys kept
+            self._keys = field_names([*self._keys, *missing])
+        keys = self._keys
+        estimates = list(result.estimates.items())
         frame = result.frame
         ts = {"sec": stamp.seconds, "nsec": stamp.nanos}
         out = []
@@ -291,8 +319,8 @@ class McapWriter:
                 "on_track": None if result.on_track is None else bool(result.on_track[i]),
                 "foot_u": float(feet[i, 0]),
                 "foot_v": float(feet[i, 1]),
-                "distance_m": {n: _json_number(e.metres[i]) for n, e in result.estimates.items()},
-                "reason": {n: (None if e.reasons[i] is None else str(e.reasons[i])) for n, e in result.estimates.items()},
+                "distance_m": {keys[n]: _json_number(e.metres[i]) for n, e in estimates},
+                "reason": {keys[n]: (None if e.reasons[i] is None else str(e.reasons[i])) for n, e in estimates},
             }
             out.append(json.dumps(msg, allow_nan=False).encode())
         return out

@@ -22,7 +22,7 @@ from fuzzyh_batch.errors import StageError
 from fuzzyh_batch.plugins import get_registry
 from fuzzyh_batch.runner.outputs import AtomicOutputs
 from fuzzyh_batch.writers import annotate
-from fuzzyh_batch.writers.mcap_writer import McapParams, McapWriter
+from fuzzyh_batch.writers.mcap_writer import McapParams, McapWriter, distance_schema, field_names
 
 TOPICS = {"/camera/image", "/camera/annotations", "/distances"}
 
@@ -102,7 +102,7 @@ def test_round_trip_with_the_mcap_reader(tmp_path):
     distances = by_topic["/distances"]
     assert len(distances) == sum(len(r.detections) for r in results)
     first = [d for t, d in distances if t == frame_times[0]]
-    assert [d["object"] for d in first] == ["3", "7"]
+    assert [d["object"] for d in first] == [3, 7]
     assert first[0]["distance_m"] == {"homography": 500.0, "fuzzyh": 490.0}
     assert first[1]["distance_m"] == {"homography": 120.0, "fuzzyh": None}
     assert first[1]["reason"]["fuzzyh"] == "above_horizon"
@@ -190,6 +190,14 @@ def test_calibration_is_attached_as_file_metadata_and_message(tmp_path):
     # only the chosen estimator in the labels
     labels = [t.text for t in texts]
     assert "fuzzyh: 490 m" in labels and not any(t.startswith("homography") for t in labels)
+
+
+def test_distance_keys_are_plottable_field_names():
+    assert field_names(["H400-950", "fuzzyh", "H400_950", "pin hole"]) == {
+        "H400-950": "H400_950", "fuzzyh": "fuzzyh", "H400_950": "H400_950_2", "pin hole": "pin_hole",
+    }  # fmt: skip
+    props = distance_schema(["H400-950"])["properties"]["distance_m"]["properties"]
+    assert props == {"H400_950": {"type": ["number", "null"], "title": "H400-950", "description": "metres"}}
 
 
 def test_user_errors_are_one_line_stage_errors(tmp_path):
