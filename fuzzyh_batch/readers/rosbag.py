@@ -132,7 +132,7 @@ class RosbagSource(FrameSourceBase):
         except BaseException:
             self._close()
             raise
-        self.partial = f"bag index unreadable ({_one_line(err)}); read in file order up to the damage"
+        self.partial = f"bag not readable as a whole ({_one_line(err)}); read in file order up to the damage"
 
     def _choose_topic(self, found: dict[str, str]) -> str:
         images = sorted(t for t, typ in found.items() if typ in IMAGE_TYPES)
