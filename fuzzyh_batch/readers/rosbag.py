@@ -32,8 +32,22 @@ from fuzzyh_batch.readers.ros_images import (
 from fuzzyh_batch.readers.salvage import Damage, DamagedBag, DamagedSqlite, open_damaged
 from fuzzyh_batch.types import Frame
 
+try:  # rosbags reads sqlite3 storage through apsw when it is installed
+    from apsw import Error as _ApswError
+except ImportError:  # pragma: no cover - depends on the rosbags version
+    _ApswError = sqlite3.DatabaseError
+
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
-_READ_ERRORS = (AnyReaderError, Ros1ReaderError, Ros2ReaderError, sqlite3.DatabaseError, struct.error, EOFError, OSError)
+_READ_ERRORS = (
+    AnyReaderError,
+    Ros1ReaderError,
+    Ros2ReaderError,
+    sqlite3.DatabaseError,
+    _ApswError,
+    struct.error,
+    EOFError,
+    OSError,
+)
 
 
 class RosbagParams(FrameRangeParams):

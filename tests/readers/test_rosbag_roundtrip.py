@@ -253,3 +253,25 @@ def test_bag_folder_gives_each_bag(tmp_path):
     assert [p.name for p in found] == ["a.bag", "b", "c9", "c10"]
     frames, _ = read(found[1])
     assert frames[0].recording == "b"
+
+
+@pytest.mark.parametrize(
+    "storage,options", [("ros1", {"ros1_compression": "lz4", "ros1_chunk_bytes": 50_000}), ("sqlite3", {})]
+)
+def test_bag_damaged_in_the_middle_with_its_index_intact(tmp_path, storage, options):
+    """2 kB zeroed in the middle: rosbags opens the bag and fails on reaching the damage."""
+    images = make_images("mono16", n=20, h=96, w=128, seed=4)
+    path = write_image_bag(bag_path(tmp_path, storage), images, storage=storage, encoding="mono16", **options)
+    storage_file = path if path.is_file() else next(path.glob("*.db3"))
+    data = bytearray(storage_file.read_bytes())
+    middle = len(data) // 2
+    data[middle : middle + 2000] = bytes(2000)
+    storage_file.write_bytes(bytes(data))
+    frames, source = read(path)
+    assert source.partial is not None and source.partial.startswith("bag damaged")
+    assert 3 <= len(frames) < 20
+    assert [f.index for f in frames] == list(range(len(frames)))
+    # frames in chunks before the damage are intact (ROS 1 has no checksum for a zeroed
+    # payload inside the damaged chunk itself, so allow one)
+    intact = sum(np.array_equal(f.image, images[f.index]) for f in frames)
+    assert intact >= len(frames) - (1 if storage == "ros1" else 0)
