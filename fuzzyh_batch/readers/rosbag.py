@@ -29,7 +29,7 @@ from fuzzyh_batch.readers.ros_images import (
     decode_message,
     stamp_ns,
 )
-from fuzzyh_batch.readers.salvage import Damage, DamagedBag, DamagedSqlite, open_damaged
+from fuzzyh_batch.readers.salvage import Damage, DamagedBag, DamagedSqlite, ZstdError, open_damaged
 from fuzzyh_batch.types import Frame
 
 try:  # rosbags reads sqlite3 storage through apsw when it is installed
@@ -197,7 +197,7 @@ class RosbagSource(FrameSourceBase):
         try:
             for connection, log_time, raw in reader.messages(self._connections):
                 yield log_time, raw, connection.msgtype, deserialize
-        except (*_READ_ERRORS, RuntimeError, ValueError) as err:  # lz4/zstd raise these on bad chunks
+        except (*_READ_ERRORS, RuntimeError, ValueError, ZstdError) as err:  # lz4 raises RuntimeError
             self.partial = f"bag damaged: {_one_line(err)}; frames before it were read"
 
     def _frames_from(self, messages) -> Iterator[Frame]:

@@ -41,6 +41,8 @@ try:  # Python >= 3.14
 except ImportError:  # pragma: no cover - depends on the Python version
     from backports import zstd  # type: ignore[no-redef]
 
+ZstdError = zstd.ZstdError
+
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 

@@ -4,7 +4,6 @@ and cut bags read up to the damage."""
 import shutil
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 from rosbags.rosbag2 import StoragePlugin, Writer as Ros2Writer
