@@ -118,6 +118,8 @@ def _subsample(corners: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 def supersampling(height_px: float) -> int:
     """Rays per pixel side: more for small people, whose edges carry most of their size."""
+    if height_px < 12:
+        return 12
     if height_px < 24:
         return 8
     if height_px < 80:

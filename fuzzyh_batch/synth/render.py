@@ -152,7 +152,9 @@ class Renderer:
         end = self.scenario.track.visible_length_m
         if distances is None:
             distances = sorted(set(np.arange(50.0, end + 1e-9, 50.0).tolist()) | {d for d in CALIBRATION_DISTANCES if d <= end})
-        distances = np.asarray(sorted(float(d) for d in distances))
+        distances = np.asarray(sorted(float(d) for d in distances if 0 < d <= end))
+        if len(distances) == 0:
+            return RailMarks(image_size=self.image_size, gauge_m=self.track.gauge_m, marks=[])
         half = self.track.gauge_m / 2.0
         left = self.project(np.stack([np.full_like(distances, -half), distances, np.zeros_like(distances)], axis=1))
         right = self.project(np.stack([np.full_like(distances, half), distances, np.zeros_like(distances)], axis=1))

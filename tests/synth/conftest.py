@@ -1,0 +1,23 @@
+import pytest
+
+from fuzzyh_batch.synth import Renderer, load_scenario
+
+# a sensor without noise, blur or haze: what the geometry tests look at
+CLEAN = {"camera": {"noise_k": 0.0, "fixed_pattern_k": 0.0, "blur_px": 0.0}, "scene": {"attenuation_length_m": 1e9}}
+
+
+def clean(name: str, **changes):
+    scn = load_scenario(name).with_overrides(duration_s=0.2, **CLEAN)
+    return scn.with_overrides(**changes) if changes else scn
+
+
+@pytest.fixture
+def clean_scenario():
+    """Make a shipped scenario clean: ``clean_scenario("hilly", camera={...})``."""
+    return clean
+
+
+@pytest.fixture(scope="module")
+def ideal_paper_site():
+    """paper-site on an ideal camera: no distortion, vibration, noise or blur."""
+    return Renderer(clean("paper-site"))

@@ -1,0 +1,138 @@
+"""Rendered pixels: people fit their truth boxes, thin rails keep their sub-pixel width,
+frames are reproducible, sensor models behave."""
+
+import numpy as np
+import pytest
+
+from fuzzyh_batch.synth import Renderer, load_scenario, shipped_scenarios
+
+
+def coverage_box(alpha: np.ndarray, r0: int, c0: int):
+    """Sub-pixel bounding box of a coverage patch whose pixel (0, 0) is image pixel (r0, c0).
+
+    The side edges sit where the largest coverage of the border column says (the arms are long
+    vertical strips); the top and bottom edges where the border row's total coverage, relative
+    to the row next to it, says (feet and head are narrower than a pixel at long range)."""
+    on = alpha > 0.005
+    cols, rows = np.flatnonzero(on.any(axis=0)), np.flatnonzero(on.any(axis=1))
+    cmax, rsum = alpha.max(axis=0), alpha.sum(axis=1)
+    j0, j1, i0, i1 = cols[0], cols[-1], rows[0], rows[-1]
+    x1 = c0 + j0 + 0.5 - cmax[j0]
+    x2 = c0 + j1 - 0.5 + cmax[j1]
+    y1 = r0 + i0 + 0.5 - min(rsum[i0] / rsum[i0 + 1], 1.0)
+    y2 = r0 + i1 - 0.5 + min(rsum[i1] / rsum[i1 - 1], 1.0)
+    return x1, y1, x2, y2
+
+
+def iou(a, b):
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
+
+
+@pytest.mark.parametrize("name", shipped_scenarios())
+def test_truth_boxes_fit_the_rendered_people(name, clean_scenario):
+    base = clean_scenario(name, camera={"bit_depth": 16})
+    checked = 0
+    for person in base.people:
+        scn = base.with_overrides(people=[person.model_dump()])
+        r = Renderer(scn)
+        for index in (0, r.frame_count - 1):
+            truth = r.truth(index)
+            if not truth or truth[0].height_px < 6 or truth[0].truncated:
+                continue
+            with_person = r.frame(index).raw.astype(np.float64) / 100.0 - 273.15
+            empty = r.frame(index, people=False).raw.astype(np.float64) / 100.0 - 273.15
+            alpha = (with_person - empty) / (person.temperature_c - empty)
+            x1, y1, x2, y2 = truth[0].box
+            r0, c0 = max(int(y1) - 3, 0), max(int(x1) - 3, 0)
+            patch = alpha[r0 : int(y2) + 4, c0 : int(x2) + 4]
+            # nothing of the person outside the patch
+            outside = np.abs(with_person - empty) > 0.02
+            outside[r0 : int(y2) + 4, c0 : int(x2) + 4] = False
+            assert not outside.any()
+            box = coverage_box(patch, r0, c0)
+            assert iou(box, truth[0].box) >= 0.9, (name, person.id, box, truth[0].box)
+            checked += 1
+    assert checked >= 3
+
+
+def test_far_rails_keep_their_sub_pixel_width(clean_scenario):
+    scn = clean_scenario("paper-site", scene={"ground_texture_k": 0.0, "temperatures_c": {"sleepers": 6.5}}, people=[])
+    r = Renderer(scn)
+    temps = r.frame(0).raw if r.frame(0).raw is not None else None
+    assert temps is None  # paper-site is 8-bit: use 16-bit for the measurement
+    r = Renderer(scn.with_overrides(camera={"bit_depth": 16}))
+    temps = r.frame(0).raw.astype(np.float64) / 100.0 - 273.15
+    rails = r.rails(0)
+    t = scn.scene.temperatures_c
+    fx = scn.camera.fx
+    widths = []
+    for distance in (300.0, 600.0, 900.0):
+        v = r.project([[0.0, distance, 0.0]])[0, 1]
+        row = int(round(v))
+        ul, _ = rails.u_at(row)
+        c = int(round(float(ul)))
+        profile = temps[row, c - 6 : c + 7]
+        # the rail is colder than its surroundings: its missing heat, in pixels of rail
+        base = np.linspace(profile[:2].mean(), profile[-2:].mean(), len(profile))
+        deficit = (base - profile).clip(min=0).sum() / (base.mean() - t.rails)
+        expected = scn.track.rail_width_m * fx / distance
+        widths.append((deficit, expected))
+        assert deficit == pytest.approx(expected, rel=0.25), (distance, deficit, expected)
+        # and it is spread over the pixels it touches, not a whole dark pixel
+        assert (base - profile).max() / (base.mean() - t.rails) < 0.8
+    assert widths[-1][0] < 0.5  # 900 m: under half a pixel wide
+
+
+def test_same_scenario_and_seed_give_byte_identical_frames():
+    scn = load_scenario("hilly").with_overrides(duration_s=0.5)
+    a, b = Renderer(scn), Renderer(scn)
+    for i in (3, 0, 29):
+        fa, fb = a.frame(i), b.frame(i)
+        assert fa.image.tobytes() == fb.image.tobytes()
+        assert fa.raw.tobytes() == fb.raw.tobytes()
+        assert fa.timestamp_ns == fb.timestamp_ns
+    other = Renderer(scn.with_overrides(seed=scn.seed + 1)).frame(3)
+    assert other.raw.tobytes() != a.frame(3).raw.tobytes()
+
+
+def test_frames_count_and_time_follow_the_scenario():
+    r = Renderer(load_scenario("paper-site").with_overrides(duration_s=0.25))
+    assert (r.frame_count, r.fps, r.image_size) == (15, 60.0, (640, 480))
+    frames = list(r)
+    assert [f.index for f in frames] == list(range(15))
+    assert frames[6].timestamp_ns == 100_000_000
+    assert frames[0].recording == "paper-site"
+    assert frames[0].image.dtype == np.uint8 and frames[0].image.shape == (480, 640) and frames[0].raw is None
+    with pytest.raises(IndexError):
+        r.frame(15)
+
+
+def test_16_bit_scenarios_give_centikelvin_counts_and_a_display_image(clean_scenario):
+    scn = clean_scenario("night-noisy")
+    r = Renderer(scn)
+    f = r.frame(0)
+    assert f.raw.dtype == np.uint16 and f.image.dtype == np.uint8
+    t = scn.scene.temperatures_c
+    sky = f.raw[2, 320] / 100.0 - 273.15
+    assert t.sky_zenith < sky < t.sky_horizon
+    # the person at 420 m: the centre of its torso is the person's temperature
+    obj = next(o for o in r.truth(0) if o.distance_m == 420)
+    torso = f.raw[int(round(obj.box[1] + 0.35 * obj.height_px)), int(round(obj.foot[0]))] / 100.0 - 273.15
+    assert torso == pytest.approx(9.0, abs=0.02)
+    lo, hi = scn.scene.display_range_c
+    assert f.image[int(round(obj.box[1] + 0.35 * obj.height_px)), int(round(obj.foot[0]))] == round((9.0 - lo) / (hi - lo) * 255)
+
+
+def test_noise_has_the_scenario_s_temporal_sigma():
+    scn = load_scenario("night-noisy").with_overrides(duration_s=0.1, camera={"blur_px": 0.0}, people=[])
+    r = Renderer(scn)
+    a = r.frame(1).raw.astype(np.float64) / 100.0
+    b = r.frame(2).raw.astype(np.float64) / 100.0
+    diff = (a - b)[:40, :]  # sky: the fixed pattern cancels, temporal noise adds up twice
+    assert diff.std() / np.sqrt(2) == pytest.approx(scn.camera.noise_k, rel=0.1)
+    fpn = Renderer(scn.with_overrides(camera={"noise_k": 0.0})).frame(0).raw.astype(np.float64) / 100.0
+    rows = fpn[:40, :] - fpn[:40, :].mean(axis=1, keepdims=True)
+    assert rows.std() == pytest.approx(scn.camera.fixed_pattern_k, rel=0.2)
