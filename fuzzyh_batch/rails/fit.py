@@ -1,6 +1,6 @@
 """Smooth curves through per-row rail hits, and where a rail is lost.
 
-The fit is a local linear regression u(v) whose window grows with the gauge in pixels, i.e.
+The fit is a local quadratic regression u(v) whose window grows with the gauge in pixels, i.e.
 with the rows one metre of track covers: a few rows far away, tens of rows near the camera.
 It follows straight, curved and hilly track alike (no global model of the track's shape),
 is computed for every row at once from cumulative sums, and is made robust by dropping hits
@@ -12,53 +12,66 @@ from __future__ import annotations
 import numpy as np
 
 
-def local_linear(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Local linear fit on consecutive rows ``v`` (ascending, step 1).
+def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Local quadratic fit on consecutive rows ``v`` (ascending, step 1): on every row i,
+    the weighted least-squares parabola through the hits of rows [i - h_i, i + h_i],
+    evaluated at row i. Quadratic rather than linear so that a curve bending fast far away
+    is followed without bias; windows with too few hits fall back to a line or a mean.
 
     Returns the fitted u on every row, and the total weight used (0 -> no data, NaN fit).
-    ``half_window`` (rows, per row) sets the window [i - h, i + h].
     """
     n = len(v)
     w = np.where(weight > 0, weight, 0.0)
     uu = np.where(w > 0, u, 0.0)
-    dv = v - v[0]  # small numbers keep the sums well conditioned
+    x = v - v[0]  # small numbers keep the sums well conditioned
 
-    def prefix(x):
-        out = np.zeros(n + 1)
-        np.cumsum(x, out=out[1:])
-        return out
+    def window_sums(values):
+        c = np.zeros(n + 1)
+        np.cumsum(values, out=c[1:])
+        return c[hi] - c[lo]
 
-    s0, s1, s2 = prefix(w), prefix(w * dv), prefix(w * dv * dv)
-    t0, t1 = prefix(w * uu), prefix(w * uu * dv)
     idx = np.arange(n)
     h = np.rint(half_window).astype(np.int64)
     lo = np.clip(idx - h, 0, n)
     hi = np.clip(idx + h + 1, 0, n)
-    S0 = s0[hi] - s0[lo]
-    S1 = s1[hi] - s1[lo]
-    S2 = s2[hi] - s2[lo]
-    T0 = t0[hi] - t0[lo]
-    T1 = t1[hi] - t1[lo]
+    R = [window_sums(w * x**k) for k in range(5)]
+    Q = [window_sums(w * uu * x**k) for k in range(3)]
+    # Moments about row i itself (binomial expansion of (x - a)^k).
+    a = x
+    C0 = R[0]
+    C1 = R[1] - a * R[0]
+    C2 = R[2] - 2 * a * R[1] + a**2 * R[0]
+    C3 = R[3] - 3 * a * R[2] + 3 * a**2 * R[1] - a**3 * R[0]
+    C4 = R[4] - 4 * a * R[3] + 6 * a**2 * R[2] - 4 * a**3 * R[1] + a**4 * R[0]
+    D0 = Q[0]
+    D1 = Q[1] - a * Q[0]
+    D2 = Q[2] - 2 * a * Q[1] + a**2 * Q[0]
     with np.errstate(divide="ignore", invalid="ignore"):
-        mv = S1 / S0
-        mu = T0 / S0
-        var = S2 / S0 - mv * mv
-        cov = T1 / S0 - mv * mu
-        # Too few rows spread too little: a local mean is the safer estimate.
-        slope = np.where(var > 0.25, cov / var, 0.0)
-        fit = mu + slope * (dv - mv)
-    fit = np.where(S0 > 0, fit, np.nan)
-    return fit, S0
+        mean = D0 / C0
+        # Line: u = c0 + c1 (v - v_i).
+        det2 = C0 * C2 - C1 * C1
+        line = (D0 * C2 - C1 * D1) / det2
+        # Parabola, by Cramer's rule for its value at row i.
+        det3 = C0 * (C2 * C4 - C3 * C3) - C1 * (C1 * C4 - C3 * C2) + C2 * (C1 * C3 - C2 * C2)
+        num3 = D0 * (C2 * C4 - C3 * C3) - C1 * (D1 * C4 - C3 * D2) + C2 * (D1 * C3 - C2 * D2)
+        quad = num3 / det3
+        # Enough spread for a line: variance > 1/4 row^2; for a parabola: at least 5 hits
+        # and a well-conditioned system.
+        line_ok = det2 > 0.25 * C0 * C0
+        quad_ok = (C0 >= 5) & (det3 > 1e-3 * C0 * np.maximum(C2, 1e-12) * np.maximum(C4, 1e-12))
+    fit = np.where(quad_ok, quad, np.where(line_ok, line, mean))
+    fit = np.where(C0 > 0, fit, np.nan)
+    return fit, C0
 
 
 def robust_smooth(
     v: np.ndarray, u: np.ndarray, found: np.ndarray, half_window: np.ndarray, reject_px: np.ndarray | float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Local linear fit with outlier rejection: hits farther than ``reject_px`` (or 3 robust
+    """Local fit with outlier rejection: hits farther than ``reject_px`` (or 3 robust
     sigmas, if larger) from a first fit are dropped and the fit repeated.
     Returns (fit, inliers)."""
     weight = found.astype(np.float64)
-    fit, _ = local_linear(v, u, weight, half_window)
+    fit, _ = local_fit(v, u, weight, half_window)
     inliers = found.copy()
     for _ in range(2):
         resid = np.abs(u - fit)
@@ -71,7 +84,7 @@ def robust_smooth(
         if np.array_equal(new, inliers):
             break
         inliers = new
-        fit, _ = local_linear(v, u, inliers.astype(np.float64), half_window)
+        fit, _ = local_fit(v, u, inliers.astype(np.float64), half_window)
     return fit, inliers
 
 
@@ -134,3 +147,20 @@ def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     dx = x - mx
     b = float((dx * (y - my)).sum() / (dx * dx).sum())
     return float(my - b * mx), b
+
+
+def sharpen_end(found: np.ndarray, strength: np.ndarray, top: int, blur_rows: int = 6, plateau_rows: int = 6) -> int:
+    """Where a rail really ends, given the ridge strength on each row (ascending v).
+
+    Smoothing along the rail (which lets faint far rails be found at all) smears the end of
+    a rail a few rows upwards. The strength along the rail is then a blurred step; its end
+    is where it falls to half of the plateau just below.
+    """
+    n = len(found)
+    lo = top + blur_rows
+    plateau = strength[lo : lo + plateau_rows][found[lo : lo + plateau_rows]]
+    if plateau.size < 3:
+        return top
+    half = 0.5 * float(np.median(plateau))
+    strong = np.flatnonzero(found[top:lo] & (strength[top:lo] >= half))
+    return int(top + strong[0]) if strong.size else min(lo, n)

@@ -22,11 +22,15 @@ from pydantic import Field
 
 from fuzzyh_batch.rails.common import RidgeFinderParams, sign_options
 from fuzzyh_batch.rails.curve import RailCurve
-from fuzzyh_batch.rails.fit import extent_from_bottom, robust_line, robust_smooth, trim_sparse_top
+from fuzzyh_batch.rails.fit import extent_from_bottom, robust_line, robust_smooth, sharpen_end, trim_sparse_top
 from fuzzyh_batch.rails.marks_rails import check_image_size, load_rail_marks, rails_from_marks
-from fuzzyh_batch.rails.ridge import RidgeHits, search_band, working_image
+from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, RidgeHits, search_band, working_image
 from fuzzyh_batch.rails.seeds import find_seed_pairs
 from fuzzyh_batch.types import Frame, Rails
+
+
+MAX_SLOPE = 4.0  # |du/dv| beyond which a rail is not followed further up
+END_MARGIN_ROWS = int(np.ceil(1.5 * ALONG_SIGMAS[0]))
 
 
 class RegionGrowingParams(RidgeFinderParams):
@@ -129,7 +133,7 @@ class RailTracker:
         )
 
     def _smooth(self, v, hits: RidgeHits, gauge) -> _Measured:
-        half = np.clip(0.35 * gauge, 2.0, 40.0)
+        half = np.clip(0.5 * gauge, 3.0, 50.0)
         reject = np.clip(0.15 * gauge, 0.75, 3.0)
         fit, inliers = robust_smooth(v, hits.u, hits.found, half, reject)
         return _Measured(v, np.where(inliers, hits.u, np.nan), inliers, fit, hits.strength)
@@ -196,7 +200,7 @@ class RailTracker:
             gauge_top = self._gauge_near_top(rails)
             if gauge_top is None or gauge_top < self.p.min_gauge_px:
                 break
-            chunk = int(np.clip(round(0.5 * gauge_top), 2, 24))
+            chunk = int(np.clip(round(0.3 * gauge_top), 2, 16))
             for k, r in enumerate(rails):
                 if not active[k]:
                     continue
@@ -219,30 +223,42 @@ class RailTracker:
 
     def _gauge_near_top(self, rails) -> float | None:
         """Gauge (px) at the higher of the two rails' tops, from lines through each rail's top hits."""
-        lines = [self._top_line(r) for r in rails]
-        if None in lines:
+        curves = [self._top_curve(r) for r in rails]
+        if any(c is None for c in curves):
             return None
         v = max(self._hit_top(r) for r in rails)
-        (al, bl), (ar, br) = lines
-        return (ar + br * v) - (al + bl * v)
+        return float(np.polyval(curves[1], v) - np.polyval(curves[0], v))
 
-    def _top_line(self, r: _Measured, count: int = 12) -> tuple[float, float] | None:
+    def _top_curve(self, r: _Measured, count: int = 16) -> np.ndarray | None:
+        """Polynomial u(v) through the rail's topmost hits, to extrapolate upwards: a
+        parabola when the hits span enough rows (curves bend fast far away), else a line."""
         idx = np.flatnonzero(r.found)[:count]
         if idx.size < 3:
             return None
-        return robust_line(r.v[idx], r.u_hit[idx], min_points=3)
+        vv, uu = r.v[idx], r.u_hit[idx]
+        line = robust_line(vv, uu, min_points=3)
+        if line is None:
+            return None
+        if idx.size >= 12 and np.ptp(vv) >= 12:
+            resid = np.abs(uu - (line[0] + line[1] * vv))
+            keep = resid <= max(3.0 * 1.4826 * np.median(resid), 1.0)
+            if keep.sum() >= 10:
+                return np.polyfit(vv[keep] - vv[0], uu[keep], 2) @ _shift_matrix(vv[0])
+        return np.array([0.0, line[1], line[0]])
 
     def _grow_chunk(self, image, r: _Measured, other: _Measured, searched_top: int, chunk: int, sign: float):
         """Search ``chunk`` rows above ``searched_top`` along the rail's top line; a few known
         rows below go along so that the smoothing along the rail has context."""
-        line, other_line = self._top_line(r, count=max(12, chunk * 2)), self._top_line(other)
-        if line is None or other_line is None:
+        curve, other_curve = self._top_curve(r, count=max(16, chunk * 3)), self._top_curve(other)
+        if curve is None or other_curve is None:
             return None
         new_top = max(searched_top - chunk, 0)
         context = 6
         v = np.arange(new_top, searched_top + context, dtype=np.float64)
-        u_pred = line[0] + line[1] * v
-        gauge = np.abs((other_line[0] + other_line[1] * v) - u_pred)
+        u_pred = np.polyval(curve, v)
+        if abs(np.polyval(np.polyder(curve), new_top)) > MAX_SLOPE:
+            return None  # the rail turns too flat to be followed row by row
+        gauge = np.abs(np.polyval(other_curve, v) - u_pred)
         if gauge[0] < self.p.min_gauge_px or u_pred[0] < 0 or u_pred[0] > image.shape[1] - 1:
             return None
         hits = self._measure(image, v, u_pred, gauge, sign, np.clip(0.35 * gauge, 1.0, 4.0))
@@ -265,8 +281,8 @@ class RailTracker:
         v0 = int(min(left.v[0], right.v[0]))
         v1 = int(max(left.v[-1], right.v[-1]))
         v = np.arange(v0, v1 + 1, dtype=np.float64)
-        ul, fl = _on_rows(left, v)
-        ur, fr = _on_rows(right, v)
+        ul, fl, sl = _on_rows(left, v)
+        ur, fr, sr = _on_rows(right, v)
         # Gauge on every row from a first fit of each rail (straight across its gaps).
         gl = _fill(robust_smooth(v, ul, fl, np.full(len(v), 8.0), 2.0)[0])
         gr = _fill(robust_smooth(v, ur, fr, np.full(len(v), 8.0), 2.0)[0])
@@ -275,11 +291,21 @@ class RailTracker:
             return None
         gauge = np.where(np.isfinite(gauge), gauge, 0.0)
         out = []
-        for u, f in ((ul, fl), (ur, fr)):
-            hits = RidgeHits(v, u, np.zeros(len(v)), f & (gauge >= self.p.min_gauge_px))
+        for u, f, strength in ((ul, fl, sl), (ur, fr, sr)):
+            hits = RidgeHits(v, u, strength, f & (gauge >= self.p.min_gauge_px))
             m = self._smooth(v, hits, np.maximum(gauge, self.p.min_gauge_px))
             top = extent_from_bottom(m.found, self._max_gap(gauge))
             top = trim_sparse_top(m.found, top)
+            top = sharpen_end(m.found, strength, top)
+            # What is left of the smoothing's smear where the rail is faint: a margin of
+            # 1.5 smoothing sigmas keeps the reported end below the real one.
+            top = min(top + END_MARGIN_ROWS, len(v))
+            # Where a curve turns the rail flatter than MAX_SLOPE px per row, one row no
+            # longer pins down u: the rail is reported up to there.
+            slope = np.abs(np.gradient(_fill(m.fit)))
+            steep = np.flatnonzero(slope[top:] > MAX_SLOPE)
+            if steep.size:
+                top = int(top + steep[-1] + 1)
             hit_rows = np.flatnonzero(m.found)
             if top >= len(v) or hit_rows.size == 0:
                 return None
@@ -301,13 +327,20 @@ class RailTracker:
         return left_c, right_c
 
 
-def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _shift_matrix(v0: float) -> np.ndarray:
+    """Turns coefficients of a parabola in (v - v0) into coefficients in v (np.polyval order)."""
+    return np.array([[1.0, -2.0 * v0, v0 * v0], [0.0, 1.0, -v0], [0.0, 0.0, 1.0]])
+
+
+def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     u = np.full(len(v), np.nan)
     f = np.zeros(len(v), dtype=bool)
+    strength = np.zeros(len(v))
     idx = (m.v - v[0]).astype(np.int64)
     u[idx] = m.u_hit
     f[idx] = m.found
-    return u, f
+    strength[idx] = m.strength
+    return u, f, strength
 
 
 def _fill(u: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ from fuzzyh_batch.types import Frame
 SCALES = np.array([0.8, 1.3, 2.1, 3.4], dtype=np.float64)
 # Smoothing along the rail (rows) for each scale: thin far rails are faint and nearly
 # straight in the band, so they are averaged over more rows.
-ALONG_SIGMAS = np.array([3.0, 2.0, 1.5, 1.5], dtype=np.float64)
+ALONG_SIGMAS = np.array([2.5, 2.0, 1.5, 1.5], dtype=np.float64)
 MAD_TO_SIGMA = 1.4826
 
 
@@ -97,15 +97,21 @@ class RidgeHits:
     found: np.ndarray
 
 
-def sample_band(image: np.ndarray, v: np.ndarray, u_pred: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray]:
-    """The straightened band: (len(v), 2*half+1) samples at u_pred(v) + k - half (bilinear),
-    and a mask of samples that fall inside the image."""
-    offsets = np.arange(-half, half + 1, dtype=np.float32)
-    map_x = (u_pred.astype(np.float32)[:, None] + offsets[None, :]).astype(np.float32)
-    map_y = np.broadcast_to(v.astype(np.float32)[:, None], map_x.shape).astype(np.float32)
+def sample_band(image: np.ndarray, v: np.ndarray, u_pred: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The straightened band: (len(v), 2*half+1) bilinear samples on the normal of the
+    predicted curve through (u_pred(v), v), one pixel apart, offsets -half..half; a mask of
+    samples inside the image; and per row the factor that turns a normal offset into a
+    horizontal one (sqrt(1 + (du/dv)^2)), the rows' direction mattering on curves."""
+    slope = np.gradient(u_pred, v) if len(v) > 1 else np.zeros_like(u_pred)
+    stretch = np.sqrt(1.0 + slope * slope)
+    nu, nv = 1.0 / stretch, -slope / stretch
+    offsets = np.arange(-half, half + 1, dtype=np.float64)
+    map_x = (u_pred[:, None] + offsets[None, :] * nu[:, None]).astype(np.float32)
+    map_y = (v[:, None] + offsets[None, :] * nv[:, None]).astype(np.float32)
     band = cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    inside = (map_x >= 0) & (map_x <= image.shape[1] - 1)
-    return band, inside
+    h, w = image.shape[:2]
+    inside = (map_x >= 0) & (map_x <= w - 1) & (map_y >= 0) & (map_y <= h - 1)
+    return band, inside, stretch
 
 
 def search_band(
@@ -119,7 +125,8 @@ def search_band(
     half: int | None = None,
     noise: dict[int, float] | None = None,
 ) -> RidgeHits:
-    """Find the rail's ridge on consecutive rows ``v`` within ``search_px`` of ``u_pred``.
+    """Find the rail's ridge on consecutive rows ``v`` within ``search_px`` (horizontally)
+    of ``u_pred``; ``rail_width_px`` is the rail's horizontal width.
 
     ``sign`` +1 looks for warm rails, -1 for cold ones. A hit must be a local maximum of the
     response, inside the search window, at least ``threshold`` noise sigmas strong.
@@ -130,13 +137,17 @@ def search_band(
     v = np.asarray(v, dtype=np.float64)
     u_pred = np.asarray(u_pred, dtype=np.float64)
     n = len(v)
-    search = np.clip(np.rint(np.asarray(search_px, dtype=np.float64)), 1, None).astype(np.int64)
+    slope = np.gradient(u_pred, v) if n > 1 else np.zeros(n)
+    stretch = np.sqrt(1.0 + slope * slope)
+    # Search and widths across the rail (on its normal), from horizontal ones.
+    search = np.clip(np.rint(np.asarray(search_px, dtype=np.float64) / stretch), 1, None).astype(np.int64)
     if half is None:
         half = int(search.max()) + int(np.ceil(3.5 * SCALES[-1])) + 1
     search = np.minimum(search, half - 1)
-    band, inside = sample_band(image, v, u_pred, half)
-    scales = scale_index(rail_width_px)
+    band, inside, stretch = sample_band(image, v, u_pred, half)
+    scales = scale_index(np.asarray(rail_width_px, dtype=np.float64) / stretch)
     response = np.empty_like(band)
+    smooth = np.empty_like(band)
     noise = {} if noise is None else noise
     for s in np.unique(scales):
         s = int(s)
@@ -146,6 +157,7 @@ def search_band(
         if s not in noise:
             noise[s] = robust_sigma(r)
         response[rows] = sign * r[rows] / noise[s]
+        smooth[rows] = cv2.sepFilter2D(band[rows], cv2.CV_32F, _NONE, _ALONG[s], borderType=cv2.BORDER_REFLECT)
     k = np.arange(2 * half + 1)
     window = (np.abs(k[None, :] - half) <= search[:, None]) & inside
     masked = np.where(window, response, -np.inf)
@@ -159,6 +171,20 @@ def search_band(
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = np.where(curvature < 0, 0.5 * (left - right) / curvature, 0.0)
     delta = np.clip(delta, -0.5, 0.5)
-    u = u_pred + (best - half) + delta
-    found = local_max & (centre >= threshold) & np.isfinite(centre)
+    u = u_pred + ((best - half) + delta) * stretch
+    found = local_max & (centre >= threshold) & np.isfinite(centre) & _symmetric(smooth, best, scales, sign)
     return RidgeHits(v=v, u=np.where(found, u, np.nan), strength=np.where(np.isfinite(centre), centre, 0.0), found=found)
+
+
+def _symmetric(smooth: np.ndarray, best: np.ndarray, scales: np.ndarray, sign: float) -> np.ndarray:
+    """Whether the ground is about as warm on both sides of each row's ridge as a rail
+    lying on ballast would have it. Beside a warm person (or any bright blob) the second
+    derivative also peaks, on its cold flank; there one side is far warmer than the other."""
+    n, width = smooth.shape
+    rows = np.arange(n)
+    d = np.ceil(2.0 * SCALES[scales]).astype(np.int64) + 1
+    left = smooth[rows, np.clip(best - d, 0, width - 1)]
+    right = smooth[rows, np.clip(best + d, 0, width - 1)]
+    centre = smooth[rows, best]
+    depth = sign * (centre - 0.5 * (left + right))
+    return np.abs(left - right) <= np.maximum(depth, 0.0) * 1.5
