@@ -2,7 +2,8 @@
 
 The inverse of the ``rosbag`` reader, for making test and benchmark bags (e.g. from synthetic
 scenarios): ``sensor_msgs/Image`` in any of the reader's encodings, or ``CompressedImage``
-(jpeg/png) with the ``format`` string image_transport writes.
+(jpeg/png) with the ``format`` string image_transport writes. :class:`ImageBagWriter` writes
+one image at a time (e.g. while rendering), :func:`write_image_bag` a whole sequence.
 """
 
 from __future__ import annotations
@@ -68,60 +69,95 @@ def compressed_payload(image: np.ndarray, encoding: str, codec: Literal["jpeg", 
     return {"format": fmt, "data": buf.reshape(-1)}
 
 
+class ImageBagWriter:
+    """Writes images one at a time to an image topic of a new bag (a .bag file for ros1, a
+    folder otherwise); use as a context manager or call :meth:`close`.
+
+    ROS 1 bags may have their chunks compressed (bz2, lz4) and a chunk size other than
+    rosbags' 1 MiB; ROS 2 bags may be zstd-compressed per file or per message."""
+
+    def __init__(
+        self,
+        path: Path | str,
+        *,
+        storage: Storage = "mcap",
+        topic: str = "/camera/image",
+        encoding: str = "mono16",
+        compressed: Literal["jpeg", "png"] | None = None,
+        frame_id: str = "camera",
+        bigendian: bool = False,
+        row_padding: int = 0,
+        ros1_compression: Literal["none", "bz2", "lz4"] = "none",
+        ros1_chunk_bytes: int | None = None,
+        ros2_compression: Literal["none", "file", "message"] = "none",
+    ):
+        self.path = Path(path)
+        self.ros1 = storage == "ros1"
+        self.typestore = get_typestore(Stores.ROS1_NOETIC if self.ros1 else Stores.ROS2_HUMBLE)
+        self.msgtype = COMPRESSED_TYPE if compressed else IMAGE_TYPE
+        self.encoding, self.compressed, self.frame_id = encoding, compressed, frame_id
+        self.bigendian, self.row_padding = bigendian, row_padding
+        if self.ros1:
+            writer = Ros1Writer(self.path)
+            if ros1_compression != "none":
+                writer.set_compression(Ros1Writer.CompressionFormat[ros1_compression.upper()])
+            if ros1_chunk_bytes is not None:
+                writer.chunk_threshold = ros1_chunk_bytes
+            self._serialize = self.typestore.serialize_ros1
+        else:
+            plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+            writer = Ros2Writer(self.path, version=9, storage_plugin=plugin)
+            if ros2_compression != "none":
+                writer.set_compression(CompressionMode[ros2_compression.upper()], CompressionFormat.ZSTD)
+            self._serialize = self.typestore.serialize_cdr
+        writer.open()
+        self._writer = writer
+        self._conn = writer.add_connection(topic, self.msgtype, typestore=self.typestore)
+        self._seq = 0
+
+    def write(self, image: np.ndarray, log_ns: int, stamp_ns: int | None = None) -> None:
+        """One message: ``image`` (mono or BGR) logged at ``log_ns``, header stamp
+        ``stamp_ns`` (default: the log time)."""
+        types = self.typestore.types
+        stamp = log_ns if stamp_ns is None else stamp_ns
+        header_fields = {
+            "stamp": types["builtin_interfaces/msg/Time"](sec=stamp // 1_000_000_000, nanosec=stamp % 1_000_000_000),
+            "frame_id": self.frame_id,
+        }
+        if self.ros1:
+            header_fields["seq"] = self._seq
+        if self.compressed:
+            fields = compressed_payload(image, self.encoding, self.compressed)
+        else:
+            fields = image_payload(image, self.encoding, bigendian=self.bigendian, row_padding=self.row_padding)
+        msg = types[self.msgtype](header=types["std_msgs/msg/Header"](**header_fields), **fields)
+        self._writer.write(self._conn, log_ns, self._serialize(msg, self.msgtype))
+        self._seq += 1
+
+    def close(self) -> None:
+        self._writer.close()
+
+    def __enter__(self) -> "ImageBagWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def write_image_bag(
-    path: Path,
+    path: Path | str,
     images: Iterable[np.ndarray],
     *,
-    storage: Storage = "mcap",
-    topic: str = "/camera/image",
-    encoding: str = "mono16",
-    compressed: Literal["jpeg", "png"] | None = None,
     start_ns: int = 1_700_000_000_000_000_000,
     period_ns: int = 16_666_667,
     stamp_offset_ns: int = 0,
-    bigendian: bool = False,
-    row_padding: int = 0,
-    ros1_compression: Literal["none", "bz2", "lz4"] = "none",
-    ros1_chunk_bytes: int | None = None,
-    ros2_compression: Literal["none", "file", "message"] = "none",
+    **options,
 ) -> Path:
     """Write ``images`` (mono or BGR arrays) as one message each; log time of message i is
-    ``start_ns + i * period_ns``, its header stamp that plus ``stamp_offset_ns``. Returns the
-    bag path (a .bag file for ros1, a folder otherwise). ROS 1 bags may have their chunks
-    compressed (bz2, lz4) and a chunk size other than rosbags' 1 MiB; ROS 2 bags may be
-    zstd-compressed per file or per message."""
-    path = Path(path)
-    ros1 = storage == "ros1"
-    typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
-    types = typestore.types
-    msgtype = COMPRESSED_TYPE if compressed else IMAGE_TYPE
-    if ros1:
-        writer = Ros1Writer(path)
-        if ros1_compression != "none":
-            writer.set_compression(Ros1Writer.CompressionFormat[ros1_compression.upper()])
-        if ros1_chunk_bytes is not None:
-            writer.chunk_threshold = ros1_chunk_bytes
-    else:
-        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-        writer = Ros2Writer(path, version=9, storage_plugin=plugin)
-        if ros2_compression != "none":
-            writer.set_compression(CompressionMode[ros2_compression.upper()], CompressionFormat.ZSTD)
-    serialize = typestore.serialize_ros1 if ros1 else typestore.serialize_cdr
-    with writer:
-        conn = writer.add_connection(topic, msgtype, typestore=typestore)
+    ``start_ns + i * period_ns``, its header stamp that plus ``stamp_offset_ns``. ``options``
+    are those of :class:`ImageBagWriter`. Returns the bag path."""
+    with ImageBagWriter(path, **options) as writer:
         for i, image in enumerate(images):
             t = start_ns + i * period_ns
-            stamp = types["builtin_interfaces/msg/Time"](
-                sec=(t + stamp_offset_ns) // 1_000_000_000, nanosec=(t + stamp_offset_ns) % 1_000_000_000
-            )
-            header_fields = {"stamp": stamp, "frame_id": "camera"}
-            if ros1:
-                header_fields["seq"] = i
-            header = types["std_msgs/msg/Header"](**header_fields)
-            if compressed:
-                fields = compressed_payload(image, encoding, compressed)
-            else:
-                fields = image_payload(image, encoding, bigendian=bigendian, row_padding=row_padding)
-            msg = types[msgtype](header=header, **fields)
-            writer.write(conn, t, serialize(msg, msgtype))
-    return path
+            writer.write(image, t, t + stamp_offset_ns)
+    return writer.path
