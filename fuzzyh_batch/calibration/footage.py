@@ -29,7 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from fuzzyh_batch.calibration.marks import RailMarks
 from fuzzyh_batch.errors import CalibrationError
 from fuzzyh_batch.stages import Detector, RailFinder
-from fuzzyh_batch.types import Frame
+from fuzzyh_batch.types import Frame, Rails
 
 
 class StandPoint(BaseModel):
@@ -82,17 +82,52 @@ def load_stand_points(path: str | Path) -> list[StandPoint]:
     return points
 
 
+def extend_rails(rails: Rails, fraction: float = 1 / 3) -> Rails:
+    """The rails continued beyond their farthest row as straight lines, up to (just short of)
+    the point where those lines meet. Each rail's line is fitted to the farthest ``fraction``
+    of the rows where it was found. Only right where the track is straight beyond them."""
+
+    def far_line(poly: np.ndarray) -> tuple[float, float]:
+        v = poly[:, 1]
+        part = poly[v <= v[0] + fraction * (v[-1] - v[0])]
+        part = part if len(part) >= 2 else poly[:2]
+        a, b = np.polyfit(part[:, 1], part[:, 0], 1)
+        return float(a), float(b)
+
+    (al, bl), (ar, br) = far_line(rails.left), far_line(rails.right)
+    top = rails.top_row
+    if al == ar:
+        return rails
+    v_meet = (br - bl) / (al - ar)
+    if not v_meet < top:
+        return rails
+    start = v_meet + 1e-3 * (top - v_meet)
+    left = np.vstack([[al * start + bl, start], rails.left])
+    right = np.vstack([[ar * start + br, start], rails.right])
+    return Rails(left, right, gauge_m=rails.gauge_m, clearance_m=rails.clearance_m)
+
+
 def find_foot_marks(
-    frame: Frame, distances: list[float], detector: Detector, rail_finder: RailFinder, label: str | None = "person"
+    frame: Frame,
+    distances: list[float],
+    detector: Detector,
+    rail_finder: RailFinder,
+    label: str | None = "person",
+    clearance_m: float = 0.0,
+    extend: bool = False,
 ) -> list[FootMark]:
     """The marks of one frame: the ``len(distances)`` best-scoring detections (of ``label``,
-    None = any) standing between the rails, nearest distance to the lowest foot."""
+    None = any) whose foot lies between the rails (widened by ``clearance_m`` each side),
+    nearest distance to the lowest foot. ``extend``: continue the rails straight beyond the
+    farthest row the rail finder reached (:func:`extend_rails`)."""
     rails = rail_finder.find(frame)
     if rails is None:
         raise CalibrationError(f"frame {frame.index}: the rail finder found no rails")
     dets = detector.detect(frame, rails)
+    if extend:
+        rails = extend_rails(rails)
     feet = dets.foot_points
-    keep = rails.contains(feet[:, 0], feet[:, 1]) if len(dets) else np.zeros(0, dtype=bool)
+    keep = rails.contains(feet[:, 0], feet[:, 1], clearance_m) if len(dets) else np.zeros(0, dtype=bool)
     if label is not None and len(dets):
         keep &= dets.label.astype(str) == label
     idx = np.flatnonzero(keep)
@@ -122,10 +157,12 @@ def marks_from_frames(
     *,
     label: str | None = "person",
     gauge_m: float | None = None,
+    clearance_m: float = 0.0,
+    extend_rails: bool = False,
 ) -> tuple[RailMarks, list[FootMark]]:
     """Go through ``frames`` (stopping after the last listed one) and turn the listed frames
-    into rail marks. Marks at one distance from several frames are averaged. The gauge is
-    ``gauge_m`` if given, else the one the rail finder's rails carry."""
+    into rail marks (see :func:`find_foot_marks`). Marks at one distance from several frames
+    are averaged. The gauge is ``gauge_m`` if given, else the one the rails carry."""
     wanted: dict[int, list[float]] = defaultdict(list)
     for p in points:
         wanted[p.frame].append(p.distance_m)
@@ -135,7 +172,9 @@ def marks_from_frames(
     for frame in frames:
         if frame.index in wanted:
             size = (frame.width, frame.height)
-            found.extend(find_foot_marks(frame, wanted.pop(frame.index), detector, rail_finder, label))
+            found.extend(
+                find_foot_marks(frame, wanted.pop(frame.index), detector, rail_finder, label, clearance_m, extend_rails)
+            )
         if frame.index >= last:
             break
     if wanted:

@@ -84,9 +84,14 @@ def calibrate(marks_file: Path, output: Path, full_range, ranges, consecutive: b
 @click.option("--set", "overrides", multiple=True, metavar="STAGE.KEY=VALUE", help="Override a stage parameter, as `run` does (repeatable).")
 @click.option("--label", default="person", show_default=True, help="Label of the people standing at the marks ('' = any label).")
 @click.option("--gauge", type=float, default=None, help="Track gauge in metres (default: the rail finder's).")
+@click.option("--clearance", type=float, default=0.0, show_default=True,
+              help="A person counts when the foot point is between the rails widened by this much each side, metres.")
+@click.option("--extend-rails", is_flag=True,
+              help="Continue the rails as straight lines beyond the farthest row the rail finder reached (straight track only).")
 @click.option("--calibration", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also compute a calibration file from the marks (default matrices, as `calibrate` does).")
-def calibrate_footage(pipeline: Path, points_file: Path, output: Path, inputs, overrides, label: str, gauge, calibration):
+def calibrate_footage(pipeline: Path, points_file: Path, output: Path, inputs, overrides, label: str, gauge, clearance: float,
+                      extend_rails: bool, calibration):
     """Turn frames where people stand on the track at known distances into a rail marks file.
 
     POINTS lists (frame, distance_m) pairs, YAML or CSV. The PIPELINE's reader opens the one
@@ -111,7 +116,8 @@ def calibrate_footage(pipeline: Path, points_file: Path, output: Path, inputs, o
     source = pipe.reader.build().open(recordings[0].path)
     try:
         marks, found = marks_from_frames(
-            source, points, pipe.detector.build(), pipe.rails.build(), label=label or None, gauge_m=gauge
+            source, points, pipe.detector.build(), pipe.rails.build(), label=label or None, gauge_m=gauge,
+            clearance_m=clearance, extend_rails=extend_rails,
         )
     except FuzzyhError as exc:
         raise type(exc)(f"{recordings[0].path}: {exc}") from None
