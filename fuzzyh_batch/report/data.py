@@ -176,7 +176,8 @@ def load_run(run_dir: Path) -> Run:
         raise ReportError(f"{run_dir}: not a folder (RUN_DIR is the output folder of `fuzzyh-batch run`)")
     manifest = read_manifest(run_dir)
     listed, failed = _manifest_csvs(run_dir, manifest)
-    candidates = list(dict.fromkeys([*listed, *sorted(run_dir.glob("*.csv"))]))
+    # the manifest's paths and the folder's may spell one file differently: compare resolved
+    candidates = list(dict.fromkeys(p.resolve() for p in [*listed, *sorted(run_dir.glob("*.csv"))]))
     tables, files, estimators = [], [], []
     for path in candidates:
         if not path.exists():

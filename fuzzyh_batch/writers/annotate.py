@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import cv2
 import numpy as np
@@ -102,15 +102,60 @@ def simplify(polyline: np.ndarray, tolerance_px: float = RAIL_TOLERANCE_PX) -> n
     return cv2.approxPolyDP(pts, tolerance_px, False).reshape(-1, 2).astype(np.float64)
 
 
-def text_origins(box: Box, line_height: float) -> list[tuple[float, float]]:
-    """Top-left corner of each text line: stacked above the box (below its top edge when the
-    box touches the top of the image)."""
-    x1, y1 = box.xyxy[0], box.xyxy[1]
-    n = len(box.lines)
-    top = y1 - n * line_height - 2.0
-    if top < 0:
-        top = y1 + 2.0
-    return [(x1, top + k * line_height) for k in range(n)]
+@dataclass(slots=True)
+class LabelPlace:
+    """Where a box's text block goes: top-left corner, size, and whether it had to move away
+    from the box (then a leader line joins it to the box's top centre)."""
+
+    x: float
+    y: float
+    width: float
+    height: float
+    moved: bool
+    anchor: tuple[float, float]
+
+    def origins(self, line_height: float) -> list[tuple[float, float]]:
+        n = int(round(self.height / line_height))
+        return [(self.x, self.y + k * line_height) for k in range(n)]
+
+
+def layout_labels(
+    boxes: Sequence[Box], line_height: float, text_width: Callable[[str], float], image_size: tuple[int, int]
+) -> list[LabelPlace]:
+    """Text blocks that do not cover each other: far people stand close together in the image,
+    so each block tries, in order, above its box, below it, right, left, then further up or
+    down in steps of a line, and takes the first place inside the image that covers no box and
+    no block placed before; on-track objects and near ones (lower in the image) choose first.
+    A block with no free place goes above its box anyway."""
+    w_img, h_img = image_size
+    order = sorted(range(len(boxes)), key=lambda i: (boxes[i].on_track is not True, -boxes[i].xyxy[3]))
+    # blocks may not cover any box (people must stay visible) nor an earlier block
+    placed = [tuple(b.xyxy) for b in boxes]
+    out: list[LabelPlace | None] = [None] * len(boxes)
+    steps = np.arange(1, 12, dtype=np.float64)
+    for i in order:
+        box = boxes[i]
+        x1, y1, x2, y2 = box.xyxy
+        w = max((text_width(t) for t in box.lines), default=0.0) + 2.0
+        h = len(box.lines) * line_height
+        above, below = y1 - h - 2.0, y2 + 2.0
+        xs = np.concatenate([[x1, x1, x2 + 3.0, x1 - w - 3.0], np.full(2 * len(steps), x1)])
+        ys = np.concatenate([[above, below, y1, y1], above - steps * line_height, below + steps * line_height])
+        xs = np.clip(xs, 0.0, max(w_img - w, 0.0))
+        p = np.asarray(placed)
+        hit = (
+            (xs[:, None] < p[None, :, 2]) & (p[None, :, 0] < xs[:, None] + w)
+            & (ys[:, None] < p[None, :, 3]) & (p[None, :, 1] < ys[:, None] + h)
+        ).any(axis=1)  # fmt: skip
+        free = np.nonzero(~hit & (ys >= 0) & (ys + h <= h_img))[0]
+        if len(free):
+            k = int(free[0])
+            x, y, moved = float(xs[k]), float(ys[k]), k >= 4
+        else:
+            x, y, moved = float(np.clip(x1, 0.0, max(w_img - w, 0.0))), max(above, 0.0), False
+        placed.append((x, y, x + w, y + h))
+        out[i] = LabelPlace(x, y, w, h, moved, ((x1 + x2) / 2.0, y1))
+    return out  # type: ignore[return-value]
 
 
 def to_display(image: np.ndarray) -> np.ndarray:
@@ -139,11 +184,16 @@ def draw(image: np.ndarray, overlay: Overlay, font_scale: float = 0.4) -> np.nda
     font = cv2.FONT_HERSHEY_SIMPLEX
     (_, text_h), baseline = cv2.getTextSize("Ag", font, font_scale, 1)
     line_h = text_h + baseline + 2
-    for box in overlay.boxes:
+    size = (canvas.shape[1], canvas.shape[0])
+    places = layout_labels(overlay.boxes, line_h, lambda t: cv2.getTextSize(t, font, font_scale, 1)[0][0], size)
+    for box, place in zip(overlay.boxes, places):
         colour = _bgr(box.colour)
         x1, y1, x2, y2 = (int(round(v)) for v in box.xyxy)
         cv2.rectangle(canvas, (x1, y1), (x2, y2), colour, int(BOX_THICKNESS_PX), cv2.LINE_AA)
-        for text, (tx, ty) in zip(box.lines, text_origins(box, line_h)):
+        if place.moved:
+            corner = (int(place.x), int(place.y + place.height) if place.y < y1 else int(place.y))
+            cv2.line(canvas, corner, (int(place.anchor[0]), int(place.anchor[1])), colour, 1, cv2.LINE_AA)
+        for text, (tx, ty) in zip(box.lines, place.origins(line_h)):
             (w, _), _ = cv2.getTextSize(text, font, font_scale, 1)
             org = (int(tx), int(ty))
             cv2.rectangle(canvas, org, (org[0] + w + 2, org[1] + line_h), (0, 0, 0), -1)

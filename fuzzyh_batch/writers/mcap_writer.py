@@ -94,6 +94,11 @@ def _colour(rgb: tuple[float, float, float], alpha: float = 1.0) -> Color:
     return Color(r=rgb[0], g=rgb[1], b=rgb[2], a=alpha)
 
 
+def _text_width(text: str) -> float:
+    """Width of a label in Foxglove's image panel, pixels (its font is about 0.6 em a character)."""
+    return 0.6 * annotate.FONT_SIZE_PX * len(text)
+
+
 def _json_number(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
@@ -273,7 +278,9 @@ class McapWriter:
         text_colour = Color(r=1.0, g=1.0, b=1.0, a=1.0)
         background = _colour(annotate.COLOUR_TEXT_BACKGROUND, 0.6)
         line_height = annotate.FONT_SIZE_PX * 1.25
-        for box in overlay.boxes:
+        size = (result.frame.width, result.frame.height)
+        places = annotate.layout_labels(overlay.boxes, line_height, _text_width, size)
+        for box, place in zip(overlay.boxes, places):
             x1, y1, x2, y2 = box.xyxy
             colour = _colour(box.colour)
             msg.points.append(
@@ -283,7 +290,15 @@ class McapWriter:
                     points=[Point2(x=x1, y=y1), Point2(x=x2, y=y1), Point2(x=x2, y=y2), Point2(x=x1, y=y2)],
                 )
             )  # fmt: skip
-            for text, (tx, ty) in zip(box.lines, annotate.text_origins(box, line_height)):
+            if place.moved:  # a leader line from the displaced label to its box
+                corner_y = place.y + place.height if place.y < y1 else place.y
+                msg.points.append(
+                    PointsAnnotation(
+                        timestamp=stamp, type=PointsAnnotation.LINE_LIST, outline_color=colour, thickness=1.0,
+                        points=[Point2(x=place.x, y=corner_y), Point2(x=place.anchor[0], y=place.anchor[1])],
+                    )
+                )  # fmt: skip
+            for text, (tx, ty) in zip(box.lines, place.origins(line_height)):
                 # Foxglove anchors text at its baseline-left corner
                 msg.texts.append(
                     TextAnnotation(

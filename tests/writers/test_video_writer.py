@@ -102,3 +102,19 @@ def test_fps_from_timestamps_is_robust_to_a_dropped_frame():
     ts = [0, 40_000_000, 80_000_000, 160_000_000, 200_000_000]
     assert fps_from_timestamps(ts) == pytest.approx(25.0)
     assert fps_from_timestamps([5]) == 30.0
+
+
+def overlaps(a, b) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def test_labels_of_crowded_far_people_do_not_cover_each_other_or_any_box():
+    # five people a few pixels apart near the horizon, as at 600-950 m
+    boxes = [annotate.Box((300.0 + 6 * k, 80.0 + k, 303.0 + 6 * k, 88.0 + k), k % 2 == 0, ["person #1 0.9", "fuzzyh: 950 m"]) for k in range(5)]
+    places = annotate.layout_labels(boxes, 12.0, lambda t: 6.0 * len(t), (640, 480))
+    rects = [(p.x, p.y, p.x + p.width, p.y + p.height) for p in places]
+    for i, a in enumerate(rects):
+        assert 0 <= a[0] and a[2] <= 640 and 0 <= a[1] and a[3] <= 480
+        assert not any(overlaps(a, b) for b in rects[i + 1 :])
+        assert not any(overlaps(a, b.xyxy) for b in boxes)
+    assert any(p.moved for p in places)  # some had to move away: they get a leader line
