@@ -41,6 +41,7 @@ def pipeline_reference() -> str:
         "|---|---|",
     ]
     lines += [f"| `{k}` | {_cell(v)} |" for k, v in TOP_LEVEL_DOCS.items()]
+    lines += ["| `x-NAME` | ignored: room for the file's own values, e.g. `x-calibration: &cal calib.yaml` then `calibration: *cal` |"]
     for kind in KINDS:
         specs = [s for s in registry.stages(kind) if s.plugin.startswith(BUILT_IN_PREFIX)]
         lines += ["", f"## {KIND_TITLES[kind].capitalize()} (`{PIPELINE_KEY_OF_KIND[kind]}:`)", ""]

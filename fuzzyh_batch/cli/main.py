@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "validate": "fuzzyh_batch.cli.run:validate",
     "plugins": "fuzzyh_batch.cli.plugins:plugins",
     "docs": "fuzzyh_batch.cli.docs:docs",
+    "demo": "fuzzyh_batch.cli.demo:demo",
     "calibrate": "fuzzyh_batch.cli.calibrate:calibrate",
     "calibrate-footage": "fuzzyh_batch.cli.calibrate:calibrate_footage",
     "report": "fuzzyh_batch.cli.report:report",

@@ -30,6 +30,7 @@ from fuzzyh_batch.plugins.manager import Registry, get_registry
 DEFAULT_WRITERS = [{"use": "csv"}]
 DEFAULT_OUTPUT = "out"
 OPTIONAL_STAGES = {"rails"}
+EXTENSION_PREFIX = "x-"
 
 
 def load_pipeline(
@@ -89,8 +90,9 @@ def build_pipeline(
     """Validate a parsed pipeline document against the registered stages."""
     registry = registry or get_registry()
     for key in data:
-        if key not in TOP_LEVEL_KEYS:
-            raise PipelineError(f"{source}: unknown key {_show(key)}; valid keys: {', '.join(TOP_LEVEL_KEYS)}")
+        # `x-...` keys are the file's own (e.g. a YAML anchor for a shared path), as in compose files
+        if key not in TOP_LEVEL_KEYS and not str(key).startswith(EXTENSION_PREFIX):
+            raise PipelineError(f"{source}: unknown key {_show(key)}; valid keys: {', '.join(TOP_LEVEL_KEYS)} (or x-NAME)")
 
     name = data.get("name", Path(source).stem)
     if not isinstance(name, str) or not name.strip():
