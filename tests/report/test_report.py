@@ -144,3 +144,15 @@ def test_matching_prefers_best_iou_and_falls_back_to_foot_points():
     assert pairs == [(0, 0, True)]
     # far apart tiny boxes do not match
     assert match_frame(tiny_d, np.array([[100.6, 103]]), tiny_t + 20, np.array([[121.6, 123.5]]), cfg) == []
+
+
+def test_each_results_file_is_read_once_however_it_is_named(tmp_path, monkeypatch):
+    run = make_run(tmp_path, recordings=("x",), frames=5)
+    monkeypatch.chdir(tmp_path)  # RUN_DIR given relative, the manifest has absolute paths
+    report = make_report(run.relative_to(tmp_path))
+    assert len(report.run.files) == 1
+    assert len(report.run.detections) == 5 * 3 + 1
+    # a run folder that was moved: the manifest's paths are stale, the folder's files count
+    moved = tmp_path / "moved"
+    run.rename(moved)
+    assert len(make_report(moved).run.detections) == 5 * 3 + 1
