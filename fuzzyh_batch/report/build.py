@@ -66,7 +66,7 @@ def make_report(run_dir: Path, truth_path: Path | None = None, config: ReportCon
     report.disagreements = disagreements(dets)
     if truth_path is not None:
         truth = load_truth(Path(truth_path))
-        recordings = set(dets.recording.tolist())
+        recordings = set(run.recordings)
         in_run = np.array([r in recordings for r in truth.recording.tolist()], dtype=bool)
         missing = sorted(set(truth.recording.tolist()) - recordings)
         if missing:

@@ -69,6 +69,7 @@ class Run:
     files: list[Path]
     manifest: dict
     failed: list[str]  # recording ids the manifest marks failed
+    recordings: list[str] = field(default_factory=list)  # processed, even those without a detection
 
 
 def _floats(values: list[str], where: str, column: str) -> np.ndarray:
@@ -203,7 +204,10 @@ def load_run(run_dir: Path) -> Run:
             f"{run_dir}: no results CSV found (a CSV with columns {','.join(RESULT_COLUMNS)},distance_<estimator>...; "
             "add the csv writer to the pipeline)"
         )
-    return Run(run_dir, concatenate(tables, estimators), files, manifest, failed)
+    detections = concatenate(tables, estimators)
+    # a recording with no detection has a CSV with a header only, named after the recording
+    recordings = list(dict.fromkeys([*detections.recording.tolist(), *(p.stem for p in files)]))
+    return Run(run_dir, detections, files, manifest, failed, recordings)
 
 
 def load_truth(path: Path) -> Table:

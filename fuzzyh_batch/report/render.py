@@ -127,7 +127,7 @@ def markdown(report: "Report", out_dir) -> str:
     lines += [
         f"- run folder: `{run.directory}`",
         f"- results files: {', '.join(f'`{p.name}`' for p in run.files)}",
-        f"- recordings: {', '.join(dict.fromkeys(run.detections.recording.tolist())) or '(none)'}",
+        f"- recordings: {', '.join(run.recordings) or '(none)'}",
         f"- detections: {len(run.detections)}",
         f"- estimators: {', '.join(run.detections.estimators) or '(none)'}",
     ]

@@ -156,3 +156,13 @@ def test_each_results_file_is_read_once_however_it_is_named(tmp_path, monkeypatc
     moved = tmp_path / "moved"
     run.rename(moved)
     assert len(make_report(moved).run.detections) == 5 * 3 + 1
+
+
+def test_a_recording_without_detections_counts_its_truth_as_missed(tmp_path):
+    run = make_run(tmp_path, recordings=("seen", "blind"), frames=4, fp_every=0)
+    # the blind recording's CSV has its header only, as the csv writer leaves it
+    header = (run / "blind.csv").read_text().splitlines()[0]
+    (run / "blind.csv").write_text(header + "\n")
+    acc = make_report(run, tmp_path / "truth.csv").accuracy
+    assert acc.truth_count == 2 * 4 * 3 and acc.matched == 4 * 3
+    assert acc.recall == pytest.approx(0.5) and acc.precision == 1.0
