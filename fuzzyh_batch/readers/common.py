@@ -111,6 +111,18 @@ def natural_key(path: Path | str) -> tuple:
     return tuple(int(part) if part.isdigit() else part.lower() for part in _DIGITS.split(name))
 
 
+GLOB_CHARS = "*?["
+
+
+def is_glob(path: Path | str) -> bool:
+    return any(c in str(path) for c in GLOB_CHARS)
+
+
 def recording_id(path: Path) -> str:
-    """The id of a recording: its file name without suffix, or its folder name."""
-    return path.name if path.is_dir() else path.stem
+    """The id of a recording: its file name without suffix, its folder name, or for a glob
+    (``runs/night1/*.png``) the name of its last folder before the pattern."""
+    path = Path(path)
+    if is_glob(path) and not path.exists():
+        root = next((d for d in path.parents if not is_glob(d)), Path("."))
+        return root.name or Path.cwd().name
+    return path.name if path.is_dir() or not path.suffix else path.stem

@@ -20,13 +20,12 @@ import numpy as np
 from pydantic import Field, field_validator
 
 from fuzzyh_batch.errors import RecordingError
-from fuzzyh_batch.readers.common import FrameRangeParams, FrameSourceBase, natural_key
+from fuzzyh_batch.readers.common import FrameRangeParams, FrameSourceBase, is_glob, natural_key, recording_id
 from fuzzyh_batch.readers.ros_images import SKIP_UNDECODABLE
 from fuzzyh_batch.types import Frame
 
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp", ".pgm", ".ppm", ".pnm")
 _UNIT_NS = {"s": 1_000_000_000, "ms": 1_000_000, "us": 1_000, "ns": 1}
-_GLOB_CHARS = "*?["
 SKIP_UNSUPPORTED_TYPE = "unsupported_pixel_type"
 
 
@@ -71,7 +70,7 @@ class ImagesReader:
         a glob (``runs/a/*.png``) is one recording; a single image file is a recording of
         one frame."""
         path = Path(path)
-        if _is_glob(path) and not path.exists():
+        if is_glob(path) and not path.exists():
             if not glob.glob(str(path)):
                 raise RecordingError(f"{path}: no file matches")
             return [path]
@@ -85,10 +84,9 @@ class ImagesReader:
 
     def open(self, path: Path) -> "ImageSequence":
         path = Path(path)
-        if _is_glob(path) and not path.exists():
+        if is_glob(path) and not path.exists():
             files = [Path(p) for p in glob.glob(str(path)) if Path(p).is_file()]
-            root = next((d for d in path.parents if not _is_glob(d)), Path("."))
-            recording = root.name or Path.cwd().name
+            recording = recording_id(path)
         elif path.is_dir():
             files = self._files_in(path)
             recording = path.name
@@ -108,10 +106,6 @@ class ImagesReader:
 
     def _wanted(self) -> str:
         return f"pattern {self.params.pattern!r}" if self.params.pattern else "expected " + ", ".join(IMAGE_SUFFIXES)
-
-
-def _is_glob(path: Path) -> bool:
-    return any(c in str(path) for c in _GLOB_CHARS)
 
 
 class ImageSequence(FrameSourceBase):

@@ -24,6 +24,7 @@ import numpy as np
 from fuzzyh_batch import __version__
 from fuzzyh_batch.errors import FuzzyhError
 from fuzzyh_batch.pipeline.model import Pipeline, StageConfig
+from fuzzyh_batch.readers.common import is_glob, recording_id
 from fuzzyh_batch.runner.manifest import (
     STATUS_FAILED,
     STATUS_OK,
@@ -68,8 +69,10 @@ def discover_recordings(pipeline: Pipeline) -> list[RecordingRef]:
         paths = [(p, None) for p in reader.default_recordings()]
     else:
         paths = []
+        # a reader whose recording may be a glob (a sequence of frame files) takes it whole
+        whole_globs = getattr(reader, "accepts_globs", False)
         for text in pipeline.inputs:
-            matches = sorted(glob.glob(text, recursive=True)) if any(c in text for c in "*?[") else [text]
+            matches = sorted(glob.glob(text, recursive=True)) if is_glob(text) and not whole_globs else [text]
             paths.extend((Path(m), text) for m in matches)
     seen: set[Path] = set()
     for path, _text in paths:
@@ -77,24 +80,15 @@ def discover_recordings(pipeline: Pipeline) -> list[RecordingRef]:
             found = reader.recordings(path) if path is not None else [None]
         except FuzzyhError as exc:
             found = []
-            refs.append(RecordingRef(_stem(path), path, f"{pipeline.reader.where}: {exc}"))
+            refs.append(RecordingRef(recording_id(path), path, f"{pipeline.reader.where}: {exc}"))
         for rec in found:
             key = Path(rec).absolute() if rec is not None else None
             if key is not None and key in seen:
                 continue
             if key is not None:
                 seen.add(key)
-            refs.append(RecordingRef(_stem(rec) if rec is not None else pipeline.name, None if rec is None else Path(rec)))
+            refs.append(RecordingRef(recording_id(rec) if rec is not None else pipeline.name, None if rec is None else Path(rec)))
     return _unique_ids(refs)
-
-
-def _stem(path) -> str:
-    path = Path(path)
-    name = path.name
-    for suffix in (".tar.gz",):
-        if name.endswith(suffix):
-            return name[: -len(suffix)]
-    return path.stem if path.suffix else name
 
 
 def _unique_ids(refs: list[RecordingRef]) -> list[RecordingRef]:
