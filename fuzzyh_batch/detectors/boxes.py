@@ -10,6 +10,17 @@ import numpy as np
 from fuzzyh_batch.types import Detections
 
 
+def to_frame(xyxy: np.ndarray, origin: tuple[float, float], scale: float) -> np.ndarray:
+    """Boxes in an image that is a crop of the frame starting at ``origin`` (frame pixels)
+    enlarged ``scale`` times, mapped to frame pixels. Coordinates put pixel centres at
+    integers (OpenCV's convention, also that of ``cv2.resize``)."""
+    if origin == (0.0, 0.0) and scale == 1.0:
+        return xyxy.astype(np.float64)
+    out = (xyxy.astype(np.float64) + 0.5) / scale - 0.5
+    out += np.array([origin[0], origin[1], origin[0], origin[1]])
+    return out
+
+
 def nms(xyxy: np.ndarray, score: np.ndarray, class_id: np.ndarray, iou_threshold: float, max_keep: int = 0) -> np.ndarray:
     """Indices of the boxes kept by non-maximum suppression within each class, best score
     first (OpenCV's ``NMSBoxesBatched``). ``max_keep`` > 0 caps how many are kept."""

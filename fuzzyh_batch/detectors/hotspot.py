@@ -26,6 +26,7 @@ import cv2
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
+from fuzzyh_batch.detectors.boxes import to_frame
 from fuzzyh_batch.detectors.longrange import LongRange, LongRangeParams
 from fuzzyh_batch.detectors.track import TrackProfile, load_track_marks
 from fuzzyh_batch.errors import FuzzyhError, StageError
@@ -46,17 +47,41 @@ class HotspotParams(StageParams):
         False, description="detect on Frame.raw (e.g. 16-bit counts) when the reader kept it, instead of the normalised image"
     )
     smooth_px: int = Field(3, ge=1, le=7, description="side of the box filter applied first, pixels (1 = none)")
-    background_px: int = Field(
-        31, ge=3, description="side of the square of the background opening, pixels; wider than the widest person"
+    background_width_px: int = Field(
+        31, ge=3, description="length of the horizontal line of the background opening, pixels; more than the widest person"
+    )
+    background_height_px: int = Field(
+        81, ge=3, description="length of the vertical line of the background opening, pixels; more than the tallest person"
+    )
+    local_px: int = Field(15, ge=3, description="side of the square of local_level, pixels")
+    local_level: float = Field(
+        0.4,
+        ge=0,
+        lt=1,
+        description="a blob's pixels have at least this fraction of the highest contrast within local_px: "
+        "keeps a person standing on a warm ballast bed apart from it",
     )
     threshold_sigma: float = Field(5.0, gt=0, description="seed threshold on the contrast, robust noise sigmas")
     grow_sigma: float = Field(
         2.5, gt=0, description="a blob extends over connected pixels with at least this contrast, robust noise sigmas"
     )
+    min_contrast: float = Field(
+        0.35,
+        ge=0,
+        description="least peak contrast of a blob, fraction of the frame's robust grey range (1st to 99th percentile); "
+        "rejects faint clutter such as ballast edges (0 = off)",
+    )
     min_noise: float = Field(
         0.5, gt=0, description="least noise sigma assumed, grey levels of the (smoothed) image; guards noise-free frames"
     )
     close_px: int = Field(3, ge=1, description="side of the closing that joins head and body, pixels (1 = none)")
+    split_ratio: float = Field(
+        0.5,
+        ge=0,
+        lt=1,
+        description="split a blob at a row at most this fraction as wide as the widest rows above and below it "
+        "(people standing one behind the other); 0 = never split",
+    )
     extent_level: float = Field(
         0.5, gt=0, lt=1, description="a blob's box spans its pixels with at least this fraction of its peak contrast"
     )
@@ -65,7 +90,7 @@ class HotspotParams(StageParams):
     min_area_px: int = Field(3, ge=1, description="least blob area, pixels")
     min_aspect: float = Field(0.7, gt=0, description="least box height / width (people stand upright)")
     max_aspect: float = Field(8.0, gt=0, description="greatest box height / width")
-    min_fill: float = Field(0.2, ge=0, le=1, description="least blob area / box area (fraction)")
+    min_fill: float = Field(0.45, ge=0, le=1, description="least blob area / box area (fraction)")
     min_score: float = Field(0.0, ge=0, le=1, description="detections scoring below this are dropped (score in [0, 1])")
     calibration: InputPath | None = Field(
         None,
@@ -114,7 +139,9 @@ class HotspotDetector:
         self.profile = TrackProfile.from_marks(marks) if marks is not None else None
         lr_marks = None if p.long_range.calibration is not None else marks
         self.long_range = LongRange(p.long_range, lr_marks)
-        self._background_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (p.background_px, p.background_px))
+        self._wide_kernel = np.ones((1, p.background_width_px), dtype=np.uint8)
+        self._tall_kernel = np.ones((p.background_height_px, 1), dtype=np.uint8)
+        self._local_kernel = np.ones((p.local_px, p.local_px), dtype=np.uint8)
         self._close_kernel = (
             cv2.getStructuringElement(cv2.MORPH_RECT, (p.close_px, p.close_px)) if p.close_px > 1 else None
         )
@@ -122,8 +149,13 @@ class HotspotDetector:
     def detect(self, frame: Frame, rails_hint: Rails | None) -> Detections:
         image = frame.raw if self.params.use_raw and frame.raw is not None else frame.image
         grey = self._grey(image, frame)
-        full = self.detect_array(grey, (0.0, 0.0), 1.0)
-        return self.long_range.detect(grey, rails_hint, full, self.detect_array)
+        floor = self.params.min_contrast * _robust_range(grey)
+
+        def detect_array(array: np.ndarray, origin: tuple[float, float], scale: float) -> Detections:
+            return self.detect_array(array, origin, scale, floor)
+
+        full = detect_array(grey, (0.0, 0.0), 1.0)
+        return self.long_range.detect(grey, rails_hint, full, detect_array)
 
     def _grey(self, image: np.ndarray, frame: Frame) -> np.ndarray:
         if image.ndim == 3:
@@ -139,21 +171,29 @@ class HotspotDetector:
             image = cv2.bitwise_not(image) if image.dtype != np.float32 else -image
         return image
 
-    def detect_array(self, grey: np.ndarray, origin: tuple[float, float], scale: float) -> Detections:
-        """Detections in a grey image whose pixel (x, y) is frame pixel origin + (x, y) / scale;
-        boxes are returned in frame pixels."""
+    def detect_array(self, grey: np.ndarray, origin: tuple[float, float], scale: float, floor: float = 0.0) -> Detections:
+        """Detections in a grey image that is the crop of the frame at ``origin`` enlarged
+        ``scale`` times (see boxes.to_frame), in frame pixels. ``floor`` is the least peak
+        contrast of a blob, grey levels."""
         p = self.params
         tophat = self._tophat(grey)
         contrast, unit = self._smoothed(tophat)
         sigma, offset = self._noise(contrast, unit)
         grow = cv2.compare(contrast, _below(offset + p.grow_sigma * sigma, contrast), cv2.CMP_GT)
+        # Keep only pixels near their local peak (in the unsmoothed contrast, which keeps the
+        # valleys): a person must not melt into a warm (but much less warm) ballast bed
+        # under their feet, nor into a neighbour a pixel or two away.
+        local_peak = cv2.dilate(tophat, self._local_kernel)
+        near_peak = cv2.compare(tophat.astype(np.float32), local_peak.astype(np.float32) * np.float32(p.local_level), cv2.CMP_GE)
+        grow = cv2.bitwise_and(grow, near_peak)
         if self._close_kernel is not None:
             grow = cv2.morphologyEx(grow, cv2.MORPH_CLOSE, self._close_kernel)
         count, labels = cv2.connectedComponentsWithAlgorithm(grow, 8, cv2.CV_32S, cv2.CCL_GRANA)
         if count <= 1:
             return Detections()
         # A blob is a candidate when it holds a seed pixel (few of them: cheap to look up).
-        seeds = cv2.findNonZero(cv2.compare(contrast, _below(offset + p.threshold_sigma * sigma, contrast), cv2.CMP_GT))
+        seed_level = max(offset + p.threshold_sigma * sigma, floor * unit)
+        seeds = cv2.findNonZero(cv2.compare(contrast, _below(seed_level, contrast), cv2.CMP_GT))
         if seeds is None:
             return Detections()
         candidate = np.zeros(count, dtype=bool)
@@ -178,8 +218,9 @@ class HotspotDetector:
         xs, ys, lab = xs[sel], ys[sel], lab[sel]
         if len(lab) == 0:
             return None
-        count = len(candidate)
         smoothed = contrast[ys, xs].astype(np.float32)
+        _, lab = np.unique(lab, return_inverse=True)
+        count = int(lab.max()) + 1
         peak = np.zeros(count, dtype=np.float32)
         np.maximum.at(peak, lab, smoothed)
         raw = tophat[ys, xs].astype(np.float32)
@@ -192,28 +233,59 @@ class HotspotDetector:
         order = np.argsort(lab, kind="stable")
         lab, xs, ys = lab[order], xs[order], ys[order]
         starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
+        ends = np.r_[starts[1:], len(lab)]
+        peak = peak[lab[starts]].astype(np.float64)
+        if self.params.split_ratio > 0:
+            starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys)
         box = np.stack(
             [
                 np.minimum.reduceat(xs, starts),
                 np.minimum.reduceat(ys, starts),
-                np.maximum.reduceat(xs, starts) + 1,
-                np.maximum.reduceat(ys, starts) + 1,
+                np.maximum.reduceat(xs, starts),
+                np.maximum.reduceat(ys, starts),
             ],
             axis=1,
         ).astype(np.float64)
-        area = np.diff(np.r_[starts, len(lab)]).astype(np.float64)
-        return box, area, peak[lab[starts]].astype(np.float64)
+        box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
+        return box, (ends - starts).astype(np.float64), peak
+
+    def _split_stacked(self, starts, ends, peak, xs, ys):
+        """Split blobs that are people standing one behind the other (the far one's feet
+        touching the near one's head in the image) at the narrowest row between them: a row
+        at most ``split_ratio`` as wide as the widest rows above and below it, with at least
+        a third of the blob on each side (a single person's neck leaves only the head above)."""
+        heights = np.maximum.reduceat(ys, starts) - np.minimum.reduceat(ys, starts) + 1
+        tall = np.flatnonzero(heights >= 2 * max(self.params.min_height_px, 4))
+        if len(tall) == 0:
+            return starts, ends, peak, xs, ys
+        runs = [(int(a), int(b)) for a, b in zip(starts, ends)]
+        pieces: list[tuple[np.ndarray, np.ndarray, float]] = []
+        untouched = np.ones(len(starts), dtype=bool)
+        for i in tall:
+            a, b = runs[i]
+            parts = _split_rows(xs[a:b], ys[a:b], self.params.split_ratio, depth=2)
+            if len(parts) > 1:
+                untouched[i] = False
+                pieces += [(px, py, peak[i]) for px, py in parts]
+        if not pieces:
+            return starts, ends, peak, xs, ys
+        keep_x = [xs[a:b] for (a, b), u in zip(runs, untouched) if u] + [px for px, _, _ in pieces]
+        keep_y = [ys[a:b] for (a, b), u in zip(runs, untouched) if u] + [py for _, py, _ in pieces]
+        lengths = np.array([len(x) for x in keep_x])
+        new_ends = np.cumsum(lengths)
+        new_peak = np.r_[peak[untouched], [pk for _, _, pk in pieces]]
+        return new_ends - lengths, new_ends, new_peak, np.concatenate(keep_x), np.concatenate(keep_y)
 
     def _select(self, box, area, peak_sigma, origin, scale) -> Detections:
         """Shape filters, calibration bound and score; boxes mapped to frame pixels."""
         p = self.params
-        w = box[:, 2] - box[:, 0]
+        w = box[:, 2] - box[:, 0]  # boxes span whole pixels: w, h >= 1
         h = box[:, 3] - box[:, 1]
         aspect = h / w
         fill = area / (w * h)
         keep = (h >= p.min_height_px) & (h <= p.max_height_px) & (area >= p.min_area_px)
         keep &= (aspect >= p.min_aspect) & (aspect <= p.max_aspect) & (fill >= p.min_fill)
-        xyxy = box[keep] / scale + np.array([origin[0], origin[1], origin[0], origin[1]])
+        xyxy = to_frame(box[keep], origin, scale)
         aspect, fill, peak_sigma = aspect[keep], fill[keep], peak_sigma[keep]
         s_contrast = peak_sigma / (peak_sigma + p.threshold_sigma)
         shape_terms = [
@@ -232,13 +304,19 @@ class HotspotDetector:
         return Detections(xyxy[ok], score[ok], np.full(int(ok.sum()), p.label, dtype=object))
 
     def _tophat(self, grey: np.ndarray) -> np.ndarray:
-        """Contrast above the background: the image minus its grey opening by the background
-        square (white top-hat). The image is extended by replication first so that the border
+        """Contrast above the background. The background is the larger of two grey openings,
+        by a horizontal line wider than a person and by a vertical line taller than one:
+        what is left once every bright thing that fits neither line is removed. Long
+        structures (a ballast bed, a horizon, ground texture streaks) stay in the background;
+        a person does not. The image is extended by replication first so that the border
         rows and columns get a fair background too."""
-        r = self.params.background_px // 2
-        padded = cv2.copyMakeBorder(grey, r, r, r, r, cv2.BORDER_REPLICATE)
-        tophat = cv2.morphologyEx(padded, cv2.MORPH_TOPHAT, self._background_kernel)
-        return tophat[r:-r, r:-r] if r else tophat
+        rx, ry = self.params.background_width_px // 2, self.params.background_height_px // 2
+        padded = cv2.copyMakeBorder(grey, ry, ry, rx, rx, cv2.BORDER_REPLICATE)
+        background = cv2.max(
+            cv2.morphologyEx(padded, cv2.MORPH_OPEN, self._wide_kernel),
+            cv2.morphologyEx(padded, cv2.MORPH_OPEN, self._tall_kernel),
+        )
+        return cv2.subtract(padded, background)[ry : ry + grey.shape[0], rx : rx + grey.shape[1]]
 
     def _smoothed(self, tophat: np.ndarray) -> tuple[np.ndarray, float]:
         """The box-filtered contrast, and how many of its grey levels one input grey level is."""
@@ -260,6 +338,36 @@ class HotspotDetector:
         part = np.partition(sample, (lo, mid))
         offset = float(part[mid])
         return max(offset - float(part[lo]), self.params.min_noise * unit), offset
+
+
+def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The pixels of one blob, split at its narrowest qualifying row (see _split_stacked)."""
+    y0 = int(ys.min())
+    widths = np.bincount(ys - y0).astype(np.float64)
+    h = len(widths)
+    if depth <= 0 or h < 8:
+        return [(xs, ys)]
+    above = np.maximum.accumulate(widths)  # widest row at or above each row
+    below = np.maximum.accumulate(widths[::-1])[::-1]  # widest row at or below each row
+    rows = np.arange(h)
+    ok = (rows >= h / 3) & (rows <= h - h / 3)
+    ok[0] = False
+    rel = np.full(h, np.inf)
+    rel[1:] = widths[1:] / np.minimum(above[:-1], below[1:])
+    rel[~ok] = np.inf
+    r = int(np.argmin(rel))
+    if rel[r] > ratio:
+        return [(xs, ys)]
+    upper = ys < y0 + r  # the narrow row (the near person's neck) goes with the near person
+    return _split_rows(xs[upper], ys[upper], ratio, depth - 1) + _split_rows(xs[~upper], ys[~upper], ratio, depth - 1)
+
+
+def _robust_range(grey: np.ndarray) -> float:
+    """1st to 99th percentile of the grey levels (sampled), the scene's dynamic range."""
+    sample = grey[::NOISE_SAMPLE_STEP, ::NOISE_SAMPLE_STEP].ravel()
+    n = len(sample)
+    part = np.partition(sample, (n // 100, n - 1 - n // 100))
+    return float(part[n - 1 - n // 100]) - float(part[n // 100])
 
 
 def _below(threshold: float, image: np.ndarray) -> float:

@@ -22,8 +22,8 @@ from fuzzyh_batch.errors import FuzzyhError
 from fuzzyh_batch.params import InputPath, StageParams
 from fuzzyh_batch.types import Detections, Rails
 
-# detect_array(image, origin, scale) -> Detections in frame pixels, where a pixel (x, y) of
-# ``image`` is frame pixel (origin_x + x / scale, origin_y + y / scale).
+# detect_array(image, origin, scale) -> Detections in frame pixels, where ``image`` is the crop
+# of the frame starting at frame pixel ``origin`` enlarged ``scale`` times (see boxes.to_frame).
 ArrayDetector = Callable[[np.ndarray, tuple[float, float], float], Detections]
 
 Box = tuple[int, int, int, int]  # x0, y0, x1, y1 in frame pixels, x1/y1 exclusive

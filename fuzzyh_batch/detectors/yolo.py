@@ -16,7 +16,7 @@ import numpy as np
 import onnxruntime as ort
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
-from fuzzyh_batch.detectors.boxes import nms
+from fuzzyh_batch.detectors.boxes import nms, to_frame
 from fuzzyh_batch.detectors.longrange import LongRange, LongRangeParams
 from fuzzyh_batch.detectors.onnx_model import ModelError, detect_layout, open_model, resolve_model_path
 from fuzzyh_batch.errors import StageError
@@ -148,14 +148,16 @@ class YoloDetector:
         if len(score) == 0:
             return Detections()
         height, width = image.shape[:2]
+        # Model boxes put pixel edges at integers; ours put pixel centres there (-0.5).
         xyxy -= np.array([pad_x, pad_y, pad_x, pad_y], dtype=xyxy.dtype)
         xyxy /= gain
-        np.clip(xyxy, 0, [width, height, width, height], out=xyxy)
+        xyxy -= 0.5
+        np.clip(xyxy, -0.5, [width - 0.5, height - 0.5, width - 0.5, height - 0.5], out=xyxy)
         if self.setup.layout != "end2end":
             keep = nms(xyxy, score, class_id, self.params.iou_threshold, self.params.max_detections)
         else:
             keep = np.argsort(-score, kind="stable")[: self.params.max_detections]
-        xyxy = xyxy[keep].astype(np.float64) / scale + np.array([origin[0], origin[1], origin[0], origin[1]])
+        xyxy = to_frame(xyxy[keep], origin, scale)
         return Detections(xyxy, score[keep], self.setup.labels[class_id[keep]])
 
     def _letterbox(self, image: np.ndarray) -> tuple[float, float, float]:
