@@ -1,0 +1,364 @@
+"""The ``fuzzyh`` estimator: the FuzzyH method (Symmetry 2025, 17(4), 509), vectorised.
+
+Per foot point (u, v):
+
+1. dh = distance by the full-range matrix (H400-950);
+2. Kd = Mamdani inference on (dh, v): five dh sets, five v sets whose breakpoints are the image
+   rows of the dh breakpoints, five Kd sets on [0, 1];
+3. K = (K1..K5) over the range matrices, from Kd and the position of the point between the
+   ranges' end lines (this project's equations; see docs/method.md);
+4. distance = y of (sum_i K_i H_i^-1) (u, v, 1), normalised.
+
+Everything (sets, rules, breakpoints, ranges) comes from the parameters; every table is built
+once, in the constructor, so that a call is a short fixed sequence of numpy operations.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from fuzzyh_batch.calibration import Calibration, NamedMatrix, load_calibration
+from fuzzyh_batch.errors import CalibrationError, PipelineError
+from fuzzyh_batch.estimators.ground import CalibratedParams
+from fuzzyh_batch.fuzzy import FuzzyRule, FuzzySet, FuzzySystemError, FuzzyVariable, MamdaniEngine, MamdaniSystem
+from fuzzyh_batch.types import REASON_ABOVE_HORIZON, REASON_EXTRAPOLATED, Detections, DistanceEstimates, Frame, Rails
+
+NAME = "fuzzyh"
+
+# Set names, nearest first. A high foot row v (bottom of the image) is near.
+DH_SETS = ("short", "mid-short", "mid", "mid-long", "long")
+V_SETS = ("high", "mid-high", "mid", "mid-low", "low")
+KD_SETS = ("low", "mid-low", "mid", "mid-high", "high")
+# The paper's five rules, one per position along the track: (dh set, v set) -> Kd set.
+PAPER_RULES = (
+    ("short", "high", "high"),
+    ("mid-short", "mid-high", "mid-low"),
+    ("mid", "mid", "mid"),
+    ("mid-long", "mid-low", "mid-high"),
+    ("long", "low", "high"),
+)
+DEFAULT_KD_SETS = {
+    "low": ("trapmf", (0.0, 0.0, 0.1, 0.3)),
+    "mid-low": ("trimf", (0.1, 0.3, 0.5)),
+    "mid": ("trimf", (0.3, 0.5, 0.7)),
+    "mid-high": ("trimf", (0.5, 0.7, 0.9)),
+    "high": ("trapmf", (0.7, 0.9, 1.0, 1.0)),
+}
+HORIZON_MARGIN_PX = 1e-6  # a foot point closer than this to the horizon counts as on it
+RANGE_TOLERANCE_M = 1e-6
+
+
+def default_rules() -> list[tuple[str, str, str]]:
+    """The 25 default rules: the paper's five where dh and v agree; where they disagree, the
+    rule of v's position (v is exact at the marks; dh carries the full-range matrix's error)."""
+    by_v = {v: kd for _, v, kd in PAPER_RULES}
+    return [(dh, v, by_v[v]) for dh in DH_SETS for v in V_SETS]
+
+
+# ---------------------------------------------------------------- parameters
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class MembershipParams(_Model):
+    shape: Literal["trimf", "trapmf"] = Field(description="scikit-fuzzy membership function: trimf or trapmf")
+    points: list[float] = Field(
+        description="breakpoints, non-decreasing, in the variable's unit: a, b, c for trimf; a, b, c, d for trapmf"
+    )
+
+    @model_validator(mode="after")
+    def _check(self):
+        FuzzySet("set", self.shape, tuple(self.points))  # raises FuzzySystemError (a ValueError)
+        return self
+
+
+def _five_increasing(values):
+    if values is not None and any(b <= a for a, b in zip(values, values[1:])):
+        raise ValueError(f"must be strictly increasing, got {list(values)}")
+    return values
+
+
+class DhParams(_Model):
+    universe_m: tuple[float, float] = Field((300.0, 1100.0), description="universe of dh [low, high], metres")
+    resolution_m: float = Field(1.0, gt=0, description="spacing of the universe points, metres")
+    breakpoints_m: tuple[float, float, float, float, float] = Field(
+        (500.0, 600.0, 700.0, 800.0, 900.0),
+        description="peaks of the five default dh sets short..long (trapezoids at the ends, triangles between), metres",
+    )
+    sets: dict[str, MembershipParams] | None = Field(
+        None, description="explicit dh sets by name (metres), replacing the five default ones"
+    )
+
+    _increasing = field_validator("breakpoints_m")(_five_increasing)
+
+
+class VParams(_Model):
+    universe_px: tuple[float, float] | None = Field(
+        None, description="universe of the foot row v [low, high], pixels (default: 0 to the image height)"
+    )
+    resolution_px: float = Field(0.1, gt=0, description="spacing of the universe points, pixels")
+    breakpoints_m: tuple[float, float, float, float, float] | None = Field(
+        None,
+        description="distances whose image rows (by the range matrices) are the peaks of the five default v sets "
+        "high..low, metres (default: the dh breakpoints)",
+    )
+    sets: dict[str, MembershipParams] | None = Field(
+        None, description="explicit v sets by name (image rows, pixels), replacing the five default ones"
+    )
+
+    _increasing = field_validator("breakpoints_m")(_five_increasing)
+
+
+class KdParams(_Model):
+    resolution: float = Field(0.01, gt=0, description="spacing of the points of the Kd universe [0, 1] (unitless)")
+    sets: dict[str, MembershipParams] = Field(
+        default_factory=lambda: {k: MembershipParams(shape=s, points=list(p)) for k, (s, p) in DEFAULT_KD_SETS.items()},
+        description="Kd sets by name, on [0, 1] (unitless)",
+    )
+
+
+class RuleParams(_Model):
+    dh: str = Field(description="dh set name")
+    v: str = Field(description="v set name")
+    kd: str = Field(description="Kd set name the rule concludes")
+
+
+class FuzzyhParams(CalibratedParams):
+    full_range: str | None = Field(
+        None, description="name of the matrix that gives dh, e.g. H400-950 (default: the calibration's full-range one)"
+    )
+    ranges: list[str] | None = Field(
+        None,
+        description="names of the range matrices blended by K, e.g. [H400-600, H500-700, ...] (default: every "
+        "range matrix of the calibration); at most two may overlap anywhere, with no gap between them",
+    )
+    dh: DhParams = Field(default_factory=DhParams, description="the dh input (distance by the full-range matrix, metres)")
+    v: VParams = Field(default_factory=VParams, description="the v input (foot row, pixels)")
+    kd: KdParams = Field(default_factory=KdParams, description="the Kd output (unitless, [0, 1])")
+    rules: list[RuleParams] | None = Field(
+        None,
+        description="the rules (dh set AND v set -> Kd set), replacing the default 25 (the paper's five plus one "
+        "per other pair: see docs/method.md); they must fire for every input pair",
+    )
+
+
+# ---------------------------------------------------------------- building the system
+
+
+def row_at(ranges: list[NamedMatrix], fallback: NamedMatrix, distance_m: float) -> float:
+    """Image row of the track centre line at a distance, by the range matrix whose range holds
+    it (nearest centre), else by ``fallback``."""
+    holding = [m for m in ranges if m.range_m[0] <= distance_m <= m.range_m[1]]
+    m = min(holding, key=lambda m: abs(m.centre_m - distance_m)) if holding else fallback
+    return float(m.project([[0.0, distance_m]])[0, 1])
+
+
+def _explicit(sets: dict[str, MembershipParams]) -> list[FuzzySet]:
+    return [FuzzySet(name, s.shape, tuple(s.points)) for name, s in sets.items()]
+
+
+def build_system(params: FuzzyhParams, cal: Calibration, ranges: list[NamedMatrix], full: NamedMatrix) -> MamdaniSystem:
+    """The Mamdani system the parameters describe, for this calibration."""
+    lo, hi = params.dh.universe_m
+    b = params.dh.breakpoints_m
+    if params.dh.sets is not None:
+        dh_sets = _explicit(params.dh.sets)
+    else:
+        if not lo <= b[0] < b[-1] <= hi:
+            raise FuzzySystemError(f"dh.breakpoints_m {list(b)} must lie inside dh.universe_m [{lo:g}, {hi:g}]")
+        dh_sets = [
+            FuzzySet(DH_SETS[0], "trapmf", (lo, lo, b[0], b[1])),
+            FuzzySet(DH_SETS[1], "trimf", (b[0], b[1], b[2])),
+            FuzzySet(DH_SETS[2], "trimf", (b[1], b[2], b[3])),
+            FuzzySet(DH_SETS[3], "trimf", (b[2], b[3], b[4])),
+            FuzzySet(DH_SETS[4], "trapmf", (b[3], b[4], hi, hi)),
+        ]
+    dh = FuzzyVariable.on_grid("dh", lo, hi, params.dh.resolution_m, dh_sets)
+
+    vlo, vhi = params.v.universe_px or (0.0, float(cal.image_size[1]))
+    if params.v.sets is not None:
+        v_sets = _explicit(params.v.sets)
+    else:
+        rows = [row_at(ranges, full, d) for d in (params.v.breakpoints_m or b)]  # near (large v) first
+        if any(r2 >= r1 for r1, r2 in zip(rows, rows[1:])) or not (vlo < rows[-1] and rows[0] < vhi):
+            raise FuzzySystemError(
+                f"the rows of the v breakpoints ({', '.join(f'{r:.2f}' for r in rows)}) must decrease with distance "
+                f"and lie inside the v universe [{vlo:g}, {vhi:g}]"
+            )
+        r = rows
+        v_sets = [
+            FuzzySet(V_SETS[0], "trapmf", (r[1], r[0], vhi, vhi)),
+            FuzzySet(V_SETS[1], "trimf", (r[2], r[1], r[0])),
+            FuzzySet(V_SETS[2], "trimf", (r[3], r[2], r[1])),
+            FuzzySet(V_SETS[3], "trimf", (r[4], r[3], r[2])),
+            FuzzySet(V_SETS[4], "trapmf", (vlo, vlo, r[4], r[3])),
+        ]
+    v = FuzzyVariable.on_grid("v", vlo, vhi, params.v.resolution_px, v_sets)
+
+    kd = FuzzyVariable.on_grid("kd", 0.0, 1.0, params.kd.resolution, _explicit(params.kd.sets))
+    rules = [(r.dh, r.v, r.kd) for r in params.rules] if params.rules is not None else default_rules()
+    system = MamdaniSystem((dh, v), kd, tuple(FuzzyRule((a, b_), c) for a, b_, c in rules))
+    system.require_coverage()
+    return system
+
+
+# ---------------------------------------------------------------- the estimator
+
+
+class RangeBlend:
+    """K over the range matrices, and the blended inverse applied to foot points.
+
+    The end distances of all ranges, sorted, are the breakpoints a < b < ... (400, 500, ...,
+    950 m by default). Each breakpoint is the end of some range matrix, which maps the image
+    line through that breakpoint's rail marks exactly onto it; a foot point lies beyond
+    breakpoint b_k when that matrix puts it at b_k or farther. Between two consecutive
+    breakpoints either one range covers the point (K = 1 for it) or two overlap (a lower and an
+    upper one); there the position of the point in the overlap is
+
+        t = a / (a + b),  a = d_upper - near_upper,  b = far_lower - d_lower
+
+    (d_i the point's distance by range matrix i), 0 on the overlap's near line and 1 on its far
+    line, and the upper range's weight is the piecewise-linear w(t) through (0, 0), (1/2, Kd),
+    (1, 1). K_lower = 1 - w, K_upper = w.
+    """
+
+    def __init__(self, ranges: list[NamedMatrix], full: NamedMatrix):
+        self.ranges = ranges
+        near = np.array([m.range_m[0] for m in ranges])
+        far = np.array([m.range_m[1] for m in ranges])
+        names = [m.name for m in ranges]
+        if np.any(np.diff(near) <= 0) or np.any(np.diff(far) <= 0):
+            raise PipelineError(f"{NAME}: ranges {names}: each range must start and end beyond the previous one")
+        if np.any(near[1:] > far[:-1]):
+            i = int(np.flatnonzero(near[1:] > far[:-1])[0])
+            raise PipelineError(f"{NAME}: ranges {names[i]} and {names[i + 1]} leave a gap between them")
+        if len(ranges) > 2 and np.any(near[2:] < far[:-2]):
+            i = int(np.flatnonzero(near[2:] < far[:-2])[0])
+            raise PipelineError(f"{NAME}: ranges {names[i]}, {names[i + 1]} and {names[i + 2]} overlap: at most two may")
+        self.near, self.far = near, far
+        self.breaks = np.unique(np.concatenate([near, far]))
+        # The matrix whose range ends at each breakpoint (exact there).
+        self._break_matrix = np.array([int(np.flatnonzero((near == b) | (far == b))[0]) for b in self.breaks])
+        # Per interval (0 = before the first breakpoint ... len = after the last): lower and
+        # upper range (equal where one range covers it).
+        lower, upper = [], []
+        for s in range(len(self.breaks) + 1):
+            mid = np.clip(s - 1, 0, len(self.breaks) - 2)
+            a, b = self.breaks[mid], self.breaks[mid + 1]
+            cover = np.flatnonzero((near <= a) & (far >= b))
+            lower.append(int(cover[0]))
+            upper.append(int(cover[-1]))
+        self._lower, self._upper = np.array(lower), np.array(upper)
+        # Image -> (numerator of y, homogeneous coordinate) of every range inverse, each scaled so
+        # its homogeneous coordinate is +1 at a common reference point (the track centre at the
+        # middle of the full range): blending then weighs the ranges by K alike.
+        ref = full.project([[0.0, full.centre_m]])[0]
+        rows = []
+        for m in ranges:
+            h = m.H_inv[1:3]
+            w = h[1] @ (ref[0], ref[1], 1.0)
+            if not w * m.front_sign > 0:
+                raise CalibrationError(f"{m.name}: the reference point ({ref[0]:.1f}, {ref[1]:.1f}) is above its horizon")
+            rows.append(h / w)
+        self.rows = np.array(rows)  # (R, 2, 3)
+
+    def segments(self, num: np.ndarray, den: np.ndarray) -> np.ndarray:
+        """Interval index of each point, from (N, R) numerators and homogeneous coordinates."""
+        j = self._break_matrix
+        n, d = num[:, j], den[:, j]
+        beyond = (n >= self.breaks * d) | (d <= 0)  # d_j >= b_k, or above that matrix's horizon
+        return beyond.sum(axis=1)
+
+    def split(self, num, den, kd):
+        """(lower index, upper index, upper weight w) per point."""
+        seg = self.segments(num, den)
+        lo, hi = self._lower[seg], self._upper[seg]
+        rows = np.arange(len(num))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d_lo = num[rows, lo] / den[rows, lo]
+            d_hi = num[rows, hi] / den[rows, hi]
+            a = np.maximum(d_hi - self.near[hi], 0.0)
+            b = np.maximum(self.far[lo] - d_lo, 0.0)
+            t = np.where(a + b > 0, a / (a + b), 0.0)
+        t = np.where(lo == hi, 0.0, t)
+        w = np.where(t <= 0.5, 2.0 * t * kd, kd + (2.0 * t - 1.0) * (1.0 - kd))
+        return lo, hi, w, seg
+
+    def weights(self, num, den, kd) -> np.ndarray:
+        """(N, R) K for each point: sum 1, non-zero only for the ranges that cover it."""
+        lo, hi, w, _ = self.split(num, den, kd)
+        k = np.zeros(num.shape)
+        rows = np.arange(len(num))
+        k[rows, lo] = 1.0 - w
+        k[rows, hi] += w
+        return k
+
+
+class FuzzyhEstimator:
+    """FuzzyH: range matrices blended by weights from Mamdani inference on (dh, v)."""
+
+    def __init__(self, params: FuzzyhParams):
+        self.calibration = cal = load_calibration(params.calibration)
+        self.full = cal.matrix(params.full_range)
+        ranges = [cal.matrix(n) for n in params.ranges] if params.ranges is not None else cal.range_matrices()
+        ranges = sorted(ranges, key=lambda m: m.range_m)
+        if not ranges:
+            raise CalibrationError(f"{params.calibration}: no range matrices; calibrate with the range matrices (--range)")
+        try:
+            self.system = build_system(params, cal, ranges, self.full)
+        except FuzzySystemError as exc:
+            raise PipelineError(f"{NAME}: {exc}") from None
+        self.engine = MamdaniEngine(self.system)
+        self.blend = RangeBlend(ranges, self.full)
+        self.range_m = (float(self.blend.breaks[0]), float(self.blend.breaks[-1]))
+        # One matrix (3, 2R + 3) turns (u, v, 1) into every range's numerator and homogeneous
+        # coordinate, the full-range matrix's numerator and homogeneous coordinate, and the
+        # signed distance in pixels from the full-range horizon.
+        r = len(ranges)
+        full_rows = self.full.H_inv[1:3]
+        horizon = self.full.H_inv[2] * self.full.front_sign
+        line = horizon / np.hypot(horizon[0], horizon[1])  # signed pixels from the horizon, + in front
+        self._project = np.concatenate(
+            [self.blend.rows[:, 0], self.blend.rows[:, 1], full_rows, line[None]], axis=0
+        ).T.copy()
+        self._r = r
+        # Foot point (u, v, 1) from a box (x1, y1, x2, y2): one matrix product.
+        self._foot = np.array([[0.5, 0, 0], [0, 0, 0], [0.5, 0, 0], [0, 1.0, 0]])
+
+    def distances(self, uv: np.ndarray):
+        """(metres, above_horizon, extrapolated, Kd, K-parts) for (N, 2) foot points."""
+        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        p = np.concatenate([uv, np.ones((len(uv), 1))], axis=1)
+        return self._distances(p)
+
+    def _distances(self, p: np.ndarray):
+        r = self._r
+        q = p @ self._project  # (N, 2R + 3)
+        num, den = q[:, :r], q[:, r : 2 * r]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dh = q[:, 2 * r] / q[:, 2 * r + 1]
+        front = q[:, 2 * r + 2] > HORIZON_MARGIN_PX
+        kd = self.engine.evaluate(np.where(front, dh, self.full.range_m[1]), p[:, 1])
+        lo, hi, w, seg = self.blend.split(num, den, kd)
+        rows = np.arange(len(p))
+        num_b = (1.0 - w) * num[rows, lo] + w * num[rows, hi]
+        den_b = (1.0 - w) * den[rows, lo] + w * den[rows, hi]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            d = num_b / den_b
+            above = ~front | ~(den_b > 0) | ~(dh > 0) | ~(d > 0)
+        extrapolated = (seg == 0) | (seg == len(self.blend.breaks))
+        return np.where(above, np.nan, d), above, extrapolated, kd, (lo, hi, w)
+
+    def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
+        p = detections.xyxy @ self._foot
+        p[:, 2] = 1.0
+        metres, above, extrapolated, _, _ = self._distances(p)
+        reasons = np.full(len(metres), None, dtype=object)
+        reasons[extrapolated] = REASON_EXTRAPOLATED
+        reasons[above] = REASON_ABOVE_HORIZON
+        return DistanceEstimates(NAME, metres, reasons)

@@ -1,0 +1,228 @@
+"""The fast Mamdani engine: one system, evaluated for many input tuples at once.
+
+It reproduces scikit-fuzzy's ``ControlSystemSimulation`` (min for AND, max for aggregation,
+centroid defuzzification) step by step, vectorised over N inputs:
+
+1. Inputs are clipped to their universes (scikit-fuzzy's ``clip_to_bounds``) and fuzzified
+   by linear interpolation of each set sampled on the universe.
+2. Firing strength of each rule = min over its antecedent memberships: (N, R).
+3. Cut of each output set = max over the rules that conclude it: (N, T).
+4. Defuzzification exactly as scikit-fuzzy does it: the output universe is extended, per
+   input, by the points where each set's sampled membership crosses its cut level; on that
+   extended universe the aggregated membership max_t min(cut_t, mf_t(y)) is taken as linear
+   between points, and its centroid computed exactly (trapezoids).
+
+All sampled sets, interpolation tables and rule index arrays are built once, in the
+constructor; a call is a fixed, short sequence of numpy operations and no Python loop over
+inputs, rules or sets.
+
+Where no rule fires (possible only when a system's rules leave input combinations
+uncovered; see :meth:`MamdaniSystem.require_coverage`) the output is NaN, where scikit-fuzzy
+raises an error.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fuzzyh_batch.fuzzy.system import MamdaniSystem
+
+_interp = np.interp
+_TINY = 1e-300
+
+
+def _stacked_table(xs: list[np.ndarray], fs: list[np.ndarray], spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Several piecewise-linear functions as one ``np.interp`` table: function j is shifted by
+    ``j * spacing`` along x (each must span at most half the spacing) and padded flat on both
+    sides, so that a query within its own shifted domain never interpolates into a neighbour."""
+    xp, fp = [], []
+    for j, (x, f) in enumerate(zip(xs, fs)):
+        off = j * spacing
+        xp.append(np.concatenate([[off - 0.2 * spacing], x + off, [off + 0.7 * spacing]]))
+        fp.append(np.concatenate([[f[0]], f, [f[-1]]]))
+    return np.concatenate(xp), np.concatenate(fp)
+
+
+class MamdaniEngine:
+    """Vectorised evaluation of a :class:`MamdaniSystem`.
+
+    ``evaluate(x_1, ..., x_n)`` takes one array per input variable (same shape, any values;
+    they are clipped to the universes) and returns the crisp output, same shape.
+    """
+
+    def __init__(self, system: MamdaniSystem):
+        self.system = system
+        # --- fuzzification: all sets of an input in one interpolation table
+        self._inputs = []
+        for var in system.inputs:
+            u = var.universe
+            span = float(u[-1] - u[0])
+            spacing = 2.0 * span
+            rel = u - u[0]
+            xp, fp = _stacked_table([rel] * len(var.sets), list(var.memberships()), spacing)
+            # query for set j at x: (x - u0) + j * spacing
+            shifts = (np.arange(len(var.sets), dtype=np.float64) * spacing - u[0])[:, None]
+            self._inputs.append((float(u[0]), float(u[-1]), shifts, xp, fp))
+
+        # --- rules, grouped by consequent: an (Rmax, T) table of antecedent set indices per
+        # input, column t the rules of output set t (padded by repeating its first rule, which
+        # leaves the max unchanged), so one take, one min and one max give every set's cut.
+        ante, cons = system.rule_indices()
+        self._used_terms = np.unique(cons)
+        groups = [np.flatnonzero(cons == t) for t in self._used_terms]
+        width = max(len(g) for g in groups)
+        padded = np.array([np.concatenate([g, np.full(width - len(g), g[0])]) for g in groups], dtype=np.intp)
+        self._ante = [np.ascontiguousarray(ante[padded.T, k]) for k in range(ante.shape[1])]  # (Rmax, T) each
+
+        # --- output: sampled sets (used ones only: scikit-fuzzy ignores sets no rule concludes)
+        out = system.output
+        y = out.universe
+        m = out.memberships()[self._used_terms]  # (T, U)
+        self._y = y
+        t = len(m)
+        # Inverse of each set's rising and falling edge, cut level -> where the edge meets it,
+        # as one table of 2T functions (rising edges first).
+        edges_x, edges_f = [], []
+        for side in ("rise", "fall"):
+            for mt in m:
+                levels, where = _edge(mt, y, side)
+                edges_x.append(levels)
+                edges_f.append(where)
+        self._edge_offsets = np.arange(2 * t, dtype=np.float64) * 2.0
+        self._edges = _stacked_table(edges_x, edges_f, 2.0)
+        # The sets that are non-zero at each universe point (K per point) and on each universe
+        # interval (K2 per interval), with their sampled values: the aggregated membership
+        # needs only those. Interval tables are flattened (slot-major) for np.take.
+        positive = m > 0
+        terms, values = _active_sets(m, positive)
+        self._point_slots = [(np.ascontiguousarray(tk), np.ascontiguousarray(vk)) for tk, vk in zip(terms, values)]
+        on_interval = positive[:, :-1] | positive[:, 1:]
+        terms, m_left = _active_sets(m[:, :-1], on_interval)
+        _, m_right = _active_sets(m[:, 1:], on_interval)
+        n_iv = len(y) - 1
+        self._slot_offsets = (np.arange(len(terms)) * n_iv)[:, None, None]
+        self._iv_term = terms.ravel()
+        self._iv_m_left = m_left.ravel()
+        self._iv_m_slope = (m_right - m_left).ravel()
+        self._n_terms = t
+        self._y_left, self._y_right = y[:-1].copy(), y[1:].copy()
+        self._y_inner = y[1:-1].copy()
+        self._inv_width = 1.0 / np.diff(y)
+        self._weights = np.stack(_trapezoid_weights(y), axis=1)  # (U, 2): area and moment
+
+    @property
+    def output_universe(self) -> np.ndarray:
+        return self._y
+
+    def evaluate(self, *inputs) -> np.ndarray:
+        first = np.asarray(inputs[0], dtype=np.float64)
+        shape = first.shape
+        cuts = self.output_cuts(*inputs)
+        return self.defuzzify(cuts).reshape(shape)
+
+    def output_cuts(self, *inputs) -> np.ndarray:
+        """(N, T): the level at which each used output set is cut (max of its rules' firing
+        strengths), for the flattened inputs."""
+        if len(inputs) != len(self._inputs):
+            raise TypeError(f"expected {len(self._inputs)} inputs, got {len(inputs)}")
+        firing = None
+        for x, (lo, hi, shifts, xp, fp), idx in zip(inputs, self._inputs, self._ante):
+            x = np.asarray(x, dtype=np.float64).reshape(-1)
+            mu = _interp(np.minimum(np.maximum(x, lo), hi) + shifts, xp, fp)  # (S, N)
+            mu = mu.take(idx, axis=0)  # (Rmax, T, N): membership in each rule's antecedent set
+            firing = mu if firing is None else np.minimum(firing, mu, out=firing)
+        # Reducing over the leading axis is an element-wise max of slices: fast in numpy.
+        return np.ascontiguousarray(firing.max(axis=0).T)
+
+    def defuzzify(self, cuts: np.ndarray) -> np.ndarray:
+        """(N,) centroid of the aggregated output set for (N, T) cut levels."""
+        n = len(cuts)
+        # Extra universe points: where each set's rising and falling edge meets its cut.
+        pts = _interp(np.concatenate((cuts, cuts), axis=1) + self._edge_offsets, *self._edges)  # (N, 2T)
+        pts.sort(axis=1)
+        k = np.searchsorted(self._y_inner, pts, side="right")  # universe interval of each point
+        yk, yk1 = self._y_left.take(k), self._y_right.take(k)
+        # Aggregated membership g = max_t min(cut_t, mf_t): at the extra points (each set is
+        # linear on a universe interval), then at the universe points.
+        slot = k + self._slot_offsets  # (K2, N, 2T)
+        mf = self._iv_m_left.take(slot) + self._iv_m_slope.take(slot) * ((pts - yk) * self._inv_width.take(k))
+        row_t = (np.arange(n) * self._n_terms)[:, None]
+        g_pts = np.minimum(mf, cuts.take(self._iv_term.take(slot) + row_t)).max(axis=0)
+        g_base = None
+        for terms, values in self._point_slots:
+            g = np.minimum(cuts.take(terms, axis=1), values)
+            g_base = g if g_base is None else np.maximum(g_base, g, out=g_base)
+        # Area and first moment of the polyline through the universe points alone (linear in g)...
+        area_moment = g_base @ self._weights
+        # ... then insert the extra points in increasing order. Inserting p between its
+        # current neighbours L and R adds a triangle of base R - L and height
+        # g(p) - chord(p), whose centroid is at (L + p + R) / 3. R is the universe point after
+        # p; L is the previous extra point if it lies in the same interval, else y_k.
+        prev = np.empty_like(pts)
+        prev[:, 0] = -np.inf
+        prev[:, 1:] = pts[:, :-1]
+        g_prev = np.empty_like(g_pts)
+        g_prev[:, 0] = 0.0
+        g_prev[:, 1:] = g_pts[:, :-1]
+        same = prev >= yk
+        left = np.where(same, prev, yk)
+        at = k + (np.arange(n) * g_base.shape[1])[:, None]
+        g_flat = g_base.ravel()
+        g_left = np.where(same, g_prev, g_flat.take(at))
+        g_right = g_flat.take(at + 1)
+        width = yk1 - left
+        t = (pts - left) / np.maximum(width, _TINY)
+        d_area = 0.5 * width * (g_pts - g_left - (g_right - g_left) * t)
+        area = area_moment[:, 0] + d_area.sum(axis=1)
+        moment = area_moment[:, 1] + (d_area * (left + pts + yk1)).sum(axis=1) * (1.0 / 3.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(area > 0, moment / area, np.nan)
+
+
+def _edge(mt: np.ndarray, y: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray]:
+    """The rising (or falling) edge of a sampled unimodal set as (levels increasing, where):
+    from the last zero before the peak to the peak (or from the peak to the first zero after
+    it). Interpolating it at a level c gives the point where the edge crosses c, as
+    scikit-fuzzy's ``_interp_universe_fast`` finds it; levels outside the edge give its end
+    points, which are universe points already (scikit-fuzzy adds nothing there)."""
+    peak = mt.max()
+    if side == "rise":
+        top = int(np.argmax(mt == peak))
+        zeros = np.flatnonzero(mt[:top] == 0)
+        lo = int(zeros[-1]) if len(zeros) else 0
+        levels, where = mt[lo : top + 1], y[lo : top + 1]
+    else:
+        top = len(mt) - 1 - int(np.argmax(mt[::-1] == peak))
+        zeros = np.flatnonzero(mt[top:] == 0)
+        hi = top + int(zeros[0]) if len(zeros) else len(mt) - 1
+        levels, where = mt[top : hi + 1][::-1], y[top : hi + 1][::-1]
+    if len(levels) < 2:  # no edge on this side: a shoulder at the end of the universe
+        return np.array([0.0, 1.0]), np.array([where[0], where[0]])
+    return levels, where
+
+
+def _active_sets(values: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For (T, P) values and an activity mask, (K, P) set indices and values of the active
+    sets per column (K = most active in any column; padded with set 0 and value 0)."""
+    k = max(1, int(active.sum(axis=0).max()))
+    terms = np.zeros((k, values.shape[1]), dtype=np.intp)
+    vals = np.zeros((k, values.shape[1]))
+    for j in range(values.shape[1]):
+        idx = np.flatnonzero(active[:, j])
+        terms[: len(idx), j] = idx
+        vals[: len(idx), j] = values[idx, j]
+    return terms, vals
+
+
+def _trapezoid_weights(y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Weights w_a, w_m with area = g @ w_a and moment = g @ w_m for the polyline through
+    (y_i, g_i): per segment of width h, area h (g1 + g2) / 2 and moment
+    h y1 (g1 + g2) / 2 + h^2 (g2 + g1 / 2) / 3 (scikit-fuzzy's exact trapezoid centroid)."""
+    h = np.diff(y)
+    w_area = np.zeros(len(y))
+    w_moment = np.zeros(len(y))
+    w_area[:-1] += 0.5 * h
+    w_area[1:] += 0.5 * h
+    w_moment[:-1] += 0.5 * h * y[:-1] + h * h / 6.0
+    w_moment[1:] += 0.5 * h * y[:-1] + h * h / 3.0
+    return w_area, w_moment
