@@ -199,3 +199,50 @@ def draw(image: np.ndarray, overlay: Overlay, font_scale: float = 0.4) -> np.nda
             cv2.rectangle(canvas, org, (org[0] + w + 2, org[1] + line_h), (0, 0, 0), -1)
             cv2.putText(canvas, text, (org[0] + 1, org[1] + text_h + 1), font, font_scale, colour, 1, cv2.LINE_AA)
     return canvas
+
+
+# -- the overlay as viewer annotations (Foxglove ImageAnnotations, in protobuf or ROS 2) ------
+
+POINTS, LINE_LOOP, LINE_STRIP, LINE_LIST = 1, 2, 3, 4  # Foxglove PointsAnnotation types
+TEXT_COLOUR = (1.0, 1.0, 1.0)  # labels of frames without rails
+TEXT_BACKGROUND_ALPHA = 0.6
+
+
+@dataclass(slots=True)
+class PointsItem:
+    type: int
+    points: list[tuple[float, float]]
+    colour: tuple[float, float, float]
+    thickness: float
+
+
+@dataclass(slots=True)
+class TextItem:
+    position: tuple[float, float]  # bottom-left of the text (Foxglove's anchor), pixels
+    text: str
+    font_size: float
+    colour: tuple[float, float, float]
+
+
+def viewer_text_width(text: str) -> float:
+    """Width of a label in Foxglove's image panel, pixels (its font is about 0.6 em a character)."""
+    return 0.6 * FONT_SIZE_PX * len(text)
+
+
+def annotation_items(overlay: Overlay, image_size: tuple[int, int]) -> tuple[list[PointsItem], list[TextItem]]:
+    """The overlay as a viewer draws it: rails (line strips), boxes (line loops), leader lines
+    to displaced labels (line lists) and one text per label line."""
+    points = [PointsItem(LINE_STRIP, [(float(u), float(v)) for u, v in rail], COLOUR_RAILS, RAIL_THICKNESS_PX) for rail in overlay.rails]
+    texts = []
+    line_height = FONT_SIZE_PX * 1.25
+    places = layout_labels(overlay.boxes, line_height, viewer_text_width, image_size)
+    for box, place in zip(overlay.boxes, places):
+        x1, y1, x2, y2 = box.xyxy
+        points.append(PointsItem(LINE_LOOP, [(x1, y1), (x2, y1), (x2, y2), (x1, y2)], box.colour, BOX_THICKNESS_PX))
+        if place.moved:
+            corner_y = place.y + place.height if place.y < y1 else place.y
+            points.append(PointsItem(LINE_LIST, [(place.x, corner_y), place.anchor], box.colour, 1.0))
+        colour = TEXT_COLOUR if box.on_track is None else box.colour
+        for text, (tx, ty) in zip(box.lines, place.origins(line_height)):
+            texts.append(TextItem((tx, ty + FONT_SIZE_PX), text, FONT_SIZE_PX, colour))
+    return points, texts

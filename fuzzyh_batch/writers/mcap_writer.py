@@ -22,12 +22,10 @@ from __future__ import annotations
 
 import json
 import math
-import re
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
-import yaml
 from foxglove_schemas_protobuf.Color_pb2 import Color
 from foxglove_schemas_protobuf.CompressedImage_pb2 import CompressedImage
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
@@ -42,11 +40,11 @@ from pydantic import Field
 
 from fuzzyh_batch import __version__
 from fuzzyh_batch.errors import StageError
-from fuzzyh_batch.params import InputPath, StageParams
 from fuzzyh_batch.stages import OutputFiles
 from fuzzyh_batch.types import FrameResult, RecordingInfo
 from fuzzyh_batch.writers import annotate
-from fuzzyh_batch.writers.images import ImageSource, encode_compressed, frame_pixels, raw_encoding
+from fuzzyh_batch.writers.images import encode_compressed, frame_pixels, raw_encoding
+from fuzzyh_batch.writers.viewer_common import ViewerParams, field_names, jsonable, load_calibration
 
 STAGE = "writer 'mcap'"
 TOPIC_IMAGE = "/camera/image"
@@ -60,30 +58,11 @@ CALIBRATION_SCHEMA_NAME = "fuzzyh_batch.Calibration"
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 
 
-class McapParams(StageParams):
-    image_format: Literal["raw", "jpeg", "png"] = Field(
-        "jpeg",
-        description="how frames are stored: jpeg (foxglove.CompressedImage, small, lossy, 8-bit), raw "
-        "(foxglove.RawImage mono8/mono16/bgr8, lossless, about 4x larger) or png (lossless, 8 or 16 bit, "
-        "about 10 ms a 640x480 frame)",
-    )
-    image_source: ImageSource = Field(
-        "image",
-        description="which pixels to store: image (the 8-bit frame the detectors saw) or raw (the recording's "
-        "own counts, e.g. 16-bit, when the reader normalised the frame)",
-    )
-    jpeg_quality: int = Field(90, ge=1, le=100, description="JPEG quality, 1-100 (image_format jpeg)")
-    png_compression: int = Field(1, ge=0, le=9, description="PNG compression level, 0-9 (image_format png)")
+class McapParams(ViewerParams):
     chunk_compression: Literal["lz4", "zstd", "none"] = Field(
         "lz4", description="compression of the MCAP chunks (lz4 is fast, zstd smaller)"
     )
     chunk_size: int = Field(4 * 1024 * 1024, ge=1024, description="target size of an MCAP chunk, in bytes")
-    estimators_in_labels: list[str] | None = Field(
-        None, description="estimators whose distances the box labels show, in this order (null = all)"
-    )
-    calibration: InputPath | None = Field(
-        None, description="calibration file (YAML) to store in the MCAP: attachment, metadata and /calibration"
-    )
 
 
 def _stamp(ns: int) -> Timestamp:
@@ -94,26 +73,8 @@ def _colour(rgb: tuple[float, float, float], alpha: float = 1.0) -> Color:
     return Color(r=rgb[0], g=rgb[1], b=rgb[2], a=alpha)
 
 
-def _text_width(text: str) -> float:
-    """Width of a label in Foxglove's image panel, pixels (its font is about 0.6 em a character)."""
-    return 0.6 * annotate.FONT_SIZE_PX * len(text)
-
-
 def _json_number(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
-
-
-def field_names(estimators: list[str]) -> dict[str, str]:
-    """Estimator name -> its key in ``/distances`` messages: letters, digits and ``_`` only, as
-    Foxglove's message paths (Plot panel) accept (``H400-950`` -> ``H400_950``)."""
-    out: dict[str, str] = {}
-    for name in estimators:
-        key = re.sub(r"\W", "_", name, flags=re.ASCII) or "_"
-        base, k = key, 2
-        while key in out.values():
-            key, k = f"{base}_{k}", k + 1
-        out[name] = key
-    return out
 
 
 def distance_schema(estimators: list[str]) -> dict:
@@ -167,7 +128,7 @@ class McapWriter:
         known = recording.estimator_names
         annotate.check_label_estimators(STAGE, p.estimators_in_labels, known)
         if p.calibration is not None:
-            self._calibration = self._load_calibration(p.calibration)
+            self._calibration = load_calibration(STAGE, p.calibration)
         self._recording = recording
         self._path = outputs.path(f"{recording.id}.mcap")
         self._file = open(self._path, "wb")
@@ -266,48 +227,24 @@ class McapWriter:
 
     def _annotations(self, result: FrameResult, stamp: Timestamp) -> ImageAnnotations:
         overlay = annotate.overlay_for(result, self.params.estimators_in_labels)
-        msg = ImageAnnotations()
-        rails_colour = _colour(annotate.COLOUR_RAILS)
-        for rail in overlay.rails:
-            msg.points.append(
+        points, texts = annotate.annotation_items(overlay, (result.frame.width, result.frame.height))
+        background = _colour(annotate.COLOUR_TEXT_BACKGROUND, annotate.TEXT_BACKGROUND_ALPHA)
+        return ImageAnnotations(
+            points=[
                 PointsAnnotation(
-                    timestamp=stamp, type=PointsAnnotation.LINE_STRIP, outline_color=rails_colour,
-                    thickness=annotate.RAIL_THICKNESS_PX, points=[Point2(x=float(u), y=float(v)) for u, v in rail],
+                    timestamp=stamp, type=p.type, outline_color=_colour(p.colour), thickness=p.thickness,
+                    points=[Point2(x=float(x), y=float(y)) for x, y in p.points],
                 )
-            )  # fmt: skip
-        text_colour = Color(r=1.0, g=1.0, b=1.0, a=1.0)
-        background = _colour(annotate.COLOUR_TEXT_BACKGROUND, 0.6)
-        line_height = annotate.FONT_SIZE_PX * 1.25
-        size = (result.frame.width, result.frame.height)
-        places = annotate.layout_labels(overlay.boxes, line_height, _text_width, size)
-        for box, place in zip(overlay.boxes, places):
-            x1, y1, x2, y2 = box.xyxy
-            colour = _colour(box.colour)
-            msg.points.append(
-                PointsAnnotation(
-                    timestamp=stamp, type=PointsAnnotation.LINE_LOOP, outline_color=colour,
-                    thickness=annotate.BOX_THICKNESS_PX,
-                    points=[Point2(x=x1, y=y1), Point2(x=x2, y=y1), Point2(x=x2, y=y2), Point2(x=x1, y=y2)],
+                for p in points
+            ],
+            texts=[
+                TextAnnotation(
+                    timestamp=stamp, position=Point2(x=t.position[0], y=t.position[1]), text=t.text,
+                    font_size=t.font_size, text_color=_colour(t.colour), background_color=background,
                 )
-            )  # fmt: skip
-            if place.moved:  # a leader line from the displaced label to its box
-                corner_y = place.y + place.height if place.y < y1 else place.y
-                msg.points.append(
-                    PointsAnnotation(
-                        timestamp=stamp, type=PointsAnnotation.LINE_LIST, outline_color=colour, thickness=1.0,
-                        points=[Point2(x=place.x, y=corner_y), Point2(x=place.anchor[0], y=place.anchor[1])],
-                    )
-                )  # fmt: skip
-            for text, (tx, ty) in zip(box.lines, place.origins(line_height)):
-                # Foxglove anchors text at its baseline-left corner
-                msg.texts.append(
-                    TextAnnotation(
-                        timestamp=stamp, position=Point2(x=tx, y=ty + annotate.FONT_SIZE_PX), text=text,
-                        font_size=annotate.FONT_SIZE_PX, text_color=text_colour if box.on_track is None else colour,
-                        background_color=background,
-                    )
-                )  # fmt: skip
-        return msg
+                for t in texts
+            ],
+        )  # fmt: skip
 
     def _distance_messages(self, result: FrameResult, stamp: Timestamp) -> list[bytes]:
         dets = result.detections
@@ -341,17 +278,6 @@ class McapWriter:
         return out
 
     # -- calibration -------------------------------------------------------------------------
-    @staticmethod
-    def _load_calibration(path: Path) -> tuple[bytes, dict]:
-        try:
-            raw = Path(path).read_bytes()
-            content = yaml.safe_load(raw)
-        except (OSError, yaml.YAMLError) as exc:
-            raise StageError(f"{STAGE}: cannot read calibration file {path} (key 'calibration'): {exc}") from None
-        if not isinstance(content, dict):
-            raise StageError(f"{STAGE}: calibration file {path} (key 'calibration') is not a YAML mapping")
-        return raw, content
-
     def _write_calibration(self, t: int) -> None:
         if self._calibration is None:
             return
@@ -359,18 +285,5 @@ class McapWriter:
         name = Path(self.params.calibration).name
         self._writer.add_attachment(create_time=0, log_time=t, name=name, media_type="application/yaml", data=raw)
         self._writer.add_metadata("calibration", {"file": name, "yaml": raw.decode("utf-8", errors="replace")})
-        payload = json.dumps(_jsonable(content), allow_nan=False).encode()
+        payload = json.dumps(jsonable(content), allow_nan=False).encode()
         self._writer.add_message(self._calibration_channel, t, payload, t)
-
-
-def _jsonable(value):
-    """YAML content as strict JSON (NaN/inf become null; dates and other scalars become text)."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if value is None or isinstance(value, (bool, int, str)):
-        return value
-    return str(value)

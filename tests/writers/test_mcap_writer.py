@@ -22,7 +22,8 @@ from fuzzyh_batch.errors import StageError
 from fuzzyh_batch.plugins import get_registry
 from fuzzyh_batch.runner.outputs import AtomicOutputs
 from fuzzyh_batch.writers import annotate
-from fuzzyh_batch.writers.mcap_writer import McapParams, McapWriter, distance_schema, field_names
+from fuzzyh_batch.writers.mcap_writer import McapParams, McapWriter, distance_schema
+from fuzzyh_batch.writers.viewer_common import field_names
 
 TOPICS = {"/camera/image", "/camera/annotations", "/distances"}
 
