@@ -112,13 +112,7 @@ class NamedMatrix:
         """Track-plane points (N, 2) = (x, y) of image points (N, 2); NaN rows where the point
         is at or above the horizon or maps behind the camera (y <= 0)."""
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
-        q = homography.apply(self.H_inv, uv)
-        front = self.horizon_offset(uv) > HORIZON_MARGIN_PX
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xy = q[:, :2] / q[:, 2:3]
-        ok = front & np.isfinite(xy).all(axis=1) & (xy[:, 1] > 0)
-        xy[~ok] = np.nan
-        return xy
+        return _to_plane(homography.apply(self.H_inv, uv), self.horizon_offset(uv))
 
     def distance(self, uv) -> np.ndarray:
         """Distance along the track (N,) in metres of image foot points (N, 2): the y of
@@ -146,6 +140,36 @@ class NamedMatrix:
             "marks_m": list(self.marks_m),
             "H": [[float(x) for x in row] for row in self.H],
         }
+
+
+def _to_plane(q: np.ndarray, horizon_offset: np.ndarray) -> np.ndarray:
+    """(x, y) from homogeneous track-plane points q (N, 3); NaN rows at or above the horizon
+    (offset within the margin or negative) and behind the camera (y <= 0)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xy = q[:, :2] / q[:, 2:3]
+    ok = (horizon_offset > HORIZON_MARGIN_PX) & np.isfinite(xy).all(axis=1) & (xy[:, 1] > 0)
+    xy[~ok] = np.nan
+    return xy
+
+
+class MatrixSet:
+    """Several named matrices stacked, to map each image point through its own matrix in one
+    vectorised pass: ``world(which, uv)`` sends point i through ``matrices[which[i]]``."""
+
+    def __init__(self, matrices: Sequence[NamedMatrix]):
+        self.matrices = list(matrices)
+        self._h_inv = np.stack([m.H_inv for m in self.matrices])
+        self._lines = np.stack([m.front_sign * m._horizon for m in self.matrices])
+
+    def __len__(self) -> int:
+        return len(self.matrices)
+
+    def world(self, which: np.ndarray, uv) -> np.ndarray:
+        """Track-plane points (N, 2); NaN rows as :meth:`NamedMatrix.world`."""
+        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        p = np.c_[uv, np.ones(len(uv))]
+        which = np.asarray(which, dtype=np.intp)
+        return _to_plane(np.einsum("nij,nj->ni", self._h_inv[which], p), (self._lines[which] * p).sum(axis=1))
 
 
 @dataclass

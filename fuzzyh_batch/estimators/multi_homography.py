@@ -12,7 +12,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from fuzzyh_batch.calibration import NamedMatrix, consecutive_ranges, fit_range, load_calibration
+from fuzzyh_batch.calibration import MatrixSet, NamedMatrix, consecutive_ranges, fit_range, load_calibration
 from fuzzyh_batch.errors import CalibrationError
 from fuzzyh_batch.estimators.ground import CalibratedParams, plane_estimates
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, Rails
@@ -43,6 +43,7 @@ class MultiHomographyEstimator:
                 f"{params.calibration}: no range matrices; calibrate with --range, or set ranges: consecutive"
             )
         self.matrices: list[NamedMatrix] = found
+        self._stack = MatrixSet(found)
         rows = np.array([m.rows for m in found])
         self._top = rows.min(axis=1)  # far end: smaller row
         self._bottom = rows.max(axis=1)
@@ -61,10 +62,7 @@ class MultiHomographyEstimator:
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
         uv = detections.foot_points
         which = self.choose(uv[:, 1]) if len(uv) else np.zeros(0, dtype=int)
-        d = np.full(len(uv), np.nan)
-        for i in np.unique(which):
-            sel = which == i
-            d[sel] = self.matrices[i].distance(uv[sel])
+        d = self._stack.world(which, uv)[:, 1]
         with np.errstate(invalid="ignore"):
             inside = (d >= self.range_m[0] - 1e-6) & (d <= self.range_m[1] + 1e-6)
         return plane_estimates("multi-homography", d, inside)

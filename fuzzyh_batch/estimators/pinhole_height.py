@@ -47,7 +47,9 @@ class PinholeHeightEstimator:
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
         fallback = np.nan if self.default_height_m is None else self.default_height_m
-        real = np.array([self.heights_m.get(str(label), fallback) for label in detections.label], dtype=np.float64)
+        # One look-up per distinct label, not per detection.
+        labels, which = np.unique(detections.label.astype(str), return_inverse=True)
+        real = np.array([self.heights_m.get(label, fallback) for label in labels], dtype=np.float64)[which.reshape(-1)]
         px = detections.heights
         with np.errstate(divide="ignore", invalid="ignore"):
             d = np.where(px > 0, self.focal_px * real / px, np.nan)

@@ -46,3 +46,17 @@ def test_points_behind_the_distance_origin_are_nan():
 def test_empty_input_gives_empty_output(cam):
     h = calibrate(cam.marks([400, 950])).full_range
     assert h.distance(np.zeros((0, 2))).shape == (0,)
+
+
+def test_matrix_set_equals_each_matrix_alone(cam):
+    from fuzzyh_batch.calibration import MatrixSet
+
+    cal = calibrate(cam.marks([400, 500, 600, 700, 800, 900, 950]))
+    mats = list(cal.matrices.values())
+    rng = np.random.default_rng(1)
+    uv = np.c_[rng.uniform(0, 640, 300), rng.uniform(0, 480, 300)]  # many above the horizon
+    which = rng.integers(0, len(mats), 300)
+    got = MatrixSet(mats).world(which, uv)
+    want = np.stack([mats[k].world(uv[i : i + 1])[0] for i, k in enumerate(which)])
+    np.testing.assert_allclose(got, want, rtol=1e-12, equal_nan=True)
+    assert np.isnan(got[:, 1]).any() and np.isfinite(got[:, 1]).any()
