@@ -132,6 +132,18 @@ class RailTracker:
             image, v, u_pred, search, self._rail_width(gauge), sign, self.p.threshold_sigma, noise=self._noise
         )
 
+    def _measure_rows(self, image, v, rows, u_pred, gauge, sign, search) -> RidgeHits:
+        """``_measure`` on the selected rows, as hits on all rows v (nothing on the others)."""
+        got = self._measure(image, v[rows], u_pred[rows], gauge[rows], sign, search[rows])
+        u = np.full(len(v), np.nan)
+        strength = np.zeros(len(v))
+        found = np.zeros(len(v), dtype=bool)
+        u[rows], strength[rows], found[rows] = got.u, got.strength, got.found
+        if not rows.all():  # rows skipped between measured ones: strength as on the nearest
+            idx = np.flatnonzero(rows)
+            strength = np.interp(np.arange(len(v)), idx, strength[idx])
+        return RidgeHits(v, u, strength, found)
+
     def _smooth(self, v, hits: RidgeHits, gauge) -> _Measured:
         half = np.clip(0.5 * gauge, 3.0, 50.0)
         reject = np.clip(0.15 * gauge, 0.75, 3.0)
@@ -142,13 +154,16 @@ class RailTracker:
         return np.maximum(6.0, self.p.max_gap_gauges * np.nan_to_num(gauge, nan=0.0))
 
     def _follow(self, image, pred_l: RailCurve, pred_r: RailCurve, sign: float, max_shift: float):
-        """Both rails near a prediction: shift measured on the near rows, every row searched,
-        robust fit, extent, then growing above the top. None if the rails are not there."""
+        """Both rails near a prediction: every row searched (after measuring the frame's shift
+        on the near rows if the rails are off the prediction), robust fit, extent, then
+        growing above the top. None if the rails are not there."""
         h, w = image.shape
         v_top = min(pred_l.top, pred_r.top)
         # Look a gap's height above the last top at once: the rails may reach farther now.
         top_gauge = float(pred_r.at(np.array([v_top]))[0] - pred_l.at(np.array([v_top]))[0])
-        v_top = max(v_top - int(self._max_gap(np.array([top_gauge]))[0]), 0)
+        # Two gaps' height plus the end margin: where the rail really ends, growing then
+        # stops at once.
+        v_top = max(v_top - 2 * int(self._max_gap(np.array([top_gauge]))[0]) - END_MARGIN_ROWS, 0)
         v = np.arange(v_top, h, dtype=np.float64)
         ul, ur = pred_l.at(v), pred_r.at(v)
         gauge = ur - ul
@@ -158,25 +173,37 @@ class RailTracker:
         first = usable[0]
         v, ul, ur, gauge = v[first:], ul[first:], ur[first:], gauge[first:]
 
-        # Pass 1: how far has the frame moved? Wide search on rows with a comfortable gauge.
+        # Narrow band around the prediction, on every row far away; near the camera, where
+        # the rails are wide, straight and tens of rows make a metre, on every 2nd or 4th
+        # row (the fit's windows there span tens of rows anyway).
+        rows = (gauge < 30) | ((v % 2 == 0) & (gauge < 60)) | (v % 4 == 0)
         near = gauge >= 8.0
-        if near.sum() >= 8:
+        hits = [self._measure_rows(image, v, rows, u, gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0)) for u in (ul, ur)]
+        if near.sum() >= 8 and not all(self._on_target(hh, u, near & rows) for hh, u in zip(hits, (ul, ur))):
+            # The frame moved more than the band allows: measure the shift with a wide search
+            # on the near rows, then search again around the shifted prediction.
             ul = ul + self._shift(image, v, ul, gauge, near, sign, max_shift)
             ur = ur + self._shift(image, v, ur, gauge, near, sign, max_shift)
             gauge = ur - ul
-
-        # Pass 2: every row, narrow band around the corrected prediction.
-        search = np.clip(0.3 * gauge, 1.0, 4.0)
-        left = self._smooth(v, self._measure(image, v, ul, gauge, sign, search), gauge)
-        right = self._smooth(v, self._measure(image, v, ur, gauge, sign, search), gauge)
+            hits = [self._measure_rows(image, v, rows, u, gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0)) for u in (ul, ur)]
+        left, right = (self._smooth(v, hh, gauge) for hh in hits)
         if left.found.sum() < self.p.min_rows // 2 or right.found.sum() < self.p.min_rows // 2:
             return None
         left, right = self._grow(image, left, right, sign)
         return self._finish(left, right)
 
+    @staticmethod
+    def _on_target(hits: RidgeHits, u_pred: np.ndarray, near: np.ndarray) -> bool:
+        """Whether a search found the rail on most of the (measured) near rows, centred in
+        its band."""
+        ok = near & hits.found
+        if ok.sum() < 0.3 * max(near.sum(), 1):
+            return False
+        return abs(float(np.median(hits.u[ok] - u_pred[ok]))) < 0.75
+
     def _shift(self, image, v, u_pred, gauge, rows, sign, max_shift) -> np.ndarray:
         """The prediction's error on every row, as a line in v fitted to the near rows' hits."""
-        vv, uu, gg = v[rows][::2], u_pred[rows][::2], gauge[rows][::2]
+        vv, uu, gg = v[rows][::3], u_pred[rows][::3], gauge[rows][::3]
         hits = self._measure(image, vv, uu, gg, sign, np.clip(0.4 * gg, 2.0, max_shift))
         fit = robust_line(vv[hits.found], (hits.u - uu)[hits.found], min_points=6)
         if fit is None:
@@ -196,6 +223,13 @@ class RailTracker:
                 break
             tops = [self._hit_top(r) for r in rails]
             if None in tops:
+                break
+            # Cheap test first: a rail that ended well below the searched rows is done.
+            for k, r in enumerate(rails):
+                g = abs(float(_fill(rails[1].fit)[0] - _fill(rails[0].fit)[0])) if active[k] else 0.0
+                if active[k] and tops[k] - r.v[0] > self._max_gap(np.array([g]))[0] + 2:
+                    active[k] = False
+            if not any(active):
                 break
             gauge_top = self._gauge_near_top(rails)
             if gauge_top is None or gauge_top < self.p.min_gauge_px:
@@ -218,8 +252,12 @@ class RailTracker:
 
     @staticmethod
     def _hit_top(r: _Measured) -> float | None:
+        """Row of the topmost hit that is not isolated noise."""
         idx = np.flatnonzero(r.found)
-        return float(r.v[idx[0]]) if idx.size else None
+        if not idx.size:
+            return None
+        top = trim_sparse_top(r.found, int(idx[0]))
+        return float(r.v[top]) if top < len(r.v) else None
 
     def _gauge_near_top(self, rails) -> float | None:
         """Gauge (px) at the higher of the two rails' tops, from lines through each rail's top hits."""
@@ -281,12 +319,11 @@ class RailTracker:
         v0 = int(min(left.v[0], right.v[0]))
         v1 = int(max(left.v[-1], right.v[-1]))
         v = np.arange(v0, v1 + 1, dtype=np.float64)
-        ul, fl, sl = _on_rows(left, v)
-        ur, fr, sr = _on_rows(right, v)
-        # Gauge on every row from a first fit of each rail (straight across its gaps).
-        gl = _fill(robust_smooth(v, ul, fl, np.full(len(v), 8.0), 2.0)[0])
-        gr = _fill(robust_smooth(v, ur, fr, np.full(len(v), 8.0), 2.0)[0])
-        gauge = gr - gl
+        ul, fl, sl, gl = _on_rows(left, v)
+        ur, fr, sr, gr = _on_rows(right, v)
+        # Gauge on every row from the first fit of each rail (straight across its gaps, and
+        # on from the top hit on grown rows).
+        gauge = _fill(np.where(np.isfinite(gr), gr, ur)) - _fill(np.where(np.isfinite(gl), gl, ul))
         if not np.isfinite(gauge).any():
             return None
         gauge = np.where(np.isfinite(gauge), gauge, 0.0)
@@ -302,14 +339,14 @@ class RailTracker:
             top = min(top + END_MARGIN_ROWS, len(v))
             # Where a curve turns the rail flatter than MAX_SLOPE px per row, one row no
             # longer pins down u: the rail is reported up to there.
-            slope = np.abs(np.gradient(_fill(m.fit)))
-            steep = np.flatnonzero(slope[top:] > MAX_SLOPE)
-            if steep.size:
-                top = int(top + steep[-1] + 1)
             hit_rows = np.flatnonzero(m.found)
             if top >= len(v) or hit_rows.size == 0:
                 return None
             bottom = int(hit_rows[-1])
+            slope = np.abs(np.gradient(_fill(m.fit[top : bottom + 1]))) if bottom > top else np.zeros(1)
+            steep = np.flatnonzero(slope > MAX_SLOPE)
+            if steep.size:
+                top = int(top + steep[-1] + 1)
             if bottom - top + 1 < self.p.min_rows:
                 return None
             curve = m.curve(top, bottom)
@@ -332,15 +369,18 @@ def _shift_matrix(v0: float) -> np.ndarray:
     return np.array([[1.0, -2.0 * v0, v0 * v0], [0.0, 1.0, -v0], [0.0, 0.0, 1.0]])
 
 
-def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A rail's hits, hit mask, strengths and first fit on the rows v (a superset of its own)."""
     u = np.full(len(v), np.nan)
     f = np.zeros(len(v), dtype=bool)
     strength = np.zeros(len(v))
+    fit = np.full(len(v), np.nan)
     idx = (m.v - v[0]).astype(np.int64)
     u[idx] = m.u_hit
     f[idx] = m.found
     strength[idx] = m.strength
-    return u, f, strength
+    fit[idx] = m.fit
+    return u, f, strength, fit
 
 
 def _fill(u: np.ndarray) -> np.ndarray:

@@ -97,12 +97,13 @@ class RidgeHits:
     found: np.ndarray
 
 
-def sample_band(image: np.ndarray, v: np.ndarray, u_pred: np.ndarray, half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def sample_band(
+    image: np.ndarray, v: np.ndarray, u_pred: np.ndarray, half: int, slope: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The straightened band: (len(v), 2*half+1) bilinear samples on the normal of the
-    predicted curve through (u_pred(v), v), one pixel apart, offsets -half..half; a mask of
-    samples inside the image; and per row the factor that turns a normal offset into a
-    horizontal one (sqrt(1 + (du/dv)^2)), the rows' direction mattering on curves."""
-    slope = np.gradient(u_pred, v) if len(v) > 1 else np.zeros_like(u_pred)
+    predicted curve through (u_pred(v), v) (``slope`` = du/dv), one pixel apart, offsets
+    -half..half; and a mask of the samples inside the image. A normal offset k is a
+    horizontal offset k * sqrt(1 + slope^2): the rows' direction matters on curves."""
     stretch = np.sqrt(1.0 + slope * slope)
     nu, nv = 1.0 / stretch, -slope / stretch
     offsets = np.arange(-half, half + 1, dtype=np.float64)
@@ -111,7 +112,7 @@ def sample_band(image: np.ndarray, v: np.ndarray, u_pred: np.ndarray, half: int)
     band = cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     h, w = image.shape[:2]
     inside = (map_x >= 0) & (map_x <= w - 1) & (map_y >= 0) & (map_y <= h - 1)
-    return band, inside, stretch
+    return band, inside
 
 
 def search_band(
@@ -144,20 +145,26 @@ def search_band(
     if half is None:
         half = int(search.max()) + int(np.ceil(3.5 * SCALES[-1])) + 1
     search = np.minimum(search, half - 1)
-    band, inside, stretch = sample_band(image, v, u_pred, half)
+    band, inside = sample_band(image, v, u_pred, half, slope)
     scales = scale_index(np.asarray(rail_width_px, dtype=np.float64) / stretch)
     response = np.empty_like(band)
     smooth = np.empty_like(band)
     noise = {} if noise is None else noise
     for s in np.unique(scales):
         s = int(s)
-        r = ridge_filter(band, s)
-        rows = scales == s
+        # Filter only the rows of this scale (one block: the rail widens down the image),
+        # with the along-rail kernel's reach of context.
+        idx = np.flatnonzero(scales == s)
+        reach = len(_ALONG[s]) // 2
+        lo, hi = max(idx[0] - reach, 0), min(idx[-1] + reach + 1, n)
+        block = band[lo:hi]
+        r = ridge_filter(block, s)
         # Noise of this scale, measured on the band: thresholds hold for any bit depth/gain.
         if s not in noise:
             noise[s] = robust_sigma(r)
-        response[rows] = sign * r[rows] / noise[s]
-        smooth[rows] = cv2.sepFilter2D(band[rows], cv2.CV_32F, _NONE, _ALONG[s], borderType=cv2.BORDER_REFLECT)
+        response[idx] = sign * r[idx - lo] / noise[s]
+        sm = cv2.sepFilter2D(block, cv2.CV_32F, _NONE, _ALONG[s], borderType=cv2.BORDER_REFLECT)
+        smooth[idx] = sm[idx - lo]
     k = np.arange(2 * half + 1)
     window = (np.abs(k[None, :] - half) <= search[:, None]) & inside
     masked = np.where(window, response, -np.inf)
