@@ -85,7 +85,8 @@ class TextureWaves:
             gu = w * (fl * dl_du + fs * ds_du)
             gv = w * (fl * dl_dv + fs * ds_dv)
             damp = np.exp(-(gu * gu + gv * gv) / 24.0)  # variance of a box footprint: g^2/12, halved
-            out += amp * damp * np.cos(w * (fl * l + fs * s) + ph)
+            seen = damp > 1e-3  # where the wave is not averaged away
+            out[seen] += amp * damp[seen] * np.cos(w * (fl * l[seen] + fs * s[seen]) + ph)
         return out
 
 
@@ -118,25 +119,33 @@ def render_background(scenario: Scenario, camera: Camera, track: Track, origin: 
     l0 = np.where(hit, l, 0.0)
     s0 = np.where(hit, s, 0.0)
 
-    ground = temps.ground + TextureWaves(rng, scenario.scene.ground_texture_k)(l0, s0, dl_du, dl_dv, ds_du, ds_dv)
+    value = temps.ground + TextureWaves(rng, scenario.scene.ground_texture_k)(l0, s0, dl_du, dl_dv, ds_du, ds_dv)
     ballast_tex = TextureWaves(rng, 0.3 * scenario.scene.ground_texture_k, wavelengths=(0.7, 1.1, 1.7))
-    ballast_t = temps.ballast + ballast_tex(l0, s0, dl_du, dl_dv, ds_du, ds_dv)
+
+    # the track's materials, only on the pixels whose footprint can reach the track bed
+    half_b = tm.ballast_width_m / 2.0
+    sl = tm.sleepers
+    half_g, half_w = tm.gauge_m / 2.0, tm.rail_width_m / 2.0
+    reach_l = np.abs(dl_du) + np.abs(dl_dv)
+    reach_s = np.abs(ds_du) + np.abs(ds_dv)
+    widest = max(half_b, sl.length_m / 2.0, half_g + half_w)
+    near = np.nonzero(hit & (np.abs(l0) - reach_l < widest) & (s0 - reach_s < tm.visible_length_m))
+    ln, sn = l0[near], s0[near]
+    lu, lv, su, sv = dl_du[near], dl_dv[near], ds_du[near], ds_dv[near]
 
     def cov_l(lo, hi):
-        return trapezoid_coverage(l0, dl_du, dl_dv, _interval_antiderivative2, lo=lo, hi=hi)
+        return trapezoid_coverage(ln, lu, lv, _interval_antiderivative2, lo=lo, hi=hi)
 
-    track_s = trapezoid_coverage(s0, ds_du, ds_dv, _interval_antiderivative2, lo=-50.0, hi=tm.visible_length_m)
-    value = ground
-    half_b = tm.ballast_width_m / 2.0
-    value = value + cov_l(-half_b, half_b) * track_s * (ballast_t - value)
-    sl = tm.sleepers
+    track_s = trapezoid_coverage(sn, su, sv, _interval_antiderivative2, lo=-50.0, hi=tm.visible_length_m)
+    bed = value[near]
+    bed = bed + cov_l(-half_b, half_b) * track_s * (temps.ballast + ballast_tex(ln, sn, lu, lv, su, sv) - bed)
     sleeper_s = trapezoid_coverage(
-        s0, ds_du, ds_dv, _periodic_antiderivative2, period=sl.spacing_m, width=sl.width_m, phase=(sl.spacing_m - sl.width_m) / 2.0
+        sn, su, sv, _periodic_antiderivative2, period=sl.spacing_m, width=sl.width_m, phase=(sl.spacing_m - sl.width_m) / 2.0
     )
-    value = value + cov_l(-sl.length_m / 2, sl.length_m / 2) * sleeper_s * track_s * (temps.sleepers - value)
-    half_g, half_w = tm.gauge_m / 2.0, tm.rail_width_m / 2.0
+    bed = bed + cov_l(-sl.length_m / 2, sl.length_m / 2) * sleeper_s * track_s * (temps.sleepers - bed)
     rails = cov_l(-half_g - half_w, -half_g + half_w) + cov_l(half_g - half_w, half_g + half_w)
-    value = value + np.clip(rails, 0, 1) * track_s * (temps.rails - value)
+    bed = bed + np.clip(rails, 0, 1) * track_s * (temps.rails - bed)
+    value[near] = bed
 
     # atmosphere: distant surface fades towards the air temperature
     tau = np.exp(-np.where(hit, t * ray_len, 0.0) / scenario.scene.attenuation_length_m)

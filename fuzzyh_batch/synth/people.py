@@ -2,10 +2,10 @@
 
 The silhouette lies in the vertical plane through the foot point, square to the camera's line
 of sight. In plane coordinates (a across, h up, both as fractions of the body's width W and
-height H) it is a union of boxes (legs, hips, torso, arms, shoulders, neck) and an ellipse
+height H) it is a union of boxes (legs, hips, torso, arms, shoulders, neck) and a superellipse
 (head); it spans exactly a in [-W/2, W/2] and h in [0, H]. Each pixel of a person's patch is
-cast as ss x ss sub-pixel rays through the full camera model (distortion included), so the
-coverage is exact up to 1/ss^2 and far people keep their sub-pixel size.
+cast as ss*ss sub-pixel rays through the full camera model (distortion included), so far
+people keep their sub-pixel size.
 """
 
 from __future__ import annotations
@@ -26,12 +26,13 @@ _BOXES = (
     (0.00, 0.08, 0.80, 0.88),  # neck
 )
 _HEAD = (0.0, 0.935, 0.16, 0.065)  # centre a, centre h, semi-axis a, semi-axis h
+_HEAD_POWER = 4  # a superellipse: head and hair are flatter on top than an ellipse
 
 
 def silhouette(a: np.ndarray, h: np.ndarray) -> np.ndarray:
     """Whether normalised plane points (a/W, h/H) are inside the body."""
     aa = np.abs(a)
-    inside = ((a - _HEAD[0]) / _HEAD[2]) ** 2 + ((h - _HEAD[1]) / _HEAD[3]) ** 2 <= 1.0
+    inside = np.abs((a - _HEAD[0]) / _HEAD[2]) ** _HEAD_POWER + np.abs((h - _HEAD[1]) / _HEAD[3]) ** _HEAD_POWER <= 1.0
     for a0, a1, h0, h1 in _BOXES:
         inside |= (aa >= a0) & (aa <= a1) & (h >= h0) & (h < h1)
     return inside
@@ -43,8 +44,10 @@ def outline() -> np.ndarray:
     for a0, a1, h0, h1 in _BOXES:
         for a in (a0, a1, -a0, -a1):
             pts += [(a, h0), (a, h1)]
-    ang = np.linspace(0, 2 * np.pi, 73)
-    pts += list(zip(_HEAD[0] + _HEAD[2] * np.cos(ang), _HEAD[1] + _HEAD[3] * np.sin(ang)))
+    ang = np.linspace(0, 2 * np.pi, 145)
+    c, s = np.cos(ang), np.sin(ang)
+    e = 2.0 / _HEAD_POWER
+    pts += list(zip(_HEAD[0] + _HEAD[2] * np.sign(c) * np.abs(c) ** e, _HEAD[1] + _HEAD[3] * np.sign(s) * np.abs(s) ** e))
     return np.array(pts, dtype=np.float64)
 
 
@@ -80,46 +83,51 @@ class PlacedPerson:
         return float(uv[:, 0].min()), float(uv[:, 1].min()), float(uv[:, 0].max()), float(uv[:, 1].max())
 
     def coverage(self, camera: Camera, cols: np.ndarray, rows: np.ndarray, ss: int) -> np.ndarray:
-        """Share of each pixel (rows x cols) covered by the body, from ss x ss rays per pixel."""
+        """Share of each pixel (rows x cols) covered by the body, from ss*ss rays per pixel.
+
+        The rays form an "n-rooks" pattern: no two share a sub-pixel column or row, so the
+        body's many vertical and horizontal edges are resolved to 1/ss^2 of a pixel, not 1/ss."""
         # ideal normalised coordinates at the pixel corners (exact undistortion), bilinear in
         # between: over one pixel the undistortion is affine far below 1e-6 px
         cu = np.append(cols - 0.5, cols[-1] + 0.5)
         cv = np.append(rows - 0.5, rows[-1] + 0.5)
         uu, vv = np.meshgrid(cu, cv)
         x, y = camera.undistort_normalized((uu - camera.cx) / camera.fx, (vv - camera.cy) / camera.fy)
-        f = (np.arange(ss) + 0.5) / ss
-        x = _subsample(x, f)
-        y = _subsample(y, f)
+        fx, fy = rook_pattern(ss)
+        x = _bilinear(x, fx, fy)
+        y = _bilinear(y, fx, fy)
         # ray d = R^T (x, y, 1); every quantity below is a linear form in (x, y, 1)
         rel = self.foot - camera.position
         n = camera.rotation @ self.normal
         e = camera.rotation @ self.across
         z = camera.rotation[:, 2]
-        dn = n[0] * x + n[1] * y + n[2]
-        t = (rel @ self.normal) / dn
+        t = (rel @ self.normal) / (n[0] * x + n[1] * y + n[2])
         a = (t * (e[0] * x + e[1] * y + e[2]) - rel @ self.across) / self.width_m
         h = (t * (z[0] * x + z[1] * y + z[2]) - rel[2]) / self.height_m
         inside = silhouette(a, h) & (t > 0)
-        return inside.reshape(len(rows), ss, len(cols), ss).mean(axis=(1, 3))
+        return inside.mean(axis=-1)
 
 
-def _subsample(corners: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Bilinear values at fractions f of each cell of a corner grid: (R*ss, C*ss)."""
-    c00, c01 = corners[:-1, :-1], corners[:-1, 1:]
-    c10, c11 = corners[1:, :-1], corners[1:, 1:]
-    fy = f[None, :, None, None]
-    fx = f[None, None, None, :]
-    top = c00[:, None, :, None] * (1 - fx) + c01[:, None, :, None] * fx
-    bottom = c10[:, None, :, None] * (1 - fx) + c11[:, None, :, None] * fx
-    out = top * (1 - fy) + bottom * fy
-    r, c = c00.shape
-    return out.reshape(r * len(f), c * len(f))
+def rook_pattern(ss: int) -> tuple[np.ndarray, np.ndarray]:
+    """ss*ss sub-pixel sample positions in [0, 1)^2, one per sub-column and sub-row, spread
+    over the pixel like a rotated grid."""
+    n = ss * ss
+    i, j = np.divmod(np.arange(n), ss)
+    return (i * ss + j + 0.5) / n, (j * ss + i + 0.5) / n
+
+
+def _bilinear(corners: np.ndarray, fx: np.ndarray, fy: np.ndarray) -> np.ndarray:
+    """Values at fractions (fx, fy) of each cell of a corner grid: (R, C, len(fx))."""
+    c00, c01 = corners[:-1, :-1, None], corners[:-1, 1:, None]
+    c10, c11 = corners[1:, :-1, None], corners[1:, 1:, None]
+    top = c00 + (c01 - c00) * fx
+    bottom = c10 + (c11 - c10) * fx
+    return top + (bottom - top) * fy
 
 
 def supersampling(height_px: float) -> int:
-    """Rays per pixel side: more for small people, whose edges carry most of their size."""
-    if height_px < 12:
-        return 12
+    """Rays per pixel side (ss*ss rays a pixel): more for small people, whose edges carry most
+    of their size."""
     if height_px < 24:
         return 8
     if height_px < 80:

@@ -5,22 +5,25 @@ import numpy as np
 import pytest
 
 from fuzzyh_batch.synth import Renderer, load_scenario, shipped_scenarios
+from fuzzyh_batch.synth.people import silhouette
 
 
 def coverage_box(alpha: np.ndarray, r0: int, c0: int):
     """Sub-pixel bounding box of a coverage patch whose pixel (0, 0) is image pixel (r0, c0).
 
-    The side edges sit where the largest coverage of the border column says (the arms are long
-    vertical strips); the top and bottom edges where the border row's total coverage, relative
-    to the row next to it, says (feet and head are narrower than a pixel at long range)."""
+    An edge lies inside its border pixel line: at the side edges, the border column's largest
+    coverage is the share of the column covered (the arms are long vertical strips); at the top
+    and bottom, the fullest pixel of the border row, relative to the pixel next to it inside
+    the body, says how much of the row is covered (head and feet narrower than a pixel)."""
     on = alpha > 0.005
     cols, rows = np.flatnonzero(on.any(axis=0)), np.flatnonzero(on.any(axis=1))
-    cmax, rsum = alpha.max(axis=0), alpha.sum(axis=1)
+    cmax = alpha.max(axis=0)
     j0, j1, i0, i1 = cols[0], cols[-1], rows[0], rows[-1]
     x1 = c0 + j0 + 0.5 - cmax[j0]
     x2 = c0 + j1 - 0.5 + cmax[j1]
-    y1 = r0 + i0 + 0.5 - min(rsum[i0] / rsum[i0 + 1], 1.0)
-    y2 = r0 + i1 - 0.5 + min(rsum[i1] / rsum[i1 - 1], 1.0)
+    top, bottom = np.argmax(alpha[i0]), np.argmax(alpha[i1])
+    y1 = r0 + i0 + 0.5 - min(alpha[i0, top] / alpha[i0 + 1, top], 1.0)
+    y2 = r0 + i1 - 0.5 + min(alpha[i1, bottom] / alpha[i1 - 1, bottom], 1.0)
     return x1, y1, x2, y2
 
 
@@ -31,31 +34,86 @@ def iou(a, b):
     return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
 
 
-@pytest.mark.parametrize("name", shipped_scenarios())
-def test_truth_boxes_fit_the_rendered_people(name, clean_scenario):
+def person_coverage(r: Renderer, index: int, temperature_c: float) -> np.ndarray:
+    """Share of each pixel covered by the (only) person, from a clean 16-bit render with and
+    without the person: frame = background + coverage * (person - background)."""
+    with_person = r.frame(index).raw.astype(np.float64) / 100.0 - 273.15
+    empty = r.frame(index, people=False).raw.astype(np.float64) / 100.0 - 273.15
+    return (with_person - empty) / (temperature_c - empty)
+
+
+def each_person(name, clean_scenario, min_height_px):
+    """(renderer with only that person, person, frame index, truth) for each person of a
+    shipped scenario, at the first and last frame."""
     base = clean_scenario(name, camera={"bit_depth": 16})
-    checked = 0
     for person in base.people:
-        scn = base.with_overrides(people=[person.model_dump()])
-        r = Renderer(scn)
+        r = Renderer(base.with_overrides(people=[person.model_dump()]))
         for index in (0, r.frame_count - 1):
             truth = r.truth(index)
-            if not truth or truth[0].height_px < 6 or truth[0].truncated:
-                continue
-            with_person = r.frame(index).raw.astype(np.float64) / 100.0 - 273.15
-            empty = r.frame(index, people=False).raw.astype(np.float64) / 100.0 - 273.15
-            alpha = (with_person - empty) / (person.temperature_c - empty)
-            x1, y1, x2, y2 = truth[0].box
-            r0, c0 = max(int(y1) - 3, 0), max(int(x1) - 3, 0)
-            patch = alpha[r0 : int(y2) + 4, c0 : int(x2) + 4]
-            # nothing of the person outside the patch
-            outside = np.abs(with_person - empty) > 0.02
-            outside[r0 : int(y2) + 4, c0 : int(x2) + 4] = False
-            assert not outside.any()
-            box = coverage_box(patch, r0, c0)
-            assert iou(box, truth[0].box) >= 0.9, (name, person.id, box, truth[0].box)
-            checked += 1
-    assert checked >= 3
+            if truth and truth[0].height_px >= min_height_px and not truth[0].truncated:
+                yield r, person, index, truth[0]
+
+
+def zoomed(scn, box, factor):
+    """The same scene through a lens ``factor`` times longer, cropped to a window around a
+    native box: native point u maps to factor * (u + 0.5) - 0.5 - factor * c0."""
+    c0, r0 = int(np.floor(box[0])) - 2, int(np.floor(box[1])) - 2
+    c1, r1 = int(np.ceil(box[2])) + 3, int(np.ceil(box[3])) + 3
+    cam = scn.camera
+    fx, fy = cam.focal
+    cx, cy = cam.principal_point
+    change = {
+        "image_size": [factor * (c1 - c0), factor * (r1 - r0)],
+        "fx": fx * factor,
+        "fy": fy * factor,
+        "cx": factor * (cx + 0.5) - 0.5 - factor * c0,
+        "cy": factor * (cy + 0.5) - 0.5 - factor * r0,
+    }
+    return scn.with_overrides(camera=change), (c0, r0)
+
+
+@pytest.mark.parametrize("name", shipped_scenarios())
+def test_truth_boxes_fit_the_rendered_people(name, clean_scenario):
+    """IoU of each truth box with the box of the pixels the person covers by half or more,
+    rendered through an 8x longer lens (so pixels are 1/8 of a native pixel)."""
+    factor = 8
+    checked = 0
+    for r, person, index, truth in each_person(name, clean_scenario, 6.0):
+        zscn, (c0, r0) = zoomed(r.scenario, truth.box, factor)
+        zr = Renderer(zscn)
+        alpha = person_coverage(zr, index, person.temperature_c)
+        rows, cols = np.nonzero(alpha >= 0.5)
+        zbox = (cols.min() - 0.5, rows.min() - 0.5, cols.max() + 0.5, rows.max() + 0.5)
+        native = tuple((z + 0.5) / factor - 0.5 + o for z, o in zip(zbox, (c0, r0, c0, r0)))
+        assert iou(native, truth.box) >= 0.9, (name, person.id, native, truth.box)
+        # the longer lens sees the same geometry: its own truth box is the native one, scaled
+        ztruth = zr.truth(index)[0].box
+        assert tuple((z + 0.5) / factor - 0.5 + o for z, o in zip(ztruth, (c0, r0, c0, r0))) == pytest.approx(truth.box, abs=1e-6)
+        checked += 1
+    assert checked >= 4
+
+
+@pytest.mark.parametrize("name", ["paper-site", "hilly", "angled-camera"])
+def test_native_pixels_hold_the_person_with_sub_pixel_coverage(name, clean_scenario):
+    """At native resolution: nothing of the person outside its truth box (one pixel of
+    slack), its total coverage is its silhouette's area, and where people are 8 px tall or
+    more, the box read from the anti-aliased edges matches the truth box."""
+    grid = (np.arange(800) + 0.5) / 800
+    aa, hh = np.meshgrid(grid - 0.5, grid)
+    area_share = silhouette(aa, hh).mean()  # of the W x H rectangle
+    for r, person, index, truth in each_person(name, clean_scenario, 6.0):
+        alpha = person_coverage(r, index, person.temperature_c)
+        x1, y1, x2, y2 = truth.box
+        r0, c0 = int(np.floor(y1 + 0.5)) - 1, int(np.floor(x1 + 0.5)) - 1
+        r1, c1 = int(np.floor(y2 + 0.5)) + 2, int(np.floor(x2 + 0.5)) + 2
+        outside = np.abs(alpha) > 1e-3
+        outside[r0:r1, c0:c1] = False
+        assert not outside.any()
+        patch = alpha[r0:r1, c0:c1]
+        assert patch.max() <= 1.0 + 1e-3 and patch.min() >= -1e-3
+        assert patch.sum() == pytest.approx(area_share * (x2 - x1) * (y2 - y1), rel=0.03)
+        if truth.height_px >= 8:
+            assert iou(coverage_box(patch, r0, c0), truth.box) >= 0.9
 
 
 def test_far_rails_keep_their_sub_pixel_width(clean_scenario):
