@@ -4,15 +4,50 @@ Every estimator that stands on the track plane follows one rule so that no wrong
 a writer: a foot point at or above the horizon, or behind the camera, gives NaN with reason
 ``above_horizon``; a distance outside the calibrated range is given with reason
 ``extrapolated``; anything negative or non-finite left over becomes NaN (``invalid``).
+
+The calibration file is read when the pipeline is validated (so ``fuzzyh-batch validate``
+reports a broken one, or an unknown matrix name, before any frame is read) and cached by path
+and modification time, so the fresh stages the runner builds per recording do not re-read it.
 """
 
 from __future__ import annotations
 
-import numpy as np
-from pydantic import Field
+from functools import lru_cache
+from pathlib import Path
 
+import numpy as np
+from pydantic import Field, ValidationInfo, field_validator
+
+from fuzzyh_batch.calibration import Calibration, load_calibration
+from fuzzyh_batch.errors import CalibrationError
 from fuzzyh_batch.params import InputPath, StageParams
 from fuzzyh_batch.types import REASON_ABOVE_HORIZON, REASON_EXTRAPOLATED, DistanceEstimates
+
+
+def cached_calibration(path: str | Path) -> Calibration:
+    """:func:`load_calibration`, re-read only when the file changed."""
+    path = Path(path)
+    try:
+        stat = path.stat()
+    except OSError:
+        return load_calibration(path)  # raises the one-line error
+    return _load(str(path), stat.st_mtime_ns, stat.st_size)
+
+
+@lru_cache(maxsize=16)
+def _load(path: str, mtime_ns: int, size: int) -> Calibration:
+    return load_calibration(path)
+
+
+def check_calibration(path: Path | None, info: ValidationInfo) -> Calibration | None:
+    """Load the calibration while validating parameters (unless files are not checked);
+    a problem becomes a validation error on the key."""
+    if path is None or (info.context or {}).get("check_files", True) is False:
+        return None
+    try:
+        return cached_calibration(path)
+    except CalibrationError as exc:
+        raise ValueError(str(exc)) from None
 
 
 class CalibratedParams(StageParams):
@@ -21,6 +56,12 @@ class CalibratedParams(StageParams):
     calibration: InputPath = Field(
         description="calibration file written by `fuzzyh-batch calibrate` (YAML), relative to the pipeline file"
     )
+
+    @field_validator("calibration")
+    @classmethod
+    def _readable(cls, value, info: ValidationInfo):
+        check_calibration(value, info)
+        return value
 
 
 def plane_estimates(name: str, metres: np.ndarray, inside: np.ndarray) -> DistanceEstimates:

@@ -10,11 +10,11 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, ValidationInfo, field_validator
 
-from fuzzyh_batch.calibration import MatrixSet, NamedMatrix, consecutive_ranges, fit_range, load_calibration
+from fuzzyh_batch.calibration import MatrixSet, NamedMatrix, consecutive_ranges, fit_range
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.estimators.ground import CalibratedParams, plane_estimates
+from fuzzyh_batch.estimators.ground import CalibratedParams, cached_calibration, check_calibration, plane_estimates
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, Rails
 
 
@@ -28,10 +28,19 @@ class MultiHomographyParams(CalibratedParams):
         None, description="with ranges: calibration, only these matrix names (default: every range matrix)"
     )
 
+    @field_validator("matrices")
+    @classmethod
+    def _known(cls, value, info: ValidationInfo):
+        cal = check_calibration(info.data.get("calibration"), info)
+        unknown = [n for n in value or [] if cal is not None and n not in cal.matrices]
+        if unknown:
+            raise ValueError(f"no matrix {unknown[0]!r} in {cal.source}; it has: {', '.join(cal.matrices)}")
+        return value
+
 
 class MultiHomographyEstimator:
     def __init__(self, params: MultiHomographyParams):
-        cal = load_calibration(params.calibration)
+        cal = cached_calibration(params.calibration)
         if params.ranges == "consecutive":
             found = [fit_range(cal.marks, near, far, "ends") for near, far in consecutive_ranges(cal.marks)]
         elif params.matrices:

@@ -11,9 +11,9 @@ calibrated range: boxes of unknown label give NaN with reason ``unsupported``.
 from __future__ import annotations
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
-from fuzzyh_batch.calibration import load_calibration
+from fuzzyh_batch.estimators.ground import cached_calibration, check_calibration
 from fuzzyh_batch.params import InputPath, StageParams
 from fuzzyh_batch.types import REASON_INVALID, REASON_UNSUPPORTED, Detections, DistanceEstimates, Frame, Rails
 
@@ -22,6 +22,12 @@ class PinholeHeightParams(StageParams):
     calibration: InputPath | None = Field(
         None, description="calibration file; its rail marks give fy when focal_px is not set"
     )
+    @field_validator("calibration")
+    @classmethod
+    def _readable(cls, value, info: ValidationInfo):
+        check_calibration(value, info)
+        return value
+
     focal_px: float | None = Field(None, gt=0, description="vertical focal length fy, pixels (default: from the calibration)")
     heights_m: dict[str, float] = Field(
         default_factory=lambda: {"person": 1.75}, description="real height of each object class, metres"
@@ -41,7 +47,7 @@ class PinholeHeightParams(StageParams):
 
 class PinholeHeightEstimator:
     def __init__(self, params: PinholeHeightParams):
-        self.focal_px = params.focal_px if params.focal_px is not None else load_calibration(params.calibration).focal_px()
+        self.focal_px = params.focal_px if params.focal_px is not None else cached_calibration(params.calibration).focal_px()
         self.heights_m = dict(params.heights_m)
         self.default_height_m = params.default_height_m
 

@@ -18,9 +18,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
 
-from fuzzyh_batch.calibration import RailMarks, load_calibration
+from fuzzyh_batch.calibration import RailMarks
+from fuzzyh_batch.estimators.ground import cached_calibration, check_calibration
 from fuzzyh_batch.params import InputPath, StageParams
 from fuzzyh_batch.types import (
     REASON_ABOVE_HORIZON,
@@ -37,6 +38,12 @@ class RailGaugeParams(StageParams):
     calibration: InputPath | None = Field(
         None, description="calibration file: its rail marks give the gauge-to-distance law and the gauge where the frame has no rails"
     )
+    @field_validator("calibration")
+    @classmethod
+    def _readable(cls, value, info: ValidationInfo):
+        check_calibration(value, info)
+        return value
+
     focal_px: float | None = Field(None, gt=0, description="focal length, pixels: d = focal_px * gauge_m / gauge_px (default: fitted to the marks)")
     gauge_m: float | None = Field(None, gt=0, description="distance between the rails, metres (default: the calibration's, else 1.435)")
     use_frame_rails: bool = Field(True, description="measure the gauge on the frame's rails where they are found")
@@ -70,7 +77,7 @@ class MarkGauge:
 
 class RailGaugeEstimator:
     def __init__(self, params: RailGaugeParams):
-        cal = load_calibration(params.calibration) if params.calibration is not None else None
+        cal = cached_calibration(params.calibration) if params.calibration is not None else None
         self.gauge_m = params.gauge_m or (cal.gauge_m if cal else 1.435)
         self.use_frame_rails = params.use_frame_rails
         self.mark_gauge = MarkGauge(cal.marks) if cal else None

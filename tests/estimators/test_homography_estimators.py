@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 from calib_flat_track import FlatTrackCamera, build_estimator as build
 
 from fuzzyh_batch.calibration import calibrate
@@ -36,8 +37,42 @@ def test_homography_named_matrix_and_its_range(cal_path):
     r = est.estimate(FRAME, people([450, 600, 800]), None)
     np.testing.assert_allclose(r.metres, [450, 600, 800], rtol=1e-6)
     assert list(r.reasons) == [REASON_EXTRAPOLATED, None, REASON_EXTRAPOLATED]
-    with pytest.raises(CalibrationError, match="no matrix 'H1-2'"):
+    with pytest.raises(ValidationError, match="no matrix 'H1-2' in .*cal.yaml; it has: H400-950, H400-600"):
         build("homography", calibration=cal_path, matrix="H1-2")
+    with pytest.raises(ValidationError, match="no matrix 'H1-2'"):
+        build("multi-homography", calibration=cal_path, matrices=["H400-600", "H1-2"])
+
+
+@pytest.mark.parametrize("name", ["homography", "multi-homography", "pinhole-height", "rail-gauge"])
+def test_a_broken_calibration_is_a_parameter_error(tmp_path, name):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("image_size: [640, 480]\nmarks: []\nmatrices: {}\n")
+    with pytest.raises(ValidationError, match="bad.yaml: matrices: the calibration has no matrix"):
+        build(name, calibration=bad)
+
+
+def test_the_pipeline_loader_reports_a_broken_calibration(tmp_path):
+    from fuzzyh_batch.errors import PipelineError
+    from fuzzyh_batch.pipeline import load_pipeline
+
+    (tmp_path / "cal.yaml").write_text("image_size: [640, 480]\nmarks: []\nmatrices: {}\n")
+    (tmp_path / "p.yaml").write_text(
+        "reader: {use: synthetic}\ndetector: {use: hotspot}\nestimators: [{use: homography, calibration: cal.yaml}]\n"
+    )
+    with pytest.raises(PipelineError, match="calibration.*the calibration has no matrix"):
+        load_pipeline(tmp_path / "p.yaml")
+    # Not checking files (as calibrate-footage does): the file is not read.
+    assert load_pipeline(tmp_path / "p.yaml", check_files=False).estimators[0].use == "homography"
+
+
+def test_an_edited_calibration_is_read_again(tmp_path):
+    path = tmp_path / "cal.yaml"
+    calibrate(CAM.marks([400, 950])).save(path)
+    first = build("homography", calibration=path).matrix
+    assert build("homography", calibration=path).matrix is first  # cached
+    calibrate(CAM.marks([400, 950]), full_range=(400, 950), ranges=[(400, 950)]).save(path)
+    path.write_text(path.read_text().replace("H400-950", "H400-950x"))
+    assert build("homography", calibration=path).matrix.name == "H400-950x"
 
 
 @pytest.mark.parametrize("name", ["homography", "multi-homography"])
