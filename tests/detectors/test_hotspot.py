@@ -1,0 +1,195 @@
+"""The hotspot detector: warm blobs on noisy backgrounds, 8/16-bit, colour, polarity, the
+calibration height bound, parameter errors, and recall/precision on the synthetic scenarios."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from fuzzyh_batch.calibration.marks import RailMark, RailMarks
+from fuzzyh_batch.detectors.hotspot import HotspotDetector, HotspotParams
+from fuzzyh_batch.plugins import get_registry
+from fuzzyh_batch.report.matching import iou_matrix
+from fuzzyh_batch.synth import Renderer, load_scenario
+from fuzzyh_batch.types import Frame
+
+
+def warm_scene(seed: int, dtype=np.uint8, count: int = 10):
+    """A sloping, rippled background with noise and upright warm ellipses; their boxes."""
+    rng = np.random.default_rng(seed)
+    h, w = 480, 640
+    img = 40 + 30 * np.linspace(0, 1, h)[:, None] + 5 * np.sin(np.linspace(0, 6, w))[None, :] + rng.normal(0, 2.0, (h, w))
+    boxes = []
+    while len(boxes) < count:
+        ph = rng.uniform(8, 60)
+        pw = ph / rng.uniform(2.2, 3.2)
+        x, y = rng.uniform(10, w - 10 - pw), rng.uniform(10, h - 10 - ph)
+        if any(not (x + pw < b[0] - 6 or x > b[2] + 6 or y + ph < b[1] - 6 or y > b[3] + 6) for b in boxes):
+            continue
+        blob = np.zeros((h, w), np.float32)
+        centre = (int(round((x + pw / 2 - 0.5) * 16)), int(round((y + ph / 2 - 0.5) * 16)))
+        cv2.ellipse(blob, centre, (int(pw / 2 * 16), int(ph / 2 * 16)), 0, 0, 360, 1.0, -1, cv2.LINE_AA, 4)
+        img += blob * rng.uniform(15, 40)
+        boxes.append((x - 0.5, y - 0.5, x + pw - 0.5, y + ph - 0.5))  # pixel centres at integers
+    gain = 1 if dtype == np.uint8 else 200
+    return np.clip(img * gain, 0, np.iinfo(dtype).max).astype(dtype), np.array(boxes)
+
+
+def assert_all_found(dets, boxes, min_iou=0.5):
+    assert len(dets) == len(boxes), (dets.xyxy.round(1), boxes.round(1))
+    m = iou_matrix(boxes, dets.xyxy)
+    assert (m.max(axis=1) >= min_iou).all(), m.max(axis=1)
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+def test_finds_every_warm_blob_and_nothing_else(dtype):
+    det = HotspotDetector(HotspotParams())
+    for seed in range(3):
+        image, boxes = warm_scene(seed, dtype)
+        dets = det.detect(Frame("t", seed, 0, image), None)
+        assert_all_found(dets, boxes)
+        assert set(dets.label) == {"person"}
+        assert ((dets.score > 0.5) & (dets.score <= 1.0)).all()
+
+
+def test_colour_frames_and_black_hot_polarity_give_the_same_boxes():
+    image, boxes = warm_scene(7)
+    grey = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, image), None)
+    colour = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)), None)
+    inverted = HotspotDetector(HotspotParams(polarity="black_hot")).detect(Frame("t", 0, 0, 255 - image), None)
+    assert_all_found(grey, boxes)
+    np.testing.assert_allclose(colour.xyxy, grey.xyxy)
+    np.testing.assert_allclose(inverted.xyxy, grey.xyxy)
+
+
+def test_raw_counts_are_used_when_asked():
+    image16, boxes = warm_scene(3, np.uint16)
+    flat = np.full(image16.shape, 90, np.uint8)  # the normalised image shows nothing
+    frame = Frame("t", 0, 0, flat, raw=image16)
+    assert len(HotspotDetector(HotspotParams()).detect(frame, None)) == 0
+    assert_all_found(HotspotDetector(HotspotParams(use_raw=True)).detect(frame, None), boxes)
+
+
+def test_a_blank_frame_has_no_detections():
+    rng = np.random.default_rng(0)
+    noise = np.clip(rng.normal(80, 2, (480, 640)), 0, 255).astype(np.uint8)
+    assert len(HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, noise), None)) == 0
+    assert len(HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, np.zeros((480, 640), np.uint8)), None)) == 0
+
+
+def _marks_file(tmp_path):
+    # Gauge 1.435 m is 14.35 px at row 200 and 28.7 px at row 300: a 1.75 m person is 17.5 px
+    # tall with the feet at row 200 and 35 px at row 300.
+    marks = RailMarks(
+        image_size=(640, 480),
+        gauge_m=1.435,
+        marks=[
+            RailMark(distance_m=800, left=(312.825, 200), right=(327.175, 200)),
+            RailMark(distance_m=400, left=(305.65, 300), right=(334.35, 300)),
+        ],
+    )
+    path = tmp_path / "marks.yaml"
+    marks.save(path)
+    return path
+
+
+def _blob_image(boxes):
+    rng = np.random.default_rng(1)
+    img = rng.normal(60, 2, (480, 640))
+    for x1, y1, x2, y2 in boxes:
+        img[y1:y2, x1:x2] += 40
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def test_calibration_drops_blobs_of_the_wrong_height_for_their_row(tmp_path):
+    right = (100, 183, 107, 201)  # 18 px tall, feet at row 200: a person there
+    too_tall = (400, 148, 412, 201)  # 53 px tall at the same row: three times a person
+    image = _blob_image([right, too_tall])
+    plain = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, image), None)
+    bounded = HotspotDetector(HotspotParams(calibration=_marks_file(tmp_path))).detect(Frame("t", 0, 0, image), None)
+    assert len(plain) == 2
+    assert len(bounded) == 1
+    np.testing.assert_allclose(bounded.xyxy[0], [99.5, 182.5, 106.5, 200.5])
+
+
+def test_calibration_file_may_be_a_calibration_with_matrices(tmp_path):
+    import yaml
+
+    data = yaml.safe_load(_marks_file(tmp_path).read_text())
+    data["matrices"] = {"H400-800": {"h": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "range_m": [400, 800]}}
+    path = tmp_path / "calibration.yaml"
+    path.write_text(yaml.safe_dump(data))
+    det = HotspotDetector(HotspotParams(calibration=path))
+    np.testing.assert_allclose(det.profile.height_px([200.0, 300.0], 1.75), [17.5, 35.0])
+
+
+def test_parameter_errors_are_clear(tmp_path):
+    with pytest.raises(ValidationError, match="grow_sigma must not exceed threshold_sigma"):
+        HotspotParams(threshold_sigma=2.0, grow_sigma=3.0)
+    with pytest.raises(ValidationError, match="file not found"):
+        HotspotParams(calibration=tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("image_size: [640, 480]\nmarks: []\n")
+    with pytest.raises(ValidationError, match="at least two rail marks"):
+        HotspotParams(calibration=bad)
+    with pytest.raises(ValidationError, match="long_range.calibration is required"):
+        HotspotParams(long_range={"mode": "calibration"})
+    with pytest.raises(ValidationError, match="extra"):
+        HotspotParams(treshold_sigma=3)
+
+
+def test_registered_and_built_from_pipeline_parameters(tmp_path):
+    spec = get_registry().get("detector", "hotspot")
+    params = spec.params.model_validate({"threshold_sigma": 6, "calibration": "marks.yaml"}, context={"base_dir": _marks_file(tmp_path).parent})
+    detector = spec.build(params)
+    assert detector.params.calibration == tmp_path / "marks.yaml"
+    image, boxes = warm_scene(2)
+    assert len(detector.detect(Frame("t", 0, 0, image), None)) <= len(boxes)
+
+
+# --- synthetic scenarios ------------------------------------------------------------------
+
+FRAMES = np.linspace(0, 599, 12).astype(int)
+
+
+@pytest.mark.parametrize("name", ["angled-camera", "hilly", "curved"])
+def test_synthetic_scenarios_recall_and_precision(name, score):
+    r = Renderer(load_scenario(name))
+    result = score(r, HotspotDetector(HotspotParams()), FRAMES)
+    assert result.hits >= 40
+    assert result.recall >= 0.95, result
+    assert result.precision >= 0.95, result
+
+
+def test_paper_site_precision_and_recall_with_people_crossing_each_other(score):
+    # Person 5 crosses the track at 500 m in front of people at 600-700 m: in some frames
+    # three people touch in the image and merge into one blob (not separable by hotspot).
+    r = Renderer(load_scenario("paper-site"))
+    result = score(r, HotspotDetector(HotspotParams()), FRAMES)
+    assert result.precision >= 0.95, result
+    assert result.recall >= 0.85, result
+
+
+@pytest.fixture(scope="module")
+def far_site(tmp_path_factory):
+    """The paper site seen through a shorter lens: people at 700-950 m are 5-8 px tall."""
+    r = Renderer(load_scenario("paper-site").with_overrides(camera={"fx": 3000}))
+    path = tmp_path_factory.mktemp("marks") / "marks.yaml"
+    r.marks().save(path)
+    return r, path
+
+
+def test_long_range_finds_people_under_eight_pixels(far_site, score):
+    r, marks = far_site
+    plain = score(r, HotspotDetector(HotspotParams()), FRAMES)
+    closer = score(r, HotspotDetector(HotspotParams(long_range={"mode": "calibration", "calibration": marks})), FRAMES)
+    rails = score(r, HotspotDetector(HotspotParams(long_range={"mode": "rails"})), FRAMES, rails_hint=True)
+    assert plain.small_total >= 20
+    assert plain.small_recall < 0.6, plain
+    assert closer.small_recall >= 0.85, closer
+    assert rails.small_recall >= 0.85, rails
+    # One frame has the crossing person touching another in the crop: two poor boxes.
+    assert closer.precision >= 0.9 and rails.precision >= 0.9
+    assert closer.recall >= plain.recall
