@@ -101,3 +101,17 @@ def test_ros_field_names_are_valid_ros_identifiers():
     assert ros_field_names(["H400-950", "FuzzyH", "2d", "h400_950"]) == {
         "H400-950": "h400_950", "FuzzyH": "fuzzyh", "2d": "e_2d", "h400_950": "h400_950_2",
     }  # fmt: skip
+
+
+def test_the_rosbag_reader_reads_the_frames_back(tmp_path):
+    """A run's bag is an input for another run: same pixels, same times."""
+    bag, results = write_bag(tmp_path, make_results(n=3, size=(160, 120)), image_format="png")
+    spec = get_registry().get("reader", "rosbag")
+    reader = spec.build(spec.params())
+    assert reader.recordings(bag) == [bag]
+    source = reader.open(bag)
+    frames = list(source)
+    source.close()
+    assert [f.timestamp_ns for f in frames] == [r.frame.timestamp_ns for r in results]
+    for f, r in zip(frames, results):
+        np.testing.assert_array_equal(f.image, r.frame.image)
