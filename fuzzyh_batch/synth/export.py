@@ -16,7 +16,8 @@ from fuzzyh_batch.synth.render import Renderer
 from fuzzyh_batch.types import Frame
 
 TRUTH_COLUMNS = ["recording", "frame", "timestamp_s", "object", "distance_m", "lateral_m", "x1", "y1", "x2", "y2", "foot_u", "foot_v"]
-FORMATS = ("video", "mcap", "bag", "truth", "marks")
+FORMATS = ("video", "mkv", "mcap", "bag", "truth", "marks")
+DEFAULT_FORMATS = ("video", "mcap", "bag", "truth", "marks")
 DEFAULT_TOPIC = "/thermal/image_raw"
 FRAME_ID = "thermal_camera"
 # bag message times: this instant (2025-01-01T00:00:00Z) plus the frame's time in the recording
@@ -49,13 +50,17 @@ class TruthCsv:
 
 
 class VideoFile:
-    """The 8-bit image of each frame (16-bit scenarios: the normalised image) in an MP4."""
+    """The 8-bit image of each frame (16-bit scenarios: the normalised image) in a video file:
+    MP4 (MPEG-4 part 2, lossy: it smooths the sensor noise) or, with ``lossless``, Matroska
+    with FFV1 (every pixel as rendered)."""
 
-    def __init__(self, path: Path, renderer: Renderer):
+    def __init__(self, path: Path, renderer: Renderer, lossless: bool = False):
         w, h = renderer.image_size
-        self._writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), renderer.fps, (w, h), isColor=False)
+        fourcc = cv2.VideoWriter_fourcc(*("FFV1" if lossless else "mp4v"))
+        self._writer = cv2.VideoWriter(str(path), fourcc, renderer.fps, (w, h), isColor=False)
         if not self._writer.isOpened():
-            raise ExportError(f"{path}: OpenCV cannot write an MP4 video here (no mp4v encoder?)")
+            codec = "FFV1" if lossless else "mp4v"
+            raise ExportError(f"{path}: OpenCV cannot write this video here (no {codec} encoder)")
 
     def write(self, frame: Frame) -> None:
         self._writer.write(frame.image)
@@ -132,13 +137,13 @@ class Ros1Bag:
 
 def output_names(name: str) -> dict[str, str]:
     """File (or folder) name of each format in the output folder."""
-    return {"video": f"{name}.mp4", "mcap": f"{name}_ros2", "bag": f"{name}.bag", "truth": "truth.csv", "marks": "marks.yaml"}
+    return {"video": f"{name}.mp4", "mkv": f"{name}.mkv", "mcap": f"{name}_ros2", "bag": f"{name}.bag", "truth": "truth.csv", "marks": "marks.yaml"}
 
 
 def export(
     renderer: Renderer,
     out_dir: str | Path,
-    formats: Iterable[str] = FORMATS,
+    formats: Iterable[str] = DEFAULT_FORMATS,
     *,
     topic: str = DEFAULT_TOPIC,
     progress: Callable[[int], None] | None = None,
@@ -162,7 +167,13 @@ def export(
         renderer.marks().save(paths["marks"])
     sinks = []
     try:
-        makers = {"video": VideoFile, "truth": TruthCsv, "mcap": lambda p, r: Ros2Bag(p, r, topic), "bag": lambda p, r: Ros1Bag(p, r, topic)}
+        makers = {
+            "video": VideoFile,
+            "mkv": lambda p, r: VideoFile(p, r, lossless=True),
+            "truth": TruthCsv,
+            "mcap": lambda p, r: Ros2Bag(p, r, topic),
+            "bag": lambda p, r: Ros1Bag(p, r, topic),
+        }
         for f in formats:
             if f in makers:
                 sinks.append(makers[f](paths[f], renderer))

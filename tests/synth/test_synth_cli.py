@@ -72,12 +72,18 @@ def test_synth_writes_video_bags_truth_and_marks(tmp_path):
 
 @pytest.mark.e2e
 def test_synth_writes_only_the_chosen_formats_of_an_8_bit_scenario(tmp_path):
-    result = CliRunner().invoke(cli, ["-q", "synth", "paper-site", "-o", str(tmp_path), "--duration", "0.05", "--format", "mcap", "--format", "marks"])
+    args = ["-q", "synth", "paper-site", "-o", str(tmp_path), "--duration", "0.05", "--format", "mcap", "--format", "mkv"]
+    result = CliRunner().invoke(cli, args)
     assert result.exit_code == 0, result.output
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["marks.yaml", "paper-site_ros2", "scenario.yaml"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["paper-site.mkv", "paper-site_ros2", "scenario.yaml"]
+    frames = list(Renderer(load_scenario("paper-site").with_overrides(duration_s=0.05)))
     msgs = read_bag_images(tmp_path / "paper-site_ros2")
     assert [m[1] for m in msgs] == ["mono8"] * 3
-    assert np.array_equal(msgs[0][3], Renderer(load_scenario("paper-site").with_overrides(duration_s=0.05)).frame(0).image)
+    assert np.array_equal(msgs[0][3], frames[0].image)
+    cap = cv2.VideoCapture(str(tmp_path / "paper-site.mkv"))
+    for frame in frames:  # the lossless video holds every pixel as rendered
+        ok, img = cap.read()
+        assert ok and np.array_equal(img[..., 0], frame.image)
 
 
 def test_unknown_scenario_is_a_one_line_error(tmp_path):
