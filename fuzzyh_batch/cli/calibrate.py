@@ -30,9 +30,10 @@ def format_report(cal: Calibration) -> list[str]:
     rows = mark_errors(cal)
     lines = [f"{'matrix':<12} {'mark_m':>8} {'estimate_m':>11} {'error_m':>9} {'error_%':>8}"]
     for r in rows:
-        est = "nan" if np.isnan(r["estimate_m"]) else f"{r['estimate_m']:.2f}"
-        err = "nan" if np.isnan(r["error_m"]) else f"{r['error_m']:+.2f}"
-        pct = "nan" if np.isnan(r["error_m"]) else f"{100 * r['error_m'] / r['mark_m']:+.2f}"
+        # round() + 0.0 turns a rounded -0.0 into 0.0: no "-0.000" in the table.
+        est = "nan" if np.isnan(r["estimate_m"]) else f"{r['estimate_m']:.3f}"
+        err = "nan" if np.isnan(r["error_m"]) else f"{round(r['error_m'], 3) + 0.0:+.3f}"
+        pct = "nan" if np.isnan(r["error_m"]) else f"{round(100 * r['error_m'] / r['mark_m'], 3) + 0.0:+.3f}"
         note = "" if r["in_range"] else "  (outside its range)"
         lines.append(f"{r['matrix']:<12} {r['mark_m']:>8g} {est:>11} {err:>9} {pct:>8}{note}")
     lines.append("")
