@@ -1,9 +1,10 @@
-"""Milliseconds per frame of the mcap and video writers at 640x480.
+"""Milliseconds per frame of the mcap and video writers (and rosbag2) at 640x480.
 
 Frames come from the synthetic ``paper-site`` scenario (thermal-like 8-bit 640x480, people from
 950 m in, rails), with boxes and two estimators' distances from its truth; they are rendered
 before timing, so only the writers are measured (open + every write + close, divided by the
-frame count). Each configuration is run ``--repeat`` times and the best is kept.
+frame count). Each configuration is run once to warm up, then ``--repeat`` times, and the best
+is kept.
 
     /work/venv/bin/python benchmarks/bench_writers.py [--frames 120] [--repeat 3]
 
@@ -23,6 +24,7 @@ from fuzzyh_batch.runner.outputs import AtomicOutputs
 from fuzzyh_batch.synth import Renderer, load_scenario
 from fuzzyh_batch.types import Detections, DistanceEstimates, FrameResult, RecordingInfo
 from fuzzyh_batch.writers.mcap_writer import McapParams, McapWriter
+from fuzzyh_batch.writers.rosbag2_writer import Rosbag2Params, Rosbag2Writer
 from fuzzyh_batch.writers.video_writer import VideoParams, VideoWriter
 
 ESTIMATORS = ["H400-950", "fuzzyh"]
@@ -48,7 +50,7 @@ def frame_results(frames: int) -> list[FrameResult]:
 
 def ms_per_frame(make_writer, results: list[FrameResult], repeat: int) -> tuple[float, int]:
     best, size = float("inf"), 0
-    for _ in range(repeat):
+    for attempt in range(repeat + 1):  # the first run warms caches and imports: not counted
         with tempfile.TemporaryDirectory() as tmp:
             outputs = AtomicOutputs(Path(tmp))
             writer = make_writer()
@@ -58,8 +60,9 @@ def ms_per_frame(make_writer, results: list[FrameResult], repeat: int) -> tuple[
                 writer.write(result)
             writer.close()
             elapsed = time.perf_counter() - start
-            size = sum(p.stat().st_size for p in outputs.commit())
-        best = min(best, elapsed)
+            size = sum(f.stat().st_size for p in outputs.commit() for f in ([p] if p.is_file() else p.rglob("*")))
+        if attempt:
+            best = min(best, elapsed)
     return 1e3 * best / len(results), size // len(results)
 
 
@@ -76,6 +79,7 @@ def main() -> None:
         "mcap raw mono8, lz4": lambda: McapWriter(McapParams(image_format="raw")),
         "mcap raw mono8, zstd": lambda: McapWriter(McapParams(image_format="raw", chunk_compression="zstd")),
         "mcap png level 1": lambda: McapWriter(McapParams(image_format="png")),
+        "rosbag2 (default: jpeg q90)": lambda: Rosbag2Writer(Rosbag2Params()),
         "video (default: mp4v)": lambda: VideoWriter(VideoParams()),
     }
     figures = {}
