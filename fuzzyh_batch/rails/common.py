@@ -8,7 +8,9 @@ from pydantic import Field
 
 from fuzzyh_batch.params import InputPath, StageParams
 
-Polarity = Literal["auto", "white-hot", "black-hot"]
+# How the rails look against the ballast, whatever the palette: at night rails are usually
+# colder than the ballast, which is dark on a white-hot palette and bright on a black-hot one.
+Polarity = Literal["auto", "bright", "dark"]
 
 
 class RailFinderParams(StageParams):
@@ -31,8 +33,8 @@ class RidgeFinderParams(RailFinderParams):
     gauge_m: float = Field(1.435, gt=0, description="track gauge in metres (the calibration's gauge_m wins when given)")
     polarity: Polarity = Field(
         "auto",
-        description="'white-hot': rails warmer (brighter) than the ballast; 'black-hot': colder (darker); "
-        "'auto': whichever gives the stronger pair of rails",
+        description="how the rails look in the image: 'bright' (brighter than the ballast around them), 'dark' "
+        "(darker), or 'auto' (whichever gives the longer pair of rails; kept while they are followed)",
     )
     threshold_sigma: float = Field(
         3.0, gt=0, description="ridge response a row needs to count as rail, in noise standard deviations"
@@ -45,5 +47,5 @@ class RidgeFinderParams(RailFinderParams):
 
 
 def sign_options(polarity: Polarity) -> tuple[float, ...]:
-    """Ridge signs to try: +1 finds warm rails, -1 cold ones."""
-    return {"white-hot": (1.0,), "black-hot": (-1.0,), "auto": (1.0, -1.0)}[polarity]
+    """Ridge signs to try: +1 finds bright rails, -1 dark ones."""
+    return {"bright": (1.0,), "dark": (-1.0,), "auto": (1.0, -1.0)}[polarity]

@@ -22,10 +22,11 @@ from pydantic import Field
 from fuzzyh_batch.rails.common import RidgeFinderParams, sign_options
 from fuzzyh_batch.rails.fit import extent_from_bottom, robust_line, trim_sparse_top
 from fuzzyh_batch.rails.marks_rails import load_rail_marks
-from fuzzyh_batch.rails.ridge import ridge_filter, robust_sigma, search_band, working_image
+from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, SCALES, ridge_filter, robust_sigma, search_band, working_image
 from fuzzyh_batch.types import Frame, Rails
 
 MAX_SEGMENTS = 80
+SCALE = 1  # index into SCALES: rails one to a few pixels wide
 
 
 class HoughParams(RidgeFinderParams):
@@ -56,9 +57,16 @@ class HoughFinder:
     def _find(self, image: np.ndarray, sign: float) -> tuple[float, Rails] | None:
         p = self.params
         h, w = image.shape
-        response = ridge_filter(image, 1)
+        response = ridge_filter(image, SCALE)
         z = sign * response / robust_sigma(response)
         ridge = (z >= p.threshold_sigma) & (z >= np.roll(z, 1, axis=1)) & (z >= np.roll(z, -1, axis=1))
+        # A rail has ballast of about the same brightness on both sides; the edge of the
+        # ballast bed or of a person does not.
+        smooth = cv2.GaussianBlur(image, (1, 0), sigmaX=0.1, sigmaY=ALONG_SIGMAS[SCALE])
+        d = int(np.ceil(2.0 * SCALES[SCALE])) + 1
+        left, right = np.roll(smooth, d, axis=1), np.roll(smooth, -d, axis=1)
+        depth = sign * (smooth - 0.5 * (left + right))
+        ridge &= np.abs(left - right) <= 1.5 * np.maximum(depth, 0.0)
         segs = cv2.HoughLinesP(
             ridge.astype(np.uint8) * 255, 1, np.pi / 360, threshold=p.min_segment_px,
             minLineLength=p.min_segment_px, maxLineGap=p.max_segment_gap_px,

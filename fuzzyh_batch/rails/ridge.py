@@ -1,8 +1,9 @@
 """Ridge search along a predicted rail: the measuring step every rail finder shares.
 
-A rail in a thermal frame is a thin line a few counts warmer (white-hot) or colder (black-hot)
-than the ballast. Across the rail, the image profile is a ridge; its centre is where the
-second derivative across it is most negative (warm) or most positive (cold).
+A rail in a thermal frame is a thin line a few counts brighter or darker than the ballast
+(warmer or colder, shown on a white-hot or black-hot palette). Across the rail, the image
+profile is a ridge; its centre is where the second derivative across it is most negative
+(bright rail) or most positive (dark rail).
 
 Rather than filtering the whole frame, the image is resampled into a *straightened band*
 around the predicted rail: row i of the band holds the pixels u_pred(v_i) + k - b, k = 0..2b.
@@ -55,7 +56,7 @@ def _kernels(sigma: float) -> np.ndarray:
     x = np.arange(-r, r + 1, dtype=np.float64)
     g = np.exp(-0.5 * (x / sigma) ** 2)
     g /= g.sum()
-    # Scale-normalised negative second derivative: a warm ridge gives a positive peak.
+    # Scale-normalised negative second derivative: a bright ridge gives a positive peak.
     d2 = -(x**2 / sigma**4 - 1.0 / sigma**2) * g * sigma**2
     d2 -= d2.mean()  # zero DC: flat ground gives exactly zero
     return d2.astype(np.float32)
@@ -69,7 +70,7 @@ _NONE = np.ones((1, 1), np.float32)
 def ridge_filter(patch: np.ndarray, scale: int, along: bool = True) -> np.ndarray:
     """Across-rail ridge response of a (straightened) patch at SCALES[scale]: smoothing along
     axis 0 (unless ``along`` is False), negative second derivative along axis 1 (positive on
-    warm ridges)."""
+    bright ridges)."""
     ky = _ALONG[scale] if along else _NONE
     return cv2.sepFilter2D(patch, cv2.CV_32F, _D2[scale], ky, borderType=cv2.BORDER_REFLECT)
 
@@ -129,7 +130,7 @@ def search_band(
     """Find the rail's ridge on consecutive rows ``v`` within ``search_px`` (horizontally)
     of ``u_pred``; ``rail_width_px`` is the rail's horizontal width.
 
-    ``sign`` +1 looks for warm rails, -1 for cold ones. A hit must be a local maximum of the
+    ``sign`` +1 looks for bright rails, -1 for dark ones. A hit must be a local maximum of the
     response, inside the search window, at least ``threshold`` noise sigmas strong.
     Fully vectorised: one remap, one small filter per scale, masked argmax per row.
     ``noise`` (scale index -> response sigma) is measured on this band where missing and
@@ -184,14 +185,18 @@ def search_band(
 
 
 def _symmetric(smooth: np.ndarray, best: np.ndarray, scales: np.ndarray, sign: float) -> np.ndarray:
-    """Whether the ground is about as warm on both sides of each row's ridge as a rail
-    lying on ballast would have it. Beside a warm person (or any bright blob) the second
-    derivative also peaks, on its cold flank; there one side is far warmer than the other."""
+    """Whether the ground is about as bright on both sides of each row's ridge as a rail
+    lying on ballast would have it. Beside a warm person (any bright blob) the second
+    derivative also peaks, on its dark flank; there one side is far brighter than the other."""
     n, width = smooth.shape
     rows = np.arange(n)
     d = np.ceil(2.0 * SCALES[scales]).astype(np.int64) + 1
     left = smooth[rows, np.clip(best - d, 0, width - 1)]
     right = smooth[rows, np.clip(best + d, 0, width - 1)]
     centre = smooth[rows, best]
-    depth = sign * (centre - 0.5 * (left + right))
-    return np.abs(left - right) <= np.maximum(depth, 0.0) * 1.5
+    sides = 0.5 * (left + right)
+    depth = np.maximum(sign * (centre - sides), 0.0)
+    # ... and the sides are the ground of the band (its median), not two bright people with
+    # a dark gap between them.
+    ground = np.median(smooth, axis=1)
+    return (np.abs(left - right) <= 1.5 * depth) & (np.abs(sides - ground) <= 0.5 * depth)

@@ -96,3 +96,67 @@ def rail_errors(found: Rails, truth: Rails, min_gauge_px: float = 4.0) -> tuple[
 @pytest.fixture
 def errors_of():
     return rail_errors
+
+
+@dataclass
+class ScenarioScore:
+    """How a rail finder did on frames of a synthetic scenario."""
+
+    frames: int
+    found: int  # frames where both rails were reported
+    frame_errors: list[float]  # mean |u error| per frame, px, rows with true gauge >= 4 px
+    row_error_max: float  # worst row of the mean |u error| over frames, px
+    coverage: float  # fraction of the true rows (gauge >= 4 px) reported, over all frames
+    above_max: float  # most rows reported above the true top of the rails
+
+    @property
+    def found_fraction(self) -> float:
+        return self.found / self.frames
+
+
+def score_scenario(finder, renderer, indices, frame_of=None) -> ScenarioScore:
+    """Run ``finder`` on the frames ``indices`` in order (it may keep state between them) and
+    compare with the renderer's exact rails. ``frame_of`` may alter each frame."""
+    indices = list(indices)
+    h = renderer.image_size[1]
+    row_sum, row_n = np.zeros(h), np.zeros(h)
+    found, errors, covered, total, above = 0, [], 0, 0, 0.0
+    for i in indices:
+        frame = renderer.frame(i)
+        if frame_of is not None:
+            frame = frame_of(frame)
+        got = finder.find(frame)
+        truth = renderer.rails(i)
+        v = np.arange(np.ceil(truth.top_row), np.floor(truth.bottom_row) + 1)
+        tl, tr = truth.u_at(v)
+        v = v[(tr - tl) >= 4.0]
+        tl, tr = truth.u_at(v)
+        total += 2 * len(v)
+        if got is None:
+            continue
+        found += 1
+        gl, gr = got.u_at(v)
+        err = np.abs(np.stack([gl - tl, gr - tr]))
+        ok = np.isfinite(err)
+        covered += int(ok.sum())
+        errors.append(float(err[ok].mean()) if ok.any() else float("nan"))
+        rows = v.astype(np.int64)
+        for side in range(2):
+            np.add.at(row_sum, rows[ok[side]], err[side][ok[side]])
+            np.add.at(row_n, rows[ok[side]], 1)
+        above = max(above, truth.top_row - got.top_row)
+    with np.errstate(invalid="ignore"):
+        row_mean = row_sum / row_n
+    return ScenarioScore(
+        frames=len(indices),
+        found=found,
+        frame_errors=errors,
+        row_error_max=float(np.nanmax(row_mean)) if row_n.any() else float("inf"),
+        coverage=covered / max(total, 1),
+        above_max=above,
+    )
+
+
+@pytest.fixture
+def score():
+    return score_scenario

@@ -1,0 +1,92 @@
+"""What the rail finders must show on the synthetic scenarios: both rails found in at least
+98 % of the frames, mean |u error| at most 1 px on every row where the true gauge is at
+least 4 px, nothing reported above where the rails end; on 8- and 16-bit frames, with the
+rails darker or brighter than the ballast."""
+
+import numpy as np
+import pytest
+
+from fuzzyh_batch.plugins import get_registry
+from fuzzyh_batch.rails.hough import HoughParams
+from fuzzyh_batch.rails.region_growing import RegionGrowingParams
+from fuzzyh_batch.synth import Renderer, load_scenario
+from fuzzyh_batch.types import Frame
+
+# A second of consecutive frames (tracking), then frames spread over the recording (the
+# camera has vibrated, people have moved: the finder must keep up or recover).
+SEQUENCE = list(range(0, 24)) + list(range(60, 600, 45))
+
+
+def region_growing(**params):
+    return get_registry().get("rails", "region-growing").build(RegionGrowingParams(**params))
+
+
+def assert_meets_goal(result, min_coverage):
+    assert result.found_fraction >= 0.98, result
+    assert max(result.frame_errors) <= 1.0, result
+    assert result.row_error_max <= 1.0, result
+    assert result.above_max <= 0.5, result  # never above the rails' end (half a row: the truth is sub-pixel)
+    assert result.coverage >= min_coverage, result
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize(
+    "scenario, min_coverage",
+    [("paper-site", 0.9), ("curved", 0.75), ("hilly", 0.8), ("night-noisy", 0.75)],
+)
+def test_region_growing_on_scenarios(scenario, min_coverage, score):
+    result = score(region_growing(), Renderer(load_scenario(scenario)), SEQUENCE)
+    assert_meets_goal(result, min_coverage)
+    # Far better than the goal where the image is clean.
+    if scenario in ("paper-site", "hilly"):
+        assert np.mean(result.frame_errors) <= 0.1
+
+
+@pytest.mark.e2e
+def test_region_growing_on_16_bit_counts(score):
+    """night-noisy is 16-bit: give the finder the raw radiometric counts (0.01 K) instead of
+    the display image."""
+    renderer = Renderer(load_scenario("night-noisy"))
+
+    def raw(frame: Frame) -> Frame:
+        assert frame.raw is not None and frame.raw.dtype == np.uint16
+        return Frame(frame.recording, frame.index, frame.timestamp_ns, frame.raw)
+
+    result = score(region_growing(), renderer, SEQUENCE[:12] + SEQUENCE[-4:], frame_of=raw)
+    assert_meets_goal(result, 0.75)
+
+
+def _inverted(frame: Frame) -> Frame:
+    return Frame(frame.recording, frame.index, frame.timestamp_ns, 255 - frame.image)
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize("polarity", ["auto", "bright"])
+def test_region_growing_on_bright_rails(polarity, score):
+    """The scenarios' rails are colder than the ballast (dark on white-hot); inverted (a
+    black-hot palette) they are bright. 'auto' finds them either way."""
+    renderer = Renderer(load_scenario("paper-site"))
+    result = score(region_growing(polarity=polarity), renderer, SEQUENCE[:8] + SEQUENCE[-3:], frame_of=_inverted)
+    assert_meets_goal(result, 0.9)
+
+
+def test_wrong_polarity_finds_no_rails_where_they_are():
+    """Told the rails are bright when they are dark, the finder must not report the dark
+    rails (whatever bright lines it may lock on to are elsewhere)."""
+    renderer = Renderer(load_scenario("paper-site"))
+    got = region_growing(polarity="bright").find(renderer.frame(0))
+    truth = renderer.rails(0)
+    if got is not None:
+        v = np.arange(max(got.top_row, truth.top_row), min(got.bottom_row, truth.bottom_row))
+        gl, gr = got.u_at(v)
+        tl, tr = truth.u_at(v)
+        assert np.nanmean(np.abs(gl - tl)) > 1.0 or np.nanmean(np.abs(gr - tr)) > 1.0
+
+
+@pytest.mark.e2e
+@pytest.mark.parametrize("scenario", ["paper-site", "night-noisy"])
+def test_hough_on_straight_scenarios(scenario, score):
+    finder = get_registry().get("rails", "hough").build(HoughParams())
+    frames = SEQUENCE[:6] + SEQUENCE[-8:]
+    result = score(finder, Renderer(load_scenario(scenario)), frames)
+    assert_meets_goal(result, 0.7)
