@@ -32,7 +32,9 @@ _HEAD_POWER = 4  # a superellipse: head and hair are flatter on top than an elli
 def silhouette(a: np.ndarray, h: np.ndarray) -> np.ndarray:
     """Whether normalised plane points (a/W, h/H) are inside the body."""
     aa = np.abs(a)
-    inside = np.abs((a - _HEAD[0]) / _HEAD[2]) ** _HEAD_POWER + np.abs((h - _HEAD[1]) / _HEAD[3]) ** _HEAD_POWER <= 1.0
+    qa = np.square((a - _HEAD[0]) / _HEAD[2])
+    qh = np.square((h - _HEAD[1]) / _HEAD[3])
+    inside = qa * qa + qh * qh <= 1.0  # |.|^4: the superellipse of _HEAD_POWER
     for a0, a1, h0, h1 in _BOXES:
         inside |= (aa >= a0) & (aa <= a1) & (h >= h0) & (h < h1)
     return inside
@@ -128,8 +130,10 @@ def _bilinear(corners: np.ndarray, fx: np.ndarray, fy: np.ndarray) -> np.ndarray
 def supersampling(height_px: float) -> int:
     """Rays per pixel side (ss*ss rays a pixel): more for small people, whose edges carry most
     of their size."""
-    if height_px < 24:
+    if height_px < 12:
         return 8
+    if height_px < 24:
+        return 6
     if height_px < 80:
-        return 5
+        return 4
     return 3

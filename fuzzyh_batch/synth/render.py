@@ -60,6 +60,7 @@ class Renderer:
         self.frame_count = scenario.frame_count
         self.recording = scenario.name
         self._pitch = self._pitch_offsets()
+        self._patches: dict = {}  # (person, place, pitch offset) -> drawn patch: static people cost once
         self._setup_background()
         self._setup_noise()
 
@@ -250,25 +251,40 @@ class Renderer:
         return out
 
     def _draw_people(self, temps: np.ndarray, index: int) -> None:
+        delta = float(self._pitch[index]) if len(self._pitch) else 0.0
         cam = self.camera_at(index)
+        for pid, person, placed, where in self._people_at(index / self.fps):
+            key = (pid, where, delta)
+            drawn = self._patches.get(key)
+            if drawn is None:
+                drawn = self._person_patch(cam, person, placed)
+                if len(self._patches) > 256:  # walking people and a shaking camera rarely repeat
+                    self._patches.clear()
+                self._patches[key] = drawn
+            if drawn[0] is None:
+                continue
+            r0, c0, alpha, apparent = drawn
+            patch = temps[r0 : r0 + alpha.shape[0], c0 : c0 + alpha.shape[1]]
+            patch += alpha * (apparent - patch)
+
+    def _person_patch(self, cam: Camera, person: PersonModel, placed: PlacedPerson):
+        """(row, column, coverage, apparent temperature) of a person's patch, or Nones when it
+        is not in the image."""
+        box = placed.image_box(cam)
+        if box is None:
+            return None, None, None, None
+        x1, y1, x2, y2 = box
+        c0, c1 = max(int(math.floor(x1 + 0.5)), 0), min(int(math.floor(x2 + 0.5)), self.width - 1)
+        r0, r1 = max(int(math.floor(y1 + 0.5)), 0), min(int(math.floor(y2 + 0.5)), self.height - 1)
+        if c1 < c0 or r1 < r0:
+            return None, None, None, None
+        cols = np.arange(c0, c1 + 1, dtype=np.float64)
+        rows = np.arange(r0, r1 + 1, dtype=np.float64)
+        alpha = placed.coverage(cam, cols, rows, supersampling(y2 - y1)).astype(np.float32)
         sc = self.scenario.scene
-        for _, person, placed, _ in self._people_at(index / self.fps):
-            box = placed.image_box(cam)
-            if box is None:
-                continue
-            x1, y1, x2, y2 = box
-            c0, c1 = max(int(math.floor(x1 + 0.5)), 0), min(int(math.floor(x2 + 0.5)), self.width - 1)
-            r0, r1 = max(int(math.floor(y1 + 0.5)), 0), min(int(math.floor(y2 + 0.5)), self.height - 1)
-            if c1 < c0 or r1 < r0:
-                continue
-            cols = np.arange(c0, c1 + 1, dtype=np.float64)
-            rows = np.arange(r0, r1 + 1, dtype=np.float64)
-            alpha = placed.coverage(cam, cols, rows, supersampling(y2 - y1)).astype(np.float32)
-            distance = float(np.linalg.norm(placed.foot - cam.position))
-            tau = math.exp(-distance / sc.attenuation_length_m)
-            apparent = person.temperature_c * tau + sc.temperatures_c.atmosphere * (1.0 - tau)
-            patch = temps[r0 : r1 + 1, c0 : c1 + 1]
-            patch += alpha * (np.float32(apparent) - patch)
+        tau = math.exp(-float(np.linalg.norm(placed.foot - cam.position)) / sc.attenuation_length_m)
+        apparent = person.temperature_c * tau + sc.temperatures_c.atmosphere * (1.0 - tau)
+        return r0, c0, alpha, np.float32(apparent)
 
     # ------------------------------------------------------------------ pixels
 
