@@ -20,6 +20,7 @@ Per frame (all vectorised OpenCV/numpy):
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Literal
 
 import cv2
@@ -139,12 +140,26 @@ class HotspotDetector:
         self.profile = TrackProfile.from_marks(marks) if marks is not None else None
         lr_marks = None if p.long_range.calibration is not None else marks
         self.long_range = LongRange(p.long_range, lr_marks)
-        self._wide_kernel = np.ones((1, p.background_width_px), dtype=np.uint8)
-        self._tall_kernel = np.ones((p.background_height_px, 1), dtype=np.uint8)
-        self._local_kernel = np.ones((p.local_px, p.local_px), dtype=np.uint8)
-        self._close_kernel = (
-            cv2.getStructuringElement(cv2.MORPH_RECT, (p.close_px, p.close_px)) if p.close_px > 1 else None
-        )
+        self._kernel_sets: dict[float, _Kernels] = {}
+
+    def _kernels(self, scale: float) -> "_Kernels":
+        """The filter windows for an image enlarged ``scale`` times. The smoothing and the
+        background lines cover the same part of the scene as on the frame (the noise is
+        averaged as much, the lines still exceed a person); the closing, the local-peak window
+        and the size limits stay in pixels of the enlarged image: that is how a crop separates
+        and finds people ``scale`` times smaller."""
+        key = round(float(scale), 3)
+        if key not in self._kernel_sets:
+            p = self.params
+            close = p.close_px
+            self._kernel_sets[key] = _Kernels(
+                smooth=_odd(p.smooth_px * scale) if p.smooth_px > 1 else 1,
+                wide=np.ones((1, _odd(p.background_width_px * scale)), dtype=np.uint8),
+                tall=np.ones((_odd(p.background_height_px * scale), 1), dtype=np.uint8),
+                local=np.ones((p.local_px, p.local_px), dtype=np.uint8),
+                close=np.ones((close, close), dtype=np.uint8) if close > 1 else None,
+            )
+        return self._kernel_sets[key]
 
     def detect(self, frame: Frame, rails_hint: Rails | None) -> Detections:
         image = frame.raw if self.params.use_raw and frame.raw is not None else frame.image
@@ -176,18 +191,19 @@ class HotspotDetector:
         ``scale`` times (see boxes.to_frame), in frame pixels. ``floor`` is the least peak
         contrast of a blob, grey levels."""
         p = self.params
-        tophat = self._tophat(grey)
-        contrast, unit = self._smoothed(tophat)
+        kernels = self._kernels(scale)
+        tophat = self._tophat(grey, kernels)
+        contrast, unit = self._smoothed(tophat, kernels.smooth)
         sigma, offset = self._noise(contrast, unit)
         grow = cv2.compare(contrast, _below(offset + p.grow_sigma * sigma, contrast), cv2.CMP_GT)
         # Keep only pixels near their local peak (in the unsmoothed contrast, which keeps the
         # valleys): a person must not melt into a warm (but much less warm) ballast bed
         # under their feet, nor into a neighbour a pixel or two away.
-        local_peak = cv2.dilate(tophat, self._local_kernel)
+        local_peak = cv2.dilate(tophat, kernels.local)
         near_peak = cv2.compare(tophat.astype(np.float32), local_peak.astype(np.float32) * np.float32(p.local_level), cv2.CMP_GE)
         grow = cv2.bitwise_and(grow, near_peak)
-        if self._close_kernel is not None:
-            grow = cv2.morphologyEx(grow, cv2.MORPH_CLOSE, self._close_kernel)
+        if kernels.close is not None:
+            grow = cv2.morphologyEx(grow, cv2.MORPH_CLOSE, kernels.close)
         count, labels = cv2.connectedComponentsWithAlgorithm(grow, 8, cv2.CV_32S, cv2.CCL_GRANA)
         if count <= 1:
             return Detections()
@@ -303,27 +319,27 @@ class HotspotDetector:
         ok &= score >= p.min_score
         return Detections(xyxy[ok], score[ok], np.full(int(ok.sum()), p.label, dtype=object))
 
-    def _tophat(self, grey: np.ndarray) -> np.ndarray:
+    def _tophat(self, grey: np.ndarray, kernels: "_Kernels") -> np.ndarray:
         """Contrast above the background. The background is the larger of two grey openings,
         by a horizontal line wider than a person and by a vertical line taller than one:
         what is left once every bright thing that fits neither line is removed. Long
         structures (a ballast bed, a horizon, ground texture streaks) stay in the background;
         a person does not. The image is extended by replication first so that the border
         rows and columns get a fair background too."""
-        rx, ry = self.params.background_width_px // 2, self.params.background_height_px // 2
+        rx, ry = kernels.wide.shape[1] // 2, kernels.tall.shape[0] // 2
         padded = cv2.copyMakeBorder(grey, ry, ry, rx, rx, cv2.BORDER_REPLICATE)
         background = cv2.max(
-            cv2.morphologyEx(padded, cv2.MORPH_OPEN, self._wide_kernel),
-            cv2.morphologyEx(padded, cv2.MORPH_OPEN, self._tall_kernel),
+            cv2.morphologyEx(padded, cv2.MORPH_OPEN, kernels.wide),
+            cv2.morphologyEx(padded, cv2.MORPH_OPEN, kernels.tall),
         )
         return cv2.subtract(padded, background)[ry : ry + grey.shape[0], rx : rx + grey.shape[1]]
 
-    def _smoothed(self, tophat: np.ndarray) -> tuple[np.ndarray, float]:
-        """The box-filtered contrast, and how many of its grey levels one input grey level is."""
-        k = self.params.smooth_px
+    def _smoothed(self, tophat: np.ndarray, k: int) -> tuple[np.ndarray, float]:
+        """The contrast box-filtered over k x k pixels, and how many of its grey levels one
+        input grey level is."""
         if k == 1:
             return tophat, 1.0
-        if tophat.dtype == np.uint8:
+        if tophat.dtype == np.uint8 and k * k * 255 <= 65535:
             # Sum (not mean) over the window, in 16 bits: exact and fast.
             return cv2.boxFilter(tophat, cv2.CV_16U, (k, k), normalize=False), float(k * k)
         return cv2.boxFilter(tophat, -1, (k, k)), 1.0
@@ -338,6 +354,20 @@ class HotspotDetector:
         part = np.partition(sample, (lo, mid))
         offset = float(part[mid])
         return max(offset - float(part[lo]), self.params.min_noise * unit), offset
+
+
+@dataclass(frozen=True)
+class _Kernels:
+    smooth: int
+    wide: np.ndarray
+    tall: np.ndarray
+    local: np.ndarray
+    close: np.ndarray | None
+
+
+def _odd(n: float) -> int:
+    n = max(1, int(round(n)))
+    return n if n % 2 else n + 1
 
 
 def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int) -> list[tuple[np.ndarray, np.ndarray]]:
