@@ -233,6 +233,8 @@ class Calibration:
 
 
 def focal_from_marks(marks: RailMarks) -> float:
+    if not marks.marks:
+        raise CalibrationError("no rail marks to derive the focal length from; give it (focal_px)")
     gauge_px = np.array([math.dist(k.left, k.right) for k in marks.marks])
     return float(np.median(gauge_px * marks.distances / marks.gauge_m))
 
@@ -380,7 +382,8 @@ def load_calibration(path: str | Path) -> Calibration:
         raise CalibrationError(f"{path}: matrices: the calibration has no matrix")
     marks = RailMarks(image_size=parsed.image_size, gauge_m=parsed.gauge_m, marks=parsed.marks)
     try:
-        validate_marks(marks)
+        if marks.marks:  # a file may give matrices only (e.g. from a camera model), no marks
+            validate_marks(marks)
     except CalibrationError as exc:
         raise CalibrationError(f"{path}: marks: {exc}") from None
     matrices = {}

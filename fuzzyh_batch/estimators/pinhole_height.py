@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
+from fuzzyh_batch.errors import CalibrationError
 from fuzzyh_batch.estimators.ground import cached_calibration, check_calibration
 from fuzzyh_batch.params import InputPath, StageParams
 from fuzzyh_batch.types import REASON_INVALID, REASON_UNSUPPORTED, Detections, DistanceEstimates, Frame, Rails
@@ -47,7 +48,14 @@ class PinholeHeightParams(StageParams):
 
 class PinholeHeightEstimator:
     def __init__(self, params: PinholeHeightParams):
-        self.focal_px = params.focal_px if params.focal_px is not None else cached_calibration(params.calibration).focal_px()
+        if params.focal_px is not None:
+            self.focal_px = params.focal_px
+        else:
+            cal = cached_calibration(params.calibration)
+            try:
+                self.focal_px = cal.focal_px()
+            except CalibrationError as exc:
+                raise CalibrationError(f"{cal.source}: {exc}") from None
         self.heights_m = dict(params.heights_m)
         self.default_height_m = params.default_height_m
 

@@ -21,6 +21,7 @@ import numpy as np
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from fuzzyh_batch.calibration import RailMarks
+from fuzzyh_batch.errors import CalibrationError
 from fuzzyh_batch.estimators.ground import cached_calibration, check_calibration
 from fuzzyh_batch.params import InputPath, StageParams
 from fuzzyh_batch.types import (
@@ -78,10 +79,13 @@ class MarkGauge:
 class RailGaugeEstimator:
     def __init__(self, params: RailGaugeParams):
         cal = cached_calibration(params.calibration) if params.calibration is not None else None
+        marked = cal is not None and len(cal.marks.marks) >= 2
+        if cal is not None and not marked and params.focal_px is None:
+            raise CalibrationError(f"{cal.source}: rail-gauge needs rail marks at two or more distances, or focal_px")
         self.gauge_m = params.gauge_m or (cal.gauge_m if cal else 1.435)
         self.use_frame_rails = params.use_frame_rails
-        self.mark_gauge = MarkGauge(cal.marks) if cal else None
-        self.range_m = (float(cal.marks.distances.min()), float(cal.marks.distances.max())) if cal else None
+        self.mark_gauge = MarkGauge(cal.marks) if marked else None
+        self.range_m = (float(cal.marks.distances.min()), float(cal.marks.distances.max())) if marked else None
         if params.focal_px is not None:
             self.a, self.b = params.focal_px * self.gauge_m, 0.0
         else:

@@ -146,3 +146,24 @@ def test_multi_homography_is_better_than_one_matrix_on_a_bent_track(tmp_path):
     single = build("homography", calibration=path).estimate(FRAME, dets, None).metres
     multi = build("multi-homography", calibration=path).estimate(FRAME, dets, None).metres
     assert np.max(np.abs(multi - truth)) < 1e-3 < np.max(np.abs(single - truth))
+
+
+def test_a_calibration_of_matrices_only(tmp_path):
+    """A hand-made calibration with matrices and no marks: the plane estimators work, the ones
+    that need marks say so."""
+    import yaml
+
+    path = tmp_path / "cal.yaml"
+    calibrate(CAM.marks([400, 950])).save(path)
+    data = yaml.safe_load(path.read_text())
+    data["marks"] = []
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    d = np.array([500.0, 900.0])
+    np.testing.assert_allclose(build("homography", calibration=path).estimate(FRAME, people(d), None).metres, d, rtol=1e-6)
+    with pytest.raises(CalibrationError, match="cal.yaml: no rail marks to derive the focal length from"):
+        build("pinhole-height", calibration=path)
+    with pytest.raises(CalibrationError, match="rail-gauge needs rail marks at two or more distances"):
+        build("rail-gauge", calibration=path)
+    assert build("pinhole-height", calibration=path, focal_px=5000).focal_px == 5000
+    gauge = build("rail-gauge", calibration=path, focal_px=5000).estimate(FRAME, people(d), None)
+    assert list(gauge.reasons) == ["no_rails", "no_rails"]  # no frame rails, no marks to fall back on
