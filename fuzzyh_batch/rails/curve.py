@@ -6,7 +6,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fuzzyh_batch.rails.fit import robust_line
 
 
 @dataclass(slots=True)
@@ -56,11 +55,11 @@ class RailCurve:
 
     def _end_line(self, rows: slice, v: np.ndarray) -> np.ndarray:
         vv, uu = self.v[rows], self.u[rows]
-        fit = robust_line(vv, uu, min_points=2)
-        if fit is None:
+        if len(vv) < 2:
             return np.full(len(v), uu[0] if len(uu) else np.nan)
-        a, b = fit
-        return a + b * v
+        # The curve is already a smooth fit: plain least squares continues it.
+        b, a = np.polynomial.polynomial.polyfit(vv - vv[0], uu, 1)[::-1]
+        return a + b * (v - vv[0])
 
     def polyline(self, step: int = 1) -> np.ndarray:
         """(K, 2) points (u, v), every ``step`` rows plus the last row."""

@@ -114,18 +114,22 @@ def extent_from_bottom(found: np.ndarray, max_gap: np.ndarray | int) -> int:
     return int(rev[broken[0] - 1]) if broken.size else int(rev[-1])
 
 
-def trim_sparse_top(found: np.ndarray, top: int, window: int = 6, min_fraction: float = 0.5) -> int:
+def trim_sparse_top(
+    found: np.ndarray, top: int, window: int = 6, min_fraction: float = 0.5, measured: np.ndarray | None = None
+) -> int:
     """Move the top of a rail down past hits that are too sparse to be the rail (noise
     that happened to chain): the top row must start a ``window`` of rows at least
-    ``min_fraction`` filled with hits."""
+    ``min_fraction`` filled with hits, counting only the ``measured`` rows (default all)."""
     n = len(found)
     if top >= n:
         return n
-    c = np.zeros(n + 1)
-    np.cumsum(found, out=c[1:])
+    measured = np.ones(n, dtype=bool) if measured is None else measured
+    hits, rows = np.zeros(n + 1), np.zeros(n + 1)
+    np.cumsum(found, out=hits[1:])
+    np.cumsum(measured, out=rows[1:])
     idx = np.arange(top, n)
     hi = np.minimum(idx + window, n)
-    density = (c[hi] - c[idx]) / np.maximum(hi - idx, 1)
+    density = (hits[hi] - hits[idx]) / np.maximum(rows[hi] - rows[idx], 1)
     good = np.flatnonzero(found[top:] & (density >= min_fraction))
     return int(top + good[0]) if good.size else n
 

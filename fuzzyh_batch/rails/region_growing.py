@@ -55,6 +55,7 @@ class _Measured:
     found: np.ndarray
     fit: np.ndarray
     strength: np.ndarray
+    measured: np.ndarray  # rows searched (near the camera only every few rows are)
 
     def curve(self, top: int, bottom: int) -> RailCurve | None:
         u = self.fit[top : bottom + 1]
@@ -142,13 +143,13 @@ class RailTracker:
         if not rows.all():  # rows skipped between measured ones: strength as on the nearest
             idx = np.flatnonzero(rows)
             strength = np.interp(np.arange(len(v)), idx, strength[idx])
-        return RidgeHits(v, u, strength, found)
+        return RidgeHits(v, u, strength, found, rows)
 
     def _smooth(self, v, hits: RidgeHits, gauge) -> _Measured:
         half = np.clip(0.5 * gauge, 3.0, 50.0)
         reject = np.clip(0.15 * gauge, 0.75, 3.0)
         fit, inliers = robust_smooth(v, hits.u, hits.found, half, reject)
-        return _Measured(v, np.where(inliers, hits.u, np.nan), inliers, fit, hits.strength)
+        return _Measured(v, np.where(inliers, hits.u, np.nan), inliers, fit, hits.strength, hits.measured_rows())
 
     def _max_gap(self, gauge: np.ndarray) -> np.ndarray:
         return np.maximum(6.0, self.p.max_gap_gauges * np.nan_to_num(gauge, nan=0.0))
@@ -176,7 +177,7 @@ class RailTracker:
         # Narrow band around the prediction, on every row far away; near the camera, where
         # the rails are wide, straight and tens of rows make a metre, on every 2nd or 4th
         # row (the fit's windows there span tens of rows anyway).
-        rows = (gauge < 30) | ((v % 2 == 0) & (gauge < 60)) | (v % 4 == 0)
+        rows = (gauge < 20) | ((v % 2 == 0) & (gauge < 40)) | ((v % 4 == 0) & (gauge < 80)) | (v % 8 == 0)
         near = gauge >= 8.0
         hits = [self._measure_rows(image, v, rows, u, gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0)) for u in (ul, ur)]
         if near.sum() >= 8 and not all(self._on_target(hh, u, near & rows) for hh, u in zip(hits, (ul, ur))):
@@ -256,7 +257,7 @@ class RailTracker:
         idx = np.flatnonzero(r.found)
         if not idx.size:
             return None
-        top = trim_sparse_top(r.found, int(idx[0]))
+        top = trim_sparse_top(r.found, int(idx[0]), measured=r.measured)
         return float(r.v[top]) if top < len(r.v) else None
 
     def _gauge_near_top(self, rails) -> float | None:
@@ -309,6 +310,7 @@ class RailTracker:
             np.concatenate([found, r.found]),
             np.concatenate([np.full(n_new, np.nan), r.fit]),
             np.concatenate([hits.strength[keep], r.strength]),
+            np.concatenate([np.ones(n_new, dtype=bool), r.measured]),
         )
 
     # ------------------------------------------------------------------ result
@@ -319,8 +321,8 @@ class RailTracker:
         v0 = int(min(left.v[0], right.v[0]))
         v1 = int(max(left.v[-1], right.v[-1]))
         v = np.arange(v0, v1 + 1, dtype=np.float64)
-        ul, fl, sl, gl = _on_rows(left, v)
-        ur, fr, sr, gr = _on_rows(right, v)
+        ul, fl, sl, gl, ml = _on_rows(left, v)
+        ur, fr, sr, gr, mr = _on_rows(right, v)
         # Gauge on every row from the first fit of each rail (straight across its gaps, and
         # on from the top hit on grown rows).
         gauge = _fill(np.where(np.isfinite(gr), gr, ur)) - _fill(np.where(np.isfinite(gl), gl, ul))
@@ -328,11 +330,11 @@ class RailTracker:
             return None
         gauge = np.where(np.isfinite(gauge), gauge, 0.0)
         out = []
-        for u, f, strength in ((ul, fl, sl), (ur, fr, sr)):
-            hits = RidgeHits(v, u, strength, f & (gauge >= self.p.min_gauge_px))
+        for u, f, strength, measured in ((ul, fl, sl, ml), (ur, fr, sr, mr)):
+            hits = RidgeHits(v, u, strength, f & (gauge >= self.p.min_gauge_px), measured)
             m = self._smooth(v, hits, np.maximum(gauge, self.p.min_gauge_px))
             top = extent_from_bottom(m.found, self._max_gap(gauge))
-            top = trim_sparse_top(m.found, top)
+            top = trim_sparse_top(m.found, top, measured=measured)
             top = sharpen_end(m.found, strength, top)
             # What is left of the smoothing's smear where the rail is faint: a margin of
             # 1.5 smoothing sigmas keeps the reported end below the real one.
@@ -369,8 +371,9 @@ def _shift_matrix(v0: float) -> np.ndarray:
     return np.array([[1.0, -2.0 * v0, v0 * v0], [0.0, 1.0, -v0], [0.0, 0.0, 1.0]])
 
 
-def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """A rail's hits, hit mask, strengths and first fit on the rows v (a superset of its own)."""
+def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, ...]:
+    """A rail's hits, hit mask, strengths, first fit and searched rows on the rows v (a
+    superset of its own)."""
     u = np.full(len(v), np.nan)
     f = np.zeros(len(v), dtype=bool)
     strength = np.zeros(len(v))
@@ -380,7 +383,9 @@ def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     f[idx] = m.found
     strength[idx] = m.strength
     fit[idx] = m.fit
-    return u, f, strength, fit
+    measured = np.zeros(len(v), dtype=bool)
+    measured[idx] = m.measured
+    return u, f, strength, fit, measured
 
 
 def _fill(u: np.ndarray) -> np.ndarray:

@@ -75,7 +75,7 @@ def ridge_filter(patch: np.ndarray, scale: int, along: bool = True) -> np.ndarra
     return cv2.sepFilter2D(patch, cv2.CV_32F, _D2[scale], ky, borderType=cv2.BORDER_REFLECT)
 
 
-def robust_sigma(values: np.ndarray, max_samples: int = 4000) -> float:
+def robust_sigma(values: np.ndarray, max_samples: int = 1500) -> float:
     """Noise level of a response: median absolute deviation, as a Gaussian sigma (on an
     evenly spread subsample of at most ``max_samples`` values: it is a noise level, not a
     statistic that needs every pixel)."""
@@ -90,12 +90,17 @@ def robust_sigma(values: np.ndarray, max_samples: int = 4000) -> float:
 @dataclass(slots=True)
 class RidgeHits:
     """What a band search found on each searched row: ``u`` sub-pixel rail centre (NaN where
-    nothing), ``strength`` the ridge response in noise sigmas, ``found`` a usable hit."""
+    nothing), ``strength`` the ridge response in noise sigmas, ``found`` a usable hit,
+    ``measured`` whether the row was searched at all (None: every row was)."""
 
     v: np.ndarray
     u: np.ndarray
     strength: np.ndarray
     found: np.ndarray
+    measured: np.ndarray | None = None
+
+    def measured_rows(self) -> np.ndarray:
+        return np.ones(len(self.v), dtype=bool) if self.measured is None else self.measured
 
 
 def sample_band(
@@ -198,5 +203,5 @@ def _symmetric(smooth: np.ndarray, best: np.ndarray, scales: np.ndarray, sign: f
     depth = np.maximum(sign * (centre - sides), 0.0)
     # ... and the sides are the ground of the band (its median), not two bright people with
     # a dark gap between them.
-    ground = np.median(smooth, axis=1)
+    ground = np.median(smooth[:, ::3], axis=1)  # every 3rd column: a level, cheaply
     return (np.abs(left - right) <= 1.5 * depth) & (np.abs(sides - ground) <= 0.5 * depth)
