@@ -18,8 +18,10 @@ from fuzzyh_batch.report.metrics import (
     Accuracy,
     Disagreement,
     Distribution,
+    RecordingAccuracy,
     accuracy,
     disagreements,
+    per_recording,
     distribution,
 )
 from fuzzyh_batch.report.render import markdown
@@ -48,6 +50,7 @@ class Report:
     truth: Table | None = None
     matches: Matches | None = None
     accuracy: Accuracy | None = None
+    recordings: list[RecordingAccuracy] = field(default_factory=list)
     distributions: dict[str, Distribution] = field(default_factory=dict)
     disagreements: list[Disagreement] = field(default_factory=list)
     plots: list[plotting.Plot] = field(default_factory=list)
@@ -77,6 +80,7 @@ def make_report(run_dir: Path, truth_path: Path | None = None, config: ReportCon
         report.truth_path, report.truth = Path(truth_path), truth
         report.matches = match(dets, truth, config.match)
         report.accuracy = accuracy(dets, truth, report.matches, config.bands)
+        report.recordings = per_recording(dets, truth, report.matches, run.recordings)
     return report
 
 
@@ -114,6 +118,12 @@ def metrics_dict(report: Report) -> dict:
             {"band": b.label, "lo": b.lo, "hi": b.hi, "truth_count": b.truth_count, "matched": b.matched,
              "recall": b.recall, "accuracy": {k: asdict(v) for k, v in b.errors.items()}}
             for b in acc.bands
+        ]  # fmt: skip
+        out["recordings"] = [
+            {"recording": r.recording, "truth_count": r.truth_count, "detection_count": r.detection_count,
+             "matched": r.matched, "recall": r.recall, "precision": r.precision,
+             "accuracy": {k: asdict(v) for k, v in r.errors.items()}}
+            for r in report.recordings
         ]  # fmt: skip
     return _jsonable(out)
 

@@ -111,6 +111,42 @@ def accuracy(detections: Table, truth: Table, matches: Matches, bands: Sequence[
 
 
 @dataclass
+class RecordingAccuracy:
+    recording: str
+    truth_count: int
+    detection_count: int
+    matched: int
+    errors: dict[str, ErrorStats]
+
+    @property
+    def recall(self) -> float:
+        return self.matched / self.truth_count if self.truth_count else math.nan
+
+    @property
+    def precision(self) -> float:
+        return self.matched / self.detection_count if self.detection_count else math.nan
+
+
+def per_recording(detections: Table, truth: Table, matches: Matches, recordings: Sequence[str]) -> list[RecordingAccuracy]:
+    """Detection and distance accuracy of each recording (a trip's recordings may differ:
+    weather, camera, track)."""
+    pair_recording = truth.recording[matches.truth]
+    true_d = truth.distance_m[matches.truth]
+    out = []
+    for rec in recordings:
+        sel = pair_recording == rec
+        errors = {
+            e: ErrorStats.of(detections.distances[e][matches.detection][sel], true_d[sel]) for e in detections.estimators
+        }
+        out.append(
+            RecordingAccuracy(
+                rec, int((truth.recording == rec).sum()), int((detections.recording == rec).sum()), int(sel.sum()), errors
+            )
+        )
+    return out
+
+
+@dataclass
 class Distribution:
     """One estimator's distances over all detections."""
 

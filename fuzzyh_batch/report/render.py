@@ -57,7 +57,17 @@ def accuracy_tables(report: "Report") -> list[tuple[str, list[str], list[list[st
     for b in acc.bands:
         for name, s in b.errors.items():
             bands.append([b.label, str(b.truth_count), str(b.matched), pct(b.recall), name, *error_cells(s)])
-    return [("Accuracy over all distances", ERROR_HEADER, overall), ("Accuracy per distance band", band_header, bands)]
+    rec_header = ["recording", "truth", "detections", "recall", "precision", *(f"{e} MAE %" for e in acc.errors), *(f"{e} bias %" for e in acc.errors)]
+    recs = [
+        [r.recording, str(r.truth_count), str(r.detection_count), pct(r.recall), pct(r.precision),
+         *(fmt(s.mae_pct, 2) for s in r.errors.values()), *(fmt(s.bias_pct, 2) for s in r.errors.values())]
+        for r in report.recordings
+    ]  # fmt: skip
+    return [
+        ("Accuracy over all distances", ERROR_HEADER, overall),
+        ("Accuracy per distance band", band_header, bands),
+        ("Per recording", rec_header, recs),
+    ]
 
 
 DIST_HEADER = ["estimator", "rows", "valid", "mean m", "min m", "p5 m", "median m", "p95 m", "max m"]

@@ -16,6 +16,7 @@ from fuzzyh_batch.cli.main import cli
 from fuzzyh_batch.report.build import ReportConfig, make_report, write_report
 from fuzzyh_batch.report.data import ReportError
 from fuzzyh_batch.report.matching import MatchConfig, iou_matrix, match_frame
+from fuzzyh_batch.report.render import markdown
 
 
 @pytest.fixture(scope="module")
@@ -166,3 +167,17 @@ def test_a_recording_without_detections_counts_its_truth_as_missed(tmp_path):
     acc = make_report(run, tmp_path / "truth.csv").accuracy
     assert acc.truth_count == 2 * 4 * 3 and acc.matched == 4 * 3
     assert acc.recall == pytest.approx(0.5) and acc.precision == 1.0
+
+
+def test_per_recording_table(tmp_path):
+    run = make_run(tmp_path, recordings=("good", "poor"), frames=10, fp_every=0)
+    # the poor recording lost every second detection
+    lines = (run / "poor.csv").read_text().splitlines()
+    (run / "poor.csv").write_text("\n".join(lines[:1] + lines[1::2]) + "\n")
+    report = make_report(run, tmp_path / "truth.csv")
+    good, poor = report.recordings
+    assert (good.recording, good.recall, good.precision) == ("good", 1.0, 1.0)
+    assert poor.recording == "poor" and poor.recall == pytest.approx(0.5, abs=0.04)
+    assert poor.errors["biased"].bias_pct == pytest.approx(5.0, abs=0.01)
+    text = markdown(report, tmp_path)
+    assert "## Per recording" in text and "| poor |" in text
