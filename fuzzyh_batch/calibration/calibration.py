@@ -255,7 +255,9 @@ def validate_marks(marks: RailMarks) -> None:
     for k in marks.marks:
         for side in ("left", "right"):
             u, v = getattr(k, side)
-            if not (0 <= u <= w and 0 <= v <= h):
+            # Inside the image whether pixel centres are at integers ([-0.5, w - 0.5]) or at
+            # halves ([0, w]).
+            if not (-0.5 <= u <= w and -0.5 <= v <= h):
                 raise CalibrationError(
                     f"mark at {k.distance_m:g} m: {side} point ({u:g}, {v:g}) is outside the {w}x{h} image"
                 )

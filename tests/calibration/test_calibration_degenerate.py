@@ -59,7 +59,7 @@ def test_all_points_on_one_line_least_squares():
     fails(marks(*line), "collinear points: every image point lies on one line", method="lstsq")
 
 
-@pytest.mark.parametrize("point", [(-1.0, 150.0), (641.0, 150.0), (320.0, 481.0), (320.0, -0.5)])
+@pytest.mark.parametrize("point", [(-1.0, 150.0), (640.5, 150.0), (320.0, 480.2), (320.0, -0.6)])
 def test_points_off_the_image(point):
     fails(marks(GOOD_400, (950, point, (324.53, 138.93)) if point[0] < 320 else (950, (315.47, 138.93), point)),
           r"mark at 950 m: (left|right) point .* is outside the 640x480 image")
