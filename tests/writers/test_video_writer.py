@@ -118,3 +118,15 @@ def test_labels_of_crowded_far_people_do_not_cover_each_other_or_any_box():
         assert not any(overlaps(a, b) for b in rects[i + 1 :])
         assert not any(overlaps(a, b.xyxy) for b in boxes)
     assert any(p.moved for p in places)  # some had to move away: they get a leader line
+
+
+def test_unnormalised_16bit_frames_are_stretched_for_drawing(tmp_path):
+    results = make_results(n=4, size=(160, 120), bit16=True)
+    for r in results:  # a reader that kept the counts as the image itself
+        r.frame.image, r.frame.raw = r.frame.raw, None
+    canvas = annotate.to_display(results[0].frame.image)
+    assert canvas.dtype == np.uint8 and canvas.shape == (120, 160, 3)
+    assert canvas.min() <= 5 and canvas.max() >= 250  # the 0.5-99.5 percentile stretch
+    (path,) = run_writer(VideoWriter(VideoParams()), results, tmp_path)
+    frames, _, count = read_video(path)
+    assert count == 4 and frames[0].shape == (120, 160, 3)
