@@ -27,10 +27,10 @@ scene:
   temperatures_c: {sky_zenith: -24, sky_horizon: -4, ground: 4, ballast: 6.5, sleepers: 5, rails: 0.5, atmosphere: 2}
   ground_texture_k: 1.2
 people:
-  - {id: 1, temperature_c: 28, trajectory: [{t: 0, distance_m: 420, lateral_m: 0.0}]}
-  - {id: 2, height_m: 1.8, width_m: 0.52, temperature_c: 27, trajectory: [{t: 0, distance_m: 550, lateral_m: 0.3}]}
+  - {id: 1, temperature_c: 28, trajectory: [{t: 0, distance_m: 420, lateral_m: -0.5}]}
+  - {id: 2, height_m: 1.8, width_m: 0.52, temperature_c: 27, trajectory: [{t: 0, distance_m: 550, lateral_m: 0.5}]}
   - {id: 3, height_m: 1.7, width_m: 0.48, temperature_c: 29, trajectory: [{t: 0, distance_m: 680, lateral_m: -0.3}]}
-  - {id: 4, temperature_c: 28, trajectory: [{t: 0, distance_m: 800, lateral_m: 0.0}]}
+  - {id: 4, temperature_c: 28, trajectory: [{t: 0, distance_m: 800, lateral_m: -0.5}]}
   - id: 5
     height_m: 1.75
     width_m: 0.5

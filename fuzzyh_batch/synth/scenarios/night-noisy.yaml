@@ -22,11 +22,11 @@ scene:
   attenuation_length_m: 2500
   display_range_c: [-6, 12]
 people:
-  - {id: 1, temperature_c: 9, trajectory: [{t: 0, distance_m: 420, lateral_m: 0.0}]}
-  - {id: 2, height_m: 1.8, width_m: 0.52, temperature_c: 8, trajectory: [{t: 0, distance_m: 650, lateral_m: -0.4}]}
-  - {id: 3, height_m: 1.7, width_m: 0.48, temperature_c: 10, trajectory: [{t: 0, distance_m: 900, lateral_m: 0.2}]}
+  - {id: 1, temperature_c: 9, trajectory: [{t: 0, distance_m: 420, lateral_m: 0.5}]}
+  - {id: 2, height_m: 1.8, width_m: 0.52, temperature_c: 8, trajectory: [{t: 0, distance_m: 650, lateral_m: -1.6}]}
+  - {id: 3, height_m: 1.7, width_m: 0.48, temperature_c: 10, trajectory: [{t: 0, distance_m: 900, lateral_m: 0.5}]}
   - id: 4
     temperature_c: 9
     trajectory:
-      - {t: 0, distance_m: 760, lateral_m: 0.3}
-      - {t: 10, distance_m: 745, lateral_m: 0.3}
+      - {t: 0, distance_m: 760, lateral_m: -0.5}
+      - {t: 10, distance_m: 745, lateral_m: -0.5}
