@@ -161,6 +161,17 @@ def test_raw_mono16_and_png16_keep_the_radiometric_counts(tmp_path):
     np.testing.assert_array_equal(decoded, results[2].frame.raw)
 
 
+def test_jpeg_of_16bit_counts_is_a_stretched_8bit_image(tmp_path):
+    results = make_results(n=1, size=(160, 120), bit16=True)
+    path, _ = write_mcap(tmp_path, results, image_format="jpeg", image_source="raw")
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        (img,) = [d for _, _, _, d in reader.iter_decoded_messages(topics=["/camera/image"])]
+    pixels = cv2.imdecode(np.frombuffer(img.data, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert pixels.dtype == np.uint8 and pixels.shape == (120, 160)
+    assert pixels.min() <= 8 and pixels.max() >= 247
+
+
 def test_raw_colour_frames_are_bgr8(tmp_path):
     results = make_results(n=2, size=(64, 48), colour=True)
     path, _ = write_mcap(tmp_path, results, image_format="raw")
