@@ -5,8 +5,7 @@ number; p = 100 e / true distance):
 
 - MAE = mean |e|, RMSE = sqrt(mean e^2), bias = mean e, max/min abs = max/min |e|; the same
   on p for the per-cent figures;
-- recall = matched true objects / true objects; precision = matched detections / detections;
-- coverage = matched pairs with a distance / matched pairs.
+- recall = matched true objects / true objects; precision = matched detections / detections.
 """
 
 from __future__ import annotations
@@ -57,8 +56,21 @@ class ErrorStats:
         )  # fmt: skip
 
 
+class Rates:
+    """Recall and precision of a dataclass with ``matched``, ``truth_count`` and (for
+    precision) ``detection_count``."""
+
+    @property
+    def recall(self) -> float:
+        return self.matched / self.truth_count if self.truth_count else math.nan
+
+    @property
+    def precision(self) -> float:
+        return self.matched / self.detection_count if self.detection_count else math.nan
+
+
 @dataclass
-class BandAccuracy:
+class BandAccuracy(Rates):
     lo: float
     hi: float
     truth_count: int
@@ -69,30 +81,15 @@ class BandAccuracy:
     def label(self) -> str:
         return band_label(self.lo, self.hi)
 
-    @property
-    def recall(self) -> float:
-        return self.matched / self.truth_count if self.truth_count else math.nan
-
 
 @dataclass
-class Accuracy:
+class Accuracy(Rates):
     truth_count: int
     detection_count: int
     matched: int
     matched_by_foot: int
     errors: dict[str, ErrorStats]  # all distances
     bands: list[BandAccuracy]
-
-    @property
-    def recall(self) -> float:
-        return self.matched / self.truth_count if self.truth_count else math.nan
-
-    @property
-    def precision(self) -> float:
-        return self.matched / self.detection_count if self.detection_count else math.nan
-
-    def coverage(self, estimator: str) -> float:
-        return self.errors[estimator].n / self.matched if self.matched else math.nan
 
 
 def accuracy(detections: Table, truth: Table, matches: Matches, bands: Sequence[float] = DEFAULT_BANDS) -> Accuracy:
@@ -111,20 +108,12 @@ def accuracy(detections: Table, truth: Table, matches: Matches, bands: Sequence[
 
 
 @dataclass
-class RecordingAccuracy:
+class RecordingAccuracy(Rates):
     recording: str
     truth_count: int
     detection_count: int
     matched: int
     errors: dict[str, ErrorStats]
-
-    @property
-    def recall(self) -> float:
-        return self.matched / self.truth_count if self.truth_count else math.nan
-
-    @property
-    def precision(self) -> float:
-        return self.matched / self.detection_count if self.detection_count else math.nan
 
 
 def per_recording(detections: Table, truth: Table, matches: Matches, recordings: Sequence[str]) -> list[RecordingAccuracy]:
