@@ -60,6 +60,7 @@ class Renderer:
         self.frame_count = scenario.frame_count
         self.recording = scenario.name
         self._pitch = self._pitch_offsets()
+        self._rail_points: list[np.ndarray] | None = None
         self._patches: dict = {}  # (person, place, pitch offset) -> drawn patch: static people cost once
         self._setup_background()
         self._setup_noise()
@@ -129,11 +130,13 @@ class Renderer:
         when None), clipped to the image and to the visible track, with a vertex about every
         ``step_px`` pixels along each rail; None when not visible."""
         cam = self.camera if index is None else self.camera_at(index)
-        s = self._rail_samples()
-        half = self.track.gauge_m / 2.0
+        if self._rail_points is None:  # the rails do not move: their world points are made once
+            s = self._rail_samples()
+            half = self.track.gauge_m / 2.0
+            self._rail_points = [self.track.to_world(np.full_like(s, x), s) for x in (-half, half)]
         lines = []
-        for x in (-half, half):
-            uv = cam.project(self.track.to_world(np.full_like(s, x), s))
+        for points in self._rail_points:
+            uv = cam.project(points)
             keep = self._visible_run(uv)
             if keep.sum() < 2:
                 return None

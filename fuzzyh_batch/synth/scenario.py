@@ -268,4 +268,10 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     except ValidationError as exc:
         err = exc.errors()[0]
         where = ".".join(str(p) for p in err["loc"]) or "(top level)"
-        raise ScenarioError(f"{path}: {where}: {err['msg']}") from None
+        value = "" if err["type"] == "missing" or not err["loc"] else f" = {_show(err.get('input'))}"
+        raise ScenarioError(f"{path}: {where}{value}: {err['msg']}") from None
+
+
+def _show(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
