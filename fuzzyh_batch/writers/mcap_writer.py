@@ -55,6 +55,7 @@ FRAME_ID = "camera"
 DISTANCE_SCHEMA_NAME = "fuzzyh_batch.ObjectDistance"
 CALIBRATION_SCHEMA_NAME = "fuzzyh_batch.Calibration"
 
+_ANNOTATIONS_HAVE_TIMESTAMP = "timestamp" in ImageAnnotations.DESCRIPTOR.fields_by_name
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 
 
@@ -229,7 +230,7 @@ class McapWriter:
         overlay = annotate.overlay_for(result, self.params.estimators_in_labels)
         points, texts = annotate.annotation_items(overlay, (result.frame.width, result.frame.height))
         background = _colour(annotate.COLOUR_TEXT_BACKGROUND, annotate.TEXT_BACKGROUND_ALPHA)
-        return ImageAnnotations(
+        msg = ImageAnnotations(
             points=[
                 PointsAnnotation(
                     timestamp=stamp, type=p.type, outline_color=_colour(p.colour), thickness=p.thickness,
@@ -245,6 +246,9 @@ class McapWriter:
                 for t in texts
             ],
         )  # fmt: skip
+        if _ANNOTATIONS_HAVE_TIMESTAMP:  # newer schema: one stamp for the whole message
+            msg.timestamp.CopyFrom(stamp)
+        return msg
 
     def _distance_messages(self, result: FrameResult, stamp: Timestamp) -> list[bytes]:
         dets = result.detections

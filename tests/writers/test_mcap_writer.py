@@ -90,6 +90,9 @@ def test_round_trip_with_the_mcap_reader(tmp_path):
             ys = sorted({p.y for p in loop.points})
             assert xs == pytest.approx([xyxy[0], xyxy[2]]) and ys == pytest.approx([xyxy[1], xyxy[3]])
             assert all(p.timestamp.seconds * 10**9 + p.timestamp.nanos == t for p in ann.points)
+            assert all(x.timestamp.seconds * 10**9 + x.timestamp.nanos == t for x in ann.texts)
+            if "timestamp" in ann.DESCRIPTOR.fields_by_name:
+                assert ann.timestamp.seconds * 10**9 + ann.timestamp.nanos == t
         if r.on_track is not None and len(r.detections):
             colours = [(round(p.outline_color.r, 2), round(p.outline_color.g, 2)) for p in loops]
             assert colours[0] == (round(annotate.COLOUR_ON_TRACK[0], 2), round(annotate.COLOUR_ON_TRACK[1], 2))
