@@ -116,7 +116,8 @@ class Rosbag2Writer:
         for name, text in {**FOXGLOVE_MSGS, **distance_msgs([self._keys[e] for e in estimators])}.items():
             store.register(get_types_from_msg(text, name))
         self._store, self._types = store, store.types
-        path = outputs.path(f"{recording.id}_ros2")
+        self._name = f"{recording.id}_ros2"
+        path = self._path = outputs.path(self._name)
         bag = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         if p.compression != "none":
             bag.set_compression(CompressionMode[p.compression.upper()], CompressionFormat.ZSTD)
@@ -155,6 +156,18 @@ class Rosbag2Writer:
         if self._bag is not None:
             self._bag.close()
             self._bag = None
+            self._name_storage_file()
+
+    def _name_storage_file(self) -> None:
+        """rosbags names the storage file after the folder, which is still the temporary
+        name: give it the bag's final name (``<id>_ros2.mcap``) and say so in metadata.yaml."""
+        written = self._path / f"{self._path.name}.mcap"
+        wanted = self._path / f"{self._name}.mcap"
+        if written == wanted or not written.exists():
+            return
+        written.rename(wanted)
+        meta = self._path / "metadata.yaml"
+        meta.write_text(meta.read_text(encoding="utf-8").replace(written.name, wanted.name), encoding="utf-8")
 
     def abort(self) -> None:
         """The recording failed: close the bag (with its metadata.yaml) up to the failure."""

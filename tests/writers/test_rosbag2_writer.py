@@ -39,6 +39,7 @@ def calibration(tmp_path):
 def test_bag_reads_back_with_rosbags(tmp_path, calibration):
     bag, results = write_bag(tmp_path, calibration=calibration, image_format="png")
     assert bag.name == "rec01_ros2" and (bag / "metadata.yaml").exists()
+    assert sorted(p.name for p in bag.iterdir()) == ["metadata.yaml", "rec01_ros2.mcap"]
     times = [r.frame.timestamp_ns for r in results]
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert meta["custom_data"]["calibration"] == calibration.read_text()
