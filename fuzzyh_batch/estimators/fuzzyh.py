@@ -216,15 +216,21 @@ class RangeBlend:
     The end distances of all ranges, sorted, are the breakpoints a < b < ... (400, 500, ...,
     950 m by default). Each breakpoint is the end of some range matrix, which maps the image
     line through that breakpoint's rail marks exactly onto it; a foot point lies beyond
-    breakpoint b_k when that matrix puts it at b_k or farther. Between two consecutive
-    breakpoints either one range covers the point (K = 1 for it) or two overlap (a lower and an
-    upper one); there the position of the point in the overlap is
+    breakpoint b_k when that matrix puts it at b_k or farther (or above its horizon). Between
+    two consecutive breakpoints either one range covers the point (K = 1 for it) or two overlap
+    (a lower and an upper one); there the position of the point in the overlap is
 
         t = a / (a + b),  a = d_upper - near_upper,  b = far_lower - d_lower
 
-    (d_i the point's distance by range matrix i), 0 on the overlap's near line and 1 on its far
-    line, and the upper range's weight is the piecewise-linear w(t) through (0, 0), (1/2, Kd),
-    (1, 1). K_lower = 1 - w, K_upper = w.
+    (d_i the point's distance by range matrix i, a and b floored at 0), 0 on the overlap's near
+    line and 1 on its far line, and the upper range's weight is the piecewise-linear w(t)
+    through (0, 0), (1/2, Kd), (1, 1):  w = Kd min(2t, 1) + (1 - Kd) max(2t - 1, 0).
+    K_lower = 1 - w, K_upper = w.
+
+    Everything is linear in the homogeneous foot point p = (u, v, 1) up to the last step, so
+    one matrix ``project`` (3, C) gives, per point, every column needed: the numerator and
+    homogeneous coordinate of each range inverse, of the full-range inverse, the signed pixel
+    distance from the full-range horizon, and num_j - b_k den_j for each breakpoint.
     """
 
     def __init__(self, ranges: list[NamedMatrix], full: NamedMatrix):
@@ -241,19 +247,23 @@ class RangeBlend:
             i = int(np.flatnonzero(near[2:] < far[:-2])[0])
             raise PipelineError(f"{NAME}: ranges {names[i]}, {names[i + 1]} and {names[i + 2]} overlap: at most two may")
         self.near, self.far = near, far
-        self.breaks = np.unique(np.concatenate([near, far]))
-        # The matrix whose range ends at each breakpoint (exact there).
-        self._break_matrix = np.array([int(np.flatnonzero((near == b) | (far == b))[0]) for b in self.breaks])
-        # Per interval (0 = before the first breakpoint ... len = after the last): lower and
-        # upper range (equal where one range covers it).
+        self.breaks = breaks = np.unique(np.concatenate([near, far]))
+        r = len(ranges)
+        # Per interval s (0 = before the first breakpoint ... len(breaks) = after the last):
+        # lower and upper range (equal where one range covers it).
         lower, upper = [], []
-        for s in range(len(self.breaks) + 1):
-            mid = np.clip(s - 1, 0, len(self.breaks) - 2)
-            a, b = self.breaks[mid], self.breaks[mid + 1]
-            cover = np.flatnonzero((near <= a) & (far >= b))
+        for seg in range(len(breaks) + 1):
+            mid = min(max(seg - 1, 0), len(breaks) - 2)
+            cover = np.flatnonzero((near <= breaks[mid]) & (far >= breaks[mid + 1]))
             lower.append(int(cover[0]))
             upper.append(int(cover[-1]))
-        self._lower, self._upper = np.array(lower), np.array(upper)
+        lower, upper = np.array(lower), np.array(upper)
+        self.lower, self.upper = lower, upper
+        self._columns = np.stack([lower, lower + r, upper, upper + r], axis=1)  # (S, 4) into q
+        self._ends = np.stack([far[lower], near[upper]], axis=1)  # (S, 2)
+        self._overlap = (lower != upper).astype(np.float64)
+        self._outside = np.zeros(len(breaks) + 1, dtype=bool)
+        self._outside[[0, -1]] = True
         # Image -> (numerator of y, homogeneous coordinate) of every range inverse, each scaled so
         # its homogeneous coordinate is +1 at a common reference point (the track centre at the
         # middle of the full range): blending then weighs the ranges by K alike.
@@ -266,36 +276,41 @@ class RangeBlend:
                 raise CalibrationError(f"{m.name}: the reference point ({ref[0]:.1f}, {ref[1]:.1f}) is above its horizon")
             rows.append(h / w)
         self.rows = np.array(rows)  # (R, 2, 3)
+        horizon = full.H_inv[2] * full.front_sign
+        line = horizon / np.hypot(horizon[0], horizon[1])  # signed pixels from the horizon, + in front
+        owner = [int(np.flatnonzero((near == b) | (far == b))[0]) for b in breaks]  # exact at b
+        beyond = [self.rows[j, 0] - b * self.rows[j, 1] for j, b in zip(owner, breaks)]
+        self.project = np.concatenate(
+            [self.rows[:, 0], self.rows[:, 1], full.H_inv[1:3], line[None], np.array(beyond)], axis=0
+        ).T.copy()  # (3, C)
+        self.col_dh, self.col_front, self.col_beyond = 2 * r, 2 * r + 2, 2 * r + 3
+        self._owner_den = np.array(owner) + r
+        self._signs = np.array([-1.0, 1.0])
 
-    def segments(self, num: np.ndarray, den: np.ndarray) -> np.ndarray:
-        """Interval index of each point, from (N, R) numerators and homogeneous coordinates."""
-        j = self._break_matrix
-        n, d = num[:, j], den[:, j]
-        beyond = (n >= self.breaks * d) | (d <= 0)  # d_j >= b_k, or above that matrix's horizon
-        return beyond.sum(axis=1)
+    def split(self, q: np.ndarray, kd: np.ndarray):
+        """For (N, C) projected points and Kd: the interval index, the (N, 4) numerators and
+        homogeneous coordinates of the lower and upper range, and the upper weight w."""
+        n, c = q.shape
+        beyond = q[:, self.col_beyond :] >= 0
+        beyond |= q.take(self._owner_den, axis=1) <= 0  # above that matrix's horizon: beyond it
+        seg = beyond.sum(axis=1)
+        at = self._columns.take(seg, axis=0) + np.arange(n)[:, None] * c
+        vals = q.ravel().take(at)  # num_lo, den_lo, num_hi, den_hi
+        ab = (vals[:, 0::2] / vals[:, 1::2] - self._ends.take(seg, axis=0)) * self._signs
+        np.maximum(ab, 0.0, out=ab)  # (far_lo - d_lo, d_hi - near_hi)
+        t = ab[:, 1] / (ab[:, 0] + ab[:, 1]) * self._overlap.take(seg)
+        t2 = t + t
+        w = kd * np.minimum(t2, 1.0) + (1.0 - kd) * np.maximum(t2 - 1.0, 0.0)
+        return seg, vals, w
 
-    def split(self, num, den, kd):
-        """(lower index, upper index, upper weight w) per point."""
-        seg = self.segments(num, den)
-        lo, hi = self._lower[seg], self._upper[seg]
-        rows = np.arange(len(num))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            d_lo = num[rows, lo] / den[rows, lo]
-            d_hi = num[rows, hi] / den[rows, hi]
-            a = np.maximum(d_hi - self.near[hi], 0.0)
-            b = np.maximum(self.far[lo] - d_lo, 0.0)
-            t = np.where(a + b > 0, a / (a + b), 0.0)
-        t = np.where(lo == hi, 0.0, t)
-        w = np.where(t <= 0.5, 2.0 * t * kd, kd + (2.0 * t - 1.0) * (1.0 - kd))
-        return lo, hi, w, seg
-
-    def weights(self, num, den, kd) -> np.ndarray:
+    def weights(self, q: np.ndarray, kd: np.ndarray) -> np.ndarray:
         """(N, R) K for each point: sum 1, non-zero only for the ranges that cover it."""
-        lo, hi, w, _ = self.split(num, den, kd)
-        k = np.zeros(num.shape)
-        rows = np.arange(len(num))
-        k[rows, lo] = 1.0 - w
-        k[rows, hi] += w
+        with np.errstate(divide="ignore", invalid="ignore"):
+            seg, _, w = self.split(q, kd)
+        k = np.zeros((len(q), len(self.ranges)))
+        rows = np.arange(len(q))
+        k[rows, self.lower[seg]] = 1.0 - w
+        k[rows, self.upper[seg]] += w
         return k
 
 
@@ -314,51 +329,41 @@ class FuzzyhEstimator:
         except FuzzySystemError as exc:
             raise PipelineError(f"{NAME}: {exc}") from None
         self.engine = MamdaniEngine(self.system)
-        self.blend = RangeBlend(ranges, self.full)
-        self.range_m = (float(self.blend.breaks[0]), float(self.blend.breaks[-1]))
-        # One matrix (3, 2R + 3) turns (u, v, 1) into every range's numerator and homogeneous
-        # coordinate, the full-range matrix's numerator and homogeneous coordinate, and the
-        # signed distance in pixels from the full-range horizon.
-        r = len(ranges)
-        full_rows = self.full.H_inv[1:3]
-        horizon = self.full.H_inv[2] * self.full.front_sign
-        line = horizon / np.hypot(horizon[0], horizon[1])  # signed pixels from the horizon, + in front
-        self._project = np.concatenate(
-            [self.blend.rows[:, 0], self.blend.rows[:, 1], full_rows, line[None]], axis=0
-        ).T.copy()
-        self._r = r
-        # Foot point (u, v, 1) from a box (x1, y1, x2, y2): one matrix product.
+        self.blend = blend = RangeBlend(ranges, self.full)
+        self.range_m = (float(blend.breaks[0]), float(blend.breaks[-1]))
+        self._project = blend.project
+        # Foot point (u, v, 1) of boxes (x1, y1, x2, y2): (x1 + x2) / 2, y2, then 1.
         self._foot = np.array([[0.5, 0, 0], [0, 0, 0], [0.5, 0, 0], [0, 1.0, 0]])
+        self._reasons = np.where(blend._outside, REASON_EXTRAPOLATED, None).astype(object)
 
-    def distances(self, uv: np.ndarray):
-        """(metres, above_horizon, extrapolated, Kd, K-parts) for (N, 2) foot points."""
+    def project(self, uv) -> np.ndarray:
+        """(N, C) projected columns of (N, 2) foot points (see :class:`RangeBlend`)."""
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
-        p = np.concatenate([uv, np.ones((len(uv), 1))], axis=1)
-        return self._distances(p)
+        return np.concatenate([uv, np.ones((len(uv), 1))], axis=1) @ self._project
 
-    def _distances(self, p: np.ndarray):
-        r = self._r
-        q = p @ self._project  # (N, 2R + 3)
-        num, den = q[:, :r], q[:, r : 2 * r]
+    def distances(self, uv):
+        """(metres, ok, interval, Kd) for (N, 2) foot points; metres NaN where not ok (at or
+        above the horizon, behind the camera)."""
+        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         with np.errstate(divide="ignore", invalid="ignore"):
-            dh = q[:, 2 * r] / q[:, 2 * r + 1]
-        front = q[:, 2 * r + 2] > HORIZON_MARGIN_PX
-        kd = self.engine.evaluate(np.where(front, dh, self.full.range_m[1]), p[:, 1])
-        lo, hi, w, seg = self.blend.split(num, den, kd)
-        rows = np.arange(len(p))
-        num_b = (1.0 - w) * num[rows, lo] + w * num[rows, hi]
-        den_b = (1.0 - w) * den[rows, lo] + w * den[rows, hi]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            d = num_b / den_b
-            above = ~front | ~(den_b > 0) | ~(dh > 0) | ~(d > 0)
-        extrapolated = (seg == 0) | (seg == len(self.blend.breaks))
-        return np.where(above, np.nan, d), above, extrapolated, kd, (lo, hi, w)
+            return self._distances(self.project(uv), uv[:, 1])
+
+    def _distances(self, q: np.ndarray, v: np.ndarray):
+        b = self.blend
+        kd = self.engine.defuzzify(self.engine.output_cuts(q[:, b.col_dh] / q[:, b.col_dh + 1], v))
+        seg, vals, w = b.split(q, kd)
+        lo = vals[:, :2]
+        blended = lo + w[:, None] * (vals[:, 2:] - lo)  # (num, den) of sum_i K_i H_i^-1 (u, v, 1)
+        d = blended[:, 0] / blended[:, 1]
+        ok = (q[:, b.col_front] > HORIZON_MARGIN_PX) & (blended[:, 1] > 0) & (d > 0)
+        d[~ok] = np.nan
+        return d, ok, seg, kd
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
         p = detections.xyxy @ self._foot
         p[:, 2] = 1.0
-        metres, above, extrapolated, _, _ = self._distances(p)
-        reasons = np.full(len(metres), None, dtype=object)
-        reasons[extrapolated] = REASON_EXTRAPOLATED
-        reasons[above] = REASON_ABOVE_HORIZON
+        with np.errstate(divide="ignore", invalid="ignore"):
+            metres, ok, seg, _ = self._distances(p @ self._project, p[:, 1])
+        reasons = self._reasons.take(seg)
+        reasons[~ok] = REASON_ABOVE_HORIZON
         return DistanceEstimates(NAME, metres, reasons)

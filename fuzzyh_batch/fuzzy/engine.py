@@ -27,7 +27,10 @@ import numpy as np
 
 from fuzzyh_batch.fuzzy.system import MamdaniSystem
 
-_interp = np.interp
+try:  # numpy's compiled interp, without the Python wrapper's checks (a call costs ~1 us less)
+    from numpy._core.multiarray import interp as _interp
+except ImportError:  # pragma: no cover - other numpy layouts
+    _interp = np.interp
 _TINY = 1e-300
 
 
@@ -89,6 +92,9 @@ class MamdaniEngine:
                 edges_x.append(levels)
                 edges_f.append(where)
         self._edge_offsets = np.arange(2 * t, dtype=np.float64) * 2.0
+        self._edge_sets = np.tile(np.arange(t), 2)  # the set of each edge
+        self._ones = np.ones(2 * t)
+        self._thirds = np.full(2 * t, 1.0 / 3.0)
         self._edges = _stacked_table(edges_x, edges_f, 2.0)
         # The sets that are non-zero at each universe point (K per point) and on each universe
         # interval (K2 per interval), with their sampled values: the aggregated membership
@@ -115,10 +121,9 @@ class MamdaniEngine:
         return self._y
 
     def evaluate(self, *inputs) -> np.ndarray:
-        first = np.asarray(inputs[0], dtype=np.float64)
-        shape = first.shape
-        cuts = self.output_cuts(*inputs)
-        return self.defuzzify(cuts).reshape(shape)
+        shape = np.shape(inputs[0])
+        with np.errstate(invalid="ignore"):
+            return self.defuzzify(self.output_cuts(*inputs)).reshape(shape)
 
     def output_cuts(self, *inputs) -> np.ndarray:
         """(N, T): the level at which each used output set is cut (max of its rules' firing
@@ -135,48 +140,46 @@ class MamdaniEngine:
         return np.ascontiguousarray(firing.max(axis=0).T)
 
     def defuzzify(self, cuts: np.ndarray) -> np.ndarray:
-        """(N,) centroid of the aggregated output set for (N, T) cut levels."""
+        """(N,) centroid of the aggregated output set for (N, T) cut levels (NaN where all
+        cuts are zero). Call under ``np.errstate(invalid="ignore")`` to silence that case."""
         n = len(cuts)
         # Extra universe points: where each set's rising and falling edge meets its cut.
-        pts = _interp(np.concatenate((cuts, cuts), axis=1) + self._edge_offsets, *self._edges)  # (N, 2T)
+        pts = _interp(cuts.take(self._edge_sets, axis=1) + self._edge_offsets, *self._edges)  # (N, 2T)
         pts.sort(axis=1)
-        k = np.searchsorted(self._y_inner, pts, side="right")  # universe interval of each point
+        k = self._y_inner.searchsorted(pts, side="right")  # universe interval of each point
         yk, yk1 = self._y_left.take(k), self._y_right.take(k)
         # Aggregated membership g = max_t min(cut_t, mf_t): at the extra points (each set is
         # linear on a universe interval), then at the universe points.
         slot = k + self._slot_offsets  # (K2, N, 2T)
-        mf = self._iv_m_left.take(slot) + self._iv_m_slope.take(slot) * ((pts - yk) * self._inv_width.take(k))
-        row_t = (np.arange(n) * self._n_terms)[:, None]
-        g_pts = np.minimum(mf, cuts.take(self._iv_term.take(slot) + row_t)).max(axis=0)
+        mf = self._iv_m_left.take(slot)
+        mf += self._iv_m_slope.take(slot) * ((pts - yk) * self._inv_width.take(k))
+        rows = np.arange(n)[:, None]
+        np.minimum(mf, cuts.take(self._iv_term.take(slot) + rows * self._n_terms), out=mf)
+        g_pts = mf.max(axis=0)
         g_base = None
         for terms, values in self._point_slots:
             g = np.minimum(cuts.take(terms, axis=1), values)
             g_base = g if g_base is None else np.maximum(g_base, g, out=g_base)
         # Area and first moment of the polyline through the universe points alone (linear in g)...
-        area_moment = g_base @ self._weights
+        area_moment = g_base.dot(self._weights)
         # ... then insert the extra points in increasing order. Inserting p between its
         # current neighbours L and R adds a triangle of base R - L and height
         # g(p) - chord(p), whose centroid is at (L + p + R) / 3. R is the universe point after
-        # p; L is the previous extra point if it lies in the same interval, else y_k.
-        prev = np.empty_like(pts)
-        prev[:, 0] = -np.inf
-        prev[:, 1:] = pts[:, :-1]
-        g_prev = np.empty_like(g_pts)
-        g_prev[:, 0] = 0.0
-        g_prev[:, 1:] = g_pts[:, :-1]
-        same = prev >= yk
-        left = np.where(same, prev, yk)
-        at = k + (np.arange(n) * g_base.shape[1])[:, None]
+        # p; L is the previous extra point if it lies in the same interval, else y_k (the
+        # larger of the two: an earlier point in another interval lies before y_k).
+        left = yk.copy()
+        np.maximum(pts[:, :-1], yk[:, 1:], out=left[:, 1:])
+        at = k + rows * g_base.shape[1]
         g_flat = g_base.ravel()
-        g_left = np.where(same, g_prev, g_flat.take(at))
+        g_left = g_flat.take(at)
+        np.copyto(g_left[:, 1:], g_pts[:, :-1], where=pts[:, :-1] >= yk[:, 1:])
         g_right = g_flat.take(at + 1)
         width = yk1 - left
         t = (pts - left) / np.maximum(width, _TINY)
-        d_area = 0.5 * width * (g_pts - g_left - (g_right - g_left) * t)
-        area = area_moment[:, 0] + d_area.sum(axis=1)
-        moment = area_moment[:, 1] + (d_area * (left + pts + yk1)).sum(axis=1) * (1.0 / 3.0)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(area > 0, moment / area, np.nan)
+        d_area = (g_pts - g_left - (g_right - g_left) * t) * (0.5 * width)
+        area = area_moment[:, 0] + d_area.dot(self._ones)
+        moment = area_moment[:, 1] + (d_area * (left + pts + yk1)).dot(self._thirds)
+        return moment / area  # 0 / 0 = NaN where no rule fires
 
 
 def _edge(mt: np.ndarray, y: np.ndarray, side: str) -> tuple[np.ndarray, np.ndarray]:

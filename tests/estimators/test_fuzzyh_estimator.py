@@ -49,11 +49,8 @@ def test_k_sums_to_one_covers_the_point_and_is_continuous(fuzzyh):
     distance, and continuous along the track (no jump between 1 m steps)."""
     d = np.arange(380.0, 970.0, 1.0)
     uv = CAM.ground(np.zeros_like(d), d)
-    p = np.c_[uv, np.ones(len(d))]
-    q = p @ fuzzyh._project
-    r = len(fuzzyh.blend.ranges)
-    _, _, _, kd, _ = fuzzyh.distances(uv)
-    k = fuzzyh.blend.weights(q[:, :r], q[:, r : 2 * r], kd)
+    kd = fuzzyh.distances(uv)[3]
+    k = fuzzyh.blend.weights(fuzzyh.project(uv), kd)
     np.testing.assert_allclose(k.sum(axis=1), 1.0, atol=1e-12)
     near, far = fuzzyh.blend.near, fuzzyh.blend.far
     outside = (d[:, None] < near - 1e-6) | (d[:, None] > far + 1e-6)
@@ -68,11 +65,10 @@ def test_distance_is_the_k_weighted_blend_of_the_inverse_matrices(fuzzyh):
     """metres == y of (sum_i K_i H_i^-1)(u, v, 1), with each H_i^-1 as the estimator scales it."""
     d = np.array([420.0, 530.0, 650.0, 710.0, 880.0, 930.0])
     uv = CAM.ground(np.array([0.0, 0.7, -0.5, 0.0, 1.0, 0.0]), d)
-    metres, _, _, kd, _ = fuzzyh.distances(uv)
+    metres, ok, _, kd = fuzzyh.distances(uv)
+    assert ok.all()
     p = np.c_[uv, np.ones(len(d))]
-    r = len(fuzzyh.blend.ranges)
-    q = p @ fuzzyh._project
-    k = fuzzyh.blend.weights(q[:, :r], q[:, r : 2 * r], kd)
+    k = fuzzyh.blend.weights(fuzzyh.project(uv), kd)
     rows = fuzzyh.blend.rows  # (R, 2, 3): y-row and homogeneous row of each scaled inverse
     blended = np.einsum("nr,rij->nij", k, rows)
     y = np.einsum("nij,nj->ni", blended, p)
@@ -99,8 +95,8 @@ def test_overrides_change_the_blend_but_not_exactness(cal_path, fuzzyh):
     )
     d = np.array([560.0, 640.0, 870.0])
     uv = CAM.ground(np.zeros(3), d)
-    m1, _, _, kd1, _ = fuzzyh.distances(uv)
-    m2, _, _, kd2, _ = custom.distances(uv)
+    m1, _, _, kd1 = fuzzyh.distances(uv)
+    m2, _, _, kd2 = custom.distances(uv)
     assert np.all(kd2 > 0.75) and np.all(np.abs(kd1 - kd2)[:2] > 0.2)
     np.testing.assert_allclose(m2, d, rtol=1e-6)
 
