@@ -33,9 +33,23 @@ def text_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return "\n".join(out)
 
 
+def _numeric(cell: str) -> bool:
+    text = cell.removesuffix(" %").removesuffix(" m")
+    try:
+        float(text)
+    except ValueError:
+        return text == "-"
+    return True
+
+
 def markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" if i == 0 else "---:" for i in range(len(header))) + "|"]
-    out += ["| " + " | ".join(r) + " |" for r in rows]
+    """A Markdown table; columns of numbers right-aligned, `|` in cells escaped."""
+    def cell(text: str) -> str:
+        return text.replace("|", "\\|")
+
+    numeric = [bool(rows) and all(_numeric(r[i]) for r in rows) for i in range(len(header))]
+    out = ["| " + " | ".join(cell(h) for h in header) + " |", "|" + "|".join("---:" if n else "---" for n in numeric) + "|"]
+    out += ["| " + " | ".join(cell(c) for c in r) + " |" for r in rows]
     return "\n".join(out)
 
 

@@ -96,6 +96,7 @@ def test_without_truth_distributions_and_disagreement(tmp_path, full_run):
     path = write_report(report, tmp_path / "rep")
     text = path.read_text()
     assert "## Disagreement between estimators" in text and "distance_histogram.png" in text
+    assert "| mean \\|d\\| m |" in text  # a | inside a cell would split the Markdown column
     assert "## Accuracy" not in text
 
 
