@@ -39,18 +39,20 @@ def _save(fig: Figure, path: Path) -> Path:
 def estimate_vs_truth(detections: Table, truth: Table, matches: Matches, out: Path) -> list[Plot]:
     plots = []
     true_d = truth.distance_m[matches.truth]
-    top = float(np.nanmax(true_d)) * 1.1 if len(true_d) and np.isfinite(true_d).any() else 1000.0
+    known = true_d[np.isfinite(true_d)]
+    top = float(known.max()) * 1.1 if len(known) else 1000.0
+    bottom = float(known.min()) * 0.85 if len(known) else 0.0  # zoom on the range the run covers
     for name in detections.estimators:
         est = detections.distances[name][matches.detection]
         fig = Figure(figsize=(5.5, 5))
         ax = fig.add_subplot()
         ax.scatter(true_d, est, s=6, alpha=0.5, label="matched detections")
-        line = np.array([0.0, top])
+        line = np.array([bottom, top])
         ax.plot(line, line, "k-", lw=1, label="estimate = truth")
         for k, style in ((0.05, "--"), (0.10, ":")):
             ax.plot(line, line * (1 + k), "k" + style, lw=0.8, label=f"±{k:.0%}")
             ax.plot(line, line * (1 - k), "k" + style, lw=0.8)
-        ax.set(xlim=(0, top), ylim=(0, top), xlabel="true distance (m)", ylabel=f"{name} estimate (m)", title=f"{name}: estimate against truth")
+        ax.set(xlim=(bottom, top), ylim=(bottom, top), xlabel="true distance (m)", ylabel=f"{name} estimate (m)", title=f"{name}: estimate against truth")
         ax.grid(alpha=0.3)
         ax.legend(loc="upper left", fontsize=8)
         path = _save(fig, out / f"estimate_vs_truth_{safe_name(name)}.png")
