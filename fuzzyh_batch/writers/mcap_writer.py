@@ -161,6 +161,8 @@ class McapWriter:
         w = self._writer
         frame = result.frame
         t = frame.timestamp_ns
+        if t < 0:  # MCAP times are unsigned nanoseconds
+            raise StageError(f"{STAGE}: frame {frame.index} of {frame.recording!r} has a negative timestamp ({t} ns)")
         if not self._wrote_first:
             self._wrote_first = True
             self._write_calibration(t)

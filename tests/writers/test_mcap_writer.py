@@ -238,6 +238,13 @@ def test_user_errors_are_one_line_stage_errors(tmp_path):
     with open(partial, "rb") as f:
         assert {c.topic for c in make_reader(f).get_summary().channels.values()} == TOPICS
 
+    writer = McapWriter(McapParams())
+    writer.open(recording_info(), AtomicOutputs(tmp_path / "neg"))
+    results[0].frame.timestamp_ns = -5
+    with pytest.raises(StageError, match="negative timestamp"):
+        writer.write(results[0])
+    writer.abort()
+
     with pytest.raises(ValidationError):
         McapParams(image_format="bmp")
     with pytest.raises(ValidationError):
