@@ -79,13 +79,20 @@ def _floats(values: list[str], where: str, column: str) -> np.ndarray:
         raise ReportError(f"{where}: column {column!r}: {exc}") from None
 
 
+DELIMITERS = (",", ";", "\t", "|")  # the csv writer's ``delimiter`` may be any one character
+
+
 def _read_csv(path: Path, required: tuple[str, ...]) -> tuple[list[str], dict[str, list[str]]] | None:
-    """Header and columns of a CSV, or None when its header lacks a required column."""
+    """Header and columns of a CSV, or None when its header lacks a required column. The
+    delimiter is the one that splits the header into the required columns."""
     with open(path, newline="", encoding="utf-8") as f:
-        reader = csv.reader(f)
-        header = next(reader, None)
-        if header is None or not set(required) <= set(header):
+        first = f.readline()
+        delimiter = next((d for d in DELIMITERS if set(required) <= set(first.rstrip("\r\n").split(d))), None)
+        if delimiter is None:
             return None
+        f.seek(0)
+        reader = csv.reader(f, delimiter=delimiter)
+        header = next(reader)
         columns: dict[str, list[str]] = {h: [] for h in header}
         for line, row in enumerate(reader, start=2):
             if not row:

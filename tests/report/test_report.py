@@ -182,3 +182,12 @@ def test_per_recording_table(tmp_path):
     assert poor.errors["biased"].bias_pct == pytest.approx(5.0, abs=0.01)
     text = markdown(report, tmp_path)
     assert "## Per recording" in text and "| poor |" in text
+
+
+def test_results_written_with_another_delimiter_are_read(tmp_path):
+    run = make_run(tmp_path, recordings=("x",), frames=3, fp_every=0)
+    text = (run / "x.csv").read_text()
+    (run / "x.csv").write_text(text.replace(",", ";"))
+    acc = make_report(run, tmp_path / "truth.csv").accuracy
+    assert acc.matched == acc.truth_count == 9
+    assert acc.errors["biased"].bias_pct == pytest.approx(5.0, abs=0.01)
