@@ -27,14 +27,14 @@ scene:
 people:
   - {id: 1, height_m: 1.75, width_m: 0.5, temperature_c: 28, trajectory: [{t: 0, distance_m: 400, lateral_m: 0.0}]}
   - {id: 2, height_m: 1.80, width_m: 0.52, temperature_c: 27, trajectory: [{t: 0, distance_m: 600, lateral_m: -1.2}]}
-  - {id: 3, height_m: 1.70, width_m: 0.48, temperature_c: 29, trajectory: [{t: 0, distance_m: 950, lateral_m: 0.4}]}
+  - {id: 3, height_m: 1.70, width_m: 0.48, temperature_c: 29, trajectory: [{t: 0, distance_m: 950, lateral_m: 0.0}]}
   - id: 4
     height_m: 1.75
     width_m: 0.5
     temperature_c: 28
     trajectory:  # walks towards the camera along the track
-      - {t: 0, distance_m: 900, lateral_m: -0.45}
-      - {t: 10, distance_m: 885, lateral_m: -0.45}
+      - {t: 0, distance_m: 900, lateral_m: 0.3}
+      - {t: 10, distance_m: 885, lateral_m: 0.3}
   - id: 5
     height_m: 1.65
     width_m: 0.46
