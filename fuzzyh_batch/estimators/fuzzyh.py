@@ -24,6 +24,7 @@ from fuzzyh_batch.calibration import Calibration, NamedMatrix, load_calibration
 from fuzzyh_batch.errors import CalibrationError, PipelineError
 from fuzzyh_batch.estimators.ground import CalibratedParams
 from fuzzyh_batch.fuzzy import FuzzyRule, FuzzySet, FuzzySystemError, FuzzyVariable, MamdaniEngine, MamdaniSystem
+from fuzzyh_batch.fuzzy.engine import row_offsets
 from fuzzyh_batch.types import REASON_ABOVE_HORIZON, REASON_EXTRAPOLATED, Detections, DistanceEstimates, Frame, Rails
 
 NAME = "fuzzyh"
@@ -294,7 +295,7 @@ class RangeBlend:
         beyond = q[:, self.col_beyond :] >= 0
         beyond |= q.take(self._owner_den, axis=1) <= 0  # above that matrix's horizon: beyond it
         seg = beyond.sum(axis=1)
-        at = self._columns.take(seg, axis=0) + np.arange(n)[:, None] * c
+        at = self._columns.take(seg, axis=0) + row_offsets(n, c)
         vals = q.ravel().take(at)  # num_lo, den_lo, num_hi, den_hi
         ab = (vals[:, 0::2] / vals[:, 1::2] - self._ends.take(seg, axis=0)) * self._signs
         np.maximum(ab, 0.0, out=ab)  # (far_lo - d_lo, d_hi - near_hi)
@@ -346,7 +347,7 @@ class FuzzyhEstimator:
         above the horizon, behind the camera)."""
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return self._distances(self.project(uv), uv[:, 1])
+            return self._distances(self.project(uv), uv[:, 1])[:4]
 
     def _distances(self, q: np.ndarray, v: np.ndarray):
         b = self.blend
@@ -356,14 +357,17 @@ class FuzzyhEstimator:
         blended = lo + w[:, None] * (vals[:, 2:] - lo)  # (num, den) of sum_i K_i H_i^-1 (u, v, 1)
         d = blended[:, 0] / blended[:, 1]
         ok = (q[:, b.col_front] > HORIZON_MARGIN_PX) & (blended[:, 1] > 0) & (d > 0)
-        d[~ok] = np.nan
-        return d, ok, seg, kd
+        all_ok = ok.all()
+        if not all_ok:
+            d[~ok] = np.nan
+        return d, ok, seg, kd, all_ok
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
         p = detections.xyxy @ self._foot
         p[:, 2] = 1.0
         with np.errstate(divide="ignore", invalid="ignore"):
-            metres, ok, seg, _ = self._distances(p @ self._project, p[:, 1])
+            metres, ok, seg, _, all_ok = self._distances(p @ self._project, p[:, 1])
         reasons = self._reasons.take(seg)
-        reasons[~ok] = REASON_ABOVE_HORIZON
+        if not all_ok:
+            reasons[~ok] = REASON_ABOVE_HORIZON
         return DistanceEstimates(NAME, metres, reasons)

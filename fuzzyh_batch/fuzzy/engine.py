@@ -23,6 +23,8 @@ raises an error.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from fuzzyh_batch.fuzzy.system import MamdaniSystem
@@ -32,6 +34,15 @@ try:  # numpy's compiled interp, without the Python wrapper's checks (a call cos
 except ImportError:  # pragma: no cover - other numpy layouts
     _interp = np.interp
 _TINY = 1e-300
+
+
+@functools.lru_cache(maxsize=1024)
+def row_offsets(n: int, stride: int) -> np.ndarray:
+    """(n, 1) read-only 0, stride, 2 stride, ...: the flat index of each row's first element of
+    an (n, stride) array (cached: frames keep having the same number of detections)."""
+    offsets = (np.arange(n, dtype=np.intp) * stride)[:, None]
+    offsets.setflags(write=False)
+    return offsets
 
 
 def _stacked_table(xs: list[np.ndarray], fs: list[np.ndarray], spacing: float) -> tuple[np.ndarray, np.ndarray]:
@@ -84,7 +95,9 @@ class MamdaniEngine:
         self._y = y
         t = len(m)
         # Inverse of each set's rising and falling edge, cut level -> where the edge meets it,
-        # as one table of 2T functions (rising edges first).
+        # as one table of 2T functions (rising edges first). When every edge is a straight
+        # line (set breakpoints on the universe, as FuzzyVariable.on_grid makes them), the
+        # crossing is a + b * cut, clamped to the edge's ends: cheaper than interpolating.
         edges_x, edges_f = [], []
         for side in ("rise", "fall"):
             for mt in m:
@@ -93,9 +106,10 @@ class MamdaniEngine:
                 edges_f.append(where)
         self._edge_offsets = np.arange(2 * t, dtype=np.float64) * 2.0
         self._edge_sets = np.tile(np.arange(t), 2)  # the set of each edge
+        self._edges = _stacked_table(edges_x, edges_f, 2.0)
+        self._edge_lines = _straight_edges(edges_x, edges_f)
         self._ones = np.ones(2 * t)
         self._thirds = np.full(2 * t, 1.0 / 3.0)
-        self._edges = _stacked_table(edges_x, edges_f, 2.0)
         # The sets that are non-zero at each universe point (K per point) and on each universe
         # interval (K2 per interval), with their sampled values: the aggregated membership
         # needs only those. Interval tables are flattened (slot-major) for np.take.
@@ -144,7 +158,12 @@ class MamdaniEngine:
         cuts are zero). Call under ``np.errstate(invalid="ignore")`` to silence that case."""
         n = len(cuts)
         # Extra universe points: where each set's rising and falling edge meets its cut.
-        pts = _interp(cuts.take(self._edge_sets, axis=1) + self._edge_offsets, *self._edges)  # (N, 2T)
+        edge_cuts = cuts.take(self._edge_sets, axis=1)
+        if self._edge_lines is not None:
+            a, b, lo, hi = self._edge_lines
+            pts = np.minimum(np.maximum(edge_cuts * b + a, lo, out=edge_cuts), hi, out=edge_cuts)  # (N, 2T)
+        else:
+            pts = _interp(edge_cuts + self._edge_offsets, *self._edges)
         pts.sort(axis=1)
         k = self._y_inner.searchsorted(pts, side="right")  # universe interval of each point
         yk, yk1 = self._y_left.take(k), self._y_right.take(k)
@@ -153,8 +172,7 @@ class MamdaniEngine:
         slot = k + self._slot_offsets  # (K2, N, 2T)
         mf = self._iv_m_left.take(slot)
         mf += self._iv_m_slope.take(slot) * ((pts - yk) * self._inv_width.take(k))
-        rows = np.arange(n)[:, None]
-        np.minimum(mf, cuts.take(self._iv_term.take(slot) + rows * self._n_terms), out=mf)
+        np.minimum(mf, cuts.take(self._iv_term.take(slot) + row_offsets(n, self._n_terms)), out=mf)
         g_pts = mf.max(axis=0)
         g_base = None
         for terms, values in self._point_slots:
@@ -169,7 +187,7 @@ class MamdaniEngine:
         # larger of the two: an earlier point in another interval lies before y_k).
         left = yk.copy()
         np.maximum(pts[:, :-1], yk[:, 1:], out=left[:, 1:])
-        at = k + rows * g_base.shape[1]
+        at = k + row_offsets(n, g_base.shape[1])
         g_flat = g_base.ravel()
         g_left = g_flat.take(at)
         np.copyto(g_left[:, 1:], g_pts[:, :-1], where=pts[:, :-1] >= yk[:, 1:])
@@ -202,6 +220,22 @@ def _edge(mt: np.ndarray, y: np.ndarray, side: str) -> tuple[np.ndarray, np.ndar
     if len(levels) < 2:  # no edge on this side: a shoulder at the end of the universe
         return np.array([0.0, 1.0]), np.array([where[0], where[0]])
     return levels, where
+
+
+def _straight_edges(levels: list[np.ndarray], where: list[np.ndarray]):
+    """(a, b, low, high) per edge if every edge's points lie on where = a + b * level (to
+    rounding), else None."""
+    a, b, lo, hi = [], [], [], []
+    for lv, wh in zip(levels, where):
+        slope = (wh[-1] - wh[0]) / (lv[-1] - lv[0])
+        line = wh[0] + slope * (lv - lv[0])
+        if np.abs(line - wh).max() > 1e-12 * max(1.0, np.abs(wh).max()):
+            return None
+        a.append(wh[0] - slope * lv[0])
+        b.append(slope)
+        lo.append(min(wh[0], wh[-1]))
+        hi.append(max(wh[0], wh[-1]))
+    return tuple(np.array(x) for x in (a, b, lo, hi))
 
 
 def _active_sets(values: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
