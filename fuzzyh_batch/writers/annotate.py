@@ -174,9 +174,22 @@ def _bgr(rgb: tuple[float, float, float]) -> tuple[int, int, int]:
     return (int(rgb[2] * 255), int(rgb[1] * 255), int(rgb[0] * 255))
 
 
-def draw(image: np.ndarray, overlay: Overlay, font_scale: float = 0.4) -> np.ndarray:
-    """The frame as 8-bit BGR with the overlay burnt in (a new array)."""
+def scaled(overlay: Overlay, factor: float) -> Overlay:
+    """The overlay for the frame enlarged by ``factor``."""
+    if factor == 1.0:
+        return overlay
+    boxes = [Box(tuple(v * factor for v in b.xyxy), b.on_track, b.lines) for b in overlay.boxes]
+    return Overlay(boxes, [r * factor for r in overlay.rails])
+
+
+def draw(image: np.ndarray, overlay: Overlay, font_scale: float = 0.4, scale: float = 1.0) -> np.ndarray:
+    """The frame as 8-bit BGR with the overlay burnt in (a new array); ``scale`` enlarges the
+    frame first (so that labels on a small thermal frame stay readable)."""
     canvas = to_display(image)
+    if scale != 1.0:
+        h, w = canvas.shape[:2]
+        canvas = cv2.resize(canvas, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_LINEAR)
+        overlay = scaled(overlay, scale)
     rail_colour = _bgr(COLOUR_RAILS)
     for rail in overlay.rails:
         pts = np.round(rail).astype(np.int32).reshape(-1, 1, 2)

@@ -41,6 +41,9 @@ class VideoParams(StageParams):
         None, description="estimators whose distances the labels show, in this order (null = all)"
     )
     font_scale: float = Field(0.4, gt=0, description="size of the label text (OpenCV font scale; 0.4 is about 10 px)")
+    scale: float = Field(
+        1.0, gt=0, le=8, description="enlarge the frames by this factor before drawing (e.g. 2 for 320x240 footage)"
+    )
 
 
 def codec_available(codec: str, directory: Path) -> bool:
@@ -95,7 +98,7 @@ class VideoWriter:
     def write(self, result: FrameResult) -> None:
         frame = result.frame
         overlay = annotate.overlay_for(result, self.params.estimators_in_labels)
-        canvas = annotate.draw(frame.image, overlay, self.params.font_scale)
+        canvas = annotate.draw(frame.image, overlay, self.params.font_scale, self.params.scale)
         size = (canvas.shape[1], canvas.shape[0])
         if self._size is None:
             self._size = size

@@ -130,3 +130,12 @@ def test_unnormalised_16bit_frames_are_stretched_for_drawing(tmp_path):
     (path,) = run_writer(VideoWriter(VideoParams()), results, tmp_path)
     frames, _, count = read_video(path)
     assert count == 4 and frames[0].shape == (120, 160, 3)
+
+
+def test_scale_enlarges_frames_and_overlay(tmp_path):
+    results = make_results(n=2, size=(160, 120))
+    (path,) = run_writer(VideoWriter(VideoParams(scale=2.0)), results, tmp_path)
+    frames, _, count = read_video(path)
+    assert count == 2 and frames[0].shape == (240, 320, 3)
+    overlay = annotate.scaled(annotate.overlay_for(results[0]), 2.0)
+    np.testing.assert_allclose(overlay.boxes[0].xyxy, 2.0 * results[0].detections.xyxy[0])
