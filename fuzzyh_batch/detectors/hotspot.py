@@ -34,6 +34,8 @@ from fuzzyh_batch.errors import FuzzyhError, StageError
 from fuzzyh_batch.params import InputPath, StageParams
 from fuzzyh_batch.types import Detections, Frame, Rails
 
+MIN_SPLIT_AREA = 16  # blobs smaller than this (pixels) hold one person at most
+MAX_PARTS = 16  # most people one blob is split into
 NOISE_SAMPLE_STEP = 4  # estimate the noise on every 4th row and column: 16x fewer pixels
 TYPICAL_ASPECT = 2.5  # height / width of a standing person
 ASPECT_SPREAD = 0.6  # log-normal spread of the aspect prior
@@ -76,6 +78,13 @@ class HotspotParams(StageParams):
         0.5, gt=0, description="least noise sigma assumed, grey levels of the (smoothed) image; guards noise-free frames"
     )
     close_px: int = Field(3, ge=1, description="side of the closing that joins head and body, pixels (1 = none)")
+    core_level: float = Field(
+        0.7,
+        gt=0,
+        le=1,
+        description="split a blob between its separate parts above this fraction of its peak contrast "
+        "(people side by side); 1 = never split",
+    )
     split_ratio: float = Field(
         0.5,
         ge=0,
@@ -235,11 +244,13 @@ class HotspotDetector:
         if len(lab) == 0:
             return None
         smoothed = contrast[ys, xs].astype(np.float32)
+        raw = tophat[ys, xs].astype(np.float32)
+        if self.params.core_level < 1:
+            lab = self._split_side_by_side(xs, ys, lab, raw)
         _, lab = np.unique(lab, return_inverse=True)
         count = int(lab.max()) + 1
         peak = np.zeros(count, dtype=np.float32)
         np.maximum.at(peak, lab, smoothed)
-        raw = tophat[ys, xs].astype(np.float32)
         raw_peak = np.full(count, -np.inf, dtype=np.float32)
         np.maximum.at(raw_peak, lab, raw)
         inside = raw >= self.params.extent_level * raw_peak[lab]
@@ -264,6 +275,47 @@ class HotspotDetector:
         ).astype(np.float64)
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
         return box, (ends - starts).astype(np.float64), peak
+
+    def _split_side_by_side(self, xs, ys, lab, value):
+        """Labels that split blobs holding several people side by side. The cores of a blob
+        are its parts above ``core_level`` of its peak (unsmoothed contrast, which keeps the
+        valleys between people) at least a quarter as large as its largest core; every blob
+        pixel goes to the nearest core. The split is kept only if every part is upright
+        (height / width at least 1.2) and at least a quarter as tall as the blob."""
+        order = np.argsort(lab, kind="stable")
+        sorted_lab = lab[order]
+        starts = np.flatnonzero(np.r_[True, sorted_lab[1:] != sorted_lab[:-1]])
+        ends = np.r_[starts[1:], len(lab)]
+        new = lab.astype(np.int64) * MAX_PARTS
+        for i in np.flatnonzero(ends - starts >= MIN_SPLIT_AREA):
+            idx = order[starts[i] : ends[i]]
+            px, py, val = xs[idx], ys[idx], value[idx]
+            x0, y0 = int(px.min()), int(py.min())
+            shape = (int(py.max()) - y0 + 1, int(px.max()) - x0 + 1)
+            cores = np.zeros(shape, dtype=np.uint8)
+            strong = val >= self.params.core_level * val.max()
+            cores[py[strong] - y0, px[strong] - x0] = 1
+            n, core_labels, stats, _ = cv2.connectedComponentsWithStats(cores, connectivity=8)
+            area = stats[1:, cv2.CC_STAT_AREA]
+            big = np.flatnonzero(area >= max(2, 0.25 * area.max())) + 1
+            if len(big) < 2 or len(big) >= MAX_PARTS:
+                continue
+            source = np.where(np.isin(core_labels, big), 0, 255).astype(np.uint8)
+            _, nearest = cv2.distanceTransformWithLabels(source, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
+            part = nearest[py - y0, px - x0]
+            if self._upright_parts(px, py, part, shape[0]):
+                new[idx] += part
+        return new
+
+    @staticmethod
+    def _upright_parts(px, py, part, blob_height) -> bool:
+        for k in np.unique(part):
+            inside = part == k
+            h = int(py[inside].max() - py[inside].min()) + 1
+            w = int(px[inside].max() - px[inside].min()) + 1
+            if h < 1.2 * w or 4 * h < blob_height:
+                return False
+        return True
 
     def _split_stacked(self, starts, ends, peak, xs, ys):
         """Split blobs that are people standing one behind the other (the far one's feet
@@ -327,12 +379,10 @@ class HotspotDetector:
         a person does not. The image is extended by replication first so that the border
         rows and columns get a fair background too."""
         rx, ry = kernels.wide.shape[1] // 2, kernels.tall.shape[0] // 2
-        padded = cv2.copyMakeBorder(grey, ry, ry, rx, rx, cv2.BORDER_REPLICATE)
-        background = cv2.max(
-            cv2.morphologyEx(padded, cv2.MORPH_OPEN, kernels.wide),
-            cv2.morphologyEx(padded, cv2.MORPH_OPEN, kernels.tall),
-        )
-        return cv2.subtract(padded, background)[ry : ry + grey.shape[0], rx : rx + grey.shape[1]]
+        h, w = grey.shape[:2]
+        wide = cv2.morphologyEx(cv2.copyMakeBorder(grey, 0, 0, rx, rx, cv2.BORDER_REPLICATE), cv2.MORPH_OPEN, kernels.wide)
+        tall = cv2.morphologyEx(cv2.copyMakeBorder(grey, ry, ry, 0, 0, cv2.BORDER_REPLICATE), cv2.MORPH_OPEN, kernels.tall)
+        return cv2.subtract(grey, cv2.max(wide[:, rx : rx + w], tall[ry : ry + h]))
 
     def _smoothed(self, tophat: np.ndarray, k: int) -> tuple[np.ndarray, float]:
         """The contrast box-filtered over k x k pixels, and how many of its grey levels one

@@ -103,6 +103,27 @@ def _blob_image(boxes):
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
+def test_people_side_by_side_and_one_behind_the_other_are_split():
+    rng = np.random.default_rng(2)
+    img = rng.normal(60, 1.5, (480, 640))
+    # side by side, one cooler column between them (contrast 40 -> 15)
+    img[100:130, 200:209] += 40
+    img[100:130, 210:219] += 40
+    img[100:130, 209] += 15
+    # one behind the other: the far one's feet on the near one's head (which goes with the near one)
+    img[250:270, 300:306] += 40  # far person's body
+    img[270:273, 302:304] += 40  # near person's head
+    img[273:274, 302:304] += 40  # neck
+    img[274:300, 298:308] += 40  # near person's body
+    dets = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, np.clip(img, 0, 255).astype(np.uint8)), None)
+    boxes = dets.xyxy[np.lexsort((dets.xyxy[:, 1], dets.xyxy[:, 0]))]
+    np.testing.assert_allclose(
+        boxes,
+        [[199.5, 99.5, 208.5, 129.5], [209.5, 99.5, 218.5, 129.5], [297.5, 269.5, 307.5, 299.5], [299.5, 249.5, 305.5, 269.5]],
+        atol=1.0,
+    )
+
+
 def test_calibration_drops_blobs_of_the_wrong_height_for_their_row(tmp_path):
     right = (100, 183, 107, 201)  # 18 px tall, feet at row 200: a person there
     too_tall = (400, 148, 412, 201)  # 53 px tall at the same row: three times a person
@@ -154,7 +175,7 @@ def test_registered_and_built_from_pipeline_parameters(tmp_path):
 FRAMES = np.linspace(0, 599, 12).astype(int)
 
 
-@pytest.mark.parametrize("name", ["angled-camera", "hilly", "curved"])
+@pytest.mark.parametrize("name", ["angled-camera", "hilly", "night-noisy", "curved"])
 def test_synthetic_scenarios_recall_and_precision(name, score):
     r = Renderer(load_scenario(name))
     result = score(r, HotspotDetector(HotspotParams()), FRAMES)
@@ -165,7 +186,8 @@ def test_synthetic_scenarios_recall_and_precision(name, score):
 
 def test_paper_site_precision_and_recall_with_people_crossing_each_other(score):
     # Person 5 crosses the track at 500 m in front of people at 600-700 m: in some frames
-    # three people touch in the image and merge into one blob (not separable by hotspot).
+    # three people overlap in the image with no cooler gap between them, and hotspot sees
+    # one blob (no intensity valley to split at).
     r = Renderer(load_scenario("paper-site"))
     result = score(r, HotspotDetector(HotspotParams()), FRAMES)
     assert result.precision >= 0.95, result
