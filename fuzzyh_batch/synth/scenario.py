@@ -11,10 +11,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Literal
 
-import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from fuzzyh_batch.errors import FuzzyhError
+from fuzzyh_batch.calibration.marks import read_yaml_model
+from fuzzyh_batch.errors import CalibrationError, FuzzyhError
 
 
 class ScenarioError(FuzzyhError):
@@ -188,7 +188,7 @@ class PersonModel(_Model):
 
 
 class Scenario(_Model):
-    name: str = Field(description="scenario name, also the recording id")
+    name: str = Field("", description="scenario name, also the recording id (default: the file name)")
     description: str = Field("", description="what the scenario shows")
     duration_s: float = Field(10.0, gt=0, description="length of the recording, seconds")
     seed: int = Field(0, ge=0, description="random seed of noise, texture and jitter")
@@ -255,23 +255,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     is a one-line :class:`ScenarioError` naming the file and the key."""
     path = scenario_path(name_or_path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read scenario: {exc.strerror or exc}") from None
-    except yaml.YAMLError as exc:
-        raise ScenarioError(f"{path}: not valid YAML: {str(exc).splitlines()[0]}") from None
-    if not isinstance(data, dict):
-        raise ScenarioError(f"{path}: a scenario file is a mapping (name, camera, track, scene, people)")
-    data.setdefault("name", path.stem)
-    try:
-        return Scenario.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        where = ".".join(str(p) for p in err["loc"]) or "(top level)"
-        value = "" if err["type"] == "missing" or not err["loc"] else f" = {_show(err.get('input'))}"
-        raise ScenarioError(f"{path}: {where}{value}: {err['msg']}") from None
-
-
-def _show(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
+        scenario = read_yaml_model(path, Scenario, "scenario", "name, camera, track, scene and people")
+    except CalibrationError as exc:
+        raise ScenarioError(str(exc)) from None
+    return scenario if scenario.name else scenario.model_copy(update={"name": path.stem})

@@ -57,7 +57,7 @@ def test_unknown_or_broken_scenarios_are_one_line_recording_errors(tmp_path):
         reader.open(Path("nowhere"))
     bad = tmp_path / "bad.yaml"
     bad.write_text("name: bad\ncamera: {fx: -5}\n")
-    with pytest.raises(RecordingError, match=r"bad.yaml: camera.fx = -5: Input should be greater than 0"):
+    with pytest.raises(RecordingError, match=r"bad.yaml: camera.fx: Input should be greater than 0"):
         reader.open(bad)
     (tmp_path / "empty").mkdir()
     with pytest.raises(RecordingError, match="no scenario files"):
