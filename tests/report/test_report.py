@@ -3,8 +3,10 @@ detections show up in the numbers, files and terminal table."""
 
 from __future__ import annotations
 
+import csv
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +19,9 @@ from fuzzyh_batch.report.build import ReportConfig, make_report, write_report
 from fuzzyh_batch.report.data import ReportError
 from fuzzyh_batch.report.matching import MatchConfig, iou_matrix, match_frame
 from fuzzyh_batch.report.render import markdown
+from fuzzyh_batch.runner.outputs import AtomicOutputs
+from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult, RecordingInfo
+from fuzzyh_batch.writers.csv_writer import CsvParams, CsvWriter
 
 
 @pytest.fixture(scope="module")
@@ -191,3 +196,43 @@ def test_results_written_with_another_delimiter_are_read(tmp_path):
     acc = make_report(run, tmp_path / "truth.csv").accuracy
     assert acc.matched == acc.truth_count == 9
     assert acc.errors["biased"].bias_pct == pytest.approx(5.0, abs=0.01)
+
+
+def test_bias_and_recall_on_the_scenario_generators_truth(tmp_path):
+    """The paper-site scenario's own truth.csv; detections are its boxes, one estimator is the
+    truth, one is 5 % long; dropping every 4th detection shows in recall."""
+    result = CliRunner().invoke(cli, ["-q", "synth", "paper-site", "-o", str(tmp_path / "scn"), "--duration", "0.5", "--format", "truth"])
+    assert result.exit_code == 0, result.output
+    with open(tmp_path / "scn" / "truth.csv", newline="") as f:
+        truth = list(csv.DictReader(f))
+    by_frame: dict[tuple[str, int], list[dict]] = {}
+    for row in truth:
+        by_frame.setdefault((row["recording"], int(row["frame"])), []).append(row)
+
+    def run(name: str, keep) -> Path:
+        out = tmp_path / name
+        outputs = AtomicOutputs(out)
+        writer = CsvWriter(CsvParams())
+        recording = truth[0]["recording"]
+        writer.open(RecordingInfo(recording, None, "t", ["truth", "long"]), outputs)
+        k = 0
+        for (rec, i), rows in sorted(by_frame.items()):
+            rows = [r for r in rows if keep((k := k + 1))]
+            boxes = [[float(r[c]) for c in ("x1", "y1", "x2", "y2")] for r in rows]
+            d = np.array([float(r["distance_m"]) for r in rows])
+            frame = Frame(rec, i, round(float(rows[0]["timestamp_s"]) * 1e9) if rows else 0, np.zeros((1, 1), np.uint8))
+            writer.write(FrameResult(frame, Detections(boxes, track_id=[int(r["object"]) for r in rows]), None,
+                                     {"truth": DistanceEstimates("truth", d), "long": DistanceEstimates("long", d * 1.05)}))  # fmt: skip
+        writer.close()
+        outputs.commit()
+        return out
+
+    full = make_report(run("full", lambda k: True), tmp_path / "scn" / "truth.csv").accuracy
+    assert full.recall == 1.0 and full.precision == 1.0
+    assert full.errors["long"].bias_pct == pytest.approx(5.0, abs=0.01)
+    assert full.errors["truth"].max_abs < 0.01
+    for band in full.bands:
+        if band.truth_count:
+            assert band.errors["long"].bias_pct == pytest.approx(5.0, abs=0.01)
+    thinned = make_report(run("thinned", lambda k: k % 4 != 0), tmp_path / "scn" / "truth.csv").accuracy
+    assert thinned.recall == pytest.approx(0.75, abs=0.01) and thinned.precision == 1.0
