@@ -39,8 +39,6 @@ def raw_encoding(image: np.ndarray) -> str | None:
         return {np.dtype(np.uint8): "mono8", np.dtype(np.uint16): "mono16"}.get(image.dtype)
     if image.ndim == 3 and image.dtype == np.uint8:
         return {3: "bgr8", 4: "bgra8"}.get(image.shape[2])
-    if image.ndim == 3 and image.dtype == np.uint16 and image.shape[2] == 3:
-        return "bgr16"
     return None
 
 

@@ -10,7 +10,7 @@ records, both of which Foxglove decodes with no extension):
   rails as line strips;
 - ``/distances``: JSON, one message per object per frame, with one number per estimator under
   ``distance_m`` (null where the estimator gave none) and the reason under ``reason``;
-  plottable in the Plot panel as ``/distances{object=="3"}.distance_m.fuzzyh``;
+  plottable in the Plot panel as ``/distances{object==3}.distance_m.fuzzyh``;
 - ``/calibration``: JSON, the calibration file's content, once at the first frame's time
   (also attached as a file and as a metadata record).
 
@@ -120,7 +120,6 @@ class McapWriter:
         self._writer: Writer | None = None
         self._path: Path | None = None
         self._wrote_first = False
-        self._recording: RecordingInfo | None = None
         self._calibration: tuple[bytes, dict] | None = None
 
     # -- lifecycle -------------------------------------------------------------------------
@@ -130,7 +129,6 @@ class McapWriter:
         annotate.check_label_estimators(STAGE, p.estimators_in_labels, known)
         if p.calibration is not None:
             self._calibration = load_calibration(STAGE, p.calibration)
-        self._recording = recording
         self._path = outputs.path(f"{recording.id}.mcap")
         self._file = open(self._path, "wb")
         self._writer = w = Writer(self._file, chunk_size=p.chunk_size, compression=_COMPRESSION[p.chunk_compression])
