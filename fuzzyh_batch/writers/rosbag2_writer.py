@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import re
+import shutil
 from typing import Literal
 
 import numpy as np
@@ -118,6 +119,8 @@ class Rosbag2Writer:
         self._store, self._types = store, store.types
         self._name = f"{recording.id}_ros2"
         path = self._path = outputs.path(self._name)
+        if path.exists():  # left by an earlier, failed run of this recording: ours to replace
+            shutil.rmtree(path) if path.is_dir() else path.unlink()
         bag = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         if p.compression != "none":
             bag.set_compression(CompressionMode[p.compression.upper()], CompressionFormat.ZSTD)

@@ -116,3 +116,13 @@ def test_the_rosbag_reader_reads_the_frames_back(tmp_path):
     assert [f.timestamp_ns for f in frames] == [r.frame.timestamp_ns for r in results]
     for f, r in zip(frames, results):
         np.testing.assert_array_equal(f.image, r.frame.image)
+
+
+def test_a_leftover_partial_bag_of_a_failed_run_is_replaced(tmp_path):
+    results = make_results(n=2, size=(64, 48))
+    stale = tmp_path / "out" / "rec01_ros2.partial"
+    (stale / "junk").mkdir(parents=True)
+    bag, _ = write_bag(tmp_path, results)
+    assert not stale.exists()
+    with AnyReader([bag]) as reader:
+        assert {c.topic: c.msgcount for c in reader.connections}["/distances"] == 2
