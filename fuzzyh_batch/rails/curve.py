@@ -61,6 +61,13 @@ class RailCurve:
         b, a = np.polynomial.polynomial.polyfit(vv - vv[0], uu, 1)[::-1]
         return a + b * (v - vv[0])
 
+    def below(self, v_top: int) -> "RailCurve | None":
+        """The part on rows v_top and below (None if nothing is left)."""
+        start = max(v_top - self.v0, 0)
+        if start >= len(self.u):
+            return None
+        return RailCurve(self.v0 + start, self.u[start:])
+
     def polyline(self, step: int = 1) -> np.ndarray:
         """(K, 2) points (u, v), every ``step`` rows plus the last row."""
         idx = np.arange(0, len(self.u), step)

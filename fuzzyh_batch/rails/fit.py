@@ -60,8 +60,9 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
         line_ok = det2 > 0.25 * C0 * C0
         quad_ok = (C0 >= 5) & (det3 > 1e-3 * C0 * np.maximum(C2, 1e-12) * np.maximum(C4, 1e-12))
         # Near the end of a rail (or of a gap) the hits lie on one side of the row: a
-        # parabola would extrapolate wildly there, a line does not.
-        quad_ok &= np.abs(C1 / C0) <= 0.35 * np.maximum(h, 1)
+        # parabola through a few of them would extrapolate wildly, a line does not; through
+        # ten or more, the parabola follows a curve to its end, where a line would not.
+        quad_ok &= (np.abs(C1 / C0) <= 0.35 * np.maximum(h, 1)) | (C0 >= 10)
     fit = np.where(quad_ok, quad, np.where(line_ok, line, mean))
     fit = np.where(C0 > 0, fit, np.nan)
     return fit, C0

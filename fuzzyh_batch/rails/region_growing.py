@@ -31,6 +31,8 @@ from fuzzyh_batch.types import Frame, Rails
 
 MAX_SLOPE = 4.0  # |du/dv| beyond which a rail is not followed further up
 END_MARGIN_ROWS = int(np.ceil(1.5 * ALONG_SIGMAS[0]))
+LOOK_ABOVE_ROWS = END_MARGIN_ROWS + 6  # searched above the last frame's top
+REFINE_ROWS = 40  # rows below a rail's top searched again around the fit
 
 
 class RegionGrowingParams(RidgeFinderParams):
@@ -57,14 +59,22 @@ class _Measured:
     strength: np.ndarray
     measured: np.ndarray  # rows searched (near the camera only every few rows are)
 
-    def curve(self, top: int, bottom: int) -> RailCurve | None:
-        u = self.fit[top : bottom + 1]
-        if bottom < top or not np.isfinite(u).any():
+    def curve(self, top: int, bottom: int, reach: int = 3) -> RailCurve | None:
+        """The fit from row index ``top`` to ``bottom``; across gaps in the hits (farther
+        than ``reach`` rows from any hit) a straight line between the fit on either side:
+        windows there see hits on one side only and would extrapolate them."""
+        if bottom < top:
             return None
+        c = np.zeros(len(self.found) + 1)
+        np.cumsum(self.found, out=c[1:])
+        idx = np.arange(len(self.found))
+        near = (c[np.minimum(idx + reach + 1, len(idx))] - c[np.maximum(idx - reach, 0)]) > 0
+        u = np.where(near, self.fit, np.nan)[top : bottom + 1]
         ok = np.isfinite(u)
+        if not ok.any():
+            return None
         vv = self.v[top : bottom + 1]
-        u = np.interp(vv, vv[ok], u[ok])  # short gaps of the fit: straight across
-        return RailCurve(int(vv[0]), u)
+        return RailCurve(int(vv[0]), np.interp(vv, vv[ok], u[ok]))
 
 
 class RailTracker:
@@ -111,7 +121,7 @@ class RailTracker:
                 top = h - self.p.seed_rows
                 left = RailCurve.line(pair.left_u, pair.left_slope, pair.v_ref, top, h - 1)
                 right = RailCurve.line(pair.right_u, pair.right_slope, pair.v_ref, top, h - 1)
-                got = self._follow(image, left, right, pair.sign, 3.0)
+                got = self._follow(image, left, right, pair.sign, 3.0, look_above=False)
                 if got is not None:
                     candidates.append((self._quality(got), got, pair.sign))
         if not candidates:
@@ -154,17 +164,18 @@ class RailTracker:
     def _max_gap(self, gauge: np.ndarray) -> np.ndarray:
         return np.maximum(6.0, self.p.max_gap_gauges * np.nan_to_num(gauge, nan=0.0))
 
-    def _follow(self, image, pred_l: RailCurve, pred_r: RailCurve, sign: float, max_shift: float):
+    def _follow(self, image, pred_l: RailCurve, pred_r: RailCurve, sign: float, max_shift: float, look_above: bool = True):
         """Both rails near a prediction: every row searched (after measuring the frame's shift
         on the near rows if the rails are off the prediction), robust fit, extent, then
         growing above the top. None if the rails are not there."""
         h, w = image.shape
         v_top = min(pred_l.top, pred_r.top)
-        # Look a gap's height above the last top at once: the rails may reach farther now.
-        top_gauge = float(pred_r.at(np.array([v_top]))[0] - pred_l.at(np.array([v_top]))[0])
-        # Two gaps' height plus the end margin: where the rail really ends, growing then
-        # stops at once.
-        v_top = max(v_top - 2 * int(self._max_gap(np.array([top_gauge]))[0]) - END_MARGIN_ROWS, 0)
+        if look_above:
+            # The rails may reach farther now than in the last frame: search a few rows
+            # above their top (the end margin and then some); if the ridge goes on to the
+            # top of those, growing follows it. (Seeds are grown from their own top: a
+            # straight line continued far up would leave a curve.)
+            v_top = max(v_top - LOOK_ABOVE_ROWS, 0)
         v = np.arange(v_top, h, dtype=np.float64)
         ul, ur = pred_l.at(v), pred_r.at(v)
         gauge = ur - ul
@@ -178,6 +189,8 @@ class RailTracker:
         # the rails are wide, straight and tens of rows make a metre, on every 2nd or 4th
         # row (the fit's windows there span tens of rows anyway).
         rows = (gauge < 20) | ((v % 2 == 0) & (gauge < 40)) | ((v % 4 == 0) & (gauge < 80)) | (v % 8 == 0)
+        if not look_above:  # a seed's few rows: every one of them
+            rows[:] = True
         near = gauge >= 8.0
         hits = [self._measure_rows(image, v, rows, u, gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0)) for u in (ul, ur)]
         if near.sum() >= 8 and not all(self._on_target(hh, u, near & rows) for hh, u in zip(hits, (ul, ur))):
@@ -190,8 +203,36 @@ class RailTracker:
         left, right = (self._smooth(v, hh, gauge) for hh in hits)
         if left.found.sum() < self.p.min_rows // 2 or right.found.sum() < self.p.min_rows // 2:
             return None
-        left, right = self._grow(image, left, right, sign)
+        left, right = self._grow(image, left, right, sign, None if not look_above else LOOK_ABOVE_ROWS // 2)
+        left, right = self._refine_top(image, left, right, sign)
         return self._finish(left, right)
+
+    def _refine_top(self, image, left: _Measured, right: _Measured, sign: float) -> tuple[_Measured, _Measured]:
+        """Search the top rows of each rail again, in a band centred on the fit through all
+        its hits. There the band followed an extrapolation (growing) or the last frame's
+        rails (following): if that was off, the band was not straight along the rail, and
+        smoothing along a band that ends there pulls the hits towards the prediction."""
+        out = []
+        fits = [_fill(robust_smooth(m.v, m.u_hit, m.found, np.full(len(m.v), 6.0), 1.5)[0]) for m in (left, right)]
+        for k, m in enumerate((left, right)):
+            top = self._hit_top(m)
+            if top is None:
+                out.append(m)
+                continue
+            other = (left, right)[1 - k]
+            rows = np.flatnonzero((m.v >= top - 2) & (m.v <= top + REFINE_ROWS))
+            if rows.size < 4:
+                out.append(m)
+                continue
+            v = m.v[rows]
+            u_pred = fits[k][rows]
+            u_other = np.interp(v, other.v, fits[1 - k])
+            gauge = np.abs(u_other - u_pred)
+            hits = self._measure(image, v, u_pred, gauge, sign, np.clip(0.2 * gauge, 1.0, 2.0))
+            u_hit, found, strength, measured = m.u_hit.copy(), m.found.copy(), m.strength.copy(), m.measured.copy()
+            u_hit[rows], found[rows], strength[rows], measured[rows] = hits.u, hits.found, hits.strength, True
+            out.append(_Measured(m.v, u_hit, found, m.fit, strength, measured))
+        return out[0], out[1]
 
     @staticmethod
     def _on_target(hits: RidgeHits, u_pred: np.ndarray, near: np.ndarray) -> bool:
@@ -214,11 +255,18 @@ class RailTracker:
 
     # ------------------------------------------------------------------ growing upwards
 
-    def _grow(self, image, left: _Measured, right: _Measured, sign: float) -> tuple[_Measured, _Measured]:
+    def _grow(
+        self, image, left: _Measured, right: _Measured, sign: float, start_within: int | None = None
+    ) -> tuple[_Measured, _Measured]:
         """Extend both rails upwards from the top of the searched rows, chunk by chunk, while
-        each keeps finding its ridge."""
+        each keeps finding its ridge. With ``start_within``, only a rail whose hits reach
+        that close to the searched top starts growing (following: the rail did not end
+        where it ended in the last frame)."""
         rails = [left, right]
         active = [True, True]
+        if start_within is not None:
+            tops = [self._hit_top(r) for r in rails]
+            active = [t is not None and t - r.v[0] <= start_within for t, r in zip(tops, rails)]
         for _ in range(200):  # bounded: each pass moves up at least 2 rows
             if not any(active):
                 break
@@ -356,14 +404,49 @@ class RailTracker:
                 return None
             out.append(curve)
         left_c, right_c = out
+        # One rail alone is believed a gap's height beyond the other's end (the other hidden
+        # there), not farther: with nothing to check its gauge against, a faint far rail
+        # may have wandered onto another edge.
+        for k in range(2):
+            mine, other = out[k], out[1 - k]
+            g_top = float(gauge[int(other.top - v0)])
+            limit = other.top - int(self._max_gap(np.array([g_top]))[0])
+            if mine.top < limit:
+                out[k] = mine.below(limit)
+        left_c, right_c = out
         # The left rail must stay left of the right one wherever both are known.
         lo, hi = max(left_c.top, right_c.top), min(left_c.bottom, right_c.bottom)
         if hi - lo + 1 < self.p.min_rows:
             return None
         vv = np.arange(lo, hi + 1, dtype=np.float64)
-        if np.any(right_c.at(vv) - left_c.at(vv) <= 0):
+        ul, ur = left_c.at(vv), right_c.at(vv)
+        if np.any(ur - ul <= 0):
             return None
+        cut = _gauge_break(vv, ul, ur)
+        if cut is not None:
+            left_c, right_c = left_c.below(cut), right_c.below(cut)
+            if left_c is None or right_c is None or min(left_c.bottom, right_c.bottom) - cut + 1 < self.p.min_rows:
+                return None
         return left_c, right_c
+
+
+def _gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: float = 12.0) -> int | None:
+    """The row below which the far rails stop agreeing with the near ones, or None.
+
+    Across the track (on the rails' normal) the gauge in pixels shrinks smoothly with
+    distance: a parabola in v fitted where it is wide continues it. Far away, where a faint
+    rail may have been pulled onto a neighbouring edge, a gauge more than 20 % (and 1.5 px)
+    off that trend means the rails are no longer both right: they end below it."""
+    slope = 0.5 * (np.gradient(ul) + np.gradient(ur)) if len(v) > 1 else np.zeros(len(v))
+    gauge = (ur - ul) / np.sqrt(1.0 + slope * slope)
+    reliable = gauge >= reliable_px
+    if reliable.sum() < 20 or reliable.all():
+        return None
+    trend = np.polyval(np.polyfit(v[reliable] - v[0], gauge[reliable], 2), v - v[0])
+    bad = ~reliable & (np.abs(gauge - trend) > np.maximum(1.5, 0.2 * trend))
+    if not bad.any():
+        return None
+    return int(v[np.flatnonzero(bad)[-1]] + 1)
 
 
 def _shift_matrix(v0: float) -> np.ndarray:
