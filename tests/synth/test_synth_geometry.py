@@ -132,3 +132,23 @@ def test_track_coordinates_round_trip_on_a_curved_hilly_track():
     # distances are measured along the slope
     a, b = track.to_world(0, 500.0), track.to_world(0, 510.0)
     assert track.z_of_s(600) - track.z_of_s(500) == pytest.approx(100 * math.sin(math.atan(0.02)))
+
+
+def test_projection_agrees_with_opencv_for_any_pose_and_distortion(clean_scenario):
+    scn = clean_scenario(
+        "curved",
+        camera={"roll_deg": 2.5, "yaw_deg": -1.0, "pitch_deg": 2.8, "lateral_m": -1.2, "k1": -1.8, "k2": 6.0, "fy": 3600, "cx": 330, "cy": 231},
+    )
+    r = Renderer(scn)
+    cam = r.camera
+    lateral = np.array([-0.7175, 0.7175, 0.0, 2.0, -3.0])
+    distance = np.array([60.0, 120.0, 250.0, 400.0, 30.0])
+    world = r.track.to_world(lateral, distance, np.array([0.0, 0.0, 1.7, 0.0, 0.5]))
+    rvec, _ = cv2.Rodrigues(cam.rotation)
+    tvec = -cam.rotation @ cam.position
+    expected = cv2.projectPoints(world, rvec, tvec, cam.K, cam.dist_coeffs)[0].reshape(-1, 2)
+    assert r.project(np.stack([lateral, distance, [0.0, 0.0, 1.7, 0.0, 0.5]], axis=1)) == pytest.approx(expected, abs=1e-6)
+    # and back: image points of surface points meet the surface where they came from
+    surface = np.stack([lateral, distance, np.zeros(5)], axis=1)
+    back = r.backproject(r.project(surface))
+    assert back == pytest.approx(surface[:, :2], abs=1e-4)
