@@ -13,6 +13,12 @@ Each frame is timed ``--repeats`` times and its fastest run kept (other processe
 machine only ever add time); the figure is the median over the frames. yolo and bare runs
 alternate so that both see the same machine load.
 The last line is ``hotspot_ms=<a> yolo_ms=<b> yolo_longrange_ms=<c> bare_session_ms=<d>``.
+
+``--recall`` prints instead how well ``hotspot`` does on the shipped synthetic scenarios
+(recall and precision at IoU >= 0.5 for people at least 8 px tall, 12 frames each, see
+:mod:`fuzzyh_batch.detectors.scoring`) and what the long-range option adds for people under
+8 px (the paper site seen through a shorter lens, fx 3000 px); last line
+``small_recall_off=<a> small_recall_rails=<b> small_recall_calibration=<c>``.
 """
 
 from __future__ import annotations
@@ -22,7 +28,11 @@ import time
 
 import numpy as np
 
+import tempfile
+from pathlib import Path
+
 from fuzzyh_batch.detectors.hotspot import HotspotDetector, HotspotParams
+from fuzzyh_batch.detectors.scoring import score_frames
 from fuzzyh_batch.detectors.yolo import YoloDetector, YoloParams
 from fuzzyh_batch.synth import Renderer, load_scenario
 
@@ -42,12 +52,41 @@ def fastest(fn, repeats: int) -> float:
     return best
 
 
+def recall_report() -> None:
+    frames = np.linspace(0, 599, 12).astype(int)
+    for name in ("paper-site", "angled-camera", "hilly", "night-noisy", "curved"):
+        s = score_frames(Renderer(load_scenario(name)), HotspotDetector(HotspotParams()), frames)
+        print(f"{name}: recall {s.recall:.3f} precision {s.precision:.3f} ({s.hits} hits, {s.misses} misses, {s.false} false)")
+    renderer = Renderer(load_scenario("paper-site").with_overrides(camera={"fx": 3000}))
+    with tempfile.TemporaryDirectory() as folder:
+        marks = Path(folder) / "marks.yaml"
+        renderer.marks().save(marks)
+        runs = {
+            "off": (HotspotParams(), False),
+            "rails": (HotspotParams(long_range={"mode": "rails"}), True),
+            "calibration": (HotspotParams(long_range={"mode": "calibration", "calibration": marks}), False),
+        }
+        small = {}
+        for mode, (params, hint) in runs.items():
+            s = score_frames(renderer, HotspotDetector(params), frames, rails_hint=hint)
+            small[mode] = s.small_recall
+            print(
+                f"fx 3000, long_range {mode}: people < 8 px {s.small_hits}/{s.small_total} = {s.small_recall:.3f}; "
+                f">= 8 px recall {s.recall:.3f} precision {s.precision:.3f}"
+            )
+    print(" ".join(f"small_recall_{k}={v:.3f}" for k, v in small.items()))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=200, help="frames for hotspot")
     parser.add_argument("--yolo-frames", type=int, default=6, help="frames for yolo and the bare session")
     parser.add_argument("--repeats", type=int, default=3, help="runs per frame; the fastest counts")
+    parser.add_argument("--recall", action="store_true", help="print hotspot recall on the synthetic scenarios instead")
     args = parser.parse_args()
+    if args.recall:
+        recall_report()
+        return
 
     renderer = Renderer(load_scenario("paper-site"))
     indices = np.linspace(0, renderer.frame_count - 1, args.frames).astype(int)
