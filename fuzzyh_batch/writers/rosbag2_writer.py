@@ -1,7 +1,9 @@
 """The ``rosbag2`` writer: the mcap writer's content as a ROS 2 bag (MCAP storage), for ROS users.
 
-One bag folder ``<recording id>_ros2/`` (``metadata.yaml`` + one ``.mcap``) per recording, written
-with rosbags (no ROS installation needed), playable with ``ros2 bag play`` and opened by Foxglove:
+One ``<recording id>_ros2.mcap`` per recording: a rosbag2 storage file (profile ``ros2``, CDR
+messages, the bag's metadata in its ``rosbag2`` metadata record), written with rosbags (no ROS
+installation needed), played with ``ros2 bag play`` (ROS 2 Iron and later open the file directly)
+and opened by Foxglove:
 
 - ``/camera/image/compressed``: ``sensor_msgs/msg/CompressedImage`` (jpeg, png; ``format`` as
   image_transport writes it), or ``/camera/image``: ``sensor_msgs/msg/Image`` for raw frames;
@@ -11,7 +13,7 @@ with rosbags (no ROS installation needed), playable with ``ros2 bag play`` and o
   with one ``float64`` field per estimator under ``distance_m`` (NaN where none) and the reason
   under ``reason``;
 - ``/calibration``: ``std_msgs/msg/String`` with the calibration YAML, once at the first frame;
-  also in ``metadata.yaml`` under ``custom_data: calibration``.
+  also in the bag metadata under ``custom_data: calibration``.
 
 Every message's log time and header stamp is the frame's own ``timestamp_ns``.
 """
@@ -19,6 +21,7 @@ Every message's log time and header stamp is the frame's own ``timestamp_ns``.
 from __future__ import annotations
 
 import math
+import os
 import re
 import shutil
 from typing import Literal
@@ -91,13 +94,13 @@ def distance_msgs(keys: list[str]) -> dict[str, str]:
 
 
 class Rosbag2Params(ViewerParams):
-    compression: Literal["none", "file", "message"] = Field(
-        "none", description="zstd compression of the bag: none, the whole file, or each message"
+    compression: Literal["none", "zstd"] = Field(
+        "none", description="compression of the MCAP chunks (zstd: smaller, readable by every MCAP reader)"
     )
 
 
 class Rosbag2Writer:
-    """Writes one ``<recording id>_ros2`` bag folder per recording (see the module docstring)."""
+    """Writes one ``<recording id>_ros2.mcap`` per recording (see the module docstring)."""
 
     def __init__(self, params: Rosbag2Params):
         self.params = params
@@ -117,13 +120,18 @@ class Rosbag2Writer:
         for name, text in {**FOXGLOVE_MSGS, **distance_msgs([self._keys[e] for e in estimators])}.items():
             store.register(get_types_from_msg(text, name))
         self._store, self._types = store, store.types
-        self._name = f"{recording.id}_ros2"
-        path = self._path = outputs.path(self._name)
-        if path.exists():  # left by an earlier, failed run of this recording: ours to replace
-            shutil.rmtree(path) if path.is_dir() else path.unlink()
+        # rosbags writes a bag folder; the output is its one storage file, which holds the bag's
+        # metadata too (an MCAP metadata record "rosbag2"), so the folder is a scratch place
+        # (named so that rosbags names the storage file, and the metadata its path, as the output)
+        self._file = outputs.path(f"{recording.id}_ros2.mcap")
+        self._scratch = self._file.with_name(self._file.name + ".bag")
+        if self._scratch.exists():  # left by an earlier, failed run of this recording: ours to replace
+            shutil.rmtree(self._scratch)
+        path = self._scratch / f"{recording.id}_ros2"
+        self._scratch.mkdir(parents=True)
         bag = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
-        if p.compression != "none":
-            bag.set_compression(CompressionMode[p.compression.upper()], CompressionFormat.ZSTD)
+        if p.compression == "zstd":  # chunk compression inside the MCAP (rosbag2's "storage" mode)
+            bag.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         bag.set_custom_data("recording", recording.id)
         bag.set_custom_data("pipeline", recording.pipeline_name)
         bag.set_custom_data("estimators", ",".join(estimators))
@@ -159,21 +167,12 @@ class Rosbag2Writer:
         if self._bag is not None:
             self._bag.close()
             self._bag = None
-            self._name_storage_file()
-
-    def _name_storage_file(self) -> None:
-        """rosbags names the storage file after the folder, which is still the temporary
-        name: give it the bag's final name (``<id>_ros2.mcap``) and say so in metadata.yaml."""
-        written = self._path / f"{self._path.name}.mcap"
-        wanted = self._path / f"{self._name}.mcap"
-        if written == wanted or not written.exists():
-            return
-        written.rename(wanted)
-        meta = self._path / "metadata.yaml"
-        meta.write_text(meta.read_text(encoding="utf-8").replace(written.name, wanted.name), encoding="utf-8")
+            (storage,) = self._scratch.glob("*/*.mcap")
+            os.replace(storage, self._file)
+            shutil.rmtree(self._scratch)
 
     def abort(self) -> None:
-        """The recording failed: close the bag (with its metadata.yaml) up to the failure."""
+        """The recording failed: finish the file up to the failure, for inspection."""
         try:
             self.close()
         except Exception:  # the recording failed anyway; keep what is on disk

@@ -40,14 +40,15 @@ def test_run_writes_every_output_and_the_report_reads_them(tmp_path):
     result = runner.invoke(cli, ["calibrate", str(tmp_path / "scn" / "marks.yaml"), "-o", str(tmp_path / "calibration.yaml")])
     assert result.exit_code == 0, result.output
     (tmp_path / "p.yaml").write_text(PIPELINE)
-    result = runner.invoke(cli, ["-q", "run", str(tmp_path / "p.yaml")])
-    assert result.exit_code == 0, result.output
+    for _ in range(2):  # a second run replaces every output of the first
+        result = runner.invoke(cli, ["-q", "run", str(tmp_path / "p.yaml")])
+        assert result.exit_code == 0, result.output
 
     run = tmp_path / "run"
     (entry,) = json.loads((run / "manifest.json").read_text())["recordings"]
     rec = entry["recording"]
     assert entry["status"] == "ok"
-    assert sorted(p.split("/")[-1] for p in entry["outputs"]) == sorted([f"{rec}.csv", f"{rec}.mcap", f"{rec}_ros2", f"{rec}.mp4"])
+    assert sorted(p.split("/")[-1] for p in entry["outputs"]) == sorted([f"{rec}.csv", f"{rec}.mcap", f"{rec}_ros2.mcap", f"{rec}.mp4"])
     with open(run / f"{rec}.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     frames = entry["frames_read"]
@@ -64,7 +65,7 @@ def test_run_writes_every_output_and_the_report_reads_them(tmp_path):
         assert (int(row["frame"]), int(row["object"])) == (msg["frame"], msg["object"])
         assert msg["distance_m"]["H400_950"] == pytest.approx(float(row["distance_H400-950"]), abs=1e-3)
 
-    with AnyReader([run / f"{rec}_ros2"]) as reader:
+    with AnyReader([run / f"{rec}_ros2.mcap"]) as reader:
         per_topic = {c.topic: c.msgcount for c in reader.connections}
     assert per_topic == {"/camera/image/compressed": frames, "/camera/annotations": frames, "/distances": frames}
 

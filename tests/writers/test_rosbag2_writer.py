@@ -38,10 +38,13 @@ def calibration(tmp_path):
 
 def test_bag_reads_back_with_rosbags(tmp_path, calibration):
     bag, results = write_bag(tmp_path, calibration=calibration, image_format="png")
-    assert bag.name == "rec01_ros2" and (bag / "metadata.yaml").exists()
-    assert sorted(p.name for p in bag.iterdir()) == ["metadata.yaml", "rec01_ros2.mcap"]
+    assert bag.name == "rec01_ros2.mcap" and bag.is_file()
+    assert sorted(p.name for p in bag.parent.iterdir()) == ["rec01_ros2.mcap"]  # no scratch folder left
     times = [r.frame.timestamp_ns for r in results]
-    meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    with open(bag, "rb") as f:  # the bag's metadata travels inside the file
+        (record,) = [m for m in make_reader(f).iter_metadata() if m.name == "rosbag2"]
+    meta = yaml.safe_load(record.metadata["serialized_metadata"])
+    assert [f["path"] for f in meta["files"]] == ["rec01_ros2.mcap"]
     assert meta["custom_data"]["calibration"] == calibration.read_text()
     assert meta["custom_data"]["distance_fields"] == "homography,fuzzyh"
     by_topic = defaultdict(list)
@@ -73,8 +76,7 @@ def test_bag_reads_back_with_rosbags(tmp_path, calibration):
 
 def test_bag_reads_back_with_pybag_and_the_mcap_reader(tmp_path):
     results = make_results(n=3, size=(160, 120), bit16=True)
-    bag, _ = write_bag(tmp_path, results, image_format="raw", image_source="raw")
-    (storage,) = bag.glob("*.mcap")
+    storage, _ = write_bag(tmp_path, results, image_format="raw", image_source="raw", compression="zstd")
     with open(storage, "rb") as f:
         reader = make_reader(f)
         assert reader.get_header().profile == "ros2"
@@ -83,6 +85,7 @@ def test_bag_reads_back_with_pybag_and_the_mcap_reader(tmp_path):
         assert schemas["/camera/image"].name == "sensor_msgs/msg/Image"
         assert schemas["/camera/annotations"].name == "foxglove_msgs/msg/ImageAnnotations"
         assert all(s.encoding == "ros2msg" for s in schemas.values())
+        assert {c.compression for c in summary.chunk_indexes} == {"zstd"}
         times = [(m.log_time, m.publish_time) for _, _, m in reader.iter_messages(topics=["/camera/image"])]
     assert times == [(r.frame.timestamp_ns, r.frame.timestamp_ns) for r in results]
     with McapFileReader.from_file(storage) as reader:
@@ -118,9 +121,9 @@ def test_the_rosbag_reader_reads_the_frames_back(tmp_path):
         np.testing.assert_array_equal(f.image, r.frame.image)
 
 
-def test_a_leftover_partial_bag_of_a_failed_run_is_replaced(tmp_path):
+def test_a_leftover_scratch_folder_of_a_failed_run_is_replaced(tmp_path):
     results = make_results(n=2, size=(64, 48))
-    stale = tmp_path / "out" / "rec01_ros2.partial"
+    stale = tmp_path / "out" / "rec01_ros2.mcap.partial.bag"
     (stale / "junk").mkdir(parents=True)
     bag, _ = write_bag(tmp_path, results)
     assert not stale.exists()
