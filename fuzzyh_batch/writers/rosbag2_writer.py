@@ -2,8 +2,8 @@
 
 One ``<recording id>_ros2.mcap`` per recording: a rosbag2 storage file (profile ``ros2``, CDR
 messages, the bag's metadata in its ``rosbag2`` metadata record), written with rosbags (no ROS
-installation needed), played with ``ros2 bag play`` (ROS 2 Iron and later open the file directly)
-and opened by Foxglove:
+installation needed), for ``ros2 bag play`` (or ``ros2 bag reindex`` on a folder holding it) and
+Foxglove:
 
 - ``/camera/image/compressed``: ``sensor_msgs/msg/CompressedImage`` (jpeg, png; ``format`` as
   image_transport writes it), or ``/camera/image``: ``sensor_msgs/msg/Image`` for raw frames;
