@@ -1,21 +1,20 @@
 """``hotspot``: warm people against the night background, without a model.
 
-Per frame (all vectorised OpenCV/numpy):
+Per frame (all vectorised OpenCV/numpy; docs/detectors.md has the details):
 
-1. grey image I (colour converted; 8- or 16-bit as is), smoothed by a small box filter S
-   (a matched filter for small blobs);
-2. background B = grey opening of S with a square larger than a person (what remains once
-   every bright thing narrower than the square is removed); contrast C = S - B (white top-hat);
-3. noise: sigma = 1.4826 * MAD of C (median absolute deviation, robust to the people in it),
-   offset = median of C;
-4. hysteresis threshold: pixels with C > offset + grow_sigma * sigma are candidates, and a
-   connected blob of them is kept if it holds a seed pixel above threshold_sigma;
-5. a closing joins head and body; connected components give boxes, filtered on height, area,
-   aspect ratio (height / width) and fill, and optionally on the height a person would have
-   at that row from the calibration marks;
-6. score = sqrt(s_contrast * s_shape), s_contrast = peak / (peak + threshold) of the blob's
-   peak contrast in sigmas, s_shape = geometric mean of an aspect prior, a fill prior and
-   (with calibration) a height prior.
+1. grey image I (colour converted, black-hot inverted; 8- or 16-bit as is);
+2. background B = max of the grey openings of I by a horizontal line wider than a person and
+   a vertical line taller than one; contrast C = I - B, box-smoothed (a matched filter);
+3. noise: offset = median of C, sigma = median - 15.87th percentile (the lower half is free
+   of warm objects);
+4. hysteresis: blob pixels have C > offset + grow_sigma * sigma and at least local_level of
+   the local peak contrast; a closing joins head and body; a blob is kept when it holds a
+   seed above max(threshold_sigma * sigma, min_contrast * the frame's grey range);
+5. blobs holding several people are split: side by side between separate warm cores,
+   one behind the other at a narrow row;
+6. box = the blob's pixels at extent_level of its peak; filters on height, area, aspect and
+   fill, and optionally on the height a person has at that row (calibration marks);
+7. score = sqrt(s_contrast * s_shape) in [0, 1].
 """
 
 from __future__ import annotations
@@ -25,13 +24,13 @@ from typing import Literal
 
 import cv2
 import numpy as np
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, model_validator
 
 from fuzzyh_batch.detectors.boxes import to_frame
 from fuzzyh_batch.detectors.longrange import LongRange, LongRangeParams
-from fuzzyh_batch.detectors.track import TrackProfile, load_track_marks
-from fuzzyh_batch.errors import FuzzyhError, StageError
-from fuzzyh_batch.params import InputPath, StageParams
+from fuzzyh_batch.detectors.track import MarksFile, TrackProfile, load_track_marks
+from fuzzyh_batch.errors import StageError
+from fuzzyh_batch.params import StageParams
 from fuzzyh_batch.types import Detections, Frame, Rails
 
 MIN_SPLIT_AREA = 16  # blobs smaller than this (pixels) hold one person at most
@@ -102,7 +101,7 @@ class HotspotParams(StageParams):
     max_aspect: float = Field(8.0, gt=0, description="greatest box height / width")
     min_fill: float = Field(0.45, ge=0, le=1, description="least blob area / box area (fraction)")
     min_score: float = Field(0.0, ge=0, le=1, description="detections scoring below this are dropped (score in [0, 1])")
-    calibration: InputPath | None = Field(
+    calibration: MarksFile | None = Field(
         None,
         description="rail marks or calibration file: bounds the box height by the height a person has at that image row",
     )
@@ -116,16 +115,6 @@ class HotspotParams(StageParams):
         default_factory=LongRangeParams,
         description="look closer along the far track (see docs/detectors.md); calibration defaults to this detector's",
     )
-
-    @field_validator("calibration")
-    @classmethod
-    def _readable_marks(cls, value):
-        if value is not None and value.exists():
-            try:
-                load_track_marks(value)
-            except FuzzyhError as exc:
-                raise ValueError(str(exc)) from None
-        return value
 
     @model_validator(mode="after")
     def _consistent(self):

@@ -17,9 +17,8 @@ from pydantic import Field, field_validator, model_validator
 
 from fuzzyh_batch.calibration.marks import RailMarks
 from fuzzyh_batch.detectors.boxes import merge
-from fuzzyh_batch.detectors.track import TrackProfile, load_track_marks
-from fuzzyh_batch.errors import FuzzyhError
-from fuzzyh_batch.params import InputPath, StageParams
+from fuzzyh_batch.detectors.track import MarksFile, TrackProfile, load_track_marks
+from fuzzyh_batch.params import StageParams
 from fuzzyh_batch.types import Detections, Rails
 
 # detect_array(image, origin, scale) -> Detections in frame pixels, where ``image`` is the crop
@@ -37,7 +36,7 @@ class LongRangeParams(StageParams):
         "rails given by the calibration marks; tiles = a grid of tiles over a band of rows",
     )
     scale: float = Field(3.0, ge=1.0, le=10.0, description="enlargement of each crop before detection (factor)")
-    calibration: InputPath | None = Field(
+    calibration: MarksFile | None = Field(
         None, description="rail marks or calibration file (for mode calibration, and rails before rails are found)"
     )
     max_gauge_px: float = Field(
@@ -59,16 +58,6 @@ class LongRangeParams(StageParams):
         (0.0, 1.0), description="tiles: the band of rows to tile, from and to, fractions of the image height"
     )
     merge_iou: float = Field(0.5, gt=0.0, le=1.0, description="boxes of the same label overlapping more than this are duplicates (IoU)")
-
-    @field_validator("calibration")
-    @classmethod
-    def _readable_marks(cls, value):
-        if value is not None and value.exists():
-            try:
-                load_track_marks(value)
-            except FuzzyhError as exc:
-                raise ValueError(str(exc)) from None
-        return value
 
     @field_validator("tiles")
     @classmethod

@@ -9,13 +9,15 @@ feet are at row ``v`` is about ``h * gauge_px(v) / gauge_m`` pixels tall.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
 import yaml
-from pydantic import ValidationError
+from pydantic import AfterValidator, ValidationError
 
 from fuzzyh_batch.calibration.marks import RailMarks
 from fuzzyh_batch.errors import CalibrationError
+from fuzzyh_batch.params import InputPath
 from fuzzyh_batch.types import Rails
 
 MARK_KEYS = ("image_size", "gauge_m", "marks")
@@ -40,6 +42,19 @@ def load_track_marks(path: str | Path) -> RailMarks:
     if len(marks.marks) < 2:
         raise CalibrationError(f"{path}: marks: at least two rail marks are needed, found {len(marks.marks)}")
     return marks
+
+
+def _readable_marks(path: Path) -> Path:
+    if path.exists():  # (existence is InputPath's check, skipped when files are not checked)
+        try:
+            load_track_marks(path)
+        except CalibrationError as exc:
+            raise ValueError(str(exc)) from None
+    return path
+
+
+MarksFile = Annotated[InputPath, AfterValidator(_readable_marks)]
+"""A parameter naming a rail marks or calibration file, checked when the pipeline is validated."""
 
 
 def rails_from_marks(marks: RailMarks) -> Rails:
