@@ -14,6 +14,7 @@ class RailCurve:
 
     v0: int
     u: np.ndarray
+    end_margin: int = 0  # rows at the top not to report (the measurement there is unsure)
 
     @property
     def v(self) -> np.ndarray:
@@ -66,7 +67,7 @@ class RailCurve:
         start = max(v_top - self.v0, 0)
         if start >= len(self.u):
             return None
-        return RailCurve(self.v0 + start, self.u[start:])
+        return RailCurve(self.v0 + start, self.u[start:], self.end_margin)
 
     def polyline(self, step: int = 1) -> np.ndarray:
         """(K, 2) points (u, v), every ``step`` rows plus the last row."""

@@ -33,6 +33,7 @@ MAX_SLOPE = 4.0  # |du/dv| beyond which a rail is not followed further up
 END_MARGIN_ROWS = int(np.ceil(1.5 * ALONG_SIGMAS[0]))
 LOOK_ABOVE_ROWS = END_MARGIN_ROWS + 6  # searched above the last frame's top
 REFINE_ROWS = 40  # rows below a rail's top searched again around the fit
+GROW_RETRY_FRAMES = 5
 
 
 class RegionGrowingParams(RidgeFinderParams):
@@ -87,19 +88,38 @@ class RailTracker:
         self.previous: tuple[RailCurve, RailCurve] | None = None
         self.sign: float | None = None
         self._noise: dict[int, float] = {}  # ridge response sigma per scale, for this frame
+        # Frames to wait before growing above the rails' top again, after a try that did not
+        # get farther (the rails end there, or stay hidden): growing is the costly part.
+        self._grow_wait = 0
+        self._image: np.ndarray | None = None  # the frame being searched
 
     # ------------------------------------------------------------------ per frame
 
     def find(self, image: np.ndarray) -> tuple[RailCurve, RailCurve] | None:
         result = None
         self._noise = {}
+        self._image = image
         if self.previous is not None and self.sign is not None:
-            result = self._follow(image, *self.previous, self.sign, self.p.max_shift_px)
+            grow = self._grow_wait <= 0
+            self._grow_wait -= 1
+            result = self._follow(image, *self.previous, self.sign, self.p.max_shift_px, grow=grow)
+            if grow and result is not None:
+                top_before = min(c.top for c in self.previous)
+                if min(c.top for c in result) >= top_before - 2:
+                    self._grow_wait = GROW_RETRY_FRAMES
         if result is None:
             result, sign = self._acquire(image)
             self.sign = sign if result is not None else self.sign
         self.previous = result
-        return result
+        if result is None:
+            return None
+        # What is left of the smoothing's smear where a rail is faint: a margin of 1.5
+        # smoothing sigmas keeps the reported end below the real one. (The state keeps the
+        # whole rails: trimming them again every frame would shorten them frame by frame.)
+        reported = tuple(c.below(c.top + c.end_margin) for c in result)
+        if any(c is None or len(c.u) < self.p.min_rows for c in reported):
+            return None
+        return reported
 
     def _acquire(self, image: np.ndarray) -> tuple[tuple[RailCurve, RailCurve] | None, float | None]:
         """Start afresh: from the calibration hint if there is one, else from seeds."""
@@ -164,13 +184,16 @@ class RailTracker:
     def _max_gap(self, gauge: np.ndarray) -> np.ndarray:
         return np.maximum(6.0, self.p.max_gap_gauges * np.nan_to_num(gauge, nan=0.0))
 
-    def _follow(self, image, pred_l: RailCurve, pred_r: RailCurve, sign: float, max_shift: float, look_above: bool = True):
+    def _follow(
+        self, image, pred_l: RailCurve, pred_r: RailCurve, sign: float, max_shift: float,
+        look_above: bool = True, grow: bool = True,
+    ):
         """Both rails near a prediction: every row searched (after measuring the frame's shift
         on the near rows if the rails are off the prediction), robust fit, extent, then
         growing above the top. None if the rails are not there."""
         h, w = image.shape
         v_top = min(pred_l.top, pred_r.top)
-        if look_above:
+        if look_above and grow:
             # The rails may reach farther now than in the last frame: search a few rows
             # above their top (the end margin and then some); if the ridge goes on to the
             # top of those, growing follows it. (Seeds are grown from their own top: a
@@ -203,7 +226,8 @@ class RailTracker:
         left, right = (self._smooth(v, hh, gauge) for hh in hits)
         if left.found.sum() < self.p.min_rows // 2 or right.found.sum() < self.p.min_rows // 2:
             return None
-        left, right = self._grow(image, left, right, sign, None if not look_above else LOOK_ABOVE_ROWS // 2)
+        if grow:
+            left, right = self._grow(image, left, right, sign, None if not look_above else LOOK_ABOVE_ROWS // 2)
         left, right = self._refine_top(image, left, right, sign)
         return self._finish(left, right)
 
@@ -384,9 +408,6 @@ class RailTracker:
             top = extent_from_bottom(m.found, self._max_gap(gauge))
             top = trim_sparse_top(m.found, top, measured=measured)
             top = sharpen_end(m.found, strength, top)
-            # What is left of the smoothing's smear where the rail is faint: a margin of
-            # 1.5 smoothing sigmas keeps the reported end below the real one.
-            top = min(top + END_MARGIN_ROWS, len(v))
             # Where a curve turns the rail flatter than MAX_SLOPE px per row, one row no
             # longer pins down u: the rail is reported up to there.
             hit_rows = np.flatnonzero(m.found)
@@ -402,6 +423,10 @@ class RailTracker:
             curve = m.curve(top, bottom)
             if curve is None:
                 return None
+            # Faint at its end (night, fog), a rail's last rows are measured less surely.
+            end = strength[top : top + 12][m.found[top : top + 12]]
+            faint = end.size == 0 or float(np.median(end)) < 2.0 * self.p.threshold_sigma
+            curve.end_margin = END_MARGIN_ROWS * (2 if faint else 1)
             out.append(curve)
         left_c, right_c = out
         # One rail alone is believed a gap's height beyond the other's end (the other hidden
@@ -413,6 +438,11 @@ class RailTracker:
             limit = other.top - int(self._max_gap(np.array([g_top]))[0])
             if mine.top < limit:
                 out[k] = mine.below(limit)
+        for k in range(2):
+            # A rail that ends at something far brighter or darker than itself (a person on
+            # it) was smoothed together with it over its last rows: report less of them.
+            if _obstacle_above(self._image, out[k]):
+                out[k].end_margin += 2 * END_MARGIN_ROWS
         left_c, right_c = out
         # The left rail must stay left of the right one wherever both are known.
         lo, hi = max(left_c.top, right_c.top), min(left_c.bottom, right_c.bottom)
@@ -428,6 +458,21 @@ class RailTracker:
             if left_c is None or right_c is None or min(left_c.bottom, right_c.bottom) - cut + 1 < self.p.min_rows:
                 return None
         return left_c, right_c
+
+
+def _obstacle_above(image: np.ndarray, rail: RailCurve, rows: int = 8, half_width: int = 4) -> bool:
+    """Whether just above a rail's end, around where it would go on, the image holds
+    something much brighter or darker than the rail is against its ground."""
+    h, w = image.shape
+    top, u = rail.top, int(round(float(rail.u[0])))
+    if top - rows < 0 or not (half_width + 6 <= u < w - half_width - 6) or len(rail.u) < rows:
+        return False
+    below = image[top : top + rows, u - half_width - 6 : u + half_width + 7]
+    ground = float(np.median(below))
+    on_rail = image[np.arange(top, top + rows), np.rint(rail.u[:rows]).astype(np.int64)]
+    contrast = max(float(np.median(np.abs(on_rail - ground))), float(np.std(below)))
+    above = image[top - rows : top, u - half_width : u + half_width + 1]
+    return float(np.max(np.abs(above - ground))) > 3.0 * contrast
 
 
 def _gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: float = 12.0) -> int | None:
