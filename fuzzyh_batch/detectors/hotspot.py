@@ -74,7 +74,7 @@ class HotspotParams(StageParams):
         "rejects faint clutter such as ballast edges (0 = off)",
     )
     min_noise: float = Field(
-        0.5, gt=0, description="least noise sigma assumed, grey levels of the (smoothed) image; guards noise-free frames"
+        0.5, gt=0, description="least noise sigma assumed, grey levels of the image; guards noise-free frames"
     )
     close_px: int = Field(3, ge=1, description="side of the closing that joins head and body, pixels (1 = none)")
     core_level: float = Field(

@@ -43,7 +43,7 @@ class LongRangeParams(StageParams):
         24.0, gt=0, description="rails/calibration: the far part of the track is where the rails are at most this many pixels apart"
     )
     min_gauge_px: float = Field(
-        1.5, ge=0, description="rails/calibration: ... and at least this many pixels apart (nearer than the horizon)"
+        1.5, ge=0, description="rails/calibration: the far part ends where the rails are this many pixels apart (short of the horizon)"
     )
     margin_m: float = Field(
         4.0, ge=0, description="rails/calibration: crop margin beyond each rail, metres (converted with the gauge at that row)"
