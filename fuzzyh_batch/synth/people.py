@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fuzzyh_batch.synth.camera import Camera
+from fuzzyh_batch.synth.track import Track
 
 # (a_min, a_max, h_min, h_max) boxes, mirrored about a = 0 where a_min > 0
 _BOXES = (
@@ -84,11 +85,13 @@ class PlacedPerson:
             return None
         return float(uv[:, 0].min()), float(uv[:, 1].min()), float(uv[:, 0].max()), float(uv[:, 1].max())
 
-    def coverage(self, camera: Camera, cols: np.ndarray, rows: np.ndarray, ss: int) -> np.ndarray:
+    def coverage(self, camera: Camera, cols: np.ndarray, rows: np.ndarray, ss: int, occluder: Track | None = None) -> np.ndarray:
         """Share of each pixel (rows x cols) covered by the body, from ss*ss rays per pixel.
 
         The rays form an "n-rooks" pattern: no two share a sub-pixel column or row, so the
-        body's many vertical and horizontal edges are resolved to 1/ss^2 of a pixel, not 1/ss."""
+        body's many vertical and horizontal edges are resolved to 1/ss^2 of a pixel, not 1/ss.
+        With an ``occluder``, rays that meet the track surface before the body do not count
+        (a person behind a crest)."""
         # ideal normalised coordinates at the pixel corners (exact undistortion), bilinear in
         # between: over one pixel the undistortion is affine far below 1e-6 px
         cu = np.append(cols - 0.5, cols[-1] + 0.5)
@@ -107,7 +110,22 @@ class PlacedPerson:
         a = (t * (e[0] * x + e[1] * y + e[2]) - rel @ self.across) / self.width_m
         h = (t * (z[0] * x + z[1] * y + z[2]) - rel[2]) / self.height_m
         inside = silhouette(a, h) & (t > 0)
+        if occluder is not None and inside.any():
+            d = np.stack([x, y, np.ones_like(x)], axis=-1) @ camera.rotation
+            t_ground, _, _ = occluder.intersect(camera.position, d)
+            inside &= ~(t_ground < t * (1.0 - 1e-9))
         return inside.mean(axis=-1)
+
+    def visible_from(self, camera: Camera, occluder: Track, samples: int = 257) -> float:
+        """Lowest height (metres) of the body's centre line that the camera sees over the
+        surface in front of it: 0 when the feet are in view, ``height_m`` or more when all is
+        hidden."""
+        h = np.linspace(0.0, self.height_m, samples)
+        points = self.foot + h[:, None] * np.array([0.0, 0.0, 1.0])
+        d = points - camera.position
+        t_ground, _, _ = occluder.intersect(camera.position, d)
+        seen = ~(t_ground < 1.0 - 1e-9)
+        return float(h[np.argmax(seen)]) if seen.any() else float("inf")
 
 
 def rook_pattern(ss: int) -> tuple[np.ndarray, np.ndarray]:

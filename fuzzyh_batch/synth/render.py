@@ -34,7 +34,9 @@ CALIBRATION_DISTANCES = (400.0, 500.0, 600.0, 700.0, 800.0, 900.0, 950.0)
 class TruthObject:
     """Ground truth of one object in one frame. Image coordinates as the camera module says
     (pixel centres at integers); ``box`` is clipped to the image, ``truncated`` when clipping
-    cut it."""
+    cut it; ``occluded`` when the track surface hides the feet (behind a crest): the box then
+    ends at the surface, the foot point is where the hidden feet are, and ``height_px`` is the
+    whole body's."""
 
     object_id: int
     label: str
@@ -44,6 +46,7 @@ class TruthObject:
     foot: tuple[float, float]
     height_px: float
     truncated: bool = False
+    occluded: bool = False
 
 
 class Renderer:
@@ -106,6 +109,15 @@ class Renderer:
             if box is None:
                 continue
             x1, y1, x2, y2 = box
+            body_px = y2 - y1
+            occluded = False
+            if self.track.has_crest:
+                seen_from = placed.visible_from(cam, self.track)
+                if seen_from >= person.height_m:
+                    continue
+                if seen_from > 0:  # behind a crest: the box ends where the surface cuts the body
+                    occluded = True
+                    y2 = min(y2, float(cam.project(placed.foot + np.array([0.0, 0.0, seen_from]))[0, 1]))
             cx1, cy1 = max(x1, -0.5), max(y1, -0.5)
             cx2, cy2 = min(x2, self.width - 0.5), min(y2, self.height - 0.5)
             if cx2 <= cx1 or cy2 <= cy1:
@@ -119,8 +131,9 @@ class Renderer:
                     lateral_m=lat,
                     box=(cx1, cy1, cx2, cy2),
                     foot=(float(foot[0]), float(foot[1])),
-                    height_px=y2 - y1,
+                    height_px=body_px,
                     truncated=(cx1, cy1, cx2, cy2) != (x1, y1, x2, y2),
+                    occluded=occluded,
                 )
             )
         return out
@@ -283,7 +296,8 @@ class Renderer:
             return None, None, None, None
         cols = np.arange(c0, c1 + 1, dtype=np.float64)
         rows = np.arange(r0, r1 + 1, dtype=np.float64)
-        alpha = placed.coverage(cam, cols, rows, supersampling(y2 - y1)).astype(np.float32)
+        occluder = self.track if self.track.has_crest else None
+        alpha = placed.coverage(cam, cols, rows, supersampling(y2 - y1), occluder).astype(np.float32)
         sc = self.scenario.scene
         tau = math.exp(-float(np.linalg.norm(placed.foot - cam.position)) / sc.attenuation_length_m)
         apparent = person.temperature_c * tau + sc.temperatures_c.atmosphere * (1.0 - tau)

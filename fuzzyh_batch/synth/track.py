@@ -38,6 +38,11 @@ class Track:
     def curved(self) -> bool:
         return self.curve_radius != 0.0
 
+    @property
+    def has_crest(self) -> bool:
+        """Whether the gradient ever falls: only then can the surface hide what lies behind."""
+        return bool(np.any(np.diff(self.k) < 0))
+
     # -- along-track profile --------------------------------------------------------------
 
     def _segment_of_s(self, s: np.ndarray) -> np.ndarray:

@@ -194,3 +194,27 @@ def test_noise_has_the_scenario_s_temporal_sigma():
     fpn = Renderer(scn.with_overrides(camera={"noise_k": 0.0})).frame(0).raw.astype(np.float64) / 100.0
     rows = fpn[:40, :] - fpn[:40, :].mean(axis=1, keepdims=True)
     assert rows.std() == pytest.approx(scn.camera.fixed_pattern_k, rel=0.2)
+
+
+def test_a_crest_hides_what_lies_behind_it(clean_scenario):
+    # up 1 % to 500 m, then down: from 3.5 m the track behind the crest is out of sight
+    scn = clean_scenario(
+        "paper-site", camera={"bit_depth": 16}, track={"profile": [{"from_m": 0, "grade_pct": 1.0}, {"from_m": 500, "grade_pct": -1.0}]}
+    )
+    r = Renderer(scn)
+    truth = {t.object_id: t for t in r.truth(0)}
+    assert set(truth) == {1, 2}  # 400 m in view, 600 m partly, 700-950 m hidden
+    assert not truth[1].occluded and truth[2].occluded
+    assert truth[2].box[3] - truth[2].box[1] < 0.5 * truth[2].height_px
+    for person in scn.people:
+        alone = Renderer(scn.with_overrides(people=[person.model_dump()]))
+        alpha = person_coverage(alone, 0, person.temperature_c)
+        drawn = np.nonzero((alpha > 1e-3).any(axis=1))[0]
+        if person.id not in truth:
+            assert len(drawn) == 0, person.id
+        elif person.id == 2:
+            # the drawn part ends at the truth box's cut edge: its last row is covered up to it
+            last, y2 = drawn.max(), truth[2].box[3]
+            assert last == int(np.floor(y2 + 0.5))
+            assert alpha[last].max() == pytest.approx(y2 - (last - 0.5), abs=0.1)
+    assert max(m.distance_m for m in r.marks().marks) < 600  # no marks behind the crest
