@@ -332,15 +332,17 @@ class FuzzyhEstimator:
         self.engine = MamdaniEngine(self.system)
         self.blend = blend = RangeBlend(ranges, self.full)
         self.range_m = (float(blend.breaks[0]), float(blend.breaks[-1]))
-        self._project = blend.project
-        # Foot point (u, v, 1) of boxes (x1, y1, x2, y2): (x1 + x2) / 2, y2, then 1.
-        self._foot = np.array([[0.5, 0, 0], [0, 0, 0], [0.5, 0, 0], [0, 1.0, 0]])
+        # Boxes (x1, y1, x2, y2) straight to the projected columns: the foot point is
+        # ((x1 + x2) / 2, y2), so q = xyxy @ (foot @ project[:2]) + project[2].
+        foot = np.array([[0.5, 0.0], [0.0, 0.0], [0.5, 0.0], [0.0, 1.0]])
+        self._box_project = foot @ blend.project[:2]
+        self._box_offset = blend.project[2].copy()
         self._reasons = np.where(blend._outside, REASON_EXTRAPOLATED, None).astype(object)
 
     def project(self, uv) -> np.ndarray:
         """(N, C) projected columns of (N, 2) foot points (see :class:`RangeBlend`)."""
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
-        return np.concatenate([uv, np.ones((len(uv), 1))], axis=1) @ self._project
+        return np.concatenate([uv, np.ones((len(uv), 1))], axis=1) @ self.blend.project
 
     def distances(self, uv):
         """(metres, ok, interval, Kd) for (N, 2) foot points; metres NaN where not ok (at or
@@ -356,17 +358,20 @@ class FuzzyhEstimator:
         lo = vals[:, :2]
         blended = lo + w[:, None] * (vals[:, 2:] - lo)  # (num, den) of sum_i K_i H_i^-1 (u, v, 1)
         d = blended[:, 0] / blended[:, 1]
-        ok = (q[:, b.col_front] > HORIZON_MARGIN_PX) & (blended[:, 1] > 0) & (d > 0)
-        all_ok = ok.all()
+        # in front of the full-range horizon, W > 0 and Y > 0 (so d > 0)
+        margin = np.minimum(np.minimum(blended[:, 0], blended[:, 1]), q[:, b.col_front] - HORIZON_MARGIN_PX)
+        ok = margin > 0
+        all_ok = margin.min() > 0 if len(margin) else True
         if not all_ok:
             d[~ok] = np.nan
         return d, ok, seg, kd, all_ok
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
-        p = detections.xyxy @ self._foot
-        p[:, 2] = 1.0
+        xyxy = detections.xyxy
+        q = xyxy @ self._box_project
+        q += self._box_offset
         with np.errstate(divide="ignore", invalid="ignore"):
-            metres, ok, seg, _, all_ok = self._distances(p @ self._project, p[:, 1])
+            metres, ok, seg, _, all_ok = self._distances(q, xyxy[:, 3])
         reasons = self._reasons.take(seg)
         if not all_ok:
             reasons[~ok] = REASON_ABOVE_HORIZON

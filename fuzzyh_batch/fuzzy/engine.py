@@ -33,7 +33,6 @@ try:  # numpy's compiled interp, without the Python wrapper's checks (a call cos
     from numpy._core.multiarray import interp as _interp
 except ImportError:  # pragma: no cover - other numpy layouts
     _interp = np.interp
-_TINY = 1e-300
 
 
 @functools.lru_cache(maxsize=1024)
@@ -108,26 +107,28 @@ class MamdaniEngine:
         self._edge_sets = np.tile(np.arange(t), 2)  # the set of each edge
         self._edges = _stacked_table(edges_x, edges_f, 2.0)
         self._edge_lines = _straight_edges(edges_x, edges_f)
-        self._ones = np.ones(2 * t)
-        self._thirds = np.full(2 * t, 1.0 / 3.0)
+        self._halves = np.full(2 * t, 0.5)
+        self._sixths = np.full(2 * t, 1.0 / 6.0)
         # The sets that are non-zero at each universe point (K per point) and on each universe
         # interval (K2 per interval), with their sampled values: the aggregated membership
-        # needs only those. Interval tables are flattened (slot-major) for np.take.
+        # needs only those. Interval tables are (U - 1, K2): one take by interval index gives
+        # (N, 2T, K2) for the crossing points.
         positive = m > 0
         terms, values = _active_sets(m, positive)
-        self._point_slots = [(np.ascontiguousarray(tk), np.ascontiguousarray(vk)) for tk, vk in zip(terms, values)]
+        self._n_point_slots = len(terms)
+        self._point_terms = terms.ravel()  # (K * U,) slot-major
+        self._point_values = values  # (K, U)
         on_interval = positive[:, :-1] | positive[:, 1:]
         terms, m_left = _active_sets(m[:, :-1], on_interval)
         _, m_right = _active_sets(m[:, 1:], on_interval)
-        n_iv = len(y) - 1
-        self._slot_offsets = (np.arange(len(terms)) * n_iv)[:, None, None]
-        self._iv_term = terms.ravel()
-        self._iv_m_left = m_left.ravel()
-        self._iv_m_slope = (m_right - m_left).ravel()
+        self._n_interval_slots = len(terms)
+        self._iv_term = np.ascontiguousarray(terms.T)
+        self._iv_m_left = np.ascontiguousarray(m_left.T)
+        self._iv_m_slope = np.ascontiguousarray((m_right - m_left).T)
         self._n_terms = t
         self._y_left, self._y_right = y[:-1].copy(), y[1:].copy()
         self._y_inner = y[1:-1].copy()
-        self._inv_width = 1.0 / np.diff(y)
+        self._inv_width = (1.0 / np.diff(y))[:, None]
         self._weights = np.stack(_trapezoid_weights(y), axis=1)  # (U, 2): area and moment
 
     @property
@@ -169,22 +170,27 @@ class MamdaniEngine:
         yk, yk1 = self._y_left.take(k), self._y_right.take(k)
         # Aggregated membership g = max_t min(cut_t, mf_t): at the extra points (each set is
         # linear on a universe interval), then at the universe points.
-        slot = k + self._slot_offsets  # (K2, N, 2T)
-        mf = self._iv_m_left.take(slot)
-        mf += self._iv_m_slope.take(slot) * ((pts - yk) * self._inv_width.take(k))
-        np.minimum(mf, cuts.take(self._iv_term.take(slot) + row_offsets(n, self._n_terms)), out=mf)
-        g_pts = mf.max(axis=0)
-        g_base = None
-        for terms, values in self._point_slots:
-            g = np.minimum(cuts.take(terms, axis=1), values)
-            g_base = g if g_base is None else np.maximum(g_base, g, out=g_base)
+        frac = (pts - yk)[:, :, None] * self._inv_width.take(k, axis=0)  # (N, 2T, 1)
+        mf = self._iv_m_left.take(k, axis=0)
+        mf += self._iv_m_slope.take(k, axis=0) * frac  # (N, 2T, K2)
+        term = self._iv_term.take(k, axis=0)
+        term += row_offsets(n, self._n_terms)[:, :, None]
+        np.minimum(mf, cuts.take(term), out=mf)
+        g_pts = mf[:, :, 0]
+        for j in range(1, self._n_interval_slots):
+            g_pts = np.maximum(g_pts, mf[:, :, j])
+        g_all = np.minimum(cuts.take(self._point_terms, axis=1).reshape(n, self._n_point_slots, len(self._y)), self._point_values)
+        g_base = g_all[:, 0]
+        for j in range(1, self._n_point_slots):
+            g_base = np.maximum(g_base, g_all[:, j])  # (N, U)
         # Area and first moment of the polyline through the universe points alone (linear in g)...
         area_moment = g_base.dot(self._weights)
         # ... then insert the extra points in increasing order. Inserting p between its
         # current neighbours L and R adds a triangle of base R - L and height
-        # g(p) - chord(p), whose centroid is at (L + p + R) / 3. R is the universe point after
-        # p; L is the previous extra point if it lies in the same interval, else y_k (the
-        # larger of the two: an earlier point in another interval lies before y_k).
+        # g(p) - chord(p): area ((g(p) - g(L)) (R - L) - (g(R) - g(L)) (p - L)) / 2, centroid
+        # (L + p + R) / 3. R is the universe point after p; L is the previous extra point if it
+        # lies in the same interval, else y_k (the larger of the two: an earlier point in
+        # another interval lies before y_k).
         left = yk.copy()
         np.maximum(pts[:, :-1], yk[:, 1:], out=left[:, 1:])
         at = k + row_offsets(n, g_base.shape[1])
@@ -192,11 +198,9 @@ class MamdaniEngine:
         g_left = g_flat.take(at)
         np.copyto(g_left[:, 1:], g_pts[:, :-1], where=pts[:, :-1] >= yk[:, 1:])
         g_right = g_flat.take(at + 1)
-        width = yk1 - left
-        t = (pts - left) / np.maximum(width, _TINY)
-        d_area = (g_pts - g_left - (g_right - g_left) * t) * (0.5 * width)
-        area = area_moment[:, 0] + d_area.dot(self._ones)
-        moment = area_moment[:, 1] + (d_area * (left + pts + yk1)).dot(self._thirds)
+        d_area2 = (g_pts - g_left) * (yk1 - left) - (g_right - g_left) * (pts - left)  # twice the area
+        area = area_moment[:, 0] + d_area2.dot(self._halves)
+        moment = area_moment[:, 1] + (d_area2 * (left + pts + yk1)).dot(self._sixths)
         return moment / area  # 0 / 0 = NaN where no rule fires
 
 

@@ -44,6 +44,19 @@ def test_above_the_horizon_or_behind_is_nan(fuzzyh):
     assert len(fuzzyh.estimate(FRAME, Detections.empty(), None)) == 0
 
 
+def test_never_a_negative_or_infinite_distance(fuzzyh):
+    """Foot points anywhere in (and around) the image: a positive finite distance or NaN with
+    reason above_horizon."""
+    rng = np.random.default_rng(3)
+    u, v = rng.uniform(-100, 740, 3000), rng.uniform(-50, 530, 3000)
+    r = fuzzyh.estimate(FRAME, Detections(np.c_[u - 1, v - 5, u + 1, v]), None)
+    finite = np.isfinite(r.metres)
+    assert np.all(r.metres[finite] > 0)
+    assert set(r.reasons[~finite]) == {REASON_ABOVE_HORIZON}
+    assert set(r.reasons[finite]) <= {None, REASON_EXTRAPOLATED}
+    assert finite.sum() > 1000 and (~finite).sum() > 100
+
+
 def test_k_sums_to_one_covers_the_point_and_is_continuous(fuzzyh):
     """K over H400-600 .. H800-950: sum 1, zero for every range whose span excludes the
     distance, and continuous along the track (no jump between 1 m steps)."""
