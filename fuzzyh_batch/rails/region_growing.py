@@ -34,6 +34,7 @@ END_MARGIN_ROWS = int(np.ceil(1.5 * ALONG_SIGMAS[0]))
 LOOK_ABOVE_ROWS = END_MARGIN_ROWS + 6  # searched above the last frame's top
 REFINE_ROWS = 40  # rows below a rail's top searched again around the fit
 GROW_RETRY_FRAMES = 5
+NOISE_EVERY_FRAMES = 10
 
 
 class RegionGrowingParams(RidgeFinderParams):
@@ -92,12 +93,16 @@ class RailTracker:
         # get farther (the rails end there, or stay hidden): growing is the costly part.
         self._grow_wait = 0
         self._image: np.ndarray | None = None  # the frame being searched
+        self._frames = 0
 
     # ------------------------------------------------------------------ per frame
 
     def find(self, image: np.ndarray) -> tuple[RailCurve, RailCurve] | None:
         result = None
-        self._noise = {}
+        # The noise of the ridge response changes slowly: measured again every few frames.
+        self._frames += 1
+        if self._frames % NOISE_EVERY_FRAMES == 0 or self.previous is None:
+            self._noise = {}
         self._image = image
         if self.previous is not None and self.sign is not None:
             grow = self._grow_wait <= 0
@@ -237,7 +242,12 @@ class RailTracker:
         rails (following): if that was off, the band was not straight along the rail, and
         smoothing along a band that ends there pulls the hits towards the prediction."""
         out = []
-        fits = [_fill(robust_smooth(m.v, m.u_hit, m.found, np.full(len(m.v), 6.0), 1.5)[0]) for m in (left, right)]
+        fits = []
+        for m in (left, right):
+            if np.isfinite(m.fit).all():  # nothing grown: the fit of the search holds
+                fits.append(m.fit)
+            else:
+                fits.append(_fill(robust_smooth(m.v, m.u_hit, m.found, np.full(len(m.v), 6.0), 1.5)[0]))
         for k, m in enumerate((left, right)):
             top = self._hit_top(m)
             if top is None:

@@ -27,6 +27,7 @@ SCALES = np.array([0.8, 1.3, 2.1, 3.4], dtype=np.float64)
 # straight in the band, so they are averaged over more rows.
 ALONG_SIGMAS = np.array([2.5, 2.0, 1.5, 1.5], dtype=np.float64)
 MAD_TO_SIGMA = 1.4826
+_SCALE_EDGES = np.sqrt(SCALES[:-1] * SCALES[1:])  # nearest scale in log terms
 
 
 def working_image(frame_or_image) -> np.ndarray:
@@ -47,8 +48,7 @@ def working_image(frame_or_image) -> np.ndarray:
 def scale_index(rail_width_px: np.ndarray) -> np.ndarray:
     """Index into SCALES for rails of the given width (px): sigma ~ width / 2, at least the
     smallest scale (thin rails are blurred by the optics anyway)."""
-    target = np.clip(np.asarray(rail_width_px, dtype=np.float64) * 0.5, SCALES[0], SCALES[-1])
-    return np.abs(np.log(target)[:, None] - np.log(SCALES)[None, :]).argmin(axis=1)
+    return np.searchsorted(_SCALE_EDGES, np.asarray(rail_width_px, dtype=np.float64) * 0.5)
 
 
 def _kernels(sigma: float) -> np.ndarray:
