@@ -4,6 +4,7 @@ interrupted run never leaves a file that looks complete."""
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 PARTIAL_SUFFIX = ".partial"
@@ -34,6 +35,8 @@ class AtomicOutputs:
         done = []
         for temporary, final in self._pending.items():
             if temporary.exists():
+                if final.is_dir() and not final.is_symlink():  # a writer's folder output (e.g. a bag)
+                    shutil.rmtree(final)
                 os.replace(temporary, final)
                 done.append(final)
         self._pending.clear()
@@ -43,8 +46,14 @@ class AtomicOutputs:
         """Remove the final files of an earlier run of this recording: they are out of date once
         it has failed now. The temporary files stay, named as incomplete, for inspection."""
         for final in self._pending.values():
-            if final.exists():
-                final.unlink()
+            _remove(final)
 
     def leftovers(self) -> list[Path]:
         return [t for t in self._pending if t.exists()]
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path)
+    elif path.exists() or path.is_symlink():
+        path.unlink()
