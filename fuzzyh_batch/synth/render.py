@@ -11,6 +11,7 @@ order.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 
@@ -199,6 +200,15 @@ class Renderer:
         cam = self.camera if index is None else self.camera_at(index)
         t, l, s = self.track.intersect(cam.position, cam.pixel_rays(uv[:, 0], uv[:, 1]))
         return np.stack([np.where(np.isfinite(t), l, np.nan), np.where(np.isfinite(t), s, np.nan)], axis=1)
+
+    def with_people(self, people) -> "Renderer":
+        """The same scene with other people (a list of person models or mappings): shares the
+        rendered background and noise, so it costs nothing to set up."""
+        scenario = self.scenario.with_overrides(people=[p if isinstance(p, dict) else p.model_dump() for p in people])
+        other = copy.copy(self)
+        other.scenario = scenario
+        other._patches = {}
+        return other
 
     def __iter__(self):
         for i in range(self.frame_count):

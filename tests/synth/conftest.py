@@ -1,3 +1,5 @@
+import functools
+
 import pytest
 
 from fuzzyh_batch.synth import Renderer, load_scenario
@@ -21,3 +23,21 @@ def clean_scenario():
 def ideal_paper_site():
     """paper-site on an ideal camera: no distortion, vibration, noise or blur."""
     return Renderer(clean("paper-site"))
+
+
+@functools.lru_cache(maxsize=None)
+def _clean_renderer(name: str) -> Renderer:
+    return Renderer(clean(name, camera={"bit_depth": 16}))
+
+
+def _alone(name: str, person_id: int) -> Renderer:
+    full = _clean_renderer(name)
+    person = next(p for p, pid in zip(full.scenario.people, full.scenario.person_ids) if pid == person_id)
+    return full.with_people([person.model_copy(update={"id": person_id})])
+
+
+@pytest.fixture(scope="session")
+def alone_person():
+    """``alone_person(name, person_id)``: a clean 16-bit render of a shipped scenario with only
+    that person, shared between tests (a 640x480 scene takes a tenth of a second to set up)."""
+    return _alone

@@ -42,16 +42,15 @@ def person_coverage(r: Renderer, index: int, temperature_c: float) -> np.ndarray
     return (with_person - empty) / (temperature_c - empty)
 
 
-def each_person(name, clean_scenario, min_height_px):
+def each_person(alone, name, min_height_px):
     """(renderer with only that person, person, frame index, truth) for each person of a
     shipped scenario, at the first and last frame."""
-    base = clean_scenario(name, camera={"bit_depth": 16})
-    for person in base.people:
-        r = Renderer(base.with_overrides(people=[person.model_dump()]))
+    for person_id in load_scenario(name).person_ids:
+        r = alone(name, person_id)
         for index in (0, r.frame_count - 1):
             truth = r.truth(index)
             if truth and truth[0].height_px >= min_height_px and not truth[0].truncated:
-                yield r, person, index, truth[0]
+                yield r, r.scenario.people[0], index, truth[0]
 
 
 def zoomed(scn, box, factor):
@@ -73,12 +72,12 @@ def zoomed(scn, box, factor):
 
 
 @pytest.mark.parametrize("name", shipped_scenarios())
-def test_truth_boxes_fit_the_rendered_people(name, clean_scenario):
+def test_truth_boxes_fit_the_rendered_people(name, alone_person):
     """IoU of each truth box with the box of the pixels the person covers by half or more,
     rendered through an 8x longer lens (so pixels are 1/8 of a native pixel)."""
     factor = 8
     checked = 0
-    for r, person, index, truth in each_person(name, clean_scenario, 6.0):
+    for r, person, index, truth in each_person(alone_person, name, 6.0):
         zscn, (c0, r0) = zoomed(r.scenario, truth.box, factor)
         zr = Renderer(zscn)
         alpha = person_coverage(zr, index, person.temperature_c)
@@ -94,14 +93,14 @@ def test_truth_boxes_fit_the_rendered_people(name, clean_scenario):
 
 
 @pytest.mark.parametrize("name", ["paper-site", "hilly", "angled-camera"])
-def test_native_pixels_hold_the_person_with_sub_pixel_coverage(name, clean_scenario):
+def test_native_pixels_hold_the_person_with_sub_pixel_coverage(name, alone_person):
     """At native resolution: nothing of the person outside its truth box (one pixel of
     slack), its total coverage is its silhouette's area, and where people are 8 px tall or
     more, the box read from the anti-aliased edges matches the truth box."""
     grid = (np.arange(800) + 0.5) / 800
     aa, hh = np.meshgrid(grid - 0.5, grid)
     area_share = silhouette(aa, hh).mean()  # of the W x H rectangle
-    for r, person, index, truth in each_person(name, clean_scenario, 6.0):
+    for r, person, index, truth in each_person(alone_person, name, 6.0):
         alpha = person_coverage(r, index, person.temperature_c)
         x1, y1, x2, y2 = truth.box
         r0, c0 = int(np.floor(y1 + 0.5)) - 1, int(np.floor(x1 + 0.5)) - 1
@@ -207,7 +206,7 @@ def test_a_crest_hides_what_lies_behind_it(clean_scenario):
     assert not truth[1].occluded and truth[2].occluded
     assert truth[2].box[3] - truth[2].box[1] < 0.5 * truth[2].height_px
     for person in scn.people:
-        alone = Renderer(scn.with_overrides(people=[person.model_dump()]))
+        alone = r.with_people([person])
         alpha = person_coverage(alone, 0, person.temperature_c)
         drawn = np.nonzero((alpha > 1e-3).any(axis=1))[0]
         if person.id not in truth:
@@ -218,3 +217,12 @@ def test_a_crest_hides_what_lies_behind_it(clean_scenario):
             assert last == int(np.floor(y2 + 0.5))
             assert alpha[last].max() == pytest.approx(y2 - (last - 0.5), abs=0.1)
     assert max(m.distance_m for m in r.marks().marks) < 600  # no marks behind the crest
+
+
+def test_other_people_in_the_same_scene_share_its_background():
+    r = Renderer(load_scenario("paper-site").with_overrides(duration_s=0.1))
+    one = r.with_people([r.scenario.people[0]])
+    assert [t.object_id for t in one.truth(3)] == [1]
+    fresh = Renderer(r.scenario.with_overrides(people=[r.scenario.people[0].model_dump()]))
+    assert one.frame(3).image.tobytes() == fresh.frame(3).image.tobytes()
+    assert r.frame(3).image.tobytes() == Renderer(r.scenario).frame(3).image.tobytes()  # the original is untouched
