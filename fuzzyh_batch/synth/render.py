@@ -51,6 +51,9 @@ class TruthObject:
 
 
 class Renderer:
+    """Renders a scenario: ``frame(i)``, ``truth(i)``, ``rails(i)``, ``marks()``, ``project``,
+    ``backproject``. Deterministic for a scenario and its seed; frames in any order."""
+
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
         cam = scenario.camera
