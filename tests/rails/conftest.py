@@ -43,6 +43,11 @@ class Scene:
         x = side * GAUGE / 2 - self.lateral_m + self.curvature * y * y
         return U0 + self.yaw_px + FOCAL * x / y
 
+    @staticmethod
+    def row_of(distance_m: float) -> float:
+        """The image row of the track at a distance (flat ground)."""
+        return V_HORIZON + FOCAL * CAM_HEIGHT / distance_m
+
     def truth(self) -> Rails:
         v_top = V_HORIZON + FOCAL * CAM_HEIGHT / self.max_distance_m
         v = np.linspace(np.ceil(v_top), H - 1, 200)

@@ -1,0 +1,77 @@
+"""The fitting helpers behind the rail finders: local fit, outliers, extent, rail ends."""
+
+import numpy as np
+
+from fuzzyh_batch.rails.fit import extent_from_bottom, local_fit, robust_line, robust_smooth, sharpen_end, trim_sparse_top
+
+
+def test_local_fit_is_exact_on_a_parabola_even_at_the_ends():
+    v = np.arange(100, 300, dtype=float)
+    u = 0.002 * (v - 150) ** 2 + 0.3 * v + 5
+    fit, weight = local_fit(v, u, np.ones(len(v)), np.full(len(v), 12.0))
+    np.testing.assert_allclose(fit, u, atol=1e-6)
+    assert weight[100] == 25 and weight[0] == 13
+
+
+def test_local_fit_bridges_missing_rows_and_reports_no_data():
+    v = np.arange(50, dtype=float)
+    u = 2.0 * v + 1.0
+    w = np.ones(50)
+    w[20:30] = 0  # a gap (an obstacle on the rail)
+    fit, weight = local_fit(v, u, w, np.full(50, 6.0))
+    np.testing.assert_allclose(fit[w > 0], u[w > 0], atol=1e-6)
+    np.testing.assert_allclose(fit[22:28], u[22:28], atol=1e-6)  # a line is continued exactly
+    fit, weight = local_fit(v, u, np.zeros(50), np.full(50, 3.0))
+    assert np.isnan(fit).all() and (weight == 0).all()
+
+
+def test_robust_smooth_drops_a_cluster_of_wrong_hits():
+    rng = np.random.default_rng(1)
+    v = np.arange(200, dtype=float)
+    truth = 300 - 0.4 * v
+    u = truth + rng.normal(0, 0.2, 200)
+    u[80:86] += 6.0  # hits on a person's edge
+    fit, inliers = robust_smooth(v, u, np.ones(200, bool), np.full(200, 15.0), 1.0)
+    assert not inliers[80:86].any() and inliers[:80].mean() > 0.95
+    assert np.abs(fit - truth).max() < 0.3
+
+
+def test_extent_stops_at_the_first_long_gap_from_the_bottom():
+    found = np.zeros(100, bool)
+    found[60:100] = True  # the rail, from the bottom up to row 60
+    found[50:55] = True  # across a gap of 5 rows: still the rail
+    found[20:25] = True  # 25 rows higher: something else
+    assert extent_from_bottom(found, 10) == 50
+    assert extent_from_bottom(found, 30) == 20
+    assert extent_from_bottom(found, 3) == 60
+    assert extent_from_bottom(np.zeros(10, bool), 5) == 10
+
+
+def test_sparse_hits_at_the_top_are_not_the_rail():
+    found = np.zeros(60, bool)
+    found[30:] = True
+    found[[10, 17, 24]] = True  # noise that happened to chain
+    assert trim_sparse_top(found, 10) == 30
+    # Rows measured every 2nd row only: a hit on each measured row is a full rail.
+    measured = np.zeros(60, bool)
+    measured[::2] = True
+    assert trim_sparse_top(measured.copy(), 0, measured=measured) == 0
+
+
+def test_sharpen_end_finds_the_half_height_of_a_smeared_end():
+    # A rail ending at row 20, its strength smeared upwards by the smoothing along it.
+    rows = np.arange(60, dtype=float)
+    strength = 30.0 / (1.0 + np.exp(-(rows - 20.0) / 1.5))
+    found = strength > 3.0
+    top = int(np.flatnonzero(found)[0])
+    assert top < 18
+    assert sharpen_end(found, strength, top) == 20
+
+
+def test_robust_line():
+    x = np.arange(20, dtype=float)
+    y = 3.0 + 0.5 * x
+    y[5] = 40.0
+    a, b = robust_line(x, y)
+    assert abs(a - 3.0) < 1e-9 and abs(b - 0.5) < 1e-9
+    assert robust_line(x[:2], y[:2]) is None

@@ -1,0 +1,130 @@
+"""region-growing on the small track renderer of conftest: straight and curved track, both
+polarities, 16-bit counts, the calibration hint, recovery after the rails are lost."""
+
+import numpy as np
+import pytest
+
+from fuzzyh_batch.calibration import RailMark, RailMarks
+from fuzzyh_batch.errors import CalibrationError, StageError
+from fuzzyh_batch.plugins import get_registry
+from fuzzyh_batch.rails.region_growing import RegionGrowingParams
+from fuzzyh_batch.types import Frame, Rails
+
+
+def finder(**params):
+    return get_registry().get("rails", "region-growing").build(RegionGrowingParams(**params))
+
+
+@pytest.mark.parametrize(
+    "scene",
+    [
+        {},
+        {"curvature": 1 / 40000},
+        {"curvature": -1 / 60000, "lateral_m": 1.0},
+        {"contrast": -6.0},
+        {"dtype": np.uint16, "gain": 40.0},
+    ],
+    ids=["straight", "curved-right", "curved-left-offset", "dark-rails", "16-bit"],
+)
+def test_finds_both_rails_to_sub_pixel(scene, scene_factory, errors_of):
+    s = scene_factory(**scene)
+    rails = finder().find(s.frame())
+    assert rails is not None
+    mean_err, covered, above = errors_of(rails, s.truth())
+    assert mean_err < 0.25
+    assert covered > 0.75  # the faint far rails (sub-pixel, 0.07 m) are not all found
+    assert above <= 0.5
+    assert rails.clearance_m == 0.8 and rails.gauge_m == 1.435
+
+
+def test_stops_where_the_rails_end(scene_factory, errors_of):
+    s = scene_factory(max_distance_m=600.0)  # rails end at 600 m, ground beyond
+    rails = finder().find(s.frame())
+    mean_err, covered, above = errors_of(rails, s.truth())
+    assert above <= 0.5 and covered > 0.9 and mean_err < 0.2
+
+
+def test_follows_the_rails_from_frame_to_frame(scene_factory, errors_of):
+    f = finder()
+    for i in range(6):
+        s = scene_factory(seed=i, yaw_px=0.8 * i)  # the image drifts sideways 0.8 px a frame
+        rails = f.find(s.frame(i))
+        assert rails is not None
+        assert errors_of(rails, s.truth())[0] < 0.25
+
+
+def test_recovers_after_the_rails_are_lost(scene_factory, errors_of):
+    f = finder()
+    s = scene_factory()
+    assert f.find(s.frame(0)) is not None
+    blank = np.random.default_rng(5).normal(100, 1.5, (480, 640)).clip(0, 255).astype(np.uint8)
+    assert f.find(Frame("fixture", 1, 0, blank)) is None
+    moved = scene_factory(seed=2, yaw_px=25.0)  # back, and far from where they were
+    rails = f.find(moved.frame(2))
+    assert rails is not None and errors_of(rails, moved.truth())[0] < 0.25
+
+
+def test_polarity_restricts_the_sign(scene_factory):
+    dark = scene_factory(contrast=-6.0).frame()
+    assert finder(polarity="dark").find(dark) is not None
+    wrong = finder(polarity="bright").find(dark)
+    if wrong is not None:  # whatever it found, it is not the dark rails
+        truth = scene_factory(contrast=-6.0).truth()
+        v = np.arange(max(wrong.top_row, truth.top_row), min(wrong.bottom_row, truth.bottom_row))
+        assert np.nanmean(np.abs(wrong.u_at(v)[0] - truth.u_at(v)[0])) > 1.0
+
+
+def _marks_file(tmp_path, scene, distances=(100.0, 400.0, 900.0), size=(640, 480)):
+    truth = scene.truth()
+    marks = []
+    for d in distances:
+        v = scene.row_of(d)
+        ul, ur = truth.u_at(v)
+        marks.append(RailMark(distance_m=d, left=(float(ul), float(v)), right=(float(ur), float(v))))
+    path = tmp_path / "marks.yaml"
+    RailMarks(image_size=size, gauge_m=1.435, marks=marks).save(path)
+    return path
+
+
+def test_calibration_hint_and_gauge(tmp_path, scene_factory, errors_of):
+    s = scene_factory(curvature=1 / 50000)
+    path = _marks_file(tmp_path, s)
+    rails = finder(calibration=path, clearance_m=0.3).find(s.frame())
+    assert rails is not None and rails.clearance_m == 0.3
+    assert errors_of(rails, s.truth())[0] < 0.25
+
+
+def test_calibration_of_another_image_size_is_a_stage_error(tmp_path, scene_factory):
+    s = scene_factory()
+    path = _marks_file(tmp_path, s, size=(320, 240))
+    with pytest.raises(StageError, match=r"marks.yaml.*image_size \[320, 240\].*640x480"):
+        finder(calibration=path).find(s.frame())
+
+
+def test_broken_calibration_file_is_one_line(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("image_size: [640, 480]\nmarks: [{distance_m: 100}]\n")
+    with pytest.raises(CalibrationError) as err:
+        finder(calibration=path)
+    assert "broken.yaml" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_on_track_test_through_the_gauge(scene_factory):
+    """A foot point between the rails is on the track; beside them it is on the track only
+    within the clearance (metres, converted through the gauge in pixels at its row)."""
+    rails = finder(clearance_m=0.5).find(scene_factory().frame())
+    v = np.array([300.0, 300.0, 300.0, 300.0, 300.0])
+    ul, ur = rails.u_at(300.0)
+    px_per_m = (ur - ul) / 1.435
+    u = np.array([(ul + ur) / 2, ul - 0.4 * px_per_m, ul - 0.6 * px_per_m, ur + 0.4 * px_per_m, ur + 0.6 * px_per_m])
+    assert rails.contains(u, v).tolist() == [True, True, False, True, False]
+    assert rails.contains(u, v, clearance_m=0.0).tolist() == [True, False, False, False, False]
+    assert not rails.contains(320.0, rails.top_row - 5).any()  # above the rails: unknown, not on track
+
+
+def test_finder_output_is_a_valid_rails(scene_factory):
+    rails = finder().find(scene_factory().frame())
+    assert isinstance(rails, Rails)
+    for poly in (rails.left, rails.right):
+        assert np.all(np.diff(poly[:, 1]) > 0) and np.isfinite(poly).all()
+    assert rails.bottom_row >= 470
