@@ -67,6 +67,7 @@ def test_synth_writes_video_bags_truth_and_marks(tmp_path):
 
     saved = yaml.safe_load((tmp_path / "scenario.yaml").read_text())
     assert saved["seed"] == 9 and saved["duration_s"] == 0.1
+    assert load_scenario(tmp_path / "scenario.yaml") == scn  # renders the same footage again
     assert "hilly.mp4" in result.output
 
 
