@@ -15,9 +15,10 @@ alternate so that both see the same machine load.
 The last line is ``hotspot_ms=<a> yolo_ms=<b> yolo_longrange_ms=<c> bare_session_ms=<d>``.
 
 ``--recall`` prints instead how well ``hotspot`` does on the shipped synthetic scenarios
-(recall and precision at IoU >= 0.5 for people at least 8 px tall, 12 frames each, see
+(recall and precision at IoU >= 0.5 for people at least 8 px tall, every 10th frame, with
+and without the calibration bound, see
 :mod:`fuzzyh_batch.detectors.scoring`) and what the long-range option adds for people under
-8 px (the paper site seen through a shorter lens, fx 3000 px); last line
+8 px (the paper site seen through a shorter lens, fx 3000 px, 12 frames); last line
 ``small_recall_off=<a> small_recall_rails=<b> small_recall_calibration=<c>``.
 """
 
@@ -53,10 +54,19 @@ def fastest(fn, repeats: int) -> float:
 
 
 def recall_report() -> None:
+    frames = np.arange(0, 600, 10)
+    with tempfile.TemporaryDirectory() as folder:
+        for name in ("paper-site", "angled-camera", "hilly", "night-noisy", "curved"):
+            renderer = Renderer(load_scenario(name))
+            marks = Path(folder) / f"{name}.marks.yaml"
+            renderer.marks().save(marks)
+            for label, params in (("", HotspotParams()), (" + calibration", HotspotParams(calibration=marks))):
+                s = score_frames(renderer, HotspotDetector(params), frames)
+                print(
+                    f"{name}{label}: recall {s.recall:.3f} precision {s.precision:.3f} "
+                    f"({s.hits} hits, {s.misses} misses, {s.false} false)"
+                )
     frames = np.linspace(0, 599, 12).astype(int)
-    for name in ("paper-site", "angled-camera", "hilly", "night-noisy", "curved"):
-        s = score_frames(Renderer(load_scenario(name)), HotspotDetector(HotspotParams()), frames)
-        print(f"{name}: recall {s.recall:.3f} precision {s.precision:.3f} ({s.hits} hits, {s.misses} misses, {s.false} false)")
     renderer = Renderer(load_scenario("paper-site").with_overrides(camera={"fx": 3000}))
     with tempfile.TemporaryDirectory() as folder:
         marks = Path(folder) / "marks.yaml"

@@ -33,6 +33,7 @@ from fuzzyh_batch.errors import StageError
 from fuzzyh_batch.params import StageParams
 from fuzzyh_batch.types import Detections, Frame, Rails
 
+UPRIGHT = 1.5  # least height / width of a person cut from a blob by the calibration
 MIN_SPLIT_AREA = 16  # blobs smaller than this (pixels) hold one person at most
 MAX_PARTS = 16  # most people one blob is split into
 NOISE_SAMPLE_STEP = 4  # estimate the noise on every 4th row and column: 16x fewer pixels
@@ -85,7 +86,7 @@ class HotspotParams(StageParams):
         "(people side by side); 1 = never split",
     )
     split_ratio: float = Field(
-        0.5,
+        0.35,
         ge=0,
         lt=1,
         description="split a blob at a row at most this fraction as wide as the widest rows above and below it "
@@ -109,6 +110,12 @@ class HotspotParams(StageParams):
     height_range: tuple[float, float] = Field(
         (0.4, 1.8),
         description="with calibration: box height allowed between these multiples of the expected person height (factors)",
+    )
+    stack_ratio: float = Field(
+        1.35,
+        gt=1,
+        description="with calibration: a blob this many times taller than a person at its bottom row is two people "
+        "one behind the other, cut where the near one ends (factor)",
     )
     label: str = Field("person", min_length=1, description="label given to every detection")
     long_range: LongRangeParams = Field(
@@ -214,13 +221,13 @@ class HotspotDetector:
         seeds = seeds.reshape(-1, 2)
         candidate[labels[seeds[:, 1], seeds[:, 0]]] = True
         candidate[0] = False  # label 0 is the background
-        found = self._blobs(tophat, contrast, grow, labels, candidate)
+        found = self._blobs(tophat, contrast, grow, labels, candidate, origin, scale)
         if found is None:
             return Detections()
         box, area, peak = found
         return self._select(box, area, (peak - offset) / sigma, origin, scale)
 
-    def _blobs(self, tophat, contrast, grow, labels, candidate):
+    def _blobs(self, tophat, contrast, grow, labels, candidate, origin, scale):
         """Box, area and peak smoothed contrast of each candidate blob. The box spans the
         blob's pixels whose contrast in the unsmoothed image reaches ``extent_level`` of the
         blob's peak: the smoothing and the low grow threshold would otherwise widen small
@@ -252,7 +259,7 @@ class HotspotDetector:
         ends = np.r_[starts[1:], len(lab)]
         peak = peak[lab[starts]].astype(np.float64)
         if self.params.split_ratio > 0:
-            starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys)
+            starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale)
         box = np.stack(
             [
                 np.minimum.reduceat(xs, starts),
@@ -268,8 +275,10 @@ class HotspotDetector:
     def _split_side_by_side(self, xs, ys, lab, value):
         """Labels that split blobs holding several people side by side. The cores of a blob
         are its parts above ``core_level`` of its peak (unsmoothed contrast, which keeps the
-        valleys between people) at least a quarter as large as its largest core; every blob
-        pixel goes to the nearest core. The split is kept only if every part is upright
+        valleys between people) at least a quarter as large as its largest core; cores sharing
+        more than half their columns are one person's (a body and its legs) or people one
+        behind the other (left to _split_stacked) and are grouped. Every blob pixel goes to
+        the group of its nearest core. The split is kept only if every part is upright
         (height / width at least 1.2) and at least a quarter as tall as the blob."""
         order = np.argsort(lab, kind="stable")
         sorted_lab = lab[order]
@@ -289,10 +298,18 @@ class HotspotDetector:
             big = np.flatnonzero(area >= max(2, 0.25 * area.max())) + 1
             if len(big) < 2 or len(big) >= MAX_PARTS:
                 continue
+            group = _column_groups(stats[big, cv2.CC_STAT_LEFT], stats[big, cv2.CC_STAT_WIDTH])
+            if group.max() == 0:
+                continue
             source = np.where(np.isin(core_labels, big), 0, 255).astype(np.uint8)
             _, nearest = cv2.distanceTransformWithLabels(source, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
-            part = nearest[py - y0, px - x0]
-            if self._upright_parts(px, py, part, shape[0]):
+            # nearest numbers the cores its own way: map each of its labels to a group
+            to_group = np.zeros(int(nearest.max()) + 1, dtype=np.int64)
+            for k, core in enumerate(big):
+                cy, cx = np.argwhere(core_labels == core)[0]
+                to_group[nearest[cy, cx]] = group[k] + 1
+            part = to_group[nearest[py - y0, px - x0]]
+            if part.min() >= 1 and self._upright_parts(px, py, part, shape[0]):
                 new[idx] += part
         return new
 
@@ -306,11 +323,13 @@ class HotspotDetector:
                 return False
         return True
 
-    def _split_stacked(self, starts, ends, peak, xs, ys):
+    def _split_stacked(self, starts, ends, peak, xs, ys, origin, scale):
         """Split blobs that are people standing one behind the other (the far one's feet
         touching the near one's head in the image) at the narrowest row between them: a row
         at most ``split_ratio`` as wide as the widest rows above and below it, with at least
-        a third of the blob on each side (a single person's neck leaves only the head above)."""
+        a third of the blob on each side (a single person's neck leaves only the head above).
+        With calibration, a blob without such a row but ``stack_ratio`` times taller than a
+        person at its bottom row is cut where the person standing there ends."""
         heights = np.maximum.reduceat(ys, starts) - np.minimum.reduceat(ys, starts) + 1
         tall = np.flatnonzero(heights >= 2 * max(self.params.min_height_px, 4))
         if len(tall) == 0:
@@ -320,7 +339,9 @@ class HotspotDetector:
         untouched = np.ones(len(starts), dtype=bool)
         for i in tall:
             a, b = runs[i]
-            parts = _split_rows(xs[a:b], ys[a:b], self.params.split_ratio, depth=2)
+            parts = _split_rows(
+                xs[a:b], ys[a:b], self.params.split_ratio, 2, self._person_height(origin, scale), self.params.stack_ratio
+            )
             if len(parts) > 1:
                 untouched[i] = False
                 pieces += [(px, py, peak[i]) for px, py in parts]
@@ -332,6 +353,19 @@ class HotspotDetector:
         new_ends = np.cumsum(lengths)
         new_peak = np.r_[peak[untouched], [pk for _, _, pk in pieces]]
         return new_ends - lengths, new_ends, new_peak, np.concatenate(keep_x), np.concatenate(keep_y)
+
+    def _person_height(self, origin, scale):
+        """Expected person height, pixels of the image being searched, for a blob whose
+        bottom pixel row is ``y`` in it; None without calibration."""
+        if self.profile is None:
+            return None
+        p = self.params
+
+        def height(y: int) -> float:
+            v = origin[1] + (y + 1.0) / scale - 0.5  # the bottom edge of that row, frame pixels
+            return float(self.profile.height_px(v, p.person_height_m)) * scale
+
+        return height
 
     def _select(self, box, area, peak_sigma, origin, scale) -> Detections:
         """Shape filters, calibration bound and score; boxes mapped to frame pixels."""
@@ -409,8 +443,25 @@ def _odd(n: float) -> int:
     return n if n % 2 else n + 1
 
 
-def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The pixels of one blob, split at its narrowest qualifying row (see _split_stacked)."""
+def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """Group index (0, 1, ...) of each core; cores whose column spans overlap by more than
+    half of the narrower one share a group (transitively)."""
+    n = len(left)
+    group = np.arange(n)
+    right = left + width
+    overlap = np.minimum(right[:, None], right[None, :]) - np.maximum(left[:, None], left[None, :])
+    joined = overlap > 0.5 * np.minimum(width[:, None], width[None, :])
+    for _ in range(n):  # propagate the smallest index through joined pairs
+        merged = np.where(joined, group[None, :], n).min(axis=1)
+        if (merged == group).all():
+            break
+        group = np.minimum(group, merged)
+    return np.unique(group, return_inverse=True)[1]
+
+
+def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person_height=None, too_tall: float = 1.35):
+    """The pixels of one blob, split at its narrowest qualifying row or, failing that, where a
+    person standing at its bottom row ends (see _split_stacked)."""
     y0 = int(ys.min())
     widths = np.bincount(ys - y0).astype(np.float64)
     h = len(widths)
@@ -426,9 +477,19 @@ def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int) -> lis
     rel[~ok] = np.inf
     r = int(np.argmin(rel))
     if rel[r] > ratio:
-        return [(xs, ys)]
+        if person_height is None:
+            return [(xs, ys)]
+        expected = person_height(y0 + h - 1)
+        if not (expected > 0 and h > too_tall * expected):
+            return [(xs, ys)]
+        r = h - int(round(expected))
+        near = ys >= y0 + r
+        if r < 2 or expected < UPRIGHT * (int(xs[near].max()) - int(xs[near].min()) + 1):
+            return [(xs, ys)]  # what would be the near person is not upright: not two people
     upper = ys < y0 + r  # the narrow row (the near person's neck) goes with the near person
-    return _split_rows(xs[upper], ys[upper], ratio, depth - 1) + _split_rows(xs[~upper], ys[~upper], ratio, depth - 1)
+    return _split_rows(xs[upper], ys[upper], ratio, depth - 1, person_height, too_tall) + _split_rows(
+        xs[~upper], ys[~upper], ratio, depth - 1, person_height, too_tall
+    )
 
 
 def _robust_range(grey: np.ndarray) -> float:

@@ -124,6 +124,21 @@ def test_people_side_by_side_and_one_behind_the_other_are_split():
     )
 
 
+def test_calibration_cuts_a_blob_too_tall_for_one_person(tmp_path):
+    # Two people one behind the other with no narrow row between them: the far one's legs
+    # are as wide as the near one's head and shoulders. Feet at row 300: 35 px per person.
+    img = np.random.default_rng(4).normal(60, 1.5, (480, 640))
+    img[:150] -= 30  # a cold sky gives the frame its grey range
+    img[248:266, 300:306] += 40  # far person (feet at row 265, 17.5 px expected there)
+    img[266:301, 299:307] += 40  # near person, 35 px tall
+    image = np.clip(img, 0, 255).astype(np.uint8)
+    plain = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, image), None)
+    bounded = HotspotDetector(HotspotParams(calibration=_marks_file(tmp_path))).detect(Frame("t", 0, 0, image), None)
+    assert len(plain) == 1
+    boxes = bounded.xyxy[np.argsort(bounded.xyxy[:, 1])]
+    np.testing.assert_allclose(boxes, [[299.5, 247.5, 305.5, 265.5], [298.5, 265.5, 306.5, 300.5]], atol=1.0)
+
+
 def test_calibration_drops_blobs_of_the_wrong_height_for_their_row(tmp_path):
     right = (100, 183, 107, 201)  # 18 px tall, feet at row 200: a person there
     too_tall = (400, 148, 412, 201)  # 53 px tall at the same row: three times a person
@@ -178,20 +193,25 @@ FRAMES = np.linspace(0, 599, 12).astype(int)
 @pytest.mark.parametrize("name", ["angled-camera", "hilly", "night-noisy", "curved"])
 def test_synthetic_scenarios_recall_and_precision(name, score):
     r = Renderer(load_scenario(name))
-    result = score(r, HotspotDetector(HotspotParams()), FRAMES)
-    assert result.hits >= 40
+    result = score(r, HotspotDetector(HotspotParams()), np.arange(0, 600, 10))
+    assert result.hits >= 200
     assert result.recall >= 0.95, result
     assert result.precision >= 0.95, result
 
 
-def test_paper_site_precision_and_recall_with_people_crossing_each_other(score):
-    # Person 5 crosses the track at 500 m in front of people at 600-700 m: in some frames
-    # three people overlap in the image with no cooler gap between them, and hotspot sees
-    # one blob (no intensity valley to split at).
+def test_paper_site_recall_and_precision(score, tmp_path):
+    # Person 5 crosses the track at 500 m in front of the people at 600-700 m: in a few frames
+    # three people overlap in the image with no cooler gap between them and hotspot sees one
+    # blob. Scored on every 10th frame so that those frames weigh as they do in the recording.
     r = Renderer(load_scenario("paper-site"))
-    result = score(r, HotspotDetector(HotspotParams()), FRAMES)
-    assert result.precision >= 0.95, result
-    assert result.recall >= 0.85, result
+    marks = tmp_path / "marks.yaml"
+    r.marks().save(marks)
+    frames = np.arange(0, 600, 10)
+    plain = score(r, HotspotDetector(HotspotParams()), frames)
+    bounded = score(r, HotspotDetector(HotspotParams(calibration=marks)), frames)
+    assert plain.hits + plain.misses >= 250
+    assert plain.precision >= 0.95 and plain.recall >= 0.93, plain
+    assert bounded.precision >= 0.95 and bounded.recall >= 0.95, bounded
 
 
 @pytest.fixture(scope="module")
