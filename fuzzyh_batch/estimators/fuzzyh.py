@@ -261,8 +261,7 @@ class RangeBlend:
         lower, upper = np.array(lower), np.array(upper)
         self.lower, self.upper = lower, upper
         self._columns = np.stack([lower, lower + r, upper, upper + r], axis=1)  # (S, 4) into q
-        self._ends = np.stack([far[lower], near[upper]], axis=1)  # (S, 2)
-        self._overlap = (lower != upper).astype(np.float64)
+        self._ends = np.stack([far[lower], near[upper], 2.0 * (lower != upper)], axis=1)  # (S, 3)
         self._outside = np.zeros(len(breaks) + 1, dtype=bool)
         self._outside[[0, -1]] = True
         # Image -> (numerator of y, homogeneous coordinate) of every range inverse, each scaled so
@@ -285,23 +284,25 @@ class RangeBlend:
             [self.rows[:, 0], self.rows[:, 1], full.H_inv[1:3], line[None], np.array(beyond)], axis=0
         ).T.copy()  # (3, C)
         self.col_dh, self.col_front, self.col_beyond = 2 * r, 2 * r + 2, 2 * r + 3
-        self._owner_den = np.array(owner) + r
         self._signs = np.array([-1.0, 1.0])
 
     def split(self, q: np.ndarray, kd: np.ndarray):
         """For (N, C) projected points and Kd: the interval index, the (N, 4) numerators and
         homogeneous coordinates of the lower and upper range, and the upper weight w."""
         n, c = q.shape
-        beyond = q[:, self.col_beyond :] >= 0
-        beyond |= q.take(self._owner_den, axis=1) <= 0  # above that matrix's horizon: beyond it
-        seg = beyond.sum(axis=1)
+        # Y_j - b_k W_j = W_j (d_j - b_k) >= 0: beyond b_k. Above matrix j's horizon W_j < 0 and
+        # the point maps behind the camera (d_j < 0), so it counts as beyond too, as it should.
+        seg = (q[:, self.col_beyond :] >= 0).sum(axis=1)
         at = self._columns.take(seg, axis=0) + row_offsets(n, c)
-        vals = q.ravel().take(at)  # num_lo, den_lo, num_hi, den_hi
-        ab = (vals[:, 0::2] / vals[:, 1::2] - self._ends.take(seg, axis=0)) * self._signs
-        np.maximum(ab, 0.0, out=ab)  # (far_lo - d_lo, d_hi - near_hi)
-        t = ab[:, 1] / (ab[:, 0] + ab[:, 1]) * self._overlap.take(seg)
-        t2 = t + t
-        w = kd * np.minimum(t2, 1.0) + (1.0 - kd) * np.maximum(t2 - 1.0, 0.0)
+        vals = q.ravel().take(at)  # Y_lo, W_lo, Y_hi, W_hi
+        ends = self._ends.take(seg, axis=0)  # far_lo, near_hi, 2 if two ranges overlap there else 0
+        ab = vals[:, 0::2] / vals[:, 1::2] - ends[:, :2]
+        ab *= self._signs
+        np.maximum(ab, 0.0, out=ab)  # (b, a) = (far_lo - d_lo, d_hi - near_hi), floored at 0
+        t2 = ab[:, 1] * ends[:, 2] / (ab[:, 0] + ab[:, 1])  # 2t
+        # w = Kd min(2t, 1) + (1 - Kd) max(2t - 1, 0), written with fewer operations
+        excess = np.maximum(t2 - 1.0, 0.0)
+        w = kd * (t2 - excess - excess) + excess
         return seg, vals, w
 
     def weights(self, q: np.ndarray, kd: np.ndarray) -> np.ndarray:
@@ -349,30 +350,32 @@ class FuzzyhEstimator:
         above the horizon, behind the camera)."""
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         with np.errstate(divide="ignore", invalid="ignore"):
-            return self._distances(self.project(uv), uv[:, 1])[:4]
+            d, ok, seg, kd = self._distances(self.project(uv), uv[:, 1])
+        return d, np.ones(len(d), dtype=bool) if ok is None else ok, seg, kd
 
     def _distances(self, q: np.ndarray, v: np.ndarray):
+        """(metres, ok or None when all are, interval, Kd) for (N, C) projected points."""
         b = self.blend
         kd = self.engine.defuzzify(self.engine.output_cuts(q[:, b.col_dh] / q[:, b.col_dh + 1], v))
         seg, vals, w = b.split(q, kd)
         lo = vals[:, :2]
         blended = lo + w[:, None] * (vals[:, 2:] - lo)  # (num, den) of sum_i K_i H_i^-1 (u, v, 1)
         d = blended[:, 0] / blended[:, 1]
-        # in front of the full-range horizon, W > 0 and Y > 0 (so d > 0)
+        # ok: in front of the full-range horizon, W > 0 and Y > 0 (so d > 0)
         margin = np.minimum(np.minimum(blended[:, 0], blended[:, 1]), q[:, b.col_front] - HORIZON_MARGIN_PX)
+        if len(margin) and margin.min() > 0:
+            return d, None, seg, kd
         ok = margin > 0
-        all_ok = margin.min() > 0 if len(margin) else True
-        if not all_ok:
-            d[~ok] = np.nan
-        return d, ok, seg, kd, all_ok
+        d[~ok] = np.nan
+        return d, ok, seg, kd
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
         xyxy = detections.xyxy
         q = xyxy @ self._box_project
         q += self._box_offset
         with np.errstate(divide="ignore", invalid="ignore"):
-            metres, ok, seg, _, all_ok = self._distances(q, xyxy[:, 3])
+            metres, ok, seg, _ = self._distances(q, xyxy[:, 3])
         reasons = self._reasons.take(seg)
-        if not all_ok:
+        if ok is not None:
             reasons[~ok] = REASON_ABOVE_HORIZON
         return DistanceEstimates(NAME, metres, reasons)

@@ -121,14 +121,15 @@ class MamdaniEngine:
         on_interval = positive[:, :-1] | positive[:, 1:]
         terms, m_left = _active_sets(m[:, :-1], on_interval)
         _, m_right = _active_sets(m[:, 1:], on_interval)
-        self._n_interval_slots = len(terms)
-        self._iv_term = np.ascontiguousarray(terms.T)
-        self._iv_m_left = np.ascontiguousarray(m_left.T)
-        self._iv_m_slope = np.ascontiguousarray((m_right - m_left).T)
+        self._n_interval_slots = k2 = len(terms)
+        self._iv_term = np.ascontiguousarray(terms.T)  # (U - 1, K2)
+        # Per interval, one row: y_k, y_k+1, then per slot the membership at y_k and at y_k+1
+        # and its slope (per unit of y): one take gives all of them for every extra point.
+        slope = (m_right - m_left) / np.diff(y)
+        self._iv_table = np.ascontiguousarray(np.concatenate([y[:-1, None], y[1:, None], m_left.T, m_right.T, slope.T], axis=1))
+        self._iv_slices = (2, 2 + 2 * k2, 2 + 3 * k2)
         self._n_terms = t
-        self._y_left, self._y_right = y[:-1].copy(), y[1:].copy()
         self._y_inner = y[1:-1].copy()
-        self._inv_width = (1.0 / np.diff(y))[:, None]
         self._weights = np.stack(_trapezoid_weights(y), axis=1)  # (U, 2): area and moment
 
     @property
@@ -147,7 +148,8 @@ class MamdaniEngine:
             raise TypeError(f"expected {len(self._inputs)} inputs, got {len(inputs)}")
         firing = None
         for x, (lo, hi, shifts, xp, fp), idx in zip(inputs, self._inputs, self._ante):
-            x = np.asarray(x, dtype=np.float64).reshape(-1)
+            if not (isinstance(x, np.ndarray) and x.ndim == 1):
+                x = np.asarray(x, dtype=np.float64).reshape(-1)
             mu = _interp(np.minimum(np.maximum(x, lo), hi) + shifts, xp, fp)  # (S, N)
             mu = mu.take(idx, axis=0)  # (Rmax, T, N): membership in each rule's antecedent set
             firing = mu if firing is None else np.minimum(firing, mu, out=firing)
@@ -162,27 +164,30 @@ class MamdaniEngine:
         edge_cuts = cuts.take(self._edge_sets, axis=1)
         if self._edge_lines is not None:
             a, b, lo, hi = self._edge_lines
-            pts = np.minimum(np.maximum(edge_cuts * b + a, lo, out=edge_cuts), hi, out=edge_cuts)  # (N, 2T)
+            pts = edge_cuts * b + a  # (N, 2T)
+            if lo is not None:  # some edge does not span the levels 0..1: clamp to its ends
+                pts = np.minimum(np.maximum(pts, lo, out=pts), hi, out=pts)
         else:
             pts = _interp(edge_cuts + self._edge_offsets, *self._edges)
         pts.sort(axis=1)
         k = self._y_inner.searchsorted(pts, side="right")  # universe interval of each point
-        yk, yk1 = self._y_left.take(k), self._y_right.take(k)
-        # Aggregated membership g = max_t min(cut_t, mf_t): at the extra points (each set is
-        # linear on a universe interval), then at the universe points.
-        frac = (pts - yk)[:, :, None] * self._inv_width.take(k, axis=0)  # (N, 2T, 1)
-        mf = self._iv_m_left.take(k, axis=0)
-        mf += self._iv_m_slope.take(k, axis=0) * frac  # (N, 2T, K2)
-        term = self._iv_term.take(k, axis=0)
-        term += row_offsets(n, self._n_terms)[:, :, None]
-        np.minimum(mf, cuts.take(term), out=mf)
-        g_pts = mf[:, :, 0]
-        for j in range(1, self._n_interval_slots):
-            g_pts = np.maximum(g_pts, mf[:, :, j])
+        iv = self._iv_table.take(k, axis=0)  # (N, 2T, 2 + 3 K2)
+        ends, slope = self._iv_slices[1], self._iv_slices[2]
+        yk, yk1 = iv[:, :, 0], iv[:, :, 1]
+        # Aggregated membership g = max_t min(cut_t, mf_t) at each extra point and at the two
+        # universe points around it, from the K2 sets active on that interval (each linear
+        # there); then at every universe point.
+        cut = cuts.take(self._iv_term.take(k, axis=0) + row_offsets(n, self._n_terms)[:, :, None])  # (N, 2T, K2)
+        k2 = self._n_interval_slots
+        g_ends = np.minimum(iv[:, :, 2:ends].reshape(n, pts.shape[1], 2, k2), cut[:, :, None, :])  # at y_k, y_k+1
+        g_pts = iv[:, :, ends:slope] * (pts - yk)[:, :, None]
+        g_pts += iv[:, :, 2 : 2 + k2]
+        np.minimum(g_pts, cut, out=g_pts)
+        g_pts = _max_over_slots(g_pts)
+        g_ends = _max_over_slots(g_ends)
+        g_left, g_right = g_ends[:, :, 0], g_ends[:, :, 1]
         g_all = np.minimum(cuts.take(self._point_terms, axis=1).reshape(n, self._n_point_slots, len(self._y)), self._point_values)
-        g_base = g_all[:, 0]
-        for j in range(1, self._n_point_slots):
-            g_base = np.maximum(g_base, g_all[:, j])  # (N, U)
+        g_base = _max_over_slots(g_all, axis=1)  # (N, U)
         # Area and first moment of the polyline through the universe points alone (linear in g)...
         area_moment = g_base.dot(self._weights)
         # ... then insert the extra points in increasing order. Inserting p between its
@@ -193,11 +198,7 @@ class MamdaniEngine:
         # another interval lies before y_k).
         left = yk.copy()
         np.maximum(pts[:, :-1], yk[:, 1:], out=left[:, 1:])
-        at = k + row_offsets(n, g_base.shape[1])
-        g_flat = g_base.ravel()
-        g_left = g_flat.take(at)
         np.copyto(g_left[:, 1:], g_pts[:, :-1], where=pts[:, :-1] >= yk[:, 1:])
-        g_right = g_flat.take(at + 1)
         d_area2 = (g_pts - g_left) * (yk1 - left) - (g_right - g_left) * (pts - left)  # twice the area
         area = area_moment[:, 0] + d_area2.dot(self._halves)
         moment = area_moment[:, 1] + (d_area2 * (left + pts + yk1)).dot(self._sixths)
@@ -226,10 +227,22 @@ def _edge(mt: np.ndarray, y: np.ndarray, side: str) -> tuple[np.ndarray, np.ndar
     return levels, where
 
 
+def _max_over_slots(values: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Max over a short axis as element-wise maxima of its slices (fast in numpy, unlike a
+    reduction over a short trailing axis)."""
+    lead = (slice(None),) * (axis % values.ndim)
+    out = values[lead + (0,)]
+    for j in range(1, values.shape[axis]):
+        out = np.maximum(out, values[lead + (j,)])
+    return out
+
+
 def _straight_edges(levels: list[np.ndarray], where: list[np.ndarray]):
     """(a, b, low, high) per edge if every edge's points lie on where = a + b * level (to
-    rounding), else None."""
+    rounding), else None. low and high are None when every edge spans the levels 0 to 1
+    (cuts are in [0, 1], so no clamping is needed)."""
     a, b, lo, hi = [], [], [], []
+    spans = all(lv[0] == 0.0 and lv[-1] == 1.0 for lv in levels)
     for lv, wh in zip(levels, where):
         slope = (wh[-1] - wh[0]) / (lv[-1] - lv[0])
         line = wh[0] + slope * (lv - lv[0])
@@ -239,6 +252,8 @@ def _straight_edges(levels: list[np.ndarray], where: list[np.ndarray]):
         b.append(slope)
         lo.append(min(wh[0], wh[-1]))
         hi.append(max(wh[0], wh[-1]))
+    if spans:
+        return np.array(a), np.array(b), None, None
     return tuple(np.array(x) for x in (a, b, lo, hi))
 
 
