@@ -60,6 +60,7 @@ class _Measured:
     fit: np.ndarray
     strength: np.ndarray
     measured: np.ndarray  # rows searched (near the camera only every few rows are)
+    fitted: bool = False  # ``fit`` and ``found`` are the robust fit of these very hits
 
     def curve(self, top: int, bottom: int, reach: int = 3) -> RailCurve | None:
         """The fit from row index ``top`` to ``bottom``; across gaps in the hits (farther
@@ -184,7 +185,7 @@ class RailTracker:
         half = np.clip(0.5 * gauge, 3.0, 50.0)
         reject = np.clip(0.15 * gauge, 0.75, 3.0)
         fit, inliers = robust_smooth(v, hits.u, hits.found, half, reject)
-        return _Measured(v, np.where(inliers, hits.u, np.nan), inliers, fit, hits.strength, hits.measured_rows())
+        return _Measured(v, np.where(inliers, hits.u, np.nan), inliers, fit, hits.strength, hits.measured_rows(), True)
 
     def _max_gap(self, gauge: np.ndarray) -> np.ndarray:
         return np.maximum(6.0, self.p.max_gap_gauges * np.nan_to_num(gauge, nan=0.0))
@@ -233,7 +234,9 @@ class RailTracker:
             return None
         if grow:
             left, right = self._grow(image, left, right, sign, None if not look_above else LOOK_ABOVE_ROWS // 2)
-        left, right = self._refine_top(image, left, right, sign)
+            # Grown rows followed an extrapolation: search them again around the fit. (While
+            # only following, the band follows the last frame's fit, which was refined.)
+            left, right = self._refine_top(image, left, right, sign)
         return self._finish(left, right)
 
     def _refine_top(self, image, left: _Measured, right: _Measured, sign: float) -> tuple[_Measured, _Measured]:
@@ -412,9 +415,12 @@ class RailTracker:
             return None
         gauge = np.where(np.isfinite(gauge), gauge, 0.0)
         out = []
-        for u, f, strength, measured in ((ul, fl, sl, ml), (ur, fr, sr, mr)):
-            hits = RidgeHits(v, u, strength, f & (gauge >= self.p.min_gauge_px), measured)
-            m = self._smooth(v, hits, np.maximum(gauge, self.p.min_gauge_px))
+        for rail, u, f, strength, measured in ((left, ul, fl, sl, ml), (right, ur, fr, sr, mr)):
+            if rail.fitted and len(rail.v) == len(v):
+                m = rail  # nothing grown or searched again since the fit
+            else:
+                hits = RidgeHits(v, u, strength, f & (gauge >= self.p.min_gauge_px), measured)
+                m = self._smooth(v, hits, np.maximum(gauge, self.p.min_gauge_px))
             top = extent_from_bottom(m.found, self._max_gap(gauge))
             top = trim_sparse_top(m.found, top, measured=measured)
             top = sharpen_end(m.found, strength, top)
