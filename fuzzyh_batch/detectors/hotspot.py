@@ -66,7 +66,10 @@ class HotspotParams(StageParams):
     )
     threshold_sigma: float = Field(5.0, gt=0, description="seed threshold on the contrast, robust noise sigmas")
     grow_sigma: float = Field(
-        2.5, gt=0, description="a blob extends over connected pixels with at least this contrast, robust noise sigmas"
+        2.5,
+        gt=0,
+        description="a blob extends over connected pixels with at least this contrast, robust noise sigmas "
+        "(and at least grow_sigma / threshold_sigma of the contrast floor)",
     )
     min_contrast: float = Field(
         0.35,
@@ -200,7 +203,11 @@ class HotspotDetector:
         tophat = self._tophat(grey, kernels)
         contrast, unit = self._smoothed(tophat, kernels.smooth)
         sigma, offset = self._noise(contrast, unit)
-        grow = cv2.compare(contrast, _below(offset + p.grow_sigma * sigma, contrast), cv2.CMP_GT)
+        # Seeds need threshold_sigma and the contrast floor; growing needs grow_sigma and the
+        # floor scaled alike (a faint textured background then stays out of every blob).
+        seed_level = max(offset + p.threshold_sigma * sigma, floor * unit)
+        grow_level = max(offset + p.grow_sigma * sigma, floor * unit * p.grow_sigma / p.threshold_sigma)
+        grow = cv2.compare(contrast, _below(grow_level, contrast), cv2.CMP_GT)
         # Keep only pixels near their local peak (in the unsmoothed contrast, which keeps the
         # valleys): a person must not melt into a warm (but much less warm) ballast bed
         # under their feet, nor into a neighbour a pixel or two away.
@@ -213,7 +220,6 @@ class HotspotDetector:
         if count <= 1:
             return Detections()
         # A blob is a candidate when it holds a seed pixel (few of them: cheap to look up).
-        seed_level = max(offset + p.threshold_sigma * sigma, floor * unit)
         seeds = cv2.findNonZero(cv2.compare(contrast, _below(seed_level, contrast), cv2.CMP_GT))
         if seeds is None:
             return Detections()
