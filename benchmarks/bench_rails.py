@@ -1,16 +1,18 @@
 """Speed and accuracy of the rail finders on the synthetic scenarios (640x480 frames).
 
 For each scenario, FRAMES consecutive frames are rendered first, then each finder (a fresh
-instance per scenario, as the runner builds one per recording) runs over them in order.
-Printed per finder and scenario: milliseconds per frame (median over the frames after the
-first, i.e. while following the rails; the first frame, a cold start from seeds, apart),
-frames with both rails found, mean |u error| on rows where the true gauge is >= 4 px, and
-the fraction of those rows covered. The static finder is timed on the scenario's own marks.
+instance per run, as the runner builds one per recording) runs over them in order, REPEATS
+times; the run with the lowest median counts (the one least disturbed by other processes on
+a shared machine). Printed per finder and scenario: wall-clock milliseconds per frame (median
+over the frames after the first, i.e. while following the rails; the thread's CPU time beside
+it; the first frame, a cold start from seeds, apart), frames with both rails found, mean
+|u error| on rows where the true gauge is >= 4 px, and the fraction of those rows covered.
+The static finder runs on the scenario's own marks.
 
-Last line: ``region_growing_ms=<a> hough_ms=<b>``, the median milliseconds per frame over all
-scenarios' tracked frames.
+Last line: ``region_growing_ms=<a> hough_ms=<b>``, the median wall-clock milliseconds per
+frame over all scenarios' followed frames.
 
-    /work/venv/bin/python benchmarks/bench_rails.py [--frames 120]
+    /work/venv/bin/python benchmarks/bench_rails.py [--frames 120] [--repeats 3]
 """
 
 from __future__ import annotations
@@ -45,23 +47,34 @@ def errors(found, truth) -> tuple[float, float]:
     return (float(err[ok].mean()) if ok.any() else float("nan")), float(ok.mean())
 
 
-def run(finder, frames, truths):
-    times, found, errs, cover = [], 0, [], []
-    for frame, truth in zip(frames, truths):
-        t0 = time.perf_counter()
-        rails = finder.find(frame)
-        times.append((time.perf_counter() - t0) * 1e3)
-        if rails is not None:
-            found += 1
-            e, c = errors(rails, truth)
-            errs.append(e)
-            cover.append(c)
-    return times, found, errs, cover
+def run(make_finder, frames, truths, repeats):
+    """Per-frame wall-clock and CPU milliseconds of the repeat with the lowest median (the
+    least disturbed by other processes), and the accuracy of the first repeat."""
+    best = None
+    for r in range(repeats):
+        finder = make_finder()
+        times, cpu, found, errs, cover = [], [], 0, [], []
+        for frame, truth in zip(frames, truths):
+            t0, c0 = time.perf_counter(), time.thread_time()
+            rails = finder.find(frame)
+            times.append((time.perf_counter() - t0) * 1e3)
+            cpu.append((time.thread_time() - c0) * 1e3)
+            if r == 0 and rails is not None:
+                found += 1
+                e, c = errors(rails, truth)
+                errs.append(e)
+                cover.append(c)
+        if r == 0:
+            accuracy = (found, errs, cover)
+        if best is None or np.median(times[1:]) < np.median(best[0][1:]):
+            best = (times, cpu)
+    return best[0], best[1], accuracy
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=120, help="consecutive frames per scenario")
+    ap.add_argument("--repeats", type=int, default=3, help="runs per finder and scenario; the fastest counts")
     args = ap.parse_args()
     tracked = {"region-growing": [], "hough": [], "static": []}
     with tempfile.TemporaryDirectory() as tmp:
@@ -73,16 +86,17 @@ def main() -> None:
             marks = Path(tmp) / f"{name}-marks.yaml"
             renderer.marks().save(marks)
             finders = {
-                "region-growing": build("region-growing"),
-                "hough": build("hough"),
-                "static": build("static", calibration=str(marks)),
+                "region-growing": lambda: build("region-growing"),
+                "hough": lambda: build("hough"),
+                "static": lambda: build("static", calibration=str(marks)),
             }
-            for fname, finder in finders.items():
-                times, found, errs, cover = run(finder, frames, truths)
+            for fname, make in finders.items():
+                times, cpu, (found, errs, cover) = run(make, frames, truths, args.repeats)
                 tracked[fname] += times[1:]
                 print(
-                    f"{fname:15s} {name:12s} {np.median(times[1:]):6.2f} ms/frame (first {times[0]:6.1f} ms)  "
-                    f"found {found}/{n}  mean |u error| {np.mean(errs) if errs else float('nan'):.3f} px  "
+                    f"{fname:15s} {name:12s} {np.median(times[1:]):6.2f} ms/frame (cpu {np.median(cpu[1:]):5.2f}; "
+                    f"first frame {times[0]:6.1f})  found {found}/{n}  "
+                    f"mean |u error| {np.mean(errs) if errs else float('nan'):.3f} px  "
                     f"rows covered {np.mean(cover) if cover else 0.0:.3f}"
                 )
     print(f"region_growing_ms={np.median(tracked['region-growing']):.2f} hough_ms={np.median(tracked['hough']):.2f}")
