@@ -131,9 +131,20 @@ def main() -> None:
         long_s.append(far)
     yolo_ms, bare_ms, long_ms = median_ms(yolo_s), median_ms(bare_s), median_ms(long_s)
     crops = len(longrange.long_range.regions(frames[0].image.shape, rails[0]))
+
     print(f"bare session.run: {bare_ms:.1f} ms/frame (median of {len(picks)})")
     print(f"yolo: {yolo_ms:.1f} ms/frame, {100 * (yolo_ms / bare_ms - 1):+.1f} % over the bare session")
     print(f"yolo long range (rails, {crops} crop): {long_ms:.1f} ms/frame")
+    # The pre- and post-processing alone, timed apart (far below the session's own spread).
+    outputs = [session.run(None, {input_name: tensor})[0] for tensor in prepared]
+    pre = [fastest(lambda: yolo._letterbox(frames[k].image), 20) for k in picks]
+    post = [
+        fastest(lambda: yolo.postprocess(out.copy(), frames[k].image.shape, yolo._letterbox(frames[k].image)), 20)
+        for k, out in zip(picks, outputs)
+    ]
+    overhead_ms = median_ms(post)  # letterbox + decode + NMS (postprocess includes a letterbox)
+    print(f"yolo letterbox {median_ms(pre):.2f} ms, letterbox + decode + NMS {overhead_ms:.2f} ms "
+          f"= {100 * overhead_ms / bare_ms:.2f} % of the bare session")
     print(f"hotspot_ms={hotspot_ms:.2f} yolo_ms={yolo_ms:.1f} yolo_longrange_ms={long_ms:.1f} bare_session_ms={bare_ms:.1f}")
 
 

@@ -139,15 +139,22 @@ class YoloDetector:
         return self.long_range.detect(image, rails_hint, full, self.detect_array)
 
     def detect_array(self, image: np.ndarray, origin: tuple[float, float], scale: float) -> Detections:
-        """Detections in an 8-bit image whose pixel (x, y) is frame pixel origin + (x, y) / scale."""
-        gain, pad_x, pad_y = self._letterbox(image)
+        """Detections in an 8-bit image that is the crop of the frame at ``origin`` enlarged
+        ``scale`` times (see boxes.to_frame), in frame pixels."""
+        placement = self._letterbox(image)
         output = self.session.run([self._output_name], {self.setup.info.input_name: self._input})[0]
+        return self.postprocess(output, image.shape, placement, origin, scale)
+
+    def postprocess(self, output, image_shape, placement, origin=(0.0, 0.0), scale=1.0) -> Detections:
+        """Detections from the model output of an image letterboxed with ``placement``
+        (gain, left and top padding)."""
+        gain, pad_x, pad_y = placement
         xyxy, score, class_id = decode(
             output, self.setup.layout, self.setup.class_ids, self.params.score_threshold, self.setup.class_count
         )
         if len(score) == 0:
             return Detections()
-        height, width = image.shape[:2]
+        height, width = image_shape[:2]
         # Model boxes put pixel edges at integers; ours put pixel centres there (-0.5).
         xyxy -= np.array([pad_x, pad_y, pad_x, pad_y], dtype=xyxy.dtype)
         xyxy /= gain
@@ -157,8 +164,7 @@ class YoloDetector:
             keep = nms(xyxy, score, class_id, self.params.iou_threshold, self.params.max_detections)
         else:
             keep = np.argsort(-score, kind="stable")[: self.params.max_detections]
-        xyxy = to_frame(xyxy[keep], origin, scale)
-        return Detections(xyxy, score[keep], self.setup.labels[class_id[keep]])
+        return Detections(to_frame(xyxy[keep], origin, scale), score[keep], self.setup.labels[class_id[keep]])
 
     def _letterbox(self, image: np.ndarray) -> tuple[float, float, float]:
         """Resize keeping the aspect ratio and centre the image in the input buffer (RGB, 0..1);
