@@ -199,6 +199,16 @@ def test_synthetic_scenarios_recall_and_precision(name, score):
     assert result.precision >= 0.95, result
 
 
+@pytest.mark.parametrize("name", ["hilly", "night-noisy"])
+def test_synthetic_16_bit_counts(name, score):
+    # These scenarios are 16-bit cameras: Frame.raw holds the counts (0.01 K).
+    r = Renderer(load_scenario(name))
+    assert r.frame(0).raw.dtype == np.uint16
+    result = score(r, HotspotDetector(HotspotParams(use_raw=True)), np.arange(0, 600, 20))
+    assert result.hits >= 100
+    assert result.recall >= 0.95 and result.precision >= 0.95, result
+
+
 def test_paper_site_recall_and_precision(score, tmp_path):
     # Person 5 crosses the track at 500 m in front of the people at 600-700 m: in a few frames
     # three people overlap in the image with no cooler gap between them and hotspot sees one
