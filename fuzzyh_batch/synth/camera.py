@@ -81,15 +81,26 @@ class Camera:
 
     # -- image -> world -------------------------------------------------------------------
 
-    def undistort_normalized(self, xd, yd, iterations: int = 12):
-        """Distorted normalised coordinates -> ideal ones (fixed-point iteration, as OpenCV)."""
+    def undistort_normalized(self, xd, yd, max_iterations: int = 500, tolerance: float = 1e-14):
+        """Distorted normalised coordinates -> ideal ones (fixed-point iteration, as OpenCV).
+
+        Twelve steps reach float64 precision for the mild distortion of long-range lenses;
+        strong (wide-angle) distortion converges slower, so from then on the iteration runs
+        until no coordinate moves by more than ``tolerance``."""
         if not self.distorted:
             return xd, yd
         x, y = xd, yd
-        for _ in range(iterations):
+        for step in range(max_iterations):
             r2 = x * x + y * y
             f = 1.0 + r2 * (self.k1 + self.k2 * r2)
-            x, y = xd / f, yd / f
+            nx, ny = xd / f, yd / f
+            if step >= 11 and (step - 11) % 4 == 0:
+                moved = max(float(np.max(np.abs(nx - x), initial=0.0)), float(np.max(np.abs(ny - y), initial=0.0)))
+                x, y = nx, ny
+                if moved <= tolerance:
+                    break
+            else:
+                x, y = nx, ny
         return x, y
 
     def pixel_rays(self, u, v) -> np.ndarray:

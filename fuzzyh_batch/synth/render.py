@@ -69,6 +69,7 @@ class Renderer:
         self._pitch = self._pitch_offsets()
         self._rail_points: list[np.ndarray] | None = None
         self._patches: dict = {}  # (person, place, pitch offset) -> drawn patch: static people cost once
+        self._placed: dict = {}  # (person, place) -> PlacedPerson
         self._setup_background()
         self._setup_noise()
 
@@ -211,6 +212,7 @@ class Renderer:
         other = copy.copy(self)
         other.scenario = scenario
         other._patches = {}
+        other._placed = {}
         return other
 
     def __iter__(self):
@@ -272,10 +274,14 @@ class Renderer:
             where = _trajectory_at(person, t)
             if where is None:
                 continue
-            lat, dist = where
-            foot = self.track.to_world(lat, dist)
-            placed = PlacedPerson.facing(foot, self.camera.position, person.height_m, person.width_m)
-            out.append((pid, person, placed, (lat, dist)))
+            placed = self._placed.get((pid, where))
+            if placed is None:
+                foot = self.track.to_world(*where)
+                placed = PlacedPerson.facing(foot, self.camera.position, person.height_m, person.width_m)
+                if len(self._placed) > 4096:  # walkers: a new place every frame
+                    self._placed.clear()
+                self._placed[(pid, where)] = placed
+            out.append((pid, person, placed, where))
         out.sort(key=lambda item: -item[3][1])
         return out
 

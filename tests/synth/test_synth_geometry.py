@@ -152,3 +152,15 @@ def test_projection_agrees_with_opencv_for_any_pose_and_distortion(clean_scenari
     surface = np.stack([lateral, distance, np.zeros(5)], axis=1)
     back = r.backproject(r.project(surface))
     assert back == pytest.approx(surface[:, :2], abs=1e-4)
+
+
+def test_undistortion_inverts_strong_wide_angle_distortion():
+    from fuzzyh_batch.synth.camera import Camera, rotation_world_to_camera
+
+    cam = Camera(500.0, 500.0, 319.5, 239.5, -0.3, 0.05, np.zeros(3), rotation_world_to_camera(0, 0, 0))
+    u, v = np.meshgrid(np.linspace(0, 639, 9), np.linspace(0, 479, 7))
+    x, y = cam.undistort_normalized((u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy)
+    xd, yd = cam.distort(x, y)
+    assert xd * cam.fx + cam.cx == pytest.approx(u, abs=1e-9)
+    assert yd * cam.fy + cam.cy == pytest.approx(v, abs=1e-9)
+    # (cv2.undistortPoints with its default 5 iterations is 12 px off in these corners)
