@@ -35,6 +35,8 @@ LOOK_ABOVE_ROWS = END_MARGIN_ROWS + 6  # searched above the last frame's top
 REFINE_ROWS = 40  # rows below a rail's top searched again around the fit
 GROW_RETRY_FRAMES = 5
 NOISE_EVERY_FRAMES = 10
+MAX_ACQUIRE_WAIT = 7
+SEED_STRIPS = 6  # strips of seed_rows rows tried, from the bottom of the frame up (lower half)
 
 
 class RegionGrowingParams(RidgeFinderParams):
@@ -95,6 +97,10 @@ class RailTracker:
         self._grow_wait = 0
         self._image: np.ndarray | None = None  # the frame being searched
         self._frames = 0
+        # Starting afresh (seeds) is the costly step: while the rails stay lost (a tunnel, a
+        # blank stretch) it is tried after 0, 1, 2, ... up to MAX_ACQUIRE_WAIT frames.
+        self._failures = 0
+        self._acquire_wait = 0
 
     # ------------------------------------------------------------------ per frame
 
@@ -113,9 +119,13 @@ class RailTracker:
                 top_before = min(c.top for c in self.previous)
                 if min(c.top for c in result) >= top_before - 2:
                     self._grow_wait = GROW_RETRY_FRAMES
-        if result is None:
+        if result is None and self._acquire_wait > 0:
+            self._acquire_wait -= 1  # lost for a while: starting afresh is tried less often
+        elif result is None:
             result, sign = self._acquire(image)
             self.sign = sign if result is not None else self.sign
+            self._failures = 0 if result is not None else self._failures + 1
+            self._acquire_wait = min(self._failures - 1, MAX_ACQUIRE_WAIT) if result is None else 0
         self.previous = result
         if result is None:
             return None
@@ -141,12 +151,19 @@ class RailTracker:
                 got = self._follow(image, left, right, sign, 2.0 * self.p.max_shift_px)
                 if got is not None:
                     candidates.append((self._quality(got), got, sign))
-        if not candidates:
-            h = image.shape[0]
-            for pair in find_seed_pairs(image, signs, self.p.seed_rows):
-                top = h - self.p.seed_rows
-                left = RailCurve.line(pair.left_u, pair.left_slope, pair.v_ref, top, h - 1)
-                right = RailCurve.line(pair.right_u, pair.right_slope, pair.v_ref, top, h - 1)
+        h = image.shape[0]
+        # Seeds in the bottom strip; if none grows into rails, in the strips above it (a
+        # rail may leave the image sideways before the bottom), up to SEED_STRIPS of them.
+        for k in range(SEED_STRIPS):
+            if candidates:
+                break
+            bottom = h - k * self.p.seed_rows
+            if bottom - self.p.seed_rows < h // 2:
+                break
+            for pair in find_seed_pairs(image, signs, self.p.seed_rows, bottom=bottom):
+                top = bottom - self.p.seed_rows
+                left = RailCurve.line(pair.left_u, pair.left_slope, pair.v_ref, top, bottom - 1)
+                right = RailCurve.line(pair.right_u, pair.right_slope, pair.v_ref, top, bottom - 1)
                 got = self._follow(image, left, right, pair.sign, 3.0, look_above=False)
                 if got is not None:
                     candidates.append((self._quality(got), got, pair.sign))

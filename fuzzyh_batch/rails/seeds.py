@@ -1,4 +1,5 @@
-"""Seeds for region growing: the two rails as short lines in a strip at the bottom of the frame.
+"""Seeds for region growing: the two rails as short lines in a strip at the bottom of the frame
+(or higher up, where a camera beside the track sees one rail leave the image sideways).
 
 Near the camera the rails are the widest and strongest ridges of the track bed. In the
 bottom strip every candidate line (u at the bottom row, slope du/dv) is scored by the mean
@@ -31,13 +32,24 @@ class SeedPair:
 
 def strip_response(strip: np.ndarray, sign: float) -> np.ndarray:
     """Ridge response of the strip in noise sigmas, best over the scales that suit rails
-    near the camera."""
+    near the camera; zero where the ground is not alike on both sides (the edge of the
+    ballast bed is a step, not a rail)."""
     best = None
     for s in range(1, len(SCALES)):
         r = ridge_filter(strip, s, along=False)
         r = sign * r / robust_sigma(r)
+        r[~ballast_on_both_sides(strip, s, sign)] = 0.0
         best = r if best is None else np.maximum(best, r)
     return best
+
+
+def ballast_on_both_sides(patch: np.ndarray, scale: int, sign: float) -> np.ndarray:
+    """Per pixel: the two sides, 2 scales + 1 px away across (axis 1), differ by at most
+    1.5 times the ridge's depth (the test the band search applies to its hits)."""
+    d = int(np.ceil(2.0 * SCALES[scale])) + 1
+    left, right = np.roll(patch, d, axis=1), np.roll(patch, -d, axis=1)
+    depth = np.maximum(sign * (patch - 0.5 * (left + right)), 0.0)
+    return np.abs(left - right) <= 1.5 * depth
 
 
 def line_scores(response: np.ndarray, v_rows: np.ndarray, v_ref: float, slopes: np.ndarray) -> np.ndarray:
@@ -56,15 +68,19 @@ def line_scores(response: np.ndarray, v_rows: np.ndarray, v_ref: float, slopes: 
     return out
 
 
-def find_seed_pairs(image: np.ndarray, signs: tuple[float, ...], strip_rows: int, max_pairs: int = 3) -> list[SeedPair]:
-    """The best rail pairs in the bottom strip of a float32 image, best first."""
+def find_seed_pairs(
+    image: np.ndarray, signs: tuple[float, ...], strip_rows: int, max_pairs: int = 3, bottom: int | None = None
+) -> list[SeedPair]:
+    """The best rail pairs in a strip of a float32 image, best first: the strip of
+    ``strip_rows`` rows ending above row ``bottom`` (default: the bottom of the image)."""
     h, w = image.shape
-    strip_rows = min(strip_rows, h)
-    strip = image[h - strip_rows :]
-    v_rows_all = np.arange(h - strip_rows, h, dtype=np.float64)
+    bottom = h if bottom is None else bottom
+    strip_rows = min(strip_rows, bottom)
+    strip = image[bottom - strip_rows : bottom]
+    v_rows_all = np.arange(bottom - strip_rows, bottom, dtype=np.float64)
     step = 2
     v_rows = v_rows_all[::step]
-    v_ref = float(h - 1)
+    v_ref = float(bottom - 1)
     slopes = np.arange(-MAX_SLOPE, MAX_SLOPE + 1e-9, 2.0 / strip_rows)
     pairs: list[SeedPair] = []
     for sign in signs:

@@ -32,7 +32,7 @@ def assert_meets_goal(result, min_coverage):
 @pytest.mark.e2e
 @pytest.mark.parametrize(
     "scenario, min_coverage",
-    [("paper-site", 0.9), ("curved", 0.75), ("hilly", 0.8), ("night-noisy", 0.75)],
+    [("paper-site", 0.9), ("curved", 0.75), ("hilly", 0.8), ("night-noisy", 0.75), ("angled-camera", 0.8)],
 )
 def test_region_growing_on_scenarios(scenario, min_coverage, score):
     result = score(region_growing(), Renderer(load_scenario(scenario)), SEQUENCE)

@@ -64,6 +64,22 @@ def test_recovers_after_the_rails_are_lost(scene_factory, errors_of):
     assert rails is not None and errors_of(rails, moved.truth())[0] < 0.25
 
 
+def test_tries_less_often_while_the_rails_stay_lost(scene_factory, monkeypatch):
+    from fuzzyh_batch.rails.region_growing import RailTracker
+
+    f = finder()
+    tries = []
+    original = RailTracker._acquire
+    monkeypatch.setattr(RailTracker, "_acquire", lambda self, image: tries.append(1) or original(self, image))
+    blank = Frame("fixture", 0, 0, np.full((480, 640), 100, np.uint8))
+    for _ in range(30):
+        assert f.find(blank) is None
+    assert 5 <= len(tries) <= 10  # after 0, 1, 2, ... 7 frames, not every frame
+    # The rails are back: found again at the next try, at most 8 frames later.
+    found_at = next((i for i in range(9) if f.find(scene_factory(seed=i).frame(30 + i)) is not None), None)
+    assert found_at is not None
+
+
 def test_polarity_restricts_the_sign(scene_factory):
     dark = scene_factory(contrast=-6.0).frame()
     assert finder(polarity="dark").find(dark) is not None
