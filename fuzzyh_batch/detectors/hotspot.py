@@ -33,6 +33,7 @@ from fuzzyh_batch.errors import StageError
 from fuzzyh_batch.params import StageParams
 from fuzzyh_batch.types import Detections, Frame, Rails
 
+CORE_FRACTION = 0.15  # a core holds at least this fraction of the blob's largest core (a head or an arm less)
 UPRIGHT = 1.5  # least height / width of a person cut from a blob by the calibration
 MIN_SPLIT_AREA = 16  # blobs smaller than this (pixels) hold one person at most
 MAX_PARTS = 16  # most people one blob is split into
@@ -281,7 +282,7 @@ class HotspotDetector:
     def _split_side_by_side(self, xs, ys, lab, value):
         """Labels that split blobs holding several people side by side. The cores of a blob
         are its parts above ``core_level`` of its peak (unsmoothed contrast, which keeps the
-        valleys between people) at least a quarter as large as its largest core; cores sharing
+        valleys between people) at least ``CORE_FRACTION`` of its largest core; cores sharing
         more than half their columns are one person's (a body and its legs) or people one
         behind the other (left to _split_stacked) and are grouped. Every blob pixel goes to
         the group of its nearest core. The split is kept only if every part is upright
@@ -301,7 +302,7 @@ class HotspotDetector:
             cores[py[strong] - y0, px[strong] - x0] = 1
             n, core_labels, stats, _ = cv2.connectedComponentsWithStats(cores, connectivity=8)
             area = stats[1:, cv2.CC_STAT_AREA]
-            big = np.flatnonzero(area >= max(2, 0.25 * area.max())) + 1
+            big = np.flatnonzero(area >= max(2, CORE_FRACTION * area.max())) + 1
             if len(big) < 2 or len(big) >= MAX_PARTS:
                 continue
             group = _column_groups(stats[big, cv2.CC_STAT_LEFT], stats[big, cv2.CC_STAT_WIDTH])
