@@ -22,15 +22,17 @@ from fuzzyh_batch.synth.scenario import load_scenario, shipped_scenarios
     multiple=True,
     type=click.Choice(FORMATS),
     help="Write only these outputs (repeatable): video (MP4), mkv (lossless FFV1 video), mcap (ROS 2 bag), "
-    "bag (ROS 1), truth (truth.csv), marks (marks.yaml). Default: " + ", ".join(DEFAULT_FORMATS) + ".",
+    "bag (ROS 1), truth (truth.csv), marks (marks.yaml), preview (first frame with rails, marks and boxes, PNG). "
+    "Default: " + ", ".join(DEFAULT_FORMATS) + ".",
 )
 @click.option("--topic", default=DEFAULT_TOPIC, show_default=True, help="Image topic in the bags.")
 @click.pass_context
 def synth(ctx, scenario, output, duration, seed, formats, topic):
     """Render SCENARIO (a shipped scenario name or a scenario YAML file) into the folder given by
     -o: an MP4 video, a ROS 2 bag (MCAP) and a ROS 1 bag of sensor_msgs/Image, truth.csv (every
-    person in every frame: distance, box, foot point), marks.yaml (rail marks for calibration)
-    and the scenario as rendered (scenario.yaml)."""
+    person in every frame: distance, box, foot point), marks.yaml (rail marks for calibration),
+    a preview of the first frame with the truth drawn on it, and the scenario as rendered
+    (scenario.yaml)."""
     scn = load_scenario(scenario)
     changes = {k: v for k, v in (("duration_s", duration), ("seed", seed)) if v is not None}
     if changes:

@@ -16,8 +16,8 @@ from fuzzyh_batch.synth.render import Renderer
 from fuzzyh_batch.types import Frame
 
 TRUTH_COLUMNS = ["recording", "frame", "timestamp_s", "object", "distance_m", "lateral_m", "x1", "y1", "x2", "y2", "foot_u", "foot_v"]
-FORMATS = ("video", "mkv", "mcap", "bag", "truth", "marks")
-DEFAULT_FORMATS = ("video", "mcap", "bag", "truth", "marks")
+FORMATS = ("video", "mkv", "mcap", "bag", "truth", "marks", "preview")
+DEFAULT_FORMATS = ("video", "mcap", "bag", "truth", "marks", "preview")
 DEFAULT_TOPIC = "/thermal/image_raw"
 FRAME_ID = "thermal_camera"
 # bag message times: this instant (2025-01-01T00:00:00Z) plus the frame's time in the recording
@@ -135,9 +135,62 @@ class Ros1Bag:
         self._writer.close()
 
 
+def preview(renderer: Renderer, index: int = 0) -> np.ndarray:
+    """Frame ``index`` with what the truth says is in it: the rails (red), the rail marks
+    (yellow) and every person's box and foot point (green); on the left the whole frame at 2x,
+    on the right the far track (the marks from 350 m and the people) enlarged, labelled."""
+    frame = renderer.frame(index)
+    rails, marks, truth = renderer.rails(index), renderer.marks().marks, renderer.truth(index)
+    overview = _annotated(frame.image, 2.0, (0, 0), rails, marks, truth, labels=False)
+    w, h = renderer.image_size
+    far = [p for m in marks if m.distance_m >= 350 for p in (m.left, m.right)]
+    far += [(b[0], b[1]) for b in (o.box for o in truth)] + [(b[2], b[3]) for b in (o.box for o in truth)]
+    if not far:
+        return overview
+    pts = np.array(far)
+    x0, y0 = max(int(pts[:, 0].min()) - 12, 0), max(int(pts[:, 1].min()) - 12, 0)
+    x1, y1 = min(int(pts[:, 0].max()) + 13, w), min(int(pts[:, 1].max()) + 13, h)
+    zoom = max(2.0, min(12.0, overview.shape[0] / (y1 - y0), 1.5 * overview.shape[1] / (x1 - x0)))
+    detail = _annotated(frame.image[y0:y1, x0:x1], zoom, (x0, y0), rails, marks, truth, labels=True)
+    canvas = np.zeros((max(overview.shape[0], detail.shape[0]), overview.shape[1] + 8 + detail.shape[1], 3), np.uint8)
+    canvas[: overview.shape[0], : overview.shape[1]] = overview
+    canvas[: detail.shape[0], overview.shape[1] + 8 :] = detail
+    return canvas
+
+
+def _annotated(image, scale, origin, rails, marks, truth, labels: bool) -> np.ndarray:
+    out = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+    out = cv2.cvtColor(out, cv2.COLOR_GRAY2BGR)
+    ox, oy = origin
+
+    def px(u, v):  # pixel-centre image coordinates -> this picture, in 1/16 px for cv2's shift
+        return (int(round(((u - ox) + 0.5) * scale * 16 - 8)), int(round(((v - oy) + 0.5) * scale * 16 - 8)))
+
+    def text(s, at, colour):
+        cv2.putText(out, s, at, cv2.FONT_HERSHEY_PLAIN, 0.9, colour, 1, cv2.LINE_AA)
+
+    if rails is not None:
+        for line in (rails.left, rails.right):
+            cv2.polylines(out, [np.array([px(u, v) for u, v in line], np.int32)], False, (0, 0, 255), 1, cv2.LINE_AA, shift=4)
+    for m in marks:
+        for u, v in (m.left, m.right):
+            cv2.circle(out, px(u, v), 2 * 16, (0, 220, 255), 1, cv2.LINE_AA, shift=4)
+        if labels and m.distance_m >= 350 and m.distance_m % 100 in (0, 50) and (m.distance_m % 100 == 0 or m.distance_m == 950):
+            x, y = px(m.left[0], m.left[1])
+            text(f"{m.distance_m:g}", (x // 16 - 34, y // 16 + 4), (0, 220, 255))
+    for obj in truth:
+        x1, y1, x2, y2 = obj.box
+        cv2.rectangle(out, px(x1 - 0.5, y1 - 0.5), px(x2 - 0.5, y2 - 0.5), (0, 255, 0), 1, cv2.LINE_AA, shift=4)
+        cv2.circle(out, px(*obj.foot), 16 * 2, (0, 255, 0), -1, cv2.LINE_AA, shift=4)
+        if labels:
+            x, y = px(x2, y1)
+            text(f"{obj.object_id}: {obj.distance_m:.0f} m", (x // 16 + 4, y // 16 + 8), (0, 255, 0))
+    return out
+
+
 def output_names(name: str) -> dict[str, str]:
     """File (or folder) name of each format in the output folder."""
-    return {"video": f"{name}.mp4", "mkv": f"{name}.mkv", "mcap": f"{name}_ros2", "bag": f"{name}.bag", "truth": "truth.csv", "marks": "marks.yaml"}
+    return {"preview": f"{name}_preview.png", "video": f"{name}.mp4", "mkv": f"{name}.mkv", "mcap": f"{name}_ros2", "bag": f"{name}.bag", "truth": "truth.csv", "marks": "marks.yaml"}
 
 
 def export(
@@ -165,6 +218,8 @@ def export(
         _remove(p)
     if "marks" in paths:
         renderer.marks().save(paths["marks"])
+    if "preview" in paths:
+        cv2.imwrite(str(paths["preview"]), preview(renderer, 0))
     sinks = []
     try:
         makers = {

@@ -65,6 +65,12 @@ def test_synth_writes_video_bags_truth_and_marks(tmp_path):
         assert np.array_equal(pixels, frames[2].raw)  # lossless radiometric counts
         assert msgs[3][2] - stamp == frames[3].timestamp_ns - frames[2].timestamp_ns
 
+    preview = cv2.imread(str(tmp_path / "hilly_preview.png"))
+    assert preview.shape[0] == 960 and preview.shape[1] > 1280  # the frame at 2x and the far track enlarged
+    x1, y1, x2, y2 = r.truth(0)[0].box
+    box_edge = preview[int(round(y1 * 2)) : int(round(y2 * 2)), int(round(x1 * 2)) - 1 : int(round(x1 * 2)) + 1]
+    assert (box_edge[..., 1] > 200).any() and (box_edge[..., 0] < 100).any()  # green truth box drawn there
+
     saved = yaml.safe_load((tmp_path / "scenario.yaml").read_text())
     assert saved["seed"] == 9 and saved["duration_s"] == 0.1
     assert load_scenario(tmp_path / "scenario.yaml") == scn  # renders the same footage again
