@@ -114,6 +114,11 @@ class ModelSetup:
                     f"model {self.info.path}: classes {unknown} are not in the model; it has: {', '.join(names.values())}"
                 )
             self.class_ids = np.array(sorted(by_name[c] for c in params.classes), dtype=np.int64)
+        strange = [k for k in params.rename if k not in names.values()]
+        if strange:
+            raise ModelError(
+                f"model {self.info.path}: rename {strange} names no class of the model; it has: {', '.join(names.values())}"
+            )
         top = max(names) + 1 if names else self.class_count
         self.labels = np.array([params.rename.get(names.get(i, str(i)), names.get(i, str(i))) for i in range(top)], dtype=object)
 

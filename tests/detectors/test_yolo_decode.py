@@ -154,6 +154,8 @@ def test_wrong_models_are_validation_errors(models, tmp_path):
         YoloParams(model=str(models["flat"]))
     with pytest.raises(ValidationError, match="classes \\['person'\\] are not in the model; it has: Normal, Fall"):
         YoloParams(model=str(models["yolov8"]), classes=["person"])
+    with pytest.raises(ValidationError, match=r"rename \['Norml'\] names no class of the model"):
+        YoloParams(model=str(models["yolov8"]), rename={"Norml": "person"})
     junk = tmp_path / "junk.onnx"
     junk.write_bytes(b"not a model")
     with pytest.raises(ValidationError, match="onnxruntime cannot open it"):
