@@ -318,6 +318,7 @@ class RailTracker:
         where it ended in the last frame)."""
         rails = [left, right]
         active = [True, True]
+        chunk = 0  # rows grown per pass; the curves use the top max(16, 3 * chunk) hits
         if start_within is not None:
             tops = [self._hit_top(r) for r in rails]
             active = [t is not None and t - r.v[0] <= start_within for t, r in zip(tops, rails)]
@@ -334,8 +335,13 @@ class RailTracker:
                     active[k] = False
             if not any(active):
                 break
-            gauge_top = self._gauge_near_top(rails)
-            if gauge_top is None or gauge_top < self.p.min_gauge_px:
+            # Each rail's curve through its top hits, once per pass (the costly part).
+            curves = [self._top_curve(r, count=max(16, 3 * chunk)) for r in rails]
+            if any(c is None for c in curves):
+                break
+            v_top = max(tops)
+            gauge_top = float(np.polyval(curves[1], v_top) - np.polyval(curves[0], v_top))
+            if gauge_top < self.p.min_gauge_px:
                 break
             chunk = int(np.clip(round(0.3 * gauge_top), 2, 16))
             for k, r in enumerate(rails):
@@ -346,7 +352,7 @@ class RailTracker:
                 if searched_top <= 0 or hit_top - searched_top > self._max_gap(np.array([gauge_top]))[0]:
                     active[k] = False
                     continue
-                grown = self._grow_chunk(image, r, rails[1 - k], searched_top, chunk, sign)
+                grown = self._grow_chunk(image, r, curves[k], curves[1 - k], searched_top, chunk, sign)
                 if grown is None:
                     active[k] = False
                     continue
@@ -361,14 +367,6 @@ class RailTracker:
             return None
         top = trim_sparse_top(r.found, int(idx[0]), measured=r.measured)
         return float(r.v[top]) if top < len(r.v) else None
-
-    def _gauge_near_top(self, rails) -> float | None:
-        """Gauge (px) at the higher of the two rails' tops, from lines through each rail's top hits."""
-        curves = [self._top_curve(r) for r in rails]
-        if any(c is None for c in curves):
-            return None
-        v = max(self._hit_top(r) for r in rails)
-        return float(np.polyval(curves[1], v) - np.polyval(curves[0], v))
 
     def _top_curve(self, r: _Measured, count: int = 16) -> np.ndarray | None:
         """Polynomial u(v) through the rail's topmost hits, to extrapolate upwards: a
@@ -387,12 +385,10 @@ class RailTracker:
                 return np.polyfit(vv[keep] - vv[0], uu[keep], 2) @ _shift_matrix(vv[0])
         return np.array([0.0, line[1], line[0]])
 
-    def _grow_chunk(self, image, r: _Measured, other: _Measured, searched_top: int, chunk: int, sign: float):
-        """Search ``chunk`` rows above ``searched_top`` along the rail's top line; a few known
-        rows below go along so that the smoothing along the rail has context."""
-        curve, other_curve = self._top_curve(r, count=max(16, chunk * 3)), self._top_curve(other)
-        if curve is None or other_curve is None:
-            return None
+    def _grow_chunk(self, image, r: _Measured, curve, other_curve, searched_top: int, chunk: int, sign: float):
+        """Search ``chunk`` rows above ``searched_top`` along the rail's top curve (and the
+        other rail's, for the gauge); a few known rows below go along so that the smoothing
+        along the rail has context."""
         new_top = max(searched_top - chunk, 0)
         context = 6
         v = np.arange(new_top, searched_top + context, dtype=np.float64)
@@ -462,13 +458,14 @@ class RailTracker:
             curve.end_margin = END_MARGIN_ROWS * (2 if faint else 1)
             out.append(curve)
         left_c, right_c = out
-        # One rail alone is believed a gap's height beyond the other's end (the other hidden
-        # there), not farther: with nothing to check its gauge against, a faint far rail
-        # may have wandered onto another edge.
+        # One rail alone is believed only half a gauge beyond the other's end: with nothing
+        # to check its gauge against, a faint far rail may have wandered onto another edge.
+        # (Where one rail is hidden behind an obstacle and seen again above it, the gap rule
+        # has already bridged it.)
         for k in range(2):
             mine, other = out[k], out[1 - k]
             g_top = float(gauge[int(other.top - v0)])
-            limit = other.top - int(self._max_gap(np.array([g_top]))[0])
+            limit = other.top - int(max(3.0, 0.5 * g_top))
             if mine.top < limit:
                 out[k] = mine.below(limit)
         for k in range(2):
