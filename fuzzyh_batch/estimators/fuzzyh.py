@@ -18,11 +18,11 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
 from fuzzyh_batch.calibration import Calibration, NamedMatrix, load_calibration
-from fuzzyh_batch.errors import CalibrationError, PipelineError
-from fuzzyh_batch.estimators.ground import CalibratedParams
+from fuzzyh_batch.errors import CalibrationError, FuzzyhError, PipelineError
+from fuzzyh_batch.estimators.ground import CalibratedParams, check_calibration
 from fuzzyh_batch.fuzzy import FuzzyRule, FuzzySet, FuzzySystemError, FuzzyVariable, MamdaniEngine, MamdaniSystem
 from fuzzyh_batch.fuzzy.engine import row_offsets
 from fuzzyh_batch.types import REASON_ABOVE_HORIZON, REASON_EXTRAPOLATED, Detections, DistanceEstimates, Frame, Rails
@@ -146,6 +146,18 @@ class FuzzyhParams(CalibratedParams):
         description="the rules (dh set AND v set -> Kd set), replacing the default 25 (the paper's five plus one "
         "per other pair: see docs/method.md); they must fire for every input pair",
     )
+
+    @model_validator(mode="after")
+    def _consistent(self, info: ValidationInfo):
+        """Build the system against the calibration now, so that a pipeline check reports an
+        unknown set, uncovered inputs or bad ranges on this stage before any frame is read."""
+        cal = check_calibration(self.calibration, info)
+        if cal is not None:
+            try:
+                components(self, cal)
+            except FuzzyhError as exc:
+                raise ValueError(str(exc)) from None
+        return self
 
 
 # ---------------------------------------------------------------- building the system
@@ -316,22 +328,29 @@ class RangeBlend:
         return k
 
 
+def components(params: FuzzyhParams, cal: Calibration) -> tuple[NamedMatrix, MamdaniSystem, RangeBlend]:
+    """The full-range matrix, the Mamdani system and the range blend the parameters describe."""
+    full = cal.matrix(params.full_range)
+    ranges = [cal.matrix(n) for n in params.ranges] if params.ranges is not None else cal.range_matrices()
+    ranges = sorted(ranges, key=lambda m: m.range_m)
+    if not ranges:
+        where = f"{cal.source}: " if cal.source else ""
+        raise CalibrationError(f"{where}no range matrices; calibrate with the range matrices (--range)")
+    try:
+        system = build_system(params, cal, ranges, full)
+    except FuzzySystemError as exc:
+        raise PipelineError(f"{NAME}: {exc}") from None
+    return full, system, RangeBlend(ranges, full)
+
+
 class FuzzyhEstimator:
     """FuzzyH: range matrices blended by weights from Mamdani inference on (dh, v)."""
 
     def __init__(self, params: FuzzyhParams):
-        self.calibration = cal = load_calibration(params.calibration)
-        self.full = cal.matrix(params.full_range)
-        ranges = [cal.matrix(n) for n in params.ranges] if params.ranges is not None else cal.range_matrices()
-        ranges = sorted(ranges, key=lambda m: m.range_m)
-        if not ranges:
-            raise CalibrationError(f"{params.calibration}: no range matrices; calibrate with the range matrices (--range)")
-        try:
-            self.system = build_system(params, cal, ranges, self.full)
-        except FuzzySystemError as exc:
-            raise PipelineError(f"{NAME}: {exc}") from None
+        self.calibration = load_calibration(params.calibration)
+        self.full, self.system, self.blend = components(params, self.calibration)
         self.engine = MamdaniEngine(self.system)
-        self.blend = blend = RangeBlend(ranges, self.full)
+        blend = self.blend
         self.range_m = (float(blend.breaks[0]), float(blend.breaks[-1]))
         # Boxes (x1, y1, x2, y2) straight to the projected columns: the foot point is
         # ((x1 + x2) / 2, y2), so q = xyxy @ (foot @ project[:2]) + project[2].

@@ -5,8 +5,9 @@ import pytest
 from calib_flat_track import FlatTrackCamera, build_estimator
 
 from fuzzyh_batch.calibration import calibrate
-from fuzzyh_batch.errors import CalibrationError, PipelineError
+from fuzzyh_batch.errors import PipelineError
 from fuzzyh_batch.estimators.fuzzyh import PAPER_RULES, default_rules
+from fuzzyh_batch.pipeline import load_pipeline
 from fuzzyh_batch.types import REASON_ABOVE_HORIZON, REASON_EXTRAPOLATED, Detections, Frame
 
 CAM = FlatTrackCamera(roll_deg=0.5, yaw_deg=0.2)
@@ -124,26 +125,54 @@ def test_v_sets_come_from_the_calibration_rows(fuzzyh):
 
 
 @pytest.mark.parametrize(
-    "overrides, error, message",
+    "overrides, message",
     [
-        ({"rules": [{"dh": "short", "v": "high", "kd": "high"}]}, PipelineError, "no rule fires at dh="),
-        ({"rules": [{"dh": "shortish", "v": "high", "kd": "high"}]}, PipelineError, "no set 'shortish'"),
-        ({"ranges": ["H400-600", "H700-900"]}, PipelineError, "leave a gap"),
-        ({"ranges": ["H400-600", "H500-700", "H400-950"]}, PipelineError, "start and end beyond"),
-        ({"ranges": ["H400-600", "H450-650", "H500-700"]}, CalibrationError, "no matrix 'H450-650'"),
-        ({"full_range": "H1-2"}, CalibrationError, "no matrix 'H1-2'"),
-        ({"dh": {"breakpoints_m": [500, 600, 600, 800, 900]}}, ValueError, "strictly increasing"),
-        ({"kd": {"sets": {"x": {"shape": "trimf", "points": [0.5, 0.2, 0.9]}}}}, ValueError, "non-decreasing"),
-        ({"v": {"universe_px": [float(CAM.ground([0.0], [700.0])[0, 1]), 480]}}, PipelineError, "inside the v universe"),
+        ({"rules": [{"dh": "short", "v": "high", "kd": "high"}]}, "no rule fires at dh="),
+        ({"rules": [{"dh": "shortish", "v": "high", "kd": "high"}]}, "no set 'shortish'"),
+        ({"ranges": ["H400-600", "H700-900"]}, "leave a gap"),
+        ({"ranges": ["H400-600", "H500-700", "H400-950"]}, "start and end beyond"),
+        ({"ranges": ["H400-600", "H450-650", "H500-700"]}, "no matrix 'H450-650'"),
+        ({"full_range": "H1-2"}, "no matrix 'H1-2'"),
+        ({"dh": {"breakpoints_m": [500, 600, 600, 800, 900]}}, "strictly increasing"),
+        ({"kd": {"sets": {"x": {"shape": "trimf", "points": [0.5, 0.2, 0.9]}}}}, "non-decreasing"),
+        ({"v": {"universe_px": [float(CAM.ground([0.0], [700.0])[0, 1]), 480]}}, "inside the v universe"),
     ],
 )
-def test_bad_parameters_are_one_line_errors(cal_path, overrides, error, message):
-    with pytest.raises(error, match=message):
+def test_bad_parameters_are_refused_when_validated(cal_path, overrides, message):
+    """Checked against the calibration while the parameters are validated (before any frame)."""
+    with pytest.raises(ValueError, match=message):
         build_estimator("fuzzyh", calibration=cal_path, **overrides)
 
 
 def test_three_overlapping_ranges_are_refused(tmp_path):
     path = tmp_path / "cal.yaml"
     calibrate(CAM.marks(range(400, 951, 50)), ranges=[(400, 700), (500, 800), (600, 950)]).save(path)
-    with pytest.raises(PipelineError, match="at most two may"):
+    with pytest.raises(ValueError, match="at most two may"):
         build_estimator("fuzzyh", calibration=path)
+
+
+def test_a_pipeline_file_overrides_sets_and_rules_and_its_errors_name_the_stage(tmp_path, cal_path, video_factory):
+    video_factory("a.mkv", frames=2)
+    rules = "".join(f"\n      - {{dh: {dh}, v: {v}, kd: {kd}}}" for dh, v, kd in default_rules())
+    text = f"""
+name: t
+inputs: [a.mkv]
+reader: {{use: video}}
+detector: {{use: hotspot}}
+estimators:
+  - use: fuzzyh
+    calibration: {cal_path}
+    dh: {{breakpoints_m: [480, 590, 700, 810, 920]}}
+    kd: {{resolution: 0.02}}
+    rules:{rules}
+writers: [{{use: csv}}]
+output: out/
+"""
+    (tmp_path / "p.yaml").write_text(text)
+    pipeline = load_pipeline(tmp_path / "p.yaml")
+    est = pipeline.estimators[0].build()
+    assert [s.points[1] for s in est.system.inputs[0].sets[1:4]] == [590.0, 700.0, 810.0]
+    np.testing.assert_allclose(est.estimate(FRAME, CAM.person_boxes([640.0]), None).metres, [640.0], rtol=1e-6)
+    (tmp_path / "p.yaml").write_text(text.replace("{dh: long, v: low, kd: high}", "{dh: long, v: low, kd: nope}"))
+    with pytest.raises(PipelineError, match=r"fuzzyh.*no set 'nope'"):
+        load_pipeline(tmp_path / "p.yaml")
