@@ -86,35 +86,9 @@ class PlacedPerson:
         return float(uv[:, 0].min()), float(uv[:, 1].min()), float(uv[:, 0].max()), float(uv[:, 1].max())
 
     def coverage(self, camera: Camera, cols: np.ndarray, rows: np.ndarray, ss: int, occluder: Track | None = None) -> np.ndarray:
-        """Share of each pixel (rows x cols) covered by the body, from ss*ss rays per pixel.
-
-        The rays form an "n-rooks" pattern: no two share a sub-pixel column or row, so the
-        body's many vertical and horizontal edges are resolved to 1/ss^2 of a pixel, not 1/ss.
-        With an ``occluder``, rays that meet the track surface before the body do not count
-        (a person behind a crest)."""
-        # ideal normalised coordinates at the pixel corners (exact undistortion), bilinear in
-        # between: over one pixel the undistortion is affine far below 1e-6 px
-        cu = np.append(cols - 0.5, cols[-1] + 0.5)
-        cv = np.append(rows - 0.5, rows[-1] + 0.5)
-        uu, vv = np.meshgrid(cu, cv)
-        x, y = camera.undistort_normalized((uu - camera.cx) / camera.fx, (vv - camera.cy) / camera.fy)
-        fx, fy = rook_pattern(ss)
-        x = _bilinear(x, fx, fy)
-        y = _bilinear(y, fx, fy)
-        # ray d = R^T (x, y, 1); every quantity below is a linear form in (x, y, 1)
-        rel = self.foot - camera.position
-        n = camera.rotation @ self.normal
-        e = camera.rotation @ self.across
-        z = camera.rotation[:, 2]
-        t = (rel @ self.normal) / (n[0] * x + n[1] * y + n[2])
-        a = (t * (e[0] * x + e[1] * y + e[2]) - rel @ self.across) / self.width_m
-        h = (t * (z[0] * x + z[1] * y + z[2]) - rel[2]) / self.height_m
-        inside = silhouette(a, h) & (t > 0)
-        if occluder is not None and inside.any():
-            d = np.stack([x, y, np.ones_like(x)], axis=-1) @ camera.rotation
-            t_ground, _, _ = occluder.intersect(camera.position, d)
-            inside &= ~(t_ground < t * (1.0 - 1e-9))
-        return inside.mean(axis=-1)
+        """Share of each pixel (rows x cols) covered by the body, from ss*ss rays per pixel
+        (see :func:`coverages`)."""
+        return coverages(camera, [(self, cols, rows)], ss, occluder)[0]
 
     def visible_from(self, camera: Camera, occluder: Track, samples: int = 257) -> float:
         """Lowest height (metres) of the body's centre line that the camera sees over the
@@ -128,21 +102,87 @@ class PlacedPerson:
         return float(h[np.argmax(seen)]) if seen.any() else float("inf")
 
 
+def coverages(camera: Camera, jobs, ss: int, occluder: Track | None = None) -> list[np.ndarray]:
+    """For each job (placed person, cols, rows): the share of each pixel (rows x cols) covered
+    by the body, from ss*ss rays per pixel, all jobs in one batch of array work.
+
+    The rays form an "n-rooks" pattern: no two share a sub-pixel column or row, so the body's
+    many vertical and horizontal edges are resolved to 1/ss^2 of a pixel, not 1/ss. With an
+    ``occluder``, rays that meet the track surface before the body do not count (a person
+    behind a crest)."""
+    # ideal normalised coordinates at the pixel corners (exact undistortion), bilinear in
+    # between: over one pixel the undistortion is affine far below 1e-6 px
+    grids = []
+    for _, cols, rows in jobs:
+        cu = np.append(cols - 0.5, cols[-1] + 0.5)
+        cv = np.append(rows - 0.5, rows[-1] + 0.5)
+        grids.append(np.meshgrid(cu, cv))
+    sizes = [uu.size for uu, _ in grids]
+    xs, ys = camera.undistort_normalized(
+        np.concatenate([((uu - camera.cx) / camera.fx).ravel() for uu, _ in grids]),
+        np.concatenate([((vv - camera.cy) / camera.fy).ravel() for _, vv in grids]),
+    )
+    fx, fy = rook_pattern(ss)
+    x = _bilinear_cells(xs, sizes, grids, fx, fy)
+    y = _bilinear_cells(ys, sizes, grids, fx, fy)
+    # ray d = R^T (x, y, 1); every quantity below is a linear form in (x, y, 1), with each
+    # job's constants repeated over its pixels
+    pixels = [(len(rows), len(cols)) for _, cols, rows in jobs]
+    counts = [r * c for r, c in pixels]
+
+    def per_pixel(values):  # (pixels, 1) for scalars, (pixels, 3) for vectors
+        out = np.repeat(np.asarray(values, dtype=np.float64), counts, axis=0)
+        return out[:, None] if out.ndim == 1 else out
+
+    rel = [p.foot - camera.position for p, _, _ in jobs]
+    n = per_pixel([camera.rotation @ p.normal for p, _, _ in jobs])
+    e = per_pixel([camera.rotation @ p.across for p, _, _ in jobs])
+    rel_n = per_pixel([r @ p.normal for r, (p, _, _) in zip(rel, jobs)])
+    rel_e = per_pixel([r @ p.across for r, (p, _, _) in zip(rel, jobs)])
+    rel_z = per_pixel([r[2] for r in rel])
+    width = per_pixel([p.width_m for p, _, _ in jobs])
+    height = per_pixel([p.height_m for p, _, _ in jobs])
+    z = camera.rotation[:, 2]
+    t = rel_n / (n[:, 0:1] * x + n[:, 1:2] * y + n[:, 2:3])
+    a = (t * (e[:, 0:1] * x + e[:, 1:2] * y + e[:, 2:3]) - rel_e) / width
+    h = (t * (z[0] * x + z[1] * y + z[2]) - rel_z) / height
+    inside = silhouette(a, h) & (t > 0)
+    if occluder is not None and inside.any():
+        d = np.stack([x, y, np.ones_like(x)], axis=-1) @ camera.rotation
+        t_ground, _, _ = occluder.intersect(camera.position, d)
+        inside &= ~(t_ground < t * (1.0 - 1e-9))
+    share = inside.mean(axis=-1)
+    out, start = [], 0
+    for (r, c), k in zip(pixels, counts):
+        out.append(share[start : start + k].reshape(r, c))
+        start += k
+    return out
+
+
+def _bilinear_cells(values: np.ndarray, sizes, grids, fx: np.ndarray, fy: np.ndarray) -> np.ndarray:
+    """Values at fractions (fx, fy) of every cell of each job's corner grid, the grids given
+    flattened one after the other: (total cells, len(fx))."""
+    parts = {"c00": [], "c01": [], "c10": [], "c11": []}
+    start = 0
+    for size, (uu, _) in zip(sizes, grids):
+        g = values[start : start + size].reshape(uu.shape)
+        start += size
+        parts["c00"].append(g[:-1, :-1].ravel())
+        parts["c01"].append(g[:-1, 1:].ravel())
+        parts["c10"].append(g[1:, :-1].ravel())
+        parts["c11"].append(g[1:, 1:].ravel())
+    c00, c01, c10, c11 = (np.concatenate(parts[k])[:, None] for k in ("c00", "c01", "c10", "c11"))
+    top = c00 + (c01 - c00) * fx
+    bottom = c10 + (c11 - c10) * fx
+    return top + (bottom - top) * fy
+
+
 def rook_pattern(ss: int) -> tuple[np.ndarray, np.ndarray]:
     """ss*ss sub-pixel sample positions in [0, 1)^2, one per sub-column and sub-row, spread
     over the pixel like a rotated grid."""
     n = ss * ss
     i, j = np.divmod(np.arange(n), ss)
     return (i * ss + j + 0.5) / n, (j * ss + i + 0.5) / n
-
-
-def _bilinear(corners: np.ndarray, fx: np.ndarray, fy: np.ndarray) -> np.ndarray:
-    """Values at fractions (fx, fy) of each cell of a corner grid: (R, C, len(fx))."""
-    c00, c01 = corners[:-1, :-1, None], corners[:-1, 1:, None]
-    c10, c11 = corners[1:, :-1, None], corners[1:, 1:, None]
-    top = c00 + (c01 - c00) * fx
-    bottom = c10 + (c11 - c10) * fx
-    return top + (bottom - top) * fy
 
 
 def supersampling(height_px: float) -> int:

@@ -21,7 +21,7 @@ import numpy as np
 from fuzzyh_batch.calibration.marks import RailMark, RailMarks
 from fuzzyh_batch.synth.background import render_background
 from fuzzyh_batch.synth.camera import Camera, rotation_world_to_camera
-from fuzzyh_batch.synth.people import PlacedPerson, supersampling
+from fuzzyh_batch.synth.people import PlacedPerson, coverages, supersampling
 from fuzzyh_batch.synth.scenario import PersonModel, Scenario
 from fuzzyh_batch.synth.track import Track
 from fuzzyh_batch.types import Frame, Rails
@@ -288,39 +288,47 @@ class Renderer:
     def _draw_people(self, temps: np.ndarray, index: int) -> None:
         delta = float(self._pitch[index]) if len(self._pitch) else 0.0
         cam = self.camera_at(index)
-        for pid, person, placed, where in self._people_at(index / self.fps):
-            key = (pid, where, delta)
-            drawn = self._patches.get(key)
+        present = self._people_at(index / self.fps)
+        keys = [(pid, where, delta) for pid, _, _, where in present]
+        missing = [(key, person, placed) for key, (_, person, placed, _) in zip(keys, present) if key not in self._patches]
+        if missing:
+            if len(self._patches) + len(missing) > 256:  # walking people and a shaking camera rarely repeat
+                self._patches.clear()
+            self._patches.update(self._person_patches(cam, missing))
+        for key in keys:
+            drawn = self._patches[key]
             if drawn is None:
-                drawn = self._person_patch(cam, person, placed)
-                if len(self._patches) > 256:  # walking people and a shaking camera rarely repeat
-                    self._patches.clear()
-                self._patches[key] = drawn
-            if drawn[0] is None:
                 continue
             r0, c0, alpha, apparent = drawn
             patch = temps[r0 : r0 + alpha.shape[0], c0 : c0 + alpha.shape[1]]
             patch += alpha * (apparent - patch)
 
-    def _person_patch(self, cam: Camera, person: PersonModel, placed: PlacedPerson):
-        """(row, column, coverage, apparent temperature) of a person's patch, or Nones when it
-        is not in the image."""
-        box = placed.image_box(cam)
-        if box is None:
-            return None, None, None, None
-        x1, y1, x2, y2 = box
-        c0, c1 = max(int(math.floor(x1 + 0.5)), 0), min(int(math.floor(x2 + 0.5)), self.width - 1)
-        r0, r1 = max(int(math.floor(y1 + 0.5)), 0), min(int(math.floor(y2 + 0.5)), self.height - 1)
-        if c1 < c0 or r1 < r0:
-            return None, None, None, None
-        cols = np.arange(c0, c1 + 1, dtype=np.float64)
-        rows = np.arange(r0, r1 + 1, dtype=np.float64)
+    def _person_patches(self, cam: Camera, people) -> dict:
+        """key -> (row, column, coverage, apparent temperature) of each person's patch, or None
+        when it is not in the image; people of the same ray density are ray-cast in one batch."""
+        out, groups = {}, {}
+        for key, person, placed in people:
+            out[key] = None
+            box = placed.image_box(cam)
+            if box is None:
+                continue
+            x1, y1, x2, y2 = box
+            c0, c1 = max(int(math.floor(x1 + 0.5)), 0), min(int(math.floor(x2 + 0.5)), self.width - 1)
+            r0, r1 = max(int(math.floor(y1 + 0.5)), 0), min(int(math.floor(y2 + 0.5)), self.height - 1)
+            if c1 < c0 or r1 < r0:
+                continue
+            cols = np.arange(c0, c1 + 1, dtype=np.float64)
+            rows = np.arange(r0, r1 + 1, dtype=np.float64)
+            groups.setdefault(supersampling(y2 - y1), []).append((key, person, placed, cols, rows))
         occluder = self.track if self.track.has_crest else None
-        alpha = placed.coverage(cam, cols, rows, supersampling(y2 - y1), occluder).astype(np.float32)
         sc = self.scenario.scene
-        tau = math.exp(-float(np.linalg.norm(placed.foot - cam.position)) / sc.attenuation_length_m)
-        apparent = person.temperature_c * tau + sc.temperatures_c.atmosphere * (1.0 - tau)
-        return r0, c0, alpha, np.float32(apparent)
+        for ss, jobs in groups.items():
+            shares = coverages(cam, [(placed, cols, rows) for _, _, placed, cols, rows in jobs], ss, occluder)
+            for (key, person, placed, cols, rows), alpha in zip(jobs, shares):
+                tau = math.exp(-float(np.linalg.norm(placed.foot - cam.position)) / sc.attenuation_length_m)
+                apparent = person.temperature_c * tau + sc.temperatures_c.atmosphere * (1.0 - tau)
+                out[key] = (int(rows[0]), int(cols[0]), alpha.astype(np.float32), np.float32(apparent))
+        return out
 
     # ------------------------------------------------------------------ pixels
 
