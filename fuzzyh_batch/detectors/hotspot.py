@@ -90,7 +90,7 @@ class HotspotParams(StageParams):
         "(people side by side); 1 = never split",
     )
     split_ratio: float = Field(
-        0.35,
+        0.45,
         ge=0,
         lt=1,
         description="split a blob at a row at most this fraction as wide as the widest rows above and below it "
