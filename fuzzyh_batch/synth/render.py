@@ -291,12 +291,12 @@ class Renderer:
         present = self._people_at(index / self.fps)
         keys = [(pid, where, delta) for pid, _, _, where in present]
         missing = [(key, person, placed) for key, (_, person, placed, _) in zip(keys, present) if key not in self._patches]
-        if missing:
-            if len(self._patches) + len(missing) > 256:  # walking people and a shaking camera rarely repeat
-                self._patches.clear()
-            self._patches.update(self._person_patches(cam, missing))
-        for key in keys:
-            drawn = self._patches[key]
+        drawn_now = self._person_patches(cam, missing) if missing else {}
+        patches = [drawn_now[key] if key in drawn_now else self._patches[key] for key in keys]
+        if len(self._patches) + len(drawn_now) > 256:  # walking people and a shaking camera rarely repeat
+            self._patches.clear()
+        self._patches.update(drawn_now)
+        for drawn in patches:
             if drawn is None:
                 continue
             r0, c0, alpha, apparent = drawn

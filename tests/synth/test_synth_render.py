@@ -226,3 +226,12 @@ def test_other_people_in_the_same_scene_share_its_background():
     fresh = Renderer(r.scenario.with_overrides(people=[r.scenario.people[0].model_dump()]))
     assert one.frame(3).image.tobytes() == fresh.frame(3).image.tobytes()
     assert r.frame(3).image.tobytes() == Renderer(r.scenario).frame(3).image.tobytes()  # the original is untouched
+
+
+def test_a_long_run_of_frames_matches_frames_rendered_alone():
+    # walkers fill the cache of drawn people until it is refreshed; static ones are reused
+    scn = load_scenario("paper-site").with_overrides(duration_s=5.0, camera={"noise_k": 0.0})
+    r = Renderer(scn)
+    for i in range(300):
+        last = r.frame(i)
+    assert last.image.tobytes() == Renderer(scn).frame(299).image.tobytes()
