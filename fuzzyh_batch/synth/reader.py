@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections import Counter
 from pathlib import Path
 
+import yaml
 from pydantic import Field, ValidationInfo, field_validator
 
 from fuzzyh_batch.errors import RecordingError
@@ -64,9 +65,10 @@ class SyntheticReader:
     def recordings(self, path: Path) -> list[Path]:
         path = Path(path)
         if path.is_dir():
-            found = sorted(p for p in path.iterdir() if p.suffix in (".yaml", ".yml"))
+            # only the YAML files that are scenarios (a synth output folder also holds marks.yaml)
+            found = sorted(p for p in path.iterdir() if p.suffix in (".yaml", ".yml") and _looks_like_scenario(p))
             if not found:
-                raise RecordingError(f"{path}: no scenario files (*.yaml) in this folder")
+                raise RecordingError(f"{path}: no scenario files (*.yaml with camera, track, scene or people) in this folder")
             return found
         return [path]
 
@@ -84,3 +86,14 @@ class SyntheticReader:
 
     def open(self, path: Path) -> SyntheticSource:
         return SyntheticSource(Renderer(self.scenario(path)))
+
+
+def _looks_like_scenario(path: Path) -> bool:
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError):
+        return True  # let opening it report the problem
+    return isinstance(data, dict) and set(data) <= set(Scenario.model_fields) and bool(set(data) & _SCENARIO_PARTS)
+
+
+_SCENARIO_PARTS = {"camera", "track", "scene", "people", "duration_s"}

@@ -35,6 +35,7 @@ def test_scenario_files_given_as_inputs_are_recordings(tmp_path):
     for name in ("a", "b"):
         (tmp_path / f"{name}.yaml").write_text(f"name: {name}\nduration_s: 0.05\ncamera: {{fx: 3000}}\n")
     (tmp_path / "notes.txt").write_text("not a scenario")
+    (tmp_path / "marks.yaml").write_text("image_size: [640, 480]\ngauge_m: 1.435\nmarks: []\n")  # as synth writes beside
     reader = build()
     found = reader.recordings(tmp_path)
     assert [p.name for p in found] == ["a.yaml", "b.yaml"]
