@@ -468,6 +468,8 @@ class RailTracker:
             limit = other.top - int(max(3.0, 0.5 * g_top))
             if mine.top < limit:
                 out[k] = mine.below(limit)
+                if out[k] is None or len(out[k].u) < self.p.min_rows:
+                    return None
         for k in range(2):
             # A rail that ends at something far brighter or darker than itself (a person on
             # it) was smoothed together with it over its last rows: report less of them.

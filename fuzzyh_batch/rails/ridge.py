@@ -165,9 +165,12 @@ def search_band(
         lo, hi = max(idx[0] - reach, 0), min(idx[-1] + reach + 1, n)
         block = band[lo:hi]
         r = ridge_filter(block, s)
-        # Noise of this scale, measured on the band: thresholds hold for any bit depth/gain.
+        # Noise of this scale, measured on the band away from the rail (a wide near rail's
+        # response fills much of the band): thresholds hold for any bit depth and gain.
         if s not in noise:
-            noise[s] = robust_sigma(r)
+            outer = np.abs(np.arange(2 * half + 1) - half) > int(search.max()) + int(np.ceil(2.0 * SCALES[s]))
+            sample = r[:, outer] if outer.sum() * len(r) >= 60 else r
+            noise[s] = robust_sigma(sample)
         response[idx] = sign * r[idx - lo] / noise[s]
         sm = cv2.sepFilter2D(block, cv2.CV_32F, _NONE, _ALONG[s], borderType=cv2.BORDER_REFLECT)
         smooth[idx] = sm[idx - lo]
