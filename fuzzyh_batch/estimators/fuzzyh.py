@@ -86,7 +86,9 @@ def _five_increasing(values):
 
 class DhParams(_Model):
     universe_m: tuple[float, float] = Field((300.0, 1100.0), description="universe of dh [low, high], metres")
-    resolution_m: float = Field(1.0, gt=0, description="spacing of the universe points, metres")
+    resolution_m: float = Field(
+        10.0, gt=0, description="spacing of the universe points, metres (set breakpoints are always added: the sets are exact)"
+    )
     breakpoints_m: tuple[float, float, float, float, float] = Field(
         (500.0, 600.0, 700.0, 800.0, 900.0),
         description="peaks of the five default dh sets short..long (trapezoids at the ends, triangles between), metres",
@@ -102,7 +104,9 @@ class VParams(_Model):
     universe_px: tuple[float, float] | None = Field(
         None, description="universe of the foot row v [low, high], pixels (default: 0 to the image height)"
     )
-    resolution_px: float = Field(0.1, gt=0, description="spacing of the universe points, pixels")
+    resolution_px: float = Field(
+        1.0, gt=0, description="spacing of the universe points, pixels (set breakpoints are always added: the sets are exact)"
+    )
     breakpoints_m: tuple[float, float, float, float, float] | None = Field(
         None,
         description="distances whose image rows (by the range matrices) are the peaks of the five default v sets "

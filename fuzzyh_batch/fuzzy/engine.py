@@ -115,9 +115,7 @@ class MamdaniEngine:
         # (N, 2T, K2) for the crossing points.
         positive = m > 0
         terms, values = _active_sets(m, positive)
-        self._n_point_slots = len(terms)
-        self._point_terms = terms.ravel()  # (K * U,) slot-major
-        self._point_values = values  # (K, U)
+        self._point_slots = list(zip(terms, values))  # per slot: (U,) set index and its value
         on_interval = positive[:, :-1] | positive[:, 1:]
         terms, m_left = _active_sets(m[:, :-1], on_interval)
         _, m_right = _active_sets(m[:, 1:], on_interval)
@@ -179,15 +177,17 @@ class MamdaniEngine:
         # there); then at every universe point.
         cut = cuts.take(self._iv_term.take(k, axis=0) + row_offsets(n, self._n_terms)[:, :, None])  # (N, 2T, K2)
         k2 = self._n_interval_slots
-        g_ends = np.minimum(iv[:, :, 2:ends].reshape(n, pts.shape[1], 2, k2), cut[:, :, None, :])  # at y_k, y_k+1
+        m_left = iv[:, :, 2 : 2 + k2]
         g_pts = iv[:, :, ends:slope] * (pts - yk)[:, :, None]
-        g_pts += iv[:, :, 2 : 2 + k2]
-        np.minimum(g_pts, cut, out=g_pts)
-        g_pts = _max_over_slots(g_pts)
-        g_ends = _max_over_slots(g_ends)
-        g_left, g_right = g_ends[:, :, 0], g_ends[:, :, 1]
-        g_all = np.minimum(cuts.take(self._point_terms, axis=1).reshape(n, self._n_point_slots, len(self._y)), self._point_values)
-        g_base = _max_over_slots(g_all, axis=1)  # (N, U)
+        g_pts += m_left
+        g_pts = _max_over_slots(np.minimum(g_pts, cut, out=g_pts))
+        g_left = _max_over_slots(np.minimum(m_left, cut))  # at y_k
+        g_right = _max_over_slots(np.minimum(iv[:, :, 2 + k2 : ends], cut))  # at y_k+1
+        g_base = None
+        for terms, values in self._point_slots:
+            g = cuts.take(terms, axis=1)
+            np.minimum(g, values, out=g)
+            g_base = g if g_base is None else np.maximum(g_base, g, out=g_base)  # (N, U)
         # Area and first moment of the polyline through the universe points alone (linear in g)...
         area_moment = g_base.dot(self._weights)
         # ... then insert the extra points in increasing order. Inserting p between its
