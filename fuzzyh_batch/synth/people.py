@@ -63,7 +63,7 @@ class PlacedPerson:
 
     foot: np.ndarray  # (3,) world
     normal: np.ndarray  # horizontal, from the camera towards the person
-    across: np.ndarray  # horizontal, to the person's left as the camera sees it (image right)
+    across: np.ndarray  # horizontal, square to normal, towards the right of the image
     height_m: float
     width_m: float
 
