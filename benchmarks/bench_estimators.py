@@ -79,8 +79,9 @@ def main() -> None:
     d = rng.uniform(400, 950, 64)
     many = people(r, d, rng.uniform(-2, 2, 64))
     one = many[np.arange(1)]
-    a = best_time(lambda: fuzzyh.estimate(None, many, None), number=200, repeat=30) / 64
-    b = best_time(lambda: fuzzyh.estimate(None, one, None), number=1000, repeat=30)
+    # Many short windows: the fastest is the one no other process interrupted.
+    a = best_time(lambda: fuzzyh.estimate(None, many, None), number=20, repeat=1000) / 64
+    b = best_time(lambda: fuzzyh.estimate(None, one, None), number=20, repeat=2000)
 
     sim = skfuzzy_simulation(fuzzyh.system)
     q = fuzzyh.project(many.foot_points)
