@@ -71,3 +71,12 @@ def test_parameters_are_validated():
         spec.params.model_validate({"duration_s": 0})
     with pytest.raises(Exception, match="Extra inputs"):
         spec.params.model_validate({"scenery": "x"})
+
+
+def test_the_minimal_scenario_of_the_docs_renders(tmp_path):
+    text = (Path(__file__).resolve().parents[2] / "docs" / "scenarios.md").read_text()
+    block = text.split("A minimal file:", 1)[1].split("```yaml", 1)[1].split("```", 1)[0]
+    (tmp_path / "my-site.yaml").write_text(block)
+    r = Renderer(load_scenario(tmp_path / "my-site.yaml").with_overrides(duration_s=0.05))
+    assert r.scenario.name == "my-site" and len(r.truth(0)) == 2
+    assert r.frame(0).image.shape == (480, 640)
