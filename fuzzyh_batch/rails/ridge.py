@@ -28,6 +28,7 @@ SCALES = np.array([0.8, 1.3, 2.1, 3.4], dtype=np.float64)
 ALONG_SIGMAS = np.array([2.5, 2.0, 1.5, 1.5], dtype=np.float64)
 MAD_TO_SIGMA = 1.4826
 _SCALE_EDGES = np.sqrt(SCALES[:-1] * SCALES[1:])  # nearest scale in log terms
+_LEVEL = 100  # noise-dict key offset: noise of the smoothed band itself, per scale
 
 
 def working_image(frame_or_image) -> np.ndarray:
@@ -155,6 +156,7 @@ def search_band(
     scales = scale_index(np.asarray(rail_width_px, dtype=np.float64) / stretch)
     response = np.empty_like(band)
     smooth = np.empty_like(band)
+    level_noise = np.empty(n)
     noise = {} if noise is None else noise
     for s in np.unique(scales):
         s = int(s)
@@ -167,16 +169,22 @@ def search_band(
         r = ridge_filter(block, s)
         # Noise of this scale, measured on the band away from the rail (a wide near rail's
         # response fills much of the band): thresholds hold for any bit depth and gain.
+        sm = cv2.sepFilter2D(block, cv2.CV_32F, _NONE, _ALONG[s], borderType=cv2.BORDER_REFLECT)
         if s not in noise:
             outer = np.abs(np.arange(2 * half + 1) - half) > int(search.max()) + int(np.ceil(2.0 * SCALES[s]))
-            sample = r[:, outer] if outer.sum() * len(r) >= 60 else r
-            noise[s] = robust_sigma(sample)
+            if outer.sum() * len(r) < 60:
+                outer[:] = True
+            noise[s] = robust_sigma(r[:, outer])
+            # ... and of the smoothed image itself (from neighbouring pixels' differences).
+            noise[_LEVEL + s] = robust_sigma(np.diff(sm[:, outer], axis=1)) / np.sqrt(2.0)
         response[idx] = sign * r[idx - lo] / noise[s]
-        sm = cv2.sepFilter2D(block, cv2.CV_32F, _NONE, _ALONG[s], borderType=cv2.BORDER_REFLECT)
         smooth[idx] = sm[idx - lo]
+        level_noise[idx] = noise[_LEVEL + s]
     k = np.arange(2 * half + 1)
     window = (np.abs(k[None, :] - half) <= search[:, None]) & inside
-    masked = np.where(window, response, -np.inf)
+    # The strongest rail-like ridge of each row's window (beside a warm person the
+    # strongest ridge is the person's flank, the rail a weaker one next to it).
+    masked = np.where(window & _rail_like(smooth, scales, sign, level_noise), response, -np.inf)
     best = masked.argmax(axis=1)
     rows = np.arange(n)
     centre = response[rows, best]
@@ -188,23 +196,28 @@ def search_band(
         delta = np.where(curvature < 0, 0.5 * (left - right) / curvature, 0.0)
     delta = np.clip(delta, -0.5, 0.5)
     u = u_pred + ((best - half) + delta) * stretch
-    found = local_max & (centre >= threshold) & np.isfinite(centre) & _symmetric(smooth, best, scales, sign)
+    found = local_max & (centre >= threshold) & np.isfinite(centre)
     return RidgeHits(v=v, u=np.where(found, u, np.nan), strength=np.where(np.isfinite(centre), centre, 0.0), found=found)
 
 
-def _symmetric(smooth: np.ndarray, best: np.ndarray, scales: np.ndarray, sign: float) -> np.ndarray:
-    """Whether the ground is about as bright on both sides of each row's ridge as a rail
-    lying on ballast would have it. Beside a warm person (any bright blob) the second
-    derivative also peaks, on its dark flank; there one side is far brighter than the other."""
+def _rail_like(smooth: np.ndarray, scales: np.ndarray, sign: float, level_noise: np.ndarray) -> np.ndarray:
+    """Per band pixel: whether a ridge centred there would be a rail lying on ballast:
+    darker (brighter) than the ground on BOTH sides, 2 scales + 1 px away, by at least 3
+    noise deviations, the less different side being at the level of the band's ground
+    (its row median).
+
+    Beside a warm person (any bright blob) the second derivative also peaks, on its dark
+    flank: there one side is no darker than the centre. In the dark gap between two people
+    both sides are far brighter than the ground. A rail right beside a person passes: its
+    other side is ballast."""
     n, width = smooth.shape
-    rows = np.arange(n)
-    d = np.ceil(2.0 * SCALES[scales]).astype(np.int64) + 1
-    left = smooth[rows, np.clip(best - d, 0, width - 1)]
-    right = smooth[rows, np.clip(best + d, 0, width - 1)]
-    centre = smooth[rows, best]
-    sides = 0.5 * (left + right)
-    depth = np.maximum(sign * (centre - sides), 0.0)
-    # ... and the sides are the ground of the band (its median), not two bright people with
-    # a dark gap between them.
-    ground = np.median(smooth[:, ::3], axis=1)  # every 3rd column: a level, cheaply
-    return (np.abs(left - right) <= 1.5 * depth) & (np.abs(sides - ground) <= 0.5 * depth)
+    d = (np.ceil(2.0 * SCALES[scales]).astype(np.int64) + 1)[:, None]
+    k = np.arange(width)[None, :]
+    left = np.take_along_axis(smooth, np.clip(k - d, 0, width - 1), axis=1)
+    right = np.take_along_axis(smooth, np.clip(k + d, 0, width - 1), axis=1)
+    dip_left, dip_right = sign * (smooth - left), sign * (smooth - right)
+    dip = np.minimum(dip_left, dip_right)
+    near_side = np.where(dip_left <= dip_right, left, right)
+    ground = np.median(smooth[:, ::3], axis=1)[:, None]  # every 3rd column: a level, cheaply
+    noise = level_noise[:, None]
+    return (dip >= 3.0 * noise) & (np.abs(near_side - ground) <= np.maximum(0.5 * dip, 2.0 * noise))
