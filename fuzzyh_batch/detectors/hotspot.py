@@ -277,6 +277,7 @@ class HotspotDetector:
             axis=1,
         ).astype(np.float64)
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
+        box[:, 3] = _subpixel_bottom(tophat, box)
         return box, (ends - starts).astype(np.float64), peak
 
     def _split_side_by_side(self, xs, ys, lab, value):
@@ -448,6 +449,37 @@ class _Kernels:
 def _odd(n: float) -> int:
     n = max(1, int(round(n)))
     return n if n % 2 else n + 1
+
+
+def _subpixel_bottom(tophat: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """The bottom edge of each box to a fraction of a pixel, where the feet are.
+
+    Per image row, the contrast summed across the box's columns ("mass") is constant over the
+    legs and falls to zero below the feet; a row the feet cover in part holds that part of the
+    mass, and optical blur only moves mass across the edge. So the edge lies below the last
+    fully covered row by the summed mass of the rows under it, in units of a full row:
+    ``bottom = (r_full + 0.5) + sum_{r > r_full} mass(r) / mass_full``, with the background
+    taken two and three rows below the box. Boxes with no falling edge under them (a nearer
+    person goes on below) keep their pixel edge."""
+    h, w = tophat.shape[:2]
+    out = box[:, 3].copy()
+    for i, (x1, y1, x2, y2) in enumerate(box):
+        c0, c1 = int(x1 + 0.5), int(x2 + 0.5)  # columns of the box
+        last = int(y2 - 0.5)  # the box's bottom pixel row
+        top = int(y1 + 0.5)
+        if last - top < 3 or last + 3 >= h:
+            continue
+        rows = tophat[last - 2 : last + 4, c0:c1].astype(np.float64).sum(axis=1)
+        background = min(rows[4], rows[5])  # two and three rows below the box
+        if rows[3] > 0.9 * rows[2] or background > 0.5 * max(rows[1], rows[2]):
+            continue  # no edge under the box: something else (a nearer person) goes on below
+        rows -= background
+        full = max(rows[1], rows[2])  # a row over the legs (the hips above are wider)
+        if full <= 0:
+            continue
+        tail = np.clip(rows[2:5] / full, 0.0, 1.0)  # the box's bottom row and the two below
+        out[i] = (last - 1) + 0.5 + float(tail.sum())
+    return out
 
 
 def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:

@@ -139,6 +139,19 @@ def test_calibration_cuts_a_blob_too_tall_for_one_person(tmp_path):
     np.testing.assert_allclose(boxes, [[299.5, 247.5, 305.5, 265.5], [298.5, 265.5, 306.5, 300.5]], atol=1.0)
 
 
+def test_the_foot_row_is_found_to_a_fraction_of_a_pixel():
+    # A blob whose bottom edge is at row 240.8 (pixel centres at integers): row 240 is 80 %
+    # covered, as the feet of a far person cover a row in part.
+    img = np.random.default_rng(6).normal(60, 0.5, (480, 640))
+    img[:150] -= 30
+    img[220:240, 300:305] += 50
+    img[240, 300:305] += 0.8 * 50
+    dets = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, img.astype(np.float32)), None)
+    assert len(dets) == 1
+    assert dets.xyxy[0, 3] == pytest.approx(239.5 + 0.8, abs=0.05)
+    np.testing.assert_allclose(dets.foot_points[0], [302.0, 240.3], atol=0.05)
+
+
 def test_calibration_drops_blobs_of_the_wrong_height_for_their_row(tmp_path):
     right = (100, 183, 107, 201)  # 18 px tall, feet at row 200: a person there
     too_tall = (400, 148, 412, 201)  # 53 px tall at the same row: three times a person
@@ -147,7 +160,7 @@ def test_calibration_drops_blobs_of_the_wrong_height_for_their_row(tmp_path):
     bounded = HotspotDetector(HotspotParams(calibration=_marks_file(tmp_path))).detect(Frame("t", 0, 0, image), None)
     assert len(plain) == 2
     assert len(bounded) == 1
-    np.testing.assert_allclose(bounded.xyxy[0], [99.5, 182.5, 106.5, 200.5])
+    np.testing.assert_allclose(bounded.xyxy[0], [99.5, 182.5, 106.5, 200.5], atol=0.05)  # bottom to a fraction of a pixel
 
 
 def test_calibration_file_may_be_a_calibration_with_matrices(tmp_path):
@@ -220,7 +233,7 @@ def test_paper_site_recall_and_precision(score, tmp_path):
     plain = score(r, HotspotDetector(HotspotParams()), frames)
     bounded = score(r, HotspotDetector(HotspotParams(calibration=marks)), frames)
     assert plain.hits + plain.misses >= 250
-    assert plain.precision >= 0.95 and plain.recall >= 0.93, plain
+    assert plain.precision >= 0.95 and plain.recall >= 0.95, plain
     assert bounded.precision >= 0.95 and bounded.recall >= 0.95, bounded
 
 
@@ -239,9 +252,9 @@ def test_long_range_finds_people_under_eight_pixels(far_site, score):
     closer = score(r, HotspotDetector(HotspotParams(long_range={"mode": "calibration", "calibration": marks})), FRAMES)
     rails = score(r, HotspotDetector(HotspotParams(long_range={"mode": "rails"})), FRAMES, rails_hint=True)
     assert plain.small_total >= 20
-    assert plain.small_recall < 0.6, plain
-    assert closer.small_recall >= 0.85, closer
-    assert rails.small_recall >= 0.85, rails
+    assert plain.small_recall < 0.7, plain
+    assert closer.small_recall >= max(0.85, plain.small_recall + 0.3), closer
+    assert rails.small_recall >= max(0.85, plain.small_recall + 0.3), rails
     # One frame has the crossing person touching another in the crop: two poor boxes.
     assert closer.precision >= 0.9 and rails.precision >= 0.9
     assert closer.recall >= plain.recall
