@@ -171,12 +171,17 @@ class Rails:
     is known between its first and last row. ``gauge_m`` is the real distance between the rails,
     which converts metres to pixels at a given row. ``clearance_m`` is how far beyond each rail
     an object still counts as on the track (set by the rail finder from its parameters).
+    ``reach_rows`` (optional, default 0) is how many rows above the rails' top the on-track test
+    may continue them along the straight lines of their farthest part (and never past where
+    those lines meet): a finder sets it where its rails end short of the track's real end
+    (e.g. at people standing on it), so that objects just beyond are still judged.
     """
 
     left: np.ndarray
     right: np.ndarray
     gauge_m: float = 1.435
     clearance_m: float = 0.0
+    reach_rows: float = 0.0
 
     def __post_init__(self):
         self.left = _sorted_polyline(self.left)
@@ -207,10 +212,30 @@ class Rails:
         not known at that row."""
         clearance = self.clearance_m if clearance_m is None else clearance_m
         u = np.asarray(u, dtype=np.float64)
+        v = np.asarray(v, dtype=np.float64)
         ul, ur = self.u_at(v)
+        if self.reach_rows > 0:
+            ul, ur = self._reach_above(v, ul, ur)
         margin = (ur - ul) * (clearance / self.gauge_m)
         with np.errstate(invalid="ignore"):
-            return (u >= ul - margin) & (u <= ur + margin)
+            return (u >= ul - margin) & (u <= ur + margin) & (ur > ul)
+
+    def _reach_above(self, v: np.ndarray, ul: np.ndarray, ur: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """u of both rails continued above the top row (within ``reach_rows``, before the
+        continued lines meet) along lines fitted to each rail's farthest part."""
+        top = self.top_row
+        above = (v < top) & (v >= top - self.reach_rows)
+        if not np.any(above):
+            return ul, ur
+        lines = []
+        for poly in (self.left, self.right):
+            part = poly[poly[:, 1] <= poly[0, 1] + max(10.0, self.reach_rows)]
+            part = part if len(part) >= 2 else poly[:2]
+            if np.ptp(part[:, 1]) <= 0:
+                return ul, ur
+            lines.append(np.polyfit(part[:, 1], part[:, 0], 1))
+        el, er = np.polyval(lines[0], v), np.polyval(lines[1], v)
+        return np.where(above & np.isnan(ul), el, ul), np.where(above & np.isnan(ur), er, ur)
 
 
 def _sorted_polyline(points) -> np.ndarray:

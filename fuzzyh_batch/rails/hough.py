@@ -22,6 +22,7 @@ from pydantic import Field
 from fuzzyh_batch.rails.common import RidgeFinderParams, sign_options
 from fuzzyh_batch.rails.fit import extent_from_bottom, robust_line, trim_sparse_top
 from fuzzyh_batch.rails.marks_rails import load_rail_marks
+from fuzzyh_batch.rails.region_growing import on_track_reach
 from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, SCALES, ridge_filter, robust_sigma, search_band, working_image
 from fuzzyh_batch.types import Frame, Rails
 
@@ -177,7 +178,9 @@ class HoughFinder:
                 return None
             vt, vb = v[top], v[bottom_i]
             out.append(np.array([[a + b * vt, vt], [a + b * vb, vb]]))
-        return Rails(out[0], out[1], gauge_m=self.gauge_m, clearance_m=p.clearance_m)
+        rails = Rails(out[0], out[1], gauge_m=self.gauge_m, clearance_m=p.clearance_m)
+        rails.reach_rows = on_track_reach(rails)
+        return rails
 
 
 def _distance_to_point(segs: np.ndarray, u: float | np.ndarray, v: float | np.ndarray) -> np.ndarray:

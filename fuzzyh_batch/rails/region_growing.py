@@ -577,4 +577,15 @@ class RegionGrowingFinder:
         if found is None:
             return None
         left, right = found
-        return Rails(left.polyline(), right.polyline(), gauge_m=self.gauge_m, clearance_m=self.params.clearance_m)
+        rails = Rails(left.polyline(), right.polyline(), gauge_m=self.gauge_m, clearance_m=self.params.clearance_m)
+        rails.reach_rows = on_track_reach(rails, max(left.end_margin, right.end_margin))
+        return rails
+
+
+def on_track_reach(rails: Rails, margin_rows: float = 0.0) -> float:
+    """Rows above the rails' top over which the on-track test continues them (see
+    ``Rails.reach_rows``): the rows not reported as unsure, and two gauges more. Far rails are
+    straight over that stretch, and the far end of the found rails is often just where people
+    on the track hide them."""
+    gauge = float(rails.gauge_px(rails.top_row))
+    return float(margin_rows + 2.0 * gauge) if np.isfinite(gauge) else float(margin_rows)

@@ -135,7 +135,9 @@ def test_on_track_test_through_the_gauge(scene_factory):
     u = np.array([(ul + ur) / 2, ul - 0.4 * px_per_m, ul - 0.6 * px_per_m, ur + 0.4 * px_per_m, ur + 0.6 * px_per_m])
     assert rails.contains(u, v).tolist() == [True, True, False, True, False]
     assert rails.contains(u, v, clearance_m=0.0).tolist() == [True, False, False, False, False]
-    assert not rails.contains(320.0, rails.top_row - 5).any()  # above the rails: unknown, not on track
+    # Above the rails: continued a little (reach_rows), then unknown, not on track.
+    mid = 0.5 * sum(rails.u_at(rails.top_row))
+    assert rails.contains(mid, rails.top_row - 5) and not rails.contains(mid, rails.top_row - rails.reach_rows - 1)
 
 
 def test_finder_output_is_a_valid_rails(scene_factory):
