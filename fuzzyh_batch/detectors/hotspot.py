@@ -38,6 +38,7 @@ UPRIGHT = 1.5  # least height / width of a person cut from a blob by the calibra
 MIN_SPLIT_AREA = 16  # blobs smaller than this (pixels) hold one person at most
 MAX_PARTS = 16  # most people one blob is split into
 NOISE_SAMPLE_STEP = 4  # estimate the noise on every 4th row and column: 16x fewer pixels
+RANGE_SAMPLE_STEP = 8  # the grey range from every 8th row and column (4800 pixels of 640x480)
 TYPICAL_ASPECT = 2.5  # height / width of a standing person
 ASPECT_SPREAD = 0.6  # log-normal spread of the aspect prior
 HEIGHT_SPREAD = 0.35  # log-normal spread of the height prior (calibration)
@@ -533,7 +534,7 @@ def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person
 
 def _robust_range(grey: np.ndarray) -> float:
     """1st to 99th percentile of the grey levels (sampled), the scene's dynamic range."""
-    sample = grey[::NOISE_SAMPLE_STEP, ::NOISE_SAMPLE_STEP].ravel()
+    sample = grey[::RANGE_SAMPLE_STEP, ::RANGE_SAMPLE_STEP].ravel()
     n = len(sample)
     part = np.partition(sample, (n // 100, n - 1 - n // 100))
     return float(part[n - 1 - n // 100]) - float(part[n // 100])
