@@ -1,16 +1,21 @@
 """`region-growing`: the paper's rail finder, made to follow the rails from frame to frame.
 
-1. Seeds: the two rails as lines in a strip at the bottom of the frame (or where the
-   calibration marks put them).
+1. Seeds: the two rails as lines in a strip at the bottom of the frame (strips higher up if
+   a rail leaves the image sideways), or where the calibration marks put them.
 2. Growing: each rail is followed upwards, a chunk of rows at a time, along its ridge in a
-   narrow band around the line extrapolated from the rows already found; the chunk grows
-   with the gauge in pixels. A rail is lost at a gap longer than ``max_gap_gauges`` gauges
-   without ridge, or where the rails come closer than ``min_gauge_px``.
-3. Fit: a robust local linear fit u(v) per rail, windows a third of a gauge tall.
-4. Next frame: the rails of this frame are the prediction. Every row is searched at once in
-   a band around it (after measuring the frame's shift on the near rows), then growing
-   continues above the top if the rails reach farther now. When the rails are lost, the
-   finder starts again from seeds in the same frame.
+   narrow band around the curve extrapolated from its topmost hits; the chunk grows with
+   the gauge in pixels. A rail is lost at a gap longer than ``max_gap_gauges`` gauges
+   without ridge, where the rails come closer than ``min_gauge_px``, or where a curve turns
+   flatter than MAX_SLOPE px per row.
+3. Fit: a robust local quadratic fit u(v) per rail, windows half a gauge tall each side.
+4. Ends: where the ridge fades (half its strength), less unsure rows at the end, and only as
+   far as both rails agree on the gauge.
+5. Next frame: this frame's rails are the prediction. Every row is searched at once in a
+   band around it (after measuring the frame's shift if the rails are off it); growing above
+   the top is retried every few frames. When the rails are lost, the finder starts again
+   from seeds in the same frame, and less often while they stay lost.
+
+See docs/rails.md for the equations and the figures.
 """
 
 from __future__ import annotations
