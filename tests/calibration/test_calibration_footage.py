@@ -126,7 +126,8 @@ def test_stand_points_files(tmp_path):
 
 
 def test_extend_rails_continues_straight_rails_to_their_vanishing_point():
-    renderer = Renderer(load_scenario("paper-site"))
+    level = {"profile": [{"from_m": 0, "grade_pct": 0}]}  # a plane: straight rails in the image
+    renderer = Renderer(load_scenario("paper-site").with_overrides(track=level))
     full = renderer.rails()
     near = Rails(full.left[full.left[:, 1] >= 110], full.right[full.right[:, 1] >= 110], gauge_m=1.435)
     assert np.isnan(near.gauge_px(90.0))

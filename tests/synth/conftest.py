@@ -21,8 +21,9 @@ def clean_scenario():
 
 @pytest.fixture(scope="module")
 def ideal_paper_site():
-    """paper-site on an ideal camera: no distortion, vibration, noise or blur."""
-    return Renderer(clean("paper-site"))
+    """paper-site on an ideal camera (no distortion, vibration, noise or blur) over an ideal
+    plane (its 0.2 % rise from 600 m levelled)."""
+    return Renderer(clean("paper-site", track={"profile": [{"from_m": 0, "grade_pct": 0}]}))
 
 
 @functools.lru_cache(maxsize=None)

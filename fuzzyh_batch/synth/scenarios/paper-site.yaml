@@ -1,7 +1,10 @@
-# The paper's test site: a straight, level track of about 1 km, the camera on a stand centred
-# between the rails, people standing and walking between 400 and 950 m.
+# The paper's test site: a straight, nominally level track of about 1 km, the camera on a stand
+# centred between the rails, people standing and walking between 400 and 950 m. "Level" as a
+# surveyed site is: a 0.2 % rise from 600 m (1.4 m over the last 700 m), so that the track is not
+# quite one plane and a single homography is off by tens of metres far out, as in the paper's
+# field test. For an ideal plane, override the profile (see tests/calibration).
 name: paper-site
-description: straight level track, centred long-range camera, people static and walking at 400-950 m
+description: straight nominally level track (0.2 % rise from 600 m), centred long-range camera, people static and walking at 400-950 m
 duration_s: 10
 seed: 1
 camera:
@@ -19,6 +22,7 @@ track:
   visible_length_m: 1100
   profile:
     - {from_m: 0, grade_pct: 0}
+    - {from_m: 600, grade_pct: 0.2}
 scene:
   temperatures_c: {sky_zenith: -25, sky_horizon: -3, ground: 4, ballast: 6.5, sleepers: 5, rails: 0.5, atmosphere: 2}
   ground_texture_k: 1.2
