@@ -111,7 +111,8 @@ def metrics_dict(report: Report) -> dict:
         out["truth"] = str(report.truth_path)
         out["detection"] = {
             "truth_count": acc.truth_count, "detection_count": acc.detection_count, "matched": acc.matched,
-            "matched_by_foot": acc.matched_by_foot, "recall": acc.recall, "precision": acc.precision,
+            "matched_by_foot": acc.matched_by_foot, "matched_feet_hidden": acc.matched_feet_hidden,
+            "recall": acc.recall, "precision": acc.precision,
         }  # fmt: skip
         out["accuracy"] = {k: asdict(v) for k, v in acc.errors.items()}
         out["bands"] = [

@@ -6,6 +6,11 @@ error ruins the IoU) a pair also counts when the foot points are within
 ``max(foot_tolerance_px, 0.5 * true box height)``. Pairs are taken greedily: IoU pairs by
 decreasing IoU first, then foot-point pairs by increasing foot distance; each detection and
 each true object is used at most once.
+
+A true object whose foot point lies inside the box of a nearer true object has its feet hidden:
+no detector can see where it meets the track, so its distance errors measure the occlusion, not
+the estimator. Such pairs count for recall and precision but are left out of the distance errors
+(and counted apart).
 """
 
 from __future__ import annotations
@@ -32,6 +37,12 @@ class Matches:
     detection: np.ndarray  # (M,) int
     truth: np.ndarray  # (M,) int
     by_foot: np.ndarray  # (M,) bool: matched by the foot-point fallback, not by IoU
+    foot_hidden: np.ndarray | None = None  # (M,) bool: the true object's feet are hidden by a nearer one
+
+    @property
+    def measurable(self) -> np.ndarray:
+        """(M,) bool: pairs whose distance errors count."""
+        return np.ones(len(self), dtype=bool) if self.foot_hidden is None else ~self.foot_hidden
 
     def __len__(self) -> int:
         return len(self.detection)
@@ -83,6 +94,23 @@ def match_frame(det_xyxy, det_foot, true_xyxy, true_foot, config: MatchConfig) -
     return pairs
 
 
+def hidden_feet(truth: Table, margin_px: float = 0.5) -> np.ndarray:
+    """(N,) bool per true object: its foot point lies inside (within ``margin_px``) the box of a
+    nearer true object of the same frame."""
+    hidden = np.zeros(len(truth), dtype=bool)
+    for idx in _groups(truth).values():
+        if len(idx) < 2:
+            continue
+        box, foot, dist = truth.xyxy[idx], truth.foot[idx], truth.distance_m[idx]
+        inside = (
+            (foot[:, None, 0] >= box[None, :, 0] - margin_px) & (foot[:, None, 0] <= box[None, :, 2] + margin_px)
+            & (foot[:, None, 1] >= box[None, :, 1] - margin_px) & (foot[:, None, 1] <= box[None, :, 3] + margin_px)
+        )  # fmt: skip
+        nearer = dist[None, :] < dist[:, None]
+        hidden[idx] = (inside & nearer).any(axis=1)
+    return hidden
+
+
 def match(detections: Table, truth: Table, config: MatchConfig = MatchConfig()) -> Matches:
     det_groups = _groups(detections)
     pairs_d, pairs_t, pairs_f = [], [], []
@@ -94,4 +122,5 @@ def match(detections: Table, truth: Table, config: MatchConfig = MatchConfig()) 
             pairs_d.append(d_idx[d])
             pairs_t.append(t_idx[t])
             pairs_f.append(f)
-    return Matches(np.asarray(pairs_d, dtype=np.int64), np.asarray(pairs_t, dtype=np.int64), np.asarray(pairs_f, dtype=bool))
+    pairs_t = np.asarray(pairs_t, dtype=np.int64)
+    return Matches(np.asarray(pairs_d, dtype=np.int64), pairs_t, np.asarray(pairs_f, dtype=bool), hidden_feet(truth)[pairs_t])

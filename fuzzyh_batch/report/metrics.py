@@ -90,21 +90,27 @@ class Accuracy(Rates):
     matched_by_foot: int
     errors: dict[str, ErrorStats]  # all distances
     bands: list[BandAccuracy]
+    matched_feet_hidden: int = 0  # matches left out of the distance errors: feet hidden by a nearer object
 
 
 def accuracy(detections: Table, truth: Table, matches: Matches, bands: Sequence[float] = DEFAULT_BANDS) -> Accuracy:
+    """Recall and precision over every match; distance errors over the measurable ones (not the
+    pairs whose true feet are hidden by a nearer object)."""
     true_d = truth.distance_m[matches.truth]
-    errors = {e: ErrorStats.of(detections.distances[e][matches.detection], true_d) for e in detections.estimators}
+    measurable = matches.measurable
+    est = {e: detections.distances[e][matches.detection] for e in detections.estimators}
+    errors = {e: ErrorStats.of(est[e][measurable], true_d[measurable]) for e in detections.estimators}
     rows = []
     for lo, hi in zip(bands[:-1], bands[1:]):
         in_band = (true_d >= lo) & (true_d < hi)
         truth_in_band = int(((truth.distance_m >= lo) & (truth.distance_m < hi)).sum())
-        band_errors = {
-            e: ErrorStats.of(detections.distances[e][matches.detection][in_band], true_d[in_band])
-            for e in detections.estimators
-        }
+        use = in_band & measurable
+        band_errors = {e: ErrorStats.of(est[e][use], true_d[use]) for e in detections.estimators}
         rows.append(BandAccuracy(float(lo), float(hi), truth_in_band, int(in_band.sum()), band_errors))
-    return Accuracy(len(truth), len(detections), len(matches), int(matches.by_foot.sum()), errors, rows)
+    return Accuracy(
+        len(truth), len(detections), len(matches), int(matches.by_foot.sum()), errors, rows,
+        int((~measurable).sum()),
+    )  # fmt: skip
 
 
 @dataclass
@@ -120,12 +126,14 @@ def per_recording(detections: Table, truth: Table, matches: Matches, recordings:
     """Detection and distance accuracy of each recording (a trip's recordings may differ:
     weather, camera, track)."""
     pair_recording = truth.recording[matches.truth]
+    measurable = matches.measurable
     true_d = truth.distance_m[matches.truth]
     out = []
     for rec in recordings:
         sel = pair_recording == rec
+        use = sel & measurable
         errors = {
-            e: ErrorStats.of(detections.distances[e][matches.detection][sel], true_d[sel]) for e in detections.estimators
+            e: ErrorStats.of(detections.distances[e][matches.detection][use], true_d[use]) for e in detections.estimators
         }
         out.append(
             RecordingAccuracy(

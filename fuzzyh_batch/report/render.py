@@ -108,6 +108,11 @@ def detection_summary(report: "Report") -> str:
         f"detection: recall {pct(acc.recall)} ({acc.matched} of {acc.truth_count} true objects matched, "
         f"{acc.matched_by_foot} by foot point), precision {pct(acc.precision)} "
         f"({acc.matched} of {acc.detection_count} detections)"
+        + (
+            f"; {acc.matched_feet_hidden} matches of objects whose feet a nearer object hides are left out of the distance errors"
+            if acc.matched_feet_hidden
+            else ""
+        )
     )
 
 

@@ -236,3 +236,26 @@ def test_bias_and_recall_on_the_scenario_generators_truth(tmp_path):
             assert band.errors["long"].bias_pct == pytest.approx(5.0, abs=0.01)
     thinned = make_report(run("thinned", lambda k: k % 4 != 0), tmp_path / "scn" / "truth.csv").accuracy
     assert thinned.recall == pytest.approx(0.75, abs=0.01) and thinned.precision == 1.0
+
+
+def test_objects_whose_feet_a_nearer_object_hides_count_for_recall_but_not_for_distance_errors():
+    from fuzzyh_batch.report.data import Table
+    from fuzzyh_batch.report.matching import hidden_feet, match
+    from fuzzyh_batch.report.metrics import accuracy
+
+    # one frame: a far person (900 m) whose feet are inside a near person's box (500 m), and a
+    # third person apart; detections on all three, the hidden one with a wildly wrong distance
+    boxes = np.array([[100, 50, 104, 62], [99, 55, 109, 80], [200, 50, 204, 62]], dtype=float)
+    foot = np.c_[(boxes[:, 0] + boxes[:, 2]) / 2, boxes[:, 3]]
+
+    def table(**extra):
+        n = len(boxes)
+        return Table(np.array(["r"] * n, dtype=object), np.zeros(n, dtype=int), np.zeros(n), np.arange(n), boxes, foot, **extra)
+
+    truth = table(distance_m=np.array([900.0, 500.0, 900.0]))
+    dets = table(distances={"h": np.array([300.0, 500.0, 910.0])})
+    assert hidden_feet(truth).tolist() == [True, False, False]
+    matches = match(dets, truth)
+    acc = accuracy(dets, truth, matches, (0.0, 1000.0))
+    assert acc.matched == 3 and acc.recall == 1.0 and acc.matched_feet_hidden == 1
+    assert acc.errors["h"].n == 2 and acc.errors["h"].max_abs == pytest.approx(10.0)
