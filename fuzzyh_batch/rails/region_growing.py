@@ -494,7 +494,26 @@ class RailTracker:
             left_c, right_c = left_c.below(cut), right_c.below(cut)
             if left_c is None or right_c is None or min(left_c.bottom, right_c.bottom) - cut + 1 < self.p.min_rows:
                 return None
+        if not _reaches_towards_vanishing_point(left_c, right_c):
+            return None
         return left_c, right_c
+
+
+def _reaches_towards_vanishing_point(left: RailCurve, right: RailCurve, fraction: float = 0.25) -> bool:
+    """Whether two curves look like the rails of one track: going up the image they converge
+    (the lines through their near 30 rows meet above), and they are found over at least
+    ``fraction`` of the rows between their common bottom and that meeting row (rails run
+    far into the distance; two short lines in clutter do not)."""
+    lo, hi = max(left.top, right.top), min(left.bottom, right.bottom)
+    v = np.arange(max(lo, hi - 30), hi + 1, dtype=np.float64)
+    if len(v) < 2:
+        return False
+    bl, al = np.polyfit(v, left.at(v), 1)
+    br, ar = np.polyfit(v, right.at(v), 1)
+    if br - bl <= 1e-6:  # not converging going up
+        return False
+    v_meet = hi - ((ar + br * hi) - (al + bl * hi)) / (br - bl)
+    return hi - lo >= fraction * (hi - v_meet)
 
 
 def _obstacle_above(image: np.ndarray, rail: RailCurve, rows: int = 8, half_width: int = 4) -> bool:
