@@ -19,7 +19,7 @@ ESTIMATORS = ["h400_950", "multi_h", "fuzzyh", "pinhole", "gauge"]
 @pytest.mark.e2e
 def test_demo_reports_every_estimator_and_fuzzyh_beats_the_single_homography(tmp_path):
     out = tmp_path / "demo"
-    result = CliRunner().invoke(cli, ["-q", "demo", "-o", str(out), "--duration", "1.5"])
+    result = CliRunner().invoke(cli, ["-q", "demo", "-o", str(out), "--duration", "4"])
     assert result.exit_code == 0, result.output
     metrics = json.loads((out / "report" / "metrics.json").read_text())
     assert sorted(metrics["accuracy"]) == sorted(ESTIMATORS)
