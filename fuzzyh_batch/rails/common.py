@@ -34,7 +34,7 @@ class RidgeFinderParams(RailFinderParams):
     polarity: Polarity = Field(
         "auto",
         description="how the rails look in the image: 'bright' (brighter than the ballast around them), 'dark' "
-        "(darker), or 'auto' (whichever gives the longer pair of rails; kept while they are followed)",
+        "(darker), or 'auto' (whichever gives the better pair of rails)",
     )
     threshold_sigma: float = Field(
         3.0, gt=0, description="ridge response a row needs to count as rail, in noise standard deviations"

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 from pydantic import Field
 
+from fuzzyh_batch.params import InputPath
 from fuzzyh_batch.rails.common import RidgeFinderParams, sign_options
 from fuzzyh_batch.rails.fit import extent_from_bottom, robust_line, trim_sparse_top
 from fuzzyh_batch.rails.marks_rails import load_rail_marks
@@ -31,6 +32,9 @@ SCALE = 1  # index into SCALES: rails one to a few pixels wide
 
 
 class HoughParams(RidgeFinderParams):
+    calibration: InputPath | None = Field(
+        None, description="rail marks file or calibration file: only its gauge_m is used here; optional"
+    )
     min_segment_px: int = Field(20, ge=4, description="shortest line segment used, pixels")
     max_segment_gap_px: int = Field(4, ge=0, description="gap along a segment bridged by the Hough transform, pixels")
     vp_tolerance_px: float = Field(
