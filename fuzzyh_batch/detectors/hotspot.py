@@ -45,8 +45,8 @@ HEIGHT_SPREAD = 0.35  # log-normal spread of the height prior (calibration)
 
 
 class HotspotParams(StageParams):
-    polarity: Literal["white_hot", "black_hot"] = Field(
-        "white_hot", description="how warm shows in the image: bright (white_hot) or dark (black_hot)"
+    polarity: Literal["white-hot", "black-hot"] = Field(
+        "white-hot", description="how warm shows in the image: bright (white-hot) or dark (black-hot), as the readers' normalize.polarity"
     )
     use_raw: bool = Field(
         False, description="detect on Frame.raw (e.g. 16-bit counts) when the reader kept it, instead of the normalised image"
@@ -192,7 +192,7 @@ class HotspotDetector:
                 raise StageError(f"hotspot: frame {frame.index} of {frame.recording}: unsupported image shape {image.shape}")
         if image.dtype not in (np.uint8, np.uint16, np.float32):
             image = image.astype(np.float32)
-        if self.params.polarity == "black_hot":
+        if self.params.polarity == "black-hot":
             image = cv2.bitwise_not(image) if image.dtype != np.float32 else -image
         return image
 

@@ -58,7 +58,7 @@ def test_colour_frames_and_black_hot_polarity_give_the_same_boxes():
     image, boxes = warm_scene(7)
     grey = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, image), None)
     colour = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)), None)
-    inverted = HotspotDetector(HotspotParams(polarity="black_hot")).detect(Frame("t", 0, 0, 255 - image), None)
+    inverted = HotspotDetector(HotspotParams(polarity="black-hot")).detect(Frame("t", 0, 0, 255 - image), None)
     assert_all_found(grey, boxes)
     np.testing.assert_allclose(colour.xyxy, grey.xyxy)
     np.testing.assert_allclose(inverted.xyxy, grey.xyxy)
