@@ -112,3 +112,18 @@ def read_yaml_model(path: str | Path, model: type[BaseModel], what: str, keys: s
 def load_marks(path: str | Path) -> RailMarks:
     """Read a rail marks file; any problem is a one-line :class:`CalibrationError`."""
     return read_yaml_model(path, RailMarks, "rail marks", "image_size, gauge_m and marks")
+
+
+class _MarksOfAnyFile(RailMarks):
+    """The marks part of a marks file or of a calibration file (its other keys ignored)."""
+
+    model_config = ConfigDict(extra="ignore", frozen=True)
+
+
+def load_track_marks(path: str | Path) -> RailMarks:
+    """The rail marks of a rail marks file or of a calibration file (both carry image_size,
+    gauge_m and marks); at least two marks. Any problem is a one-line CalibrationError."""
+    view = read_yaml_model(path, _MarksOfAnyFile, "rail marks or calibration", "image_size, gauge_m and marks")
+    if len(view.marks) < 2:
+        raise CalibrationError(f"{path}: marks: at least two rail marks are needed, found {len(view.marks)}")
+    return RailMarks.model_validate(view.model_dump())

@@ -12,36 +12,12 @@ from pathlib import Path
 from typing import Annotated
 
 import numpy as np
-import yaml
-from pydantic import AfterValidator, ValidationError
+from pydantic import AfterValidator
 
-from fuzzyh_batch.calibration.marks import RailMarks
+from fuzzyh_batch.calibration.marks import RailMarks, load_track_marks
 from fuzzyh_batch.errors import CalibrationError
 from fuzzyh_batch.params import InputPath
 from fuzzyh_batch.types import Rails
-
-MARK_KEYS = ("image_size", "gauge_m", "marks")
-
-
-def load_track_marks(path: str | Path) -> RailMarks:
-    """The rail marks of a rail marks file or of a calibration file (same three keys)."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise CalibrationError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except yaml.YAMLError as exc:
-        raise CalibrationError(f"{path}: not valid YAML: {str(exc).splitlines()[0]}") from None
-    if not isinstance(data, dict) or "marks" not in data or "image_size" not in data:
-        raise CalibrationError(f"{path}: not a rail marks or calibration file (needs image_size, gauge_m, marks)")
-    try:
-        marks = RailMarks.model_validate({k: data[k] for k in MARK_KEYS if k in data})
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        raise CalibrationError(f"{path}: {'.'.join(str(p) for p in err['loc'])}: {err['msg']}") from None
-    if len(marks.marks) < 2:
-        raise CalibrationError(f"{path}: marks: at least two rail marks are needed, found {len(marks.marks)}")
-    return marks
 
 
 def _readable_marks(path: Path) -> Path:
