@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from fuzzyh_batch.runner.progress import progress_enabled, recording_bar
 from fuzzyh_batch.synth.export import DEFAULT_FORMATS, DEFAULT_TOPIC, FORMATS, export, output_names
 from fuzzyh_batch.synth.render import Renderer
 from fuzzyh_batch.synth.scenario import load_scenario, shipped_scenarios
@@ -38,15 +39,11 @@ def synth(ctx, scenario, output, duration, seed, formats, topic):
     if changes:
         scn = scn.with_overrides(**changes)
     renderer = Renderer(scn)
-    quiet = bool(ctx.obj and ctx.obj.get("quiet"))
-    formats = formats or DEFAULT_FORMATS
-    if quiet:
-        paths = export(renderer, output, formats, topic=topic)
-    else:
-        from tqdm import tqdm
-
-        with tqdm(total=renderer.frame_count, unit="frame", desc=scn.name, leave=False) as bar:
-            paths = export(renderer, output, formats, topic=topic, progress=bar.update)
+    formats = formats or FORMATS
+    # the same progress bar as `run`: silent with -q or when stderr is not a terminal
+    show = progress_enabled(bool(ctx.obj and ctx.obj.get("quiet")))
+    with recording_bar(scn.name, renderer.frame_count, show) as bar:
+        paths = export(renderer, output, formats, topic=topic, progress=bar.update)
     names = output_names(scn.name)
     click.echo(f"{scn.name}: {renderer.frame_count} frames {renderer.width}x{renderer.height} at {renderer.fps:g} fps -> {output}")
     for fmt in formats:
