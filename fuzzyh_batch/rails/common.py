@@ -1,12 +1,15 @@
-"""What every rail finder shares: the on-track clearance, polarity and the ridge threshold."""
+"""What every rail finder shares: the on-track clearance and reach, polarity, the ridge
+threshold."""
 
 from __future__ import annotations
 
 from typing import Literal
 
+import numpy as np
 from pydantic import Field
 
 from fuzzyh_batch.params import InputPath, StageParams
+from fuzzyh_batch.types import Rails
 
 # How the rails look against the ballast, whatever the palette: at night rails are usually
 # colder than the ballast, which is dark on a white-hot palette and bright on a black-hot one.
@@ -49,3 +52,12 @@ class RidgeFinderParams(RailFinderParams):
 def sign_options(polarity: Polarity) -> tuple[float, ...]:
     """Ridge signs to try: +1 finds bright rails, -1 dark ones."""
     return {"bright": (1.0,), "dark": (-1.0,), "auto": (1.0, -1.0)}[polarity]
+
+
+def on_track_reach(rails: Rails, margin_rows: float = 0.0) -> float:
+    """Rows above the rails' top over which the on-track test continues them (see
+    ``Rails.reach_rows``): the rows not reported as unsure, and two gauges more. Far rails are
+    straight over that stretch, and the far end of the found rails is often just where people
+    on the track hide them."""
+    gauge = float(rails.gauge_px(rails.top_row))
+    return float(margin_rows + 2.0 * gauge) if np.isfinite(gauge) else float(margin_rows)

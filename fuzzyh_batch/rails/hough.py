@@ -20,10 +20,9 @@ import numpy as np
 from pydantic import Field
 
 from fuzzyh_batch.params import InputPath
-from fuzzyh_batch.rails.common import RidgeFinderParams, sign_options
+from fuzzyh_batch.rails.common import RidgeFinderParams, on_track_reach, sign_options
 from fuzzyh_batch.rails.fit import extent_from_bottom, robust_line, trim_sparse_top
 from fuzzyh_batch.rails.marks_rails import load_rail_marks
-from fuzzyh_batch.rails.region_growing import on_track_reach
 from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, SCALES, ridge_filter, robust_sigma, search_band, working_image
 from fuzzyh_batch.types import Frame, Rails
 

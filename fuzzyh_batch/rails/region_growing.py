@@ -25,7 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import Field
 
-from fuzzyh_batch.rails.common import RidgeFinderParams, sign_options
+from fuzzyh_batch.rails.checks import gauge_break, obstacle_above, reaches_towards_vanishing_point
+from fuzzyh_batch.rails.common import RidgeFinderParams, on_track_reach, sign_options
 from fuzzyh_batch.rails.curve import RailCurve
 from fuzzyh_batch.rails.fit import extent_from_bottom, robust_line, robust_smooth, sharpen_end, trim_sparse_top
 from fuzzyh_batch.rails.marks_rails import check_image_size, load_rail_marks, rails_from_marks
@@ -478,7 +479,7 @@ class RailTracker:
         for k in range(2):
             # A rail that ends at something far brighter or darker than itself (a person on
             # it) was smoothed together with it over its last rows: report less of them.
-            if _obstacle_above(self._image, out[k]):
+            if obstacle_above(self._image, out[k]):
                 out[k].end_margin += 2 * END_MARGIN_ROWS
         left_c, right_c = out
         # The left rail must stay left of the right one wherever both are known.
@@ -489,65 +490,14 @@ class RailTracker:
         ul, ur = left_c.at(vv), right_c.at(vv)
         if np.any(ur - ul <= 0):
             return None
-        cut = _gauge_break(vv, ul, ur)
+        cut = gauge_break(vv, ul, ur)
         if cut is not None:
             left_c, right_c = left_c.below(cut), right_c.below(cut)
             if left_c is None or right_c is None or min(left_c.bottom, right_c.bottom) - cut + 1 < self.p.min_rows:
                 return None
-        if not _reaches_towards_vanishing_point(left_c, right_c):
+        if not reaches_towards_vanishing_point(left_c, right_c):
             return None
         return left_c, right_c
-
-
-def _reaches_towards_vanishing_point(left: RailCurve, right: RailCurve, fraction: float = 0.25) -> bool:
-    """Whether two curves look like the rails of one track: going up the image they converge
-    (the lines through their near 30 rows meet above), and they are found over at least
-    ``fraction`` of the rows between their common bottom and that meeting row (rails run
-    far into the distance; two short lines in clutter do not)."""
-    lo, hi = max(left.top, right.top), min(left.bottom, right.bottom)
-    v = np.arange(max(lo, hi - 30), hi + 1, dtype=np.float64)
-    if len(v) < 2:
-        return False
-    bl, al = np.polyfit(v, left.at(v), 1)
-    br, ar = np.polyfit(v, right.at(v), 1)
-    if br - bl <= 1e-6:  # not converging going up
-        return False
-    v_meet = hi - ((ar + br * hi) - (al + bl * hi)) / (br - bl)
-    return hi - lo >= fraction * (hi - v_meet)
-
-
-def _obstacle_above(image: np.ndarray, rail: RailCurve, rows: int = 8, half_width: int = 4) -> bool:
-    """Whether just above a rail's end, around where it would go on, the image holds
-    something much brighter or darker than the rail is against its ground."""
-    h, w = image.shape
-    top, u = rail.top, int(round(float(rail.u[0])))
-    if top - rows < 0 or not (half_width + 6 <= u < w - half_width - 6) or len(rail.u) < rows:
-        return False
-    below = image[top : top + rows, u - half_width - 6 : u + half_width + 7]
-    ground = float(np.median(below))
-    on_rail = image[np.arange(top, top + rows), np.rint(rail.u[:rows]).astype(np.int64)]
-    contrast = max(float(np.median(np.abs(on_rail - ground))), float(np.std(below)))
-    above = image[top - rows : top, u - half_width : u + half_width + 1]
-    return float(np.max(np.abs(above - ground))) > 3.0 * contrast
-
-
-def _gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: float = 12.0) -> int | None:
-    """The row below which the far rails stop agreeing with the near ones, or None.
-
-    Across the track (on the rails' normal) the gauge in pixels shrinks smoothly with
-    distance: a parabola in v fitted where it is wide continues it. Far away, where a faint
-    rail may have been pulled onto a neighbouring edge, a gauge more than 20 % (and 1.5 px)
-    off that trend means the rails are no longer both right: they end below it."""
-    slope = 0.5 * (np.gradient(ul) + np.gradient(ur)) if len(v) > 1 else np.zeros(len(v))
-    gauge = (ur - ul) / np.sqrt(1.0 + slope * slope)
-    reliable = gauge >= reliable_px
-    if reliable.sum() < 20 or reliable.all():
-        return None
-    trend = np.polyval(np.polyfit(v[reliable] - v[0], gauge[reliable], 2), v - v[0])
-    bad = ~reliable & (np.abs(gauge - trend) > np.maximum(1.5, 0.2 * trend))
-    if not bad.any():
-        return None
-    return int(v[np.flatnonzero(bad)[-1]] + 1)
 
 
 def _shift_matrix(v0: float) -> np.ndarray:
@@ -605,11 +555,3 @@ class RegionGrowingFinder:
         rails.reach_rows = on_track_reach(rails, max(left.end_margin, right.end_margin))
         return rails
 
-
-def on_track_reach(rails: Rails, margin_rows: float = 0.0) -> float:
-    """Rows above the rails' top over which the on-track test continues them (see
-    ``Rails.reach_rows``): the rows not reported as unsure, and two gauges more. Far rails are
-    straight over that stretch, and the far end of the found rails is often just where people
-    on the track hide them."""
-    gauge = float(rails.gauge_px(rails.top_row))
-    return float(margin_rows + 2.0 * gauge) if np.isfinite(gauge) else float(margin_rows)
