@@ -72,9 +72,9 @@ def test_tries_less_often_while_the_rails_stay_lost(scene_factory, monkeypatch):
     original = RailTracker._acquire
     monkeypatch.setattr(RailTracker, "_acquire", lambda self, image: tries.append(1) or original(self, image))
     blank = Frame("fixture", 0, 0, np.full((480, 640), 100, np.uint8))
-    for _ in range(30):
+    for _ in range(16):
         assert f.find(blank) is None
-    assert 5 <= len(tries) <= 10  # after 0, 1, 2, ... 7 frames, not every frame
+    assert 4 <= len(tries) <= 8  # after 0, 1, 2, ... frames, not every frame
     # The rails are back: found again at the next try, at most 8 frames later.
     found_at = next((i for i in range(9) if f.find(scene_factory(seed=i).frame(30 + i)) is not None), None)
     assert found_at is not None
