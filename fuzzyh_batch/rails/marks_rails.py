@@ -11,24 +11,23 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from fuzzyh_batch.calibration import RailMarks, load_calibration, load_marks
-from fuzzyh_batch.errors import CalibrationError, StageError
+from fuzzyh_batch.calibration import RailMarks, load_calibration
+from fuzzyh_batch.calibration.marks import load_track_marks
+from fuzzyh_batch.errors import StageError
 from fuzzyh_batch.types import Rails
 
 
 def load_rail_marks(path: str | Path) -> RailMarks:
-    """The rail marks of a marks file or of a calibration file (one-line CalibrationError)."""
+    """The rail marks of a marks file or of a calibration file (one-line CalibrationError);
+    a calibration file is loaded whole, so that a broken one is reported as such."""
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError):
-        data = None  # the loaders below word the error
+        data = None  # the loader below words the error
     if isinstance(data, dict) and "matrices" in data:
         return load_calibration(path).marks
-    marks = load_marks(path)
-    if len(marks.marks) < 2:
-        raise CalibrationError(f"{path}: marks: rails need at least two marks, found {len(marks.marks)}")
-    return marks
+    return load_track_marks(path)
 
 
 def check_image_size(marks: RailMarks, frame_width: int, frame_height: int, source: Path | str, stage: str) -> None:

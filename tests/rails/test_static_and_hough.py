@@ -72,7 +72,7 @@ def test_static_errors_are_one_line(tmp_path):
         static(path).find(frame(320, 240))
     bad = tmp_path / "bad.yaml"
     bad.write_text("image_size: [640, 480]\nmarks: []\n")
-    with pytest.raises(CalibrationError, match="at least two marks"):
+    with pytest.raises(CalibrationError, match="at least two rail marks are needed, found 0"):
         static(bad)
 
 
