@@ -64,11 +64,13 @@ def command_reference() -> str:
     from fuzzyh_batch.cli.main import COMMANDS, cli
 
     lines = ["# Command reference", "", GENERATED.replace("parameter models", "commands' help"), ""]
-    with click.Context(cli, info_name="fuzzyh-batch", terminal_width=100) as ctx:
+    # a fresh context with the group's own settings: the same text however `docs` was started
+    settings = dict(cli.context_settings, terminal_width=100, max_content_width=100)
+    with click.Context(cli, info_name="fuzzyh-batch", **settings) as ctx:
         lines += ["```text", cli.get_help(ctx), "```"]
         for name in sorted(COMMANDS):
             command = cli.get_command(ctx, name)
-            with click.Context(command, info_name=name, parent=ctx, terminal_width=100) as sub:
+            with click.Context(command, info_name=name, parent=ctx, terminal_width=100, max_content_width=100) as sub:
                 lines += ["", f"## `fuzzyh-batch {name}`", "", "```text", command.get_help(sub), "```"]
     return "\n".join(lines) + "\n"
 
