@@ -275,7 +275,8 @@ class DistanceEstimates:
         self.estimator = estimator
         self.metres = np.asarray(metres, dtype=np.float64).reshape(-1)
         n = len(self.metres)
-        self.reasons = np.full(n, None, dtype=object) if reasons is None else np.asarray(reasons, dtype=object).reshape(n)
+        # np.empty of dtype object is filled with None, and cheaper than np.full (per-frame path)
+        self.reasons = np.empty(n, dtype=object) if reasons is None else np.asarray(reasons, dtype=object).reshape(n)
 
     def __len__(self) -> int:
         return len(self.metres)
@@ -288,9 +289,10 @@ class DistanceEstimates:
         """The same estimates with every negative or non-finite number turned to NaN, so that
         no wrong number reaches a writer; such entries get reason ``invalid`` unless they
         already carry one."""
-        bad = ~np.isfinite(self.metres) | (self.metres < 0)
-        if not bad.any():
-            return self
+        with np.errstate(invalid="ignore"):
+            if (self.metres >= 0).all() and (self.metres < np.inf).all():  # the common case: all good
+                return self
+            bad = ~np.isfinite(self.metres) | (self.metres < 0)
         metres = self.metres.copy()
         reasons = self.reasons.copy()
         metres[bad] = np.nan
