@@ -223,9 +223,9 @@ def test_synthetic_16_bit_counts(name, score):
 
 
 def test_paper_site_recall_and_precision(score, tmp_path):
-    # Person 5 crosses the track at 500 m in front of the people at 600-700 m: in a few frames
-    # three people overlap in the image with no cooler gap between them and hotspot sees one
-    # blob. Scored on every 10th frame so that those frames weigh as they do in the recording.
+    # Person 5 walks up to the track at 940 m, passing behind person 2 (600 m) in the image:
+    # in a few frames the two touch with no cooler gap between them and hotspot sees one blob.
+    # Scored on every 10th frame so that those frames weigh as they do in the recording.
     r = Renderer(load_scenario("paper-site"))
     marks = tmp_path / "marks.yaml"
     r.marks().save(marks)

@@ -30,22 +30,22 @@ scene:
   display_range_c: [-15, 35]
 people:
   - {id: 1, height_m: 1.75, width_m: 0.5, temperature_c: 28, trajectory: [{t: 0, distance_m: 400, lateral_m: 0.0}]}
-  - {id: 2, height_m: 1.80, width_m: 0.52, temperature_c: 27, trajectory: [{t: 0, distance_m: 600, lateral_m: -1.2}]}
+  - {id: 2, height_m: 1.80, width_m: 0.52, temperature_c: 27, trajectory: [{t: 0, distance_m: 600, lateral_m: -1.8}]}
   - {id: 3, height_m: 1.70, width_m: 0.48, temperature_c: 29, trajectory: [{t: 0, distance_m: 950, lateral_m: 0.0}]}
   - id: 4
     height_m: 1.75
     width_m: 0.5
     temperature_c: 28
-    trajectory:  # walks towards the camera along the track
-      - {t: 0, distance_m: 900, lateral_m: 0.3}
-      - {t: 10, distance_m: 885, lateral_m: 0.3}
+    trajectory:  # walks towards the camera just beside the right rail (in the image clear of person 3 behind)
+      - {t: 0, distance_m: 900, lateral_m: 1.3}
+      - {t: 10, distance_m: 885, lateral_m: 1.3}
   - id: 5
     height_m: 1.65
     width_m: 0.46
     temperature_c: 29
-    trajectory:  # crosses the track
-      - {t: 1, distance_m: 500, lateral_m: -5.0}
-      - {t: 9, distance_m: 500, lateral_m: 5.0}
+    trajectory:  # walks up to the track at the far end and stops beside the left rail
+      - {t: 1, distance_m: 940, lateral_m: -5.0}
+      - {t: 9, distance_m: 940, lateral_m: -1.4}
   - id: 6
     height_m: 1.85
     width_m: 0.55
