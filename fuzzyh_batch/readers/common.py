@@ -12,6 +12,7 @@ and keeps its place in the numbering.
 from __future__ import annotations
 
 import re
+from abc import ABC, abstractmethod
 from collections import Counter
 from pathlib import Path
 from typing import Iterator
@@ -53,7 +54,7 @@ class FrameRangeParams(StageParams):
         return max(0, (end - self.start + self.stride - 1) // self.stride)
 
 
-class FrameSourceBase:
+class FrameSourceBase(ABC):
     """An opened recording: iterate for frames; ``skipped`` counts frames left out by
     reason, ``partial`` says why the recording ended early (None when it did not).
 
@@ -81,8 +82,9 @@ class FrameSourceBase:
         for frame in self._frames():
             yield normalise(frame)
 
-    def _frames(self) -> Iterator[Frame]:  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def _frames(self) -> Iterator[Frame]:
+        """The recording's frames, before normalisation."""
 
     def skip(self, reason: str) -> None:
         self.skipped[reason] += 1
