@@ -6,7 +6,9 @@ inputs: ["../demo-out/scenario/paper-site.bag"]
 reader:
   use: rosbag
   time: header                        # the camera's stamps; `log` for the recorder's
-  normalize: {agc: percentile, low: 1, high: 99, polarity: white-hot}
+  # high 99.99, not 99: a person 1 km away is a few pixels, far fewer than 1 % of the frame,
+  # and a 99th-percentile ceiling would clip them to the same white as warm ground
+  normalize: {agc: percentile, low: 1, high: 99.99, polarity: white-hot}
 detector: {use: hotspot, calibration: *calibration}
 rails: {use: region-growing, calibration: *calibration}
 estimators:

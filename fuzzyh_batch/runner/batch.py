@@ -92,13 +92,22 @@ def discover_recordings(pipeline: Pipeline) -> list[RecordingRef]:
 
 
 def _unique_ids(refs: list[RecordingRef]) -> list[RecordingRef]:
-    """Recordings with the same name in different folders get the folder name in their id."""
+    """Recordings with the same name get the folder name in their id when they lie in
+    different folders (a/run.mp4, b/run.mp4: a_run, b_run), else their file ending
+    (run.mp4, run.mkv: run_mp4, run_mkv)."""
     counts = Counter(r.id for r in refs)
+    folders: dict[str, set] = {}
+    for r in refs:
+        if r.path is not None:
+            folders.setdefault(r.id, set()).add(r.path.parent)
     out, used = [], set()
     for r in refs:
         rid = r.id
         if counts[rid] > 1 and r.path is not None:
-            rid = f"{r.path.parent.name}_{rid}"
+            if len(folders[rid]) == counts[rid]:
+                rid = f"{r.path.parent.name}_{rid}"
+            elif r.path.suffix:
+                rid = f"{rid}_{r.path.suffix.lstrip('.')}"
         base, n = rid, 2
         while rid in used:
             rid, n = f"{base}_{n}", n + 1

@@ -44,6 +44,7 @@ class CsvWriter:
         self._csv = csv.writer(self._file, delimiter=self.params.delimiter, lineterminator="\n")
         self._csv.writerow(csv_columns(recording.estimator_names))
         self._names = list(recording.estimator_names)
+        self._recording = recording.id  # as the file and the manifest name it
 
     def write(self, result: FrameResult) -> None:
         dets = result.detections
@@ -62,7 +63,7 @@ class CsvWriter:
         rows = []
         for i in range(n):
             row = [
-                frame.recording, frame.index, ts, track[i] if track[i] >= 0 else i, dets.label[i], scores[i],
+                self._recording, frame.index, ts, track[i] if track[i] >= 0 else i, dets.label[i], scores[i],
                 *xyxy[i], *foot[i], "" if on_track is None else int(on_track[i]),
             ]  # fmt: skip
             row.extend("" if math.isnan(col[i]) else col[i] for col in distances)

@@ -32,3 +32,11 @@ def test_a_glob_of_videos_is_one_recording_per_file_and_names_stay_unique(tmp_pa
     video_factory("a/other.mkv", frames=1)
     refs = discover_recordings(pipeline_over(tmp_path, "video", ["*/*.mkv", "a"]))
     assert [r.id for r in refs] == ["other", "a_run", "b_run"]
+
+
+def test_same_name_in_one_folder_is_told_apart_by_the_file_ending(tmp_path, video_factory):
+    (tmp_path / "v").mkdir()
+    video_factory("v/run.mkv", frames=1)
+    video_factory("v/run.mp4", frames=1)
+    refs = discover_recordings(pipeline_over(tmp_path, "video", ["v"]))
+    assert [r.id for r in refs] == ["run_mkv", "run_mp4"]
