@@ -308,7 +308,7 @@ class RangeBlend:
         n, c = q.shape
         # Y_j - b_k W_j = W_j (d_j - b_k) >= 0: beyond b_k. Above matrix j's horizon W_j < 0 and
         # the point maps behind the camera (d_j < 0), so it counts as beyond too, as it should.
-        seg = (q[:, self.col_beyond :] >= 0).sum(axis=1)
+        seg = np.add.reduce(q[:, self.col_beyond :] >= 0, axis=1)
         at = self._columns.take(seg, axis=0) + row_offsets(n, c)
         vals = q.ravel().take(at)  # Y_lo, W_lo, Y_hi, W_hi
         ends = self._ends.take(seg, axis=0)  # far_lo, near_hi, 2 if two ranges overlap there else 0
@@ -385,10 +385,10 @@ class FuzzyhEstimator:
         blended = lo + w[:, None] * (vals[:, 2:] - lo)  # (num, den) of sum_i K_i H_i^-1 (u, v, 1)
         d = blended[:, 0] / blended[:, 1]
         # ok: in front of the full-range horizon, W > 0 and Y > 0 (so d > 0)
-        margin = np.minimum(np.minimum(blended[:, 0], blended[:, 1]), q[:, b.col_front] - HORIZON_MARGIN_PX)
-        if len(margin) and margin.min() > 0:
+        margin = np.minimum(blended, (q[:, b.col_front] - HORIZON_MARGIN_PX)[:, None])  # (N, 2)
+        if len(margin) and np.minimum.reduce(margin, axis=None) > 0:
             return d, None, seg, kd
-        ok = margin > 0
+        ok = (margin > 0).all(axis=1)
         d[~ok] = np.nan
         return d, ok, seg, kd
 

@@ -33,6 +33,14 @@ try:  # numpy's compiled interp, without the Python wrapper's checks (a call cos
     from numpy._core.multiarray import interp as _interp
 except ImportError:  # pragma: no cover - other numpy layouts
     _interp = np.interp
+try:  # the clip ufunc: min(max(x, lo), hi) in one call, without np.clip's Python wrapper
+    from numpy._core.umath import clip as _clip
+except ImportError:  # pragma: no cover - other numpy layouts
+    def _clip(x, lo, hi):
+        return np.minimum(np.maximum(x, lo), hi)
+
+
+_CACHED_ROWS = 64  # arrays for up to this many rows are kept per engine (see MamdaniEngine._row_arrays)
 
 
 @functools.lru_cache(maxsize=1024)
@@ -111,24 +119,58 @@ class MamdaniEngine:
         self._sixths = np.full(2 * t, 1.0 / 6.0)
         # The sets that are non-zero at each universe point (K per point) and on each universe
         # interval (K2 per interval), with their sampled values: the aggregated membership
-        # needs only those. Interval tables are (U - 1, K2): one take by interval index gives
-        # (N, 2T, K2) for the crossing points.
+        # needs only those. Tables are slot-major, (rows, U - 1) or (K, U): a take by interval
+        # index gives (rows, N, 2T), whose rows are contiguous (N, 2T) arrays, and numpy is
+        # much faster on contiguous arrays of one shape than on strided or broadcast ones.
         positive = m > 0
-        terms, values = _active_sets(m, positive)
-        self._point_slots = list(zip(terms, values))  # per slot: (U,) set index and its value
+        self._point_terms, self._point_values = _active_sets(m, positive)  # (K, U)
         on_interval = positive[:, :-1] | positive[:, 1:]
         terms, m_left = _active_sets(m[:, :-1], on_interval)
         _, m_right = _active_sets(m[:, 1:], on_interval)
         self._n_interval_slots = k2 = len(terms)
-        self._iv_term = np.ascontiguousarray(terms.T)  # (U - 1, K2)
-        # Per interval, one row: y_k, y_k+1, then per slot the membership at y_k and at y_k+1
-        # and its slope (per unit of y): one take gives all of them for every extra point.
+        # Per interval, one column: y_k, y_k+1, then per slot the membership at y_k, at y_k+1
+        # and at y_k again, then per slot 0, 0 and its slope (per unit of y): one take gives
+        # all of them for every extra point, and base + slopes (p - y_k) is the membership of
+        # each slot at y_k, y_k+1 and p at once (3 K2, N, 2T) (adding 0 (p - y_k) changes
+        # nothing). The set of each of these 3 K2 rows, for the cut levels to compare with.
         slope = (m_right - m_left) / np.diff(y)
-        self._iv_table = np.ascontiguousarray(np.concatenate([y[:-1, None], y[1:, None], m_left.T, m_right.T, slope.T], axis=1))
-        self._iv_slices = (2, 2 + 2 * k2, 2 + 3 * k2)
+        zero = np.zeros_like(slope)
+        base = np.stack([m_left, m_right, m_left], axis=1).reshape(3 * k2, -1)
+        slopes = np.stack([zero, zero, slope], axis=1).reshape(3 * k2, -1)
+        self._iv_table = np.ascontiguousarray(np.concatenate([y[None, :-1], y[None, 1:], base, slopes], axis=0))
+        self._iv_slices = (2, 2 + 3 * k2, 2 + 6 * k2)
+        self._iv_term = np.ascontiguousarray(np.repeat(terms, 3, axis=0))  # (3 K2, U - 1)
         self._n_terms = t
         self._y_inner = y[1:-1].copy()
         self._weights = np.stack(_trapezoid_weights(y), axis=1)  # (U, 2): area and moment
+        self._by_rows: dict[int, tuple] = {}
+
+    def _row_arrays(self, n: int) -> tuple:
+        """Arrays that depend only on the number of rows N, at full shape (cached for small N:
+        frames keep having the same few detections): per interval-table row, the flat index
+        of each row's first cut level (3 K2, N, 2T); the flat cut index (K, N, U) and value
+        (K, N, U) of each universe point's active sets; the edge lines' a and b (N, 2T)."""
+        got = self._by_rows.get(n)
+        if got is not None:
+            return got
+        t2 = 2 * self._n_terms
+        rows = np.arange(n, dtype=np.intp)[:, None] * self._n_terms  # (N, 1)
+        k, u = self._point_values.shape
+        got = [
+            np.broadcast_to(rows, (3 * self._n_interval_slots, n, t2)),
+            self._point_terms[:, None, :] + rows,
+            np.broadcast_to(self._point_values[:, None, :], (k, n, u)),
+        ]
+        if self._edge_lines is not None:
+            got += [np.broadcast_to(x, (n, t2)) for x in self._edge_lines[:2]]
+        if n <= _CACHED_ROWS:
+            got = [np.ascontiguousarray(x) for x in got]
+            for x in got:
+                x.setflags(write=False)
+            if len(self._by_rows) >= _CACHED_ROWS:
+                self._by_rows.clear()
+            self._by_rows[n] = got = tuple(got)
+        return got
 
     @property
     def output_universe(self) -> np.ndarray:
@@ -148,46 +190,41 @@ class MamdaniEngine:
         for x, (lo, hi, shifts, xp, fp), idx in zip(inputs, self._inputs, self._ante):
             if not (isinstance(x, np.ndarray) and x.ndim == 1):
                 x = np.asarray(x, dtype=np.float64).reshape(-1)
-            mu = _interp(np.minimum(np.maximum(x, lo), hi) + shifts, xp, fp)  # (S, N)
+            mu = _interp(_clip(x, lo, hi) + shifts, xp, fp)  # (S, N)
             mu = mu.take(idx, axis=0)  # (Rmax, T, N): membership in each rule's antecedent set
             firing = mu if firing is None else np.minimum(firing, mu, out=firing)
         # Reducing over the leading axis is an element-wise max of slices: fast in numpy.
-        return np.ascontiguousarray(firing.max(axis=0).T)
+        return np.maximum.reduce(firing, axis=0).T.copy()
 
     def defuzzify(self, cuts: np.ndarray) -> np.ndarray:
         """(N,) centroid of the aggregated output set for (N, T) cut levels (NaN where all
         cuts are zero). Call under ``np.errstate(invalid="ignore")`` to silence that case."""
         n = len(cuts)
+        row_cuts, point_index, point_values, *edge_ab = self._row_arrays(n)
         # Extra universe points: where each set's rising and falling edge meets its cut.
         edge_cuts = cuts.take(self._edge_sets, axis=1)
         if self._edge_lines is not None:
-            a, b, lo, hi = self._edge_lines
-            pts = edge_cuts * b + a  # (N, 2T)
+            lo, hi = self._edge_lines[2:]
+            pts = edge_cuts * edge_ab[1]  # (N, 2T): a + b cut
+            pts += edge_ab[0]
             if lo is not None:  # some edge does not span the levels 0..1: clamp to its ends
                 pts = np.minimum(np.maximum(pts, lo, out=pts), hi, out=pts)
         else:
             pts = _interp(edge_cuts + self._edge_offsets, *self._edges)
         pts.sort(axis=1)
         k = self._y_inner.searchsorted(pts, side="right")  # universe interval of each point
-        iv = self._iv_table.take(k, axis=0)  # (N, 2T, 2 + 3 K2)
-        ends, slope = self._iv_slices[1], self._iv_slices[2]
-        yk, yk1 = iv[:, :, 0], iv[:, :, 1]
-        # Aggregated membership g = max_t min(cut_t, mf_t) at each extra point and at the two
-        # universe points around it, from the K2 sets active on that interval (each linear
-        # there); then at every universe point.
-        cut = cuts.take(self._iv_term.take(k, axis=0) + row_offsets(n, self._n_terms)[:, :, None])  # (N, 2T, K2)
-        k2 = self._n_interval_slots
-        m_left = iv[:, :, 2 : 2 + k2]
-        g_pts = iv[:, :, ends:slope] * (pts - yk)[:, :, None]
-        g_pts += m_left
-        g_pts = _max_over_slots(np.minimum(g_pts, cut, out=g_pts))
-        g_left = _max_over_slots(np.minimum(m_left, cut))  # at y_k
-        g_right = _max_over_slots(np.minimum(iv[:, :, 2 + k2 : ends], cut))  # at y_k+1
-        g_base = None
-        for terms, values in self._point_slots:
-            g = cuts.take(terms, axis=1)
-            np.minimum(g, values, out=g)
-            g_base = g if g_base is None else np.maximum(g_base, g, out=g_base)  # (N, U)
+        iv = self._iv_table.take(k, axis=1)  # (2 + 6 K2, N, 2T)
+        base, slopes, end = self._iv_slices
+        yk, yk1 = iv[0], iv[1]
+        # Aggregated membership g = max_t min(cut_t, mf_t) at the two universe points around
+        # each extra point and at the point itself, from the K2 sets active on that interval
+        # (each linear there); then at every universe point.
+        g3 = iv[slopes:end] * (pts - yk)
+        g3 += iv[base:slopes]
+        np.minimum(g3, cuts.take(self._iv_term.take(k, axis=1) + row_cuts), out=g3)
+        g_left, g_right, g_pts = _max_over_first(g3.reshape(self._n_interval_slots, 3, n, len(self._edge_sets)))  # at y_k, y_k+1, p
+        g_base = cuts.take(point_index)
+        g_base = _max_over_first(np.minimum(g_base, point_values, out=g_base))  # (N, U)
         # Area and first moment of the polyline through the universe points alone (linear in g)...
         area_moment = g_base.dot(self._weights)
         # ... then insert the extra points in increasing order. Inserting p between its
@@ -227,13 +264,11 @@ def _edge(mt: np.ndarray, y: np.ndarray, side: str) -> tuple[np.ndarray, np.ndar
     return levels, where
 
 
-def _max_over_slots(values: np.ndarray, axis: int = -1) -> np.ndarray:
-    """Max over a short axis as element-wise maxima of its slices (fast in numpy, unlike a
-    reduction over a short trailing axis)."""
-    lead = (slice(None),) * (axis % values.ndim)
-    out = values[lead + (0,)]
-    for j in range(1, values.shape[axis]):
-        out = np.maximum(out, values[lead + (j,)])
+def _max_over_first(values: np.ndarray) -> np.ndarray:
+    """Max over a short first axis as element-wise maxima of its (contiguous) slices."""
+    out = values[0]
+    for j in range(1, len(values)):
+        out = np.maximum(out, values[j])
     return out
 
 
