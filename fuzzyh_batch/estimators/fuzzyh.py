@@ -276,7 +276,12 @@ class RangeBlend:
             upper.append(int(cover[-1]))
         lower, upper = np.array(lower), np.array(upper)
         self.lower, self.upper = lower, upper
-        self._columns = np.stack([lower, lower + r, upper, upper + r], axis=1)  # (S, 4) into q
+        # Per interval, the columns of q that split and the blend need, in an order that makes
+        # each operand one contiguous slice: Y_lo, Y_hi, W_lo, W_hi (for d_lo, d_hi), then
+        # Y_lo, W_lo, front and Y_hi, W_hi, front (the blend's two ends; front, the same on
+        # both, comes through the blend unchanged).
+        front = np.full_like(lower, 2 * r + 2)
+        self._columns = np.stack([lower, upper, lower + r, upper + r, lower, lower + r, front, upper, upper + r, front], axis=1)
         self._ends = np.stack([far[lower], near[upper], 2.0 * (lower != upper)], axis=1)  # (S, 3)
         self._outside = np.zeros(len(breaks) + 1, dtype=bool)
         self._outside[[0, -1]] = True
@@ -300,20 +305,21 @@ class RangeBlend:
             [self.rows[:, 0], self.rows[:, 1], full.H_inv[1:3], line[None], np.array(beyond)], axis=0
         ).T.copy()  # (3, C)
         self.col_dh, self.col_front, self.col_beyond = 2 * r, 2 * r + 2, 2 * r + 3
-        self._signs = np.array([-1.0, 1.0])
+        self._signs = _FullRows([-1.0, 1.0])
 
     def split(self, q: np.ndarray, kd: np.ndarray):
-        """For (N, C) projected points and Kd: the interval index, the (N, 4) numerators and
-        homogeneous coordinates of the lower and upper range, and the upper weight w."""
+        """For (N, C) projected points and Kd: the interval index, the (N, 10) columns of q
+        that the blend needs (see ``_columns``) and the upper weight w."""
         n, c = q.shape
         # Y_j - b_k W_j = W_j (d_j - b_k) >= 0: beyond b_k. Above matrix j's horizon W_j < 0 and
         # the point maps behind the camera (d_j < 0), so it counts as beyond too, as it should.
         seg = np.add.reduce(q[:, self.col_beyond :] >= 0, axis=1)
-        at = self._columns.take(seg, axis=0) + row_offsets(n, c)
-        vals = q.ravel().take(at)  # Y_lo, W_lo, Y_hi, W_hi
+        at = self._columns.take(seg, axis=0)
+        at += row_offsets(n, c, at.shape[1])
+        vals = q.ravel().take(at)  # (N, 10): see _columns
         ends = self._ends.take(seg, axis=0)  # far_lo, near_hi, 2 if two ranges overlap there else 0
-        ab = vals[:, 0::2] / vals[:, 1::2] - ends[:, :2]
-        ab *= self._signs
+        ab = vals[:, :2] / vals[:, 2:4] - ends[:, :2]
+        ab *= self._signs(n)
         np.maximum(ab, 0.0, out=ab)  # (b, a) = (far_lo - d_lo, d_hi - near_hi), floored at 0
         t2 = ab[:, 1] * ends[:, 2] / (ab[:, 0] + ab[:, 1])  # 2t
         # w = Kd min(2t, 1) + (1 - Kd) max(2t - 1, 0), written with fewer operations
@@ -330,6 +336,26 @@ class RangeBlend:
         k[rows, self.lower[seg]] = 1.0 - w
         k[rows, self.upper[seg]] += w
         return k
+
+
+class _FullRows:
+    """(n, K) read-only copies of a (K,) row, for any n: numpy is much faster on operands of
+    one shape than on broadcast ones (cached for small n: frames keep having few detections)."""
+
+    def __init__(self, row):
+        self.row = np.array(row, dtype=np.float64)
+        self._by_n: dict[int, np.ndarray] = {}
+
+    def __call__(self, n: int) -> np.ndarray:
+        got = self._by_n.get(n)
+        if got is None:
+            got = np.ascontiguousarray(np.broadcast_to(self.row, (n, len(self.row))))
+            got.setflags(write=False)
+            if n <= 64:
+                if len(self._by_n) >= 64:
+                    self._by_n.clear()
+                self._by_n[n] = got
+        return got
 
 
 def components(params: FuzzyhParams, cal: Calibration) -> tuple[NamedMatrix, MamdaniSystem, RangeBlend]:
@@ -362,6 +388,7 @@ class FuzzyhEstimator:
         self._box_project = foot @ blend.project[:2]
         self._box_offset = blend.project[2].copy()
         self._reasons = np.where(blend._outside, REASON_EXTRAPOLATED, None).astype(object)
+        self._ok_above = _FullRows([0.0, 0.0, HORIZON_MARGIN_PX])  # Y, W, front
 
     def project(self, uv) -> np.ndarray:
         """(N, C) projected columns of (N, 2) foot points (see :class:`RangeBlend`)."""
@@ -381,14 +408,15 @@ class FuzzyhEstimator:
         b = self.blend
         kd = self.engine.defuzzify(self.engine.output_cuts(q[:, b.col_dh] / q[:, b.col_dh + 1], v))
         seg, vals, w = b.split(q, kd)
-        lo = vals[:, :2]
-        blended = lo + w[:, None] * (vals[:, 2:] - lo)  # (num, den) of sum_i K_i H_i^-1 (u, v, 1)
+        lo = vals[:, 4:7]
+        # (num, den) of sum_i K_i H_i^-1 (u, v, 1), and the pixels from the full-range horizon
+        blended = lo + w[:, None] * (vals[:, 7:] - lo)
         d = blended[:, 0] / blended[:, 1]
         # ok: in front of the full-range horizon, W > 0 and Y > 0 (so d > 0)
-        margin = np.minimum(blended, (q[:, b.col_front] - HORIZON_MARGIN_PX)[:, None])  # (N, 2)
-        if len(margin) and np.minimum.reduce(margin, axis=None) > 0:
+        ok = np.greater(blended, self._ok_above(len(blended)))
+        if np.logical_and.reduce(ok, axis=None):
             return d, None, seg, kd
-        ok = (margin > 0).all(axis=1)
+        ok = ok.all(axis=1)
         d[~ok] = np.nan
         return d, ok, seg, kd
 

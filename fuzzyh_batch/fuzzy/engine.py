@@ -44,10 +44,11 @@ _CACHED_ROWS = 64  # arrays for up to this many rows are kept per engine (see Ma
 
 
 @functools.lru_cache(maxsize=1024)
-def row_offsets(n: int, stride: int) -> np.ndarray:
-    """(n, 1) read-only 0, stride, 2 stride, ...: the flat index of each row's first element of
-    an (n, stride) array (cached: frames keep having the same number of detections)."""
-    offsets = (np.arange(n, dtype=np.intp) * stride)[:, None]
+def row_offsets(n: int, stride: int, width: int = 1) -> np.ndarray:
+    """(n, width) read-only, row i all i stride: the flat index of each row's first element of
+    an (n, stride) array (cached: frames keep having the same number of detections; full
+    width, as numpy is much faster on operands of one shape than on broadcast ones)."""
+    offsets = np.repeat((np.arange(n, dtype=np.intp) * stride)[:, None], width, axis=1)
     offsets.setflags(write=False)
     return offsets
 
