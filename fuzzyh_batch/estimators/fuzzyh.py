@@ -386,7 +386,7 @@ class FuzzyhEstimator:
         # ((x1 + x2) / 2, y2), so q = xyxy @ (foot @ project[:2]) + project[2].
         foot = np.array([[0.5, 0.0], [0.0, 0.0], [0.5, 0.0], [0.0, 1.0]])
         self._box_project = foot @ blend.project[:2]
-        self._box_offset = blend.project[2].copy()
+        self._box_offset = _FullRows(blend.project[2])
         self._reasons = np.where(blend._outside, REASON_EXTRAPOLATED, None).astype(object)
         self._ok_above = _FullRows([0.0, 0.0, HORIZON_MARGIN_PX])  # Y, W, front
 
@@ -423,7 +423,7 @@ class FuzzyhEstimator:
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
         xyxy = detections.xyxy
         q = xyxy @ self._box_project
-        q += self._box_offset
+        q += self._box_offset(len(q))
         with np.errstate(divide="ignore", invalid="ignore"):
             metres, ok, seg, _ = self._distances(q, xyxy[:, 3])
         reasons = self._reasons.take(seg)

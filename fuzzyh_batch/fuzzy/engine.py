@@ -162,12 +162,12 @@ class MamdaniEngine:
             self._point_terms[:, None, :] + rows,
             np.broadcast_to(self._point_values[:, None, :], (k, n, u)),
         ]
-        if self._edge_lines is not None:
-            got += [np.broadcast_to(x, (n, t2)) for x in self._edge_lines[:2]]
+        got += [np.broadcast_to(x, (n, t2)) for x in self._edge_lines[:2]] if self._edge_lines is not None else [None, None]
         if n <= _CACHED_ROWS:
-            got = [np.ascontiguousarray(x) for x in got]
+            got = [None if x is None else np.ascontiguousarray(x) for x in got]
             for x in got:
-                x.setflags(write=False)
+                if x is not None:
+                    x.setflags(write=False)
             if len(self._by_rows) >= _CACHED_ROWS:
                 self._by_rows.clear()
             self._by_rows[n] = got = tuple(got)
@@ -195,19 +195,19 @@ class MamdaniEngine:
             mu = mu.take(idx, axis=0)  # (Rmax, T, N): membership in each rule's antecedent set
             firing = mu if firing is None else np.minimum(firing, mu, out=firing)
         # Reducing over the leading axis is an element-wise max of slices: fast in numpy.
-        return np.maximum.reduce(firing, axis=0).T.copy()
+        return np.ascontiguousarray(np.maximum.reduce(firing, axis=0).T)
 
     def defuzzify(self, cuts: np.ndarray) -> np.ndarray:
         """(N,) centroid of the aggregated output set for (N, T) cut levels (NaN where all
         cuts are zero). Call under ``np.errstate(invalid="ignore")`` to silence that case."""
         n = len(cuts)
-        row_cuts, point_index, point_values, *edge_ab = self._row_arrays(n)
+        row_cuts, point_index, point_values, edge_a, edge_b = self._row_arrays(n)
         # Extra universe points: where each set's rising and falling edge meets its cut.
         edge_cuts = cuts.take(self._edge_sets, axis=1)
         if self._edge_lines is not None:
             lo, hi = self._edge_lines[2:]
-            pts = edge_cuts * edge_ab[1]  # (N, 2T): a + b cut
-            pts += edge_ab[0]
+            pts = edge_cuts * edge_b  # (N, 2T): a + b cut
+            pts += edge_a
             if lo is not None:  # some edge does not span the levels 0..1: clamp to its ends
                 pts = np.minimum(np.maximum(pts, lo, out=pts), hi, out=pts)
         else:
@@ -223,7 +223,8 @@ class MamdaniEngine:
         g3 = iv[slopes:end] * (pts - yk)
         g3 += iv[base:slopes]
         np.minimum(g3, cuts.take(self._iv_term.take(k, axis=1) + row_cuts), out=g3)
-        g_left, g_right, g_pts = _max_over_first(g3.reshape(self._n_interval_slots, 3, n, len(self._edge_sets)))  # at y_k, y_k+1, p
+        g3 = _max_over_first(g3.reshape(self._n_interval_slots, 3, n, len(self._edge_sets)))
+        g_left, g_right, g_pts = g3[0], g3[1], g3[2]  # at y_k, y_k+1, p
         g_base = cuts.take(point_index)
         g_base = _max_over_first(np.minimum(g_base, point_values, out=g_base))  # (N, U)
         # Area and first moment of the polyline through the universe points alone (linear in g)...
