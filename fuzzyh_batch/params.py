@@ -107,18 +107,19 @@ def describe_params(model: type[BaseModel], prefix: str = "") -> list[dict[str, 
                 "description": info.description or "",
             }
         )
-        nested = _nested_model(info.annotation)
+        nested = nested_model(info.annotation)
         if nested is not None:
             out.extend(describe_params(nested, prefix=f"{prefix}{name}."))
     return out
 
 
-def _nested_model(annotation: Any) -> type[BaseModel] | None:
+def nested_model(annotation: Any) -> type[BaseModel] | None:
+    """The parameter model inside a field's annotation (``Model``, ``Model | None``, ...), if any."""
     if isinstance(annotation, type) and issubclass(annotation, BaseModel):
         return annotation
     if typing.get_origin(annotation) in (typing.Union, types.UnionType, Annotated):
         for arg in typing.get_args(annotation):
-            found = _nested_model(arg)
+            found = nested_model(arg)
             if found is not None:
                 return found
     return None

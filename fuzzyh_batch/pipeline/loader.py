@@ -17,7 +17,7 @@ import yaml
 from pydantic import ValidationError
 
 from fuzzyh_batch.errors import PipelineError
-from fuzzyh_batch.params import BASE_DIR_KEY
+from fuzzyh_batch.params import BASE_DIR_KEY, nested_model
 from fuzzyh_batch.pipeline.model import (
     LIST_STAGE_KEYS,
     SINGLE_STAGE_KEYS,
@@ -230,25 +230,11 @@ def _valid_keys(model, loc: Iterable[Any]) -> list[str]:
         if not fields or part not in fields:
             break
         annotation = fields[part].annotation
-        nested = _model_in(annotation)
+        nested = nested_model(annotation)
         if nested is None:
             break
         current = nested
     return list(getattr(current, "model_fields", {}))
-
-
-def _model_in(annotation):
-    import typing
-
-    from pydantic import BaseModel
-
-    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
-        return annotation
-    for arg in typing.get_args(annotation):
-        found = _model_in(arg)
-        if found is not None:
-            return found
-    return None
 
 
 def _show(value: Any) -> str:
