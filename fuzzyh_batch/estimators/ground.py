@@ -14,9 +14,10 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import Annotated
 
 import numpy as np
-from pydantic import Field, ValidationInfo, field_validator
+from pydantic import AfterValidator, Field, ValidationInfo
 
 from fuzzyh_batch.calibration import Calibration, load_calibration
 from fuzzyh_batch.errors import CalibrationError
@@ -50,18 +51,21 @@ def check_calibration(path: Path | None, info: ValidationInfo) -> Calibration | 
         raise ValueError(str(exc)) from None
 
 
+def _readable_calibration(path: Path, info: ValidationInfo) -> Path:
+    check_calibration(path, info)
+    return path
+
+
+CalibrationFile = Annotated[InputPath, AfterValidator(_readable_calibration)]
+"""A calibration file parameter, read (and so checked) when the pipeline is validated."""
+
+
 class CalibratedParams(StageParams):
     """Parameters of an estimator that needs a calibration file."""
 
-    calibration: InputPath = Field(
+    calibration: CalibrationFile = Field(
         description="calibration file written by `fuzzyh-batch calibrate` (YAML), relative to the pipeline file"
     )
-
-    @field_validator("calibration")
-    @classmethod
-    def _readable(cls, value, info: ValidationInfo):
-        check_calibration(value, info)
-        return value
 
 
 def plane_estimates(name: str, metres: np.ndarray, inside: np.ndarray) -> DistanceEstimates:

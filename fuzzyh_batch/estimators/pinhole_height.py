@@ -11,24 +11,18 @@ calibrated range: boxes of unknown label give NaN with reason ``unsupported``.
 from __future__ import annotations
 
 import numpy as np
-from pydantic import Field, ValidationInfo, field_validator, model_validator
+from pydantic import Field, model_validator
 
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.estimators.ground import cached_calibration, check_calibration
-from fuzzyh_batch.params import InputPath, StageParams
+from fuzzyh_batch.estimators.ground import CalibrationFile, cached_calibration
+from fuzzyh_batch.params import StageParams
 from fuzzyh_batch.types import REASON_INVALID, REASON_UNSUPPORTED, Detections, DistanceEstimates, Frame, Rails
 
 
 class PinholeHeightParams(StageParams):
-    calibration: InputPath | None = Field(
+    calibration: CalibrationFile | None = Field(
         None, description="calibration file; its rail marks give fy when focal_px is not set"
     )
-    @field_validator("calibration")
-    @classmethod
-    def _readable(cls, value, info: ValidationInfo):
-        check_calibration(value, info)
-        return value
-
     focal_px: float | None = Field(None, gt=0, description="vertical focal length fy, pixels (default: from the calibration)")
     heights_m: dict[str, float] = Field(
         default_factory=lambda: {"person": 1.75}, description="real height of each object class, metres"

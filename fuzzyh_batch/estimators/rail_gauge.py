@@ -18,12 +18,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import Field, ValidationInfo, field_validator, model_validator
+from pydantic import Field, model_validator
 
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.estimators.ground import cached_calibration, check_calibration
-from fuzzyh_batch.params import InputPath, StageParams
+from fuzzyh_batch.estimators.ground import CalibrationFile, cached_calibration
+from fuzzyh_batch.params import StageParams
 from fuzzyh_batch.types import (
     REASON_ABOVE_HORIZON,
     REASON_EXTRAPOLATED,
@@ -36,15 +36,9 @@ from fuzzyh_batch.types import (
 
 
 class RailGaugeParams(StageParams):
-    calibration: InputPath | None = Field(
+    calibration: CalibrationFile | None = Field(
         None, description="calibration file: its rail marks give the gauge-to-distance law and the gauge where the frame has no rails"
     )
-    @field_validator("calibration")
-    @classmethod
-    def _readable(cls, value, info: ValidationInfo):
-        check_calibration(value, info)
-        return value
-
     focal_px: float | None = Field(None, gt=0, description="focal length, pixels: d = focal_px * gauge_m / gauge_px (default: fitted to the marks)")
     gauge_m: float | None = Field(None, gt=0, description="distance between the rails, metres (default: the calibration's, else 1.435)")
     use_frame_rails: bool = Field(True, description="measure the gauge on the frame's rails where they are found")
