@@ -191,7 +191,7 @@ def _stage(registry: Registry, kind: str, item: Any, where: str, source: str, co
     name = item.get("name", use)
     if not isinstance(name, str) or not name.strip():
         raise PipelineError(f"{source}: {where} ({use}): key 'name' must be a non-empty string, not {_show(name)}")
-    label = f"{where} ({use})" if where == name or name == use else f"{where} ({use} {name!r})"
+    label = f"{where} ({use})" if name == use else f"{where} ({use} {name!r})"
     params = {k: v for k, v in item.items() if k not in ("use", "name")}
     try:
         model = spec.params.model_validate(params, context=context)

@@ -64,30 +64,27 @@ def discover_recordings(pipeline: Pipeline) -> list[RecordingRef]:
     """Expand the pipeline's inputs (files, folders, globs) into recordings, through the
     reader's own idea of what a recording is (a video file, a bag folder, a folder of frames)."""
     reader = pipeline.reader.build()
-    refs: list[RecordingRef] = []
     if not pipeline.inputs and hasattr(reader, "default_recordings"):
-        paths = [(p, None) for p in reader.default_recordings()]
+        paths = [Path(p) for p in reader.default_recordings()]  # e.g. a synthetic scenario
     else:
-        paths = []
         # a reader whose recording may be a glob (a sequence of frame files) takes it whole
         whole_globs = getattr(reader, "accepts_globs", False)
+        paths = []
         for text in pipeline.inputs:
             matches = sorted(glob.glob(text, recursive=True)) if is_glob(text) and not whole_globs else [text]
-            paths.extend((Path(m), text) for m in matches)
+            paths.extend(Path(m) for m in matches)
+    refs: list[RecordingRef] = []
     seen: set[Path] = set()
-    for path, _text in paths:
+    for path in paths:
         try:
-            found = reader.recordings(path) if path is not None else [None]
+            found = [Path(rec) for rec in reader.recordings(path)]
         except FuzzyhError as exc:
-            found = []
             refs.append(RecordingRef(recording_id(path), path, f"{pipeline.reader.where}: {exc}"))
+            continue
         for rec in found:
-            key = Path(rec).absolute() if rec is not None else None
-            if key is not None and key in seen:
-                continue
-            if key is not None:
-                seen.add(key)
-            refs.append(RecordingRef(recording_id(rec) if rec is not None else pipeline.name, None if rec is None else Path(rec)))
+            if rec.absolute() not in seen:
+                seen.add(rec.absolute())
+                refs.append(RecordingRef(recording_id(rec), rec))
     return _unique_ids(refs)
 
 
