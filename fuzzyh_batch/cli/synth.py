@@ -23,7 +23,7 @@ from fuzzyh_batch.synth.scenario import load_scenario, shipped_scenarios
     multiple=True,
     type=click.Choice(FORMATS),
     help="Write only these outputs (repeatable): video (MP4), mkv (lossless FFV1 video), mcap (ROS 2 bag), "
-    "bag (ROS 1), truth (truth.csv), marks (marks.yaml), preview (first frame with rails, marks and boxes, PNG). "
+    "bag (ROS 1), truth (truth.csv and camera.csv), marks (marks.yaml), preview (first frame with rails, marks and boxes, PNG). "
     "Default: " + ", ".join(DEFAULT_FORMATS) + ".",
 )
 @click.option("--topic", default=DEFAULT_TOPIC, show_default=True, help="Image topic in the bags.")
@@ -31,7 +31,9 @@ from fuzzyh_batch.synth.scenario import load_scenario, shipped_scenarios
 def synth(ctx, scenario, output, duration, seed, formats, topic):
     """Render SCENARIO (a shipped scenario name or a scenario YAML file) into the folder given by
     -o: an MP4 video, a ROS 2 bag (MCAP) and a ROS 1 bag of sensor_msgs/Image, truth.csv (every
-    person in every frame: distance, box, foot point), marks.yaml (rail marks for calibration),
+    person in every frame: distance, box, foot point, the frame's pitch offset), camera.csv (every
+    frame: where the camera is along the track, its pitch offset), marks.yaml (rail marks for
+    calibration; on a train, those of the camera as mounted, over a level straight track),
     a preview of the first frame with the truth drawn on it, and the scenario as rendered
     (scenario.yaml)."""
     scn = load_scenario(scenario)
@@ -48,4 +50,6 @@ def synth(ctx, scenario, output, duration, seed, formats, topic):
     click.echo(f"{scn.name}: {renderer.frame_count} frames {renderer.width}x{renderer.height} at {renderer.fps:g} fps -> {output}")
     for fmt in formats:
         click.echo(f"  {names[fmt]}")
+    if "camera" in paths:
+        click.echo(f"  {paths['camera'].name}")
     click.echo(f"  {paths['scenario'].name}")

@@ -10,6 +10,9 @@ their true sub-pixel coverage instead of being rounded to whole pixels.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import cv2
 import numpy as np
 
 from fuzzyh_batch.synth.camera import Camera
@@ -66,6 +69,10 @@ def _derivative(values: np.ndarray, axis: int) -> np.ndarray:
     return np.where(np.isfinite(out), out, 0.0)
 
 
+BALLAST_WAVELENGTHS = (0.7, 1.1, 1.7)
+SLEEPER_PHASES = 60  # sleeper coverage tabulated every spacing / 60 (1 cm) of shift
+
+
 class TextureWaves:
     """A few plane waves of temperature over the terrain, low-passed by each pixel's footprint."""
 
@@ -89,16 +96,57 @@ class TextureWaves:
             out[seen] += amp * damp[seen] * np.cos(w * (fl * l[seen] + fs * s[seen]) + ph)
         return out
 
+    def quadratures(self, l, s, dl_du, dl_dv, ds_du, ds_dv) -> np.ndarray:
+        """(C_1..C_n, S_1..S_n) stacked, (2 waves, ...): the texture of the scene shifted by x
+        along the track is ``sum_k C_k cos(b_k x) - S_k sin(b_k x)`` with ``b =
+        self.shift_rates`` (each wave is a cosine whose phase grows linearly along the track)."""
+        w = 2 * np.pi
+        c, q = [], []
+        for fl, fs, ph, amp in zip(self.fl, self.fs, self.phase, self.amp):
+            gu = w * (fl * dl_du + fs * ds_du)
+            gv = w * (fl * dl_dv + fs * ds_dv)
+            damp = amp * np.exp(-(gu * gu + gv * gv) / 24.0)
+            phase = w * (fl * l + fs * s) + ph
+            c.append(damp * np.cos(phase))
+            q.append(damp * np.sin(phase))
+        return np.array(c + q, dtype=np.float32)
 
-def render_background(scenario: Scenario, camera: Camera, track: Track, origin: tuple[float, float], size: tuple[int, int]):
-    """Apparent temperature (float32, degrees C) of each pixel of an ideal pinhole image of
-    ``camera`` whose pixel (0, 0) is at ideal image point ``origin`` and which has ``size``
-    (width, height)."""
+    @property
+    def shift_rates(self) -> np.ndarray:
+        return 2 * np.pi * self.fs
+
+    def shifted(self, quadratures: np.ndarray, shift: float) -> np.ndarray:
+        """The texture from :meth:`quadratures`, the scene shifted ``shift`` metres along the track."""
+        b = self.shift_rates * shift
+        weights = np.concatenate([np.cos(b), -np.sin(b)]).astype(np.float32)
+        return np.tensordot(weights, quadratures, axes=1)
+
+
+@dataclass(frozen=True)
+class SurfaceView:
+    """What one camera sees of the surface, per pixel of its ideal image: whether the centre ray
+    hits the surface, the track coordinates (l, s) there and their derivatives along the image
+    axes, the range, the sky behind and the share of each pixel below the horizon. Everything
+    the shading needs that depends on the camera's pose relative to the track alone."""
+
+    hit: np.ndarray
+    l0: np.ndarray  # 0 where the ray misses
+    s0: np.ndarray
+    dl_du: np.ndarray
+    dl_dv: np.ndarray
+    ds_du: np.ndarray
+    ds_dv: np.ndarray
+    range_m: np.ndarray  # 0 where the ray misses
+    sky: np.ndarray
+    ground_share: np.ndarray
+
+
+def surface_view(scenario: Scenario, camera: Camera, track: Track, origin: tuple[float, float], size: tuple[int, int]) -> SurfaceView:
+    """The :class:`SurfaceView` of an ideal pinhole image of ``camera`` whose pixel (0, 0) is at
+    ideal image point ``origin`` and which has ``size`` (width, height)."""
     width, height = size
     ox, oy = origin
     temps = scenario.scene.temperatures_c
-    tm = scenario.track
-    rng = np.random.default_rng([scenario.seed, 11])
     u = np.arange(width, dtype=np.float64) + ox
     v = np.arange(height, dtype=np.float64) + oy
     uu, vv = np.meshgrid(u, v)
@@ -114,22 +162,75 @@ def render_background(scenario: Scenario, camera: Camera, track: Track, origin: 
     # --- surface
     lf = np.where(hit, l, np.nan)
     sf = np.where(hit, s, np.nan)
-    dl_du, dl_dv = _derivative(lf, 1), _derivative(lf, 0)
-    ds_du, ds_dv = _derivative(sf, 1), _derivative(sf, 0)
-    l0 = np.where(hit, l, 0.0)
-    s0 = np.where(hit, s, 0.0)
+    return SurfaceView(
+        hit=hit,
+        l0=np.where(hit, l, 0.0),
+        s0=np.where(hit, s, 0.0),
+        dl_du=_derivative(lf, 1),
+        dl_dv=_derivative(lf, 0),
+        ds_du=_derivative(sf, 1),
+        ds_dv=_derivative(sf, 0),
+        range_m=np.where(hit, t * ray_len, 0.0),
+        sky=sky,
+        ground_share=_horizon_share(camera, track, hit, uu, vv),
+    )
+
+
+def render_background(scenario: Scenario, camera: Camera, track: Track, origin: tuple[float, float], size: tuple[int, int]):
+    """Apparent temperature (float32, degrees C) of each pixel of an ideal pinhole image of
+    ``camera`` whose pixel (0, 0) is at ideal image point ``origin`` and which has ``size``
+    (width, height)."""
+    return shade(scenario, surface_view(scenario, camera, track, origin, size))
+
+
+@dataclass(frozen=True)
+class _Bed:
+    """Where the track's materials lie across it (metres from the centre line)."""
+
+    half_ballast: float
+    half_sleeper: float
+    rails: tuple[tuple[float, float], tuple[float, float]]
+    widest: float
+
+    @classmethod
+    def of(cls, tm) -> "_Bed":
+        half_g, half_w = tm.gauge_m / 2.0, tm.rail_width_m / 2.0
+        half_b, half_s = tm.ballast_width_m / 2.0, tm.sleepers.length_m / 2.0
+        rails = ((-half_g - half_w, -half_g + half_w), (half_g - half_w, half_g + half_w))
+        return cls(half_b, half_s, rails, max(half_b, half_s, half_g + half_w))
+
+
+def _sleeper_coverage(tm, sn, su, sv):
+    sl = tm.sleepers
+    return trapezoid_coverage(
+        sn, su, sv, _periodic_antiderivative2, period=sl.spacing_m, width=sl.width_m, phase=(sl.spacing_m - sl.width_m) / 2.0
+    )
+
+
+def _track_bed(temps, bed, ballast_l, ballast_tex, track_s, sleeper_l, sleeper_s, rails_l):
+    """Surface temperatures on the track bed's pixels: the terrain's, then the ballast, the
+    sleepers and the rails over it, each by the share of the pixel it covers."""
+    bed = bed + ballast_l * track_s * (temps.ballast + ballast_tex - bed)
+    bed = bed + sleeper_l * sleeper_s * track_s * (temps.sleepers - bed)
+    return bed + np.clip(rails_l, 0, 1) * track_s * (temps.rails - bed)
+
+
+def shade(scenario: Scenario, view: SurfaceView) -> np.ndarray:
+    """Apparent temperature (float32, degrees C) of each pixel of a :class:`SurfaceView`."""
+    temps = scenario.scene.temperatures_c
+    tm = scenario.track
+    rng = np.random.default_rng([scenario.seed, 11])
+    hit, l0, s0 = view.hit, view.l0, view.s0
+    dl_du, dl_dv, ds_du, ds_dv = view.dl_du, view.dl_dv, view.ds_du, view.ds_dv
 
     value = temps.ground + TextureWaves(rng, scenario.scene.ground_texture_k)(l0, s0, dl_du, dl_dv, ds_du, ds_dv)
-    ballast_tex = TextureWaves(rng, 0.3 * scenario.scene.ground_texture_k, wavelengths=(0.7, 1.1, 1.7))
+    ballast_tex = TextureWaves(rng, 0.3 * scenario.scene.ground_texture_k, wavelengths=BALLAST_WAVELENGTHS)
 
     # the track's materials, only on the pixels whose footprint can reach the track bed
-    half_b = tm.ballast_width_m / 2.0
-    sl = tm.sleepers
-    half_g, half_w = tm.gauge_m / 2.0, tm.rail_width_m / 2.0
+    layout = _Bed.of(tm)
     reach_l = np.abs(dl_du) + np.abs(dl_dv)
     reach_s = np.abs(ds_du) + np.abs(ds_dv)
-    widest = max(half_b, sl.length_m / 2.0, half_g + half_w)
-    near = np.nonzero(hit & (np.abs(l0) - reach_l < widest) & (s0 - reach_s < tm.visible_length_m))
+    near = np.nonzero(hit & (np.abs(l0) - reach_l < layout.widest) & (s0 - reach_s < tm.visible_length_m))
     ln, sn = l0[near], s0[near]
     lu, lv, su, sv = dl_du[near], dl_dv[near], ds_du[near], ds_dv[near]
 
@@ -137,27 +238,152 @@ def render_background(scenario: Scenario, camera: Camera, track: Track, origin: 
         return trapezoid_coverage(ln, lu, lv, _interval_antiderivative2, lo=lo, hi=hi)
 
     track_s = trapezoid_coverage(sn, su, sv, _interval_antiderivative2, lo=-50.0, hi=tm.visible_length_m)
-    bed = value[near]
-    bed = bed + cov_l(-half_b, half_b) * track_s * (temps.ballast + ballast_tex(ln, sn, lu, lv, su, sv) - bed)
-    sleeper_s = trapezoid_coverage(
-        sn, su, sv, _periodic_antiderivative2, period=sl.spacing_m, width=sl.width_m, phase=(sl.spacing_m - sl.width_m) / 2.0
-    )
-    bed = bed + cov_l(-sl.length_m / 2, sl.length_m / 2) * sleeper_s * track_s * (temps.sleepers - bed)
-    rails = cov_l(-half_g - half_w, -half_g + half_w) + cov_l(half_g - half_w, half_g + half_w)
-    bed = bed + np.clip(rails, 0, 1) * track_s * (temps.rails - bed)
-    value[near] = bed
+    (a0, a1), (b0, b1) = layout.rails
+    value[near] = _track_bed(
+        temps, value[near], cov_l(-layout.half_ballast, layout.half_ballast), ballast_tex(ln, sn, lu, lv, su, sv), track_s,
+        cov_l(-layout.half_sleeper, layout.half_sleeper), _sleeper_coverage(tm, sn, su, sv), cov_l(a0, a1) + cov_l(b0, b1),
+    )  # fmt: skip
 
     # atmosphere: distant surface fades towards the air temperature
-    tau = np.exp(-np.where(hit, t * ray_len, 0.0) / scenario.scene.attenuation_length_m)
+    tau = np.exp(-view.range_m / scenario.scene.attenuation_length_m)
     value = value * tau + temps.atmosphere * (1.0 - tau)
 
-    ground_share = _horizon_share(camera, track, hit, uu, vv)
+    sky = view.sky
     # the share of ground in a pixel whose centre misses: take the surface value just below
     below = _fill_down(np.where(hit, value, np.nan))
     surface = np.where(hit, value, below)
     surface = np.where(np.isfinite(surface), surface, sky)
-    out = ground_share * surface + (1.0 - ground_share) * sky
+    out = view.ground_share * surface + (1.0 - view.ground_share) * sky
     return out.astype(np.float32)
+
+
+class ShiftingShader:
+    """Shades one :class:`SurfaceView` with the scene shifted along the track by any distance:
+    what a camera sees after moving that far along a track that looks the same from everywhere
+    (straight or one curve, one gradient). What does not depend on the shift is computed once:
+    the rails' and the bed's coverage across the track, the atmosphere, the horizon pixels, and
+    each texture wave as a pair of quadratures (a wave shifted along the track is a cosine of
+    shifted phase), and the sleepers' coverage at SLEEPER_PHASES shifts over one sleeper
+    spacing, each the first time it is needed (the pattern repeats; between two of them it is
+    interpolated linearly: 1 cm apart, a sleeper edge moves by a hundredth of a pixel). A call
+    costs the track end's coverage, the textures' sums, the sleepers' interpolation and the
+    compositing, in float32. With ``tabulate`` False (a view shaded once) the textures and the
+    sleepers are computed for the shift asked instead. Either way a shift always gives the
+    same pixels, whatever was shaded before."""
+
+    def __init__(self, scenario: Scenario, view: SurfaceView, tabulate: bool = True):
+        self.temps = scenario.scene.temperatures_c
+        tm = self.track_model = scenario.track
+        rng = np.random.default_rng([scenario.seed, 11])
+        self.waves = TextureWaves(rng, scenario.scene.ground_texture_k)
+        self.ballast_waves = TextureWaves(rng, 0.3 * scenario.scene.ground_texture_k, wavelengths=BALLAST_WAVELENGTHS)
+        self.hit = hit = view.hit
+        self.view = view
+        layout = _Bed.of(tm)
+        reach_l = np.abs(view.dl_du) + np.abs(view.dl_dv)
+        # every pixel that may reach the bed wherever the track ends (its end's coverage says where)
+        self.near = near = np.nonzero(hit & (np.abs(view.l0) - reach_l < layout.widest))
+        self.s_near, self.su, self.sv = view.s0[near], view.ds_du[near], view.ds_dv[near]
+        self.reach_s = np.abs(self.su) + np.abs(self.sv)
+        planes = (view.l0, view.s0, view.dl_du, view.dl_dv, view.ds_du, view.ds_dv)
+        ln, lu, lv = view.l0[near], view.dl_du[near], view.dl_dv[near]
+
+        def cov_l(lo, hi):
+            return trapezoid_coverage(ln, lu, lv, _interval_antiderivative2, lo=lo, hi=hi)
+
+        (a0, a1), (b0, b1) = layout.rails
+        self.ballast_l = cov_l(-layout.half_ballast, layout.half_ballast)
+        self.sleeper_l = cov_l(-layout.half_sleeper, layout.half_sleeper)
+        self.rails_l = cov_l(a0, a1) + cov_l(b0, b1)
+        # the sleepers only where their coverage across the track is not nil
+        self.on_sleepers = np.flatnonzero(self.sleeper_l > 0)
+        self.spacing = tm.sleepers.spacing_m
+        self.sleeper_phases: dict[int, np.ndarray] | None = {} if tabulate else None  # phase -> coverage
+        self.planes, self.near_planes = planes, tuple(p[near] for p in planes)
+        # shaded many times: each texture wave as its quadratures; once: the waves themselves
+        self.ballast_quadratures = self.ballast_waves.quadratures(*self.near_planes) if tabulate else None
+        self.quadratures = self.waves.quadratures(*planes) if tabulate else None
+        tau = np.exp(-view.range_m / scenario.scene.attenuation_length_m)
+        self.tau = tau.astype(np.float32)
+        self.haze = (self.temps.atmosphere * (1.0 - tau)).astype(np.float32)
+        self.sky = view.sky.astype(np.float32)
+        self.ground_share = view.ground_share.astype(np.float32)
+        self.sky_part = ((1.0 - view.ground_share) * view.sky).astype(np.float32)
+        # pixels whose centre misses but that are partly ground: the first hit below them
+        self.edge, self.edge_source = _edge_sources(hit, view.ground_share)
+
+    def __call__(self, s_shift: float) -> np.ndarray:
+        temps, tm, near = self.temps, self.track_model, self.near
+        value = self._texture(self.waves, self.quadratures, self.planes, s_shift)
+        value += np.float32(temps.ground)
+        ballast_tex = self._texture(self.ballast_waves, self.ballast_quadratures, self.near_planes, s_shift)
+        sn = self.s_near + s_shift
+        value[near] = _track_bed(
+            temps, value[near], self.ballast_l, ballast_tex, self._track_coverage(sn, tm.visible_length_m),
+            self.sleeper_l, self._sleepers(s_shift), self.rails_l,
+        )  # fmt: skip
+        value *= self.tau
+        value += self.haze
+        surface = np.where(self.hit, value, self.sky)
+        surface.flat[self.edge] = value.flat[self.edge_source]
+        surface *= self.ground_share
+        surface += self.sky_part
+        return surface
+
+    @staticmethod
+    def _texture(waves: "TextureWaves", quadratures, planes, s_shift: float) -> np.ndarray:
+        if quadratures is not None:
+            return waves.shifted(quadratures, s_shift)
+        l, s, *derivatives = planes
+        return waves(l, s + s_shift, *derivatives).astype(np.float32)
+
+    def _sleepers(self, s_shift: float) -> np.ndarray:
+        """Share of each bed pixel covered by sleepers, the scene shifted by ``s_shift``."""
+        k = self.on_sleepers
+        out = np.zeros(len(self.s_near), dtype=np.float32)
+        if self.sleeper_phases is None:
+            out[k] = _sleeper_coverage(self.track_model, self.s_near[k] + s_shift, self.su[k], self.sv[k])
+            return out
+        x = (s_shift % self.spacing) / self.spacing * SLEEPER_PHASES
+        i = min(int(x), SLEEPER_PHASES - 1)
+        f = np.float32(x - i)
+        a, b = self._sleeper_phase(i), self._sleeper_phase(i + 1)
+        out[k] = a + f * (b - a)
+        return out
+
+    def _sleeper_phase(self, i: int) -> np.ndarray:
+        """Sleeper coverage with the scene shifted by i / SLEEPER_PHASES of a spacing."""
+        got = self.sleeper_phases.get(i % SLEEPER_PHASES)
+        if got is None:
+            k, x = self.on_sleepers, (i % SLEEPER_PHASES) * self.spacing / SLEEPER_PHASES
+            got = _sleeper_coverage(self.track_model, self.s_near[k] + x, self.su[k], self.sv[k]).astype(np.float32)
+            self.sleeper_phases[i % SLEEPER_PHASES] = got
+        return got
+
+    def _track_coverage(self, sn: np.ndarray, end: float) -> np.ndarray:
+        """Share of each bed pixel on the track (from 50 m behind to its end): 1 or 0 but
+        where a pixel's footprint reaches an end."""
+        lo, hi = sn - self.reach_s, sn + self.reach_s
+        out = ((lo > -50.0) & (hi < end)).astype(np.float64)
+        partial = np.flatnonzero(~((hi <= -50.0) | (lo >= end)) & (out == 0.0))
+        out[partial] = trapezoid_coverage(
+            sn[partial], self.su[partial], self.sv[partial], _interval_antiderivative2, lo=-50.0, hi=end
+        )
+        return out
+
+
+def _edge_sources(hit: np.ndarray, ground_share: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Flat indices of the pixels that miss but are partly ground, and of the first hit pixel
+    below each (what :func:`_fill_down` takes); pixels with no hit below are left out."""
+    h, w = hit.shape
+    below = np.full(w, -1, dtype=np.int64)  # per column: the nearest hit row at or below
+    first_hit = np.empty((h, w), dtype=np.int64)
+    for i in range(h - 1, -1, -1):
+        below = np.where(hit[i], i, below)
+        first_hit[i] = below
+    edge = np.flatnonzero(~hit & (ground_share > 0) & (first_hit >= 0))
+    rows = first_hit.flat[edge]
+    return edge, rows * w + edge % w
 
 
 def _fill_down(values: np.ndarray) -> np.ndarray:

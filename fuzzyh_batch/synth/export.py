@@ -1,5 +1,5 @@
-"""Writing a rendered scenario to files: video, ROS 2 bag (MCAP), ROS 1 bag, truth.csv,
-marks.yaml. Each frame is rendered once and handed to every sink."""
+"""Writing a rendered scenario to files: video, ROS 2 bag (MCAP), ROS 1 bag, truth.csv and
+camera.csv, marks.yaml. Each frame is rendered once and handed to every sink."""
 
 from __future__ import annotations
 
@@ -15,10 +15,15 @@ from fuzzyh_batch.errors import FuzzyhError
 from fuzzyh_batch.synth.render import Renderer
 from fuzzyh_batch.types import Frame
 
-TRUTH_COLUMNS = ["recording", "frame", "timestamp_s", "object", "distance_m", "lateral_m", "x1", "y1", "x2", "y2", "foot_u", "foot_v"]
+TRUTH_COLUMNS = [
+    "recording", "frame", "timestamp_s", "object", "distance_m", "lateral_m", "x1", "y1", "x2", "y2", "foot_u", "foot_v",
+    "pitch_offset_px",
+]  # fmt: skip
+CAMERA_COLUMNS = ["recording", "frame", "timestamp_s", "chainage_m", "pitch_offset_px"]
 FORMATS = ("video", "mkv", "mcap", "bag", "truth", "marks", "preview")
 DEFAULT_FORMATS = ("video", "mcap", "bag", "truth", "marks", "preview")
 DEFAULT_TOPIC = "/thermal/image_raw"
+CAMERA_NAME = "camera.csv"  # written beside truth.csv
 FRAME_ID = "thermal_camera"
 # bag message times: this instant (2025-01-01T00:00:00Z) plus the frame's time in the recording
 BAG_EPOCH_NS = 1_735_689_600 * 1_000_000_000
@@ -29,24 +34,35 @@ class ExportError(FuzzyhError):
 
 
 class TruthCsv:
+    """truth.csv (every person in every frame, with the frame's pitch offset) and camera.csv
+    (every frame: where the camera is along the track and its pitch offset against the
+    calibration, so that a pitch estimate can be scored on frames without people too)."""
+
     def __init__(self, path: Path, renderer: Renderer, decimals: int = 4):
         self.renderer = renderer
         self.decimals = decimals
-        self._file = open(path, "w", newline="")
-        self._csv = csv.writer(self._file)
+        self._files = [open(path, "w", newline=""), open(path.with_name(CAMERA_NAME), "w", newline="")]
+        self._csv, self._camera = (csv.writer(f) for f in self._files)
         self._csv.writerow(TRUTH_COLUMNS)
+        self._camera.writerow(CAMERA_COLUMNS)
 
     def write(self, frame: Frame) -> None:
         d = self.decimals
-        for obj in self.renderer.truth(frame.index):
+        r = self.renderer
+        pitch = f"{r.pitch_offset_px(frame.index):.{d}f}"
+        stamp = f"{frame.timestamp_s:.6f}"
+        self._camera.writerow([frame.recording, frame.index, stamp, f"{r.chainage(frame.index):.{d}f}", pitch])
+        for obj in r.truth(frame.index):
             x1, y1, x2, y2 = obj.box
             self._csv.writerow(
-                [frame.recording, frame.index, f"{frame.timestamp_s:.6f}", obj.object_id, f"{obj.distance_m:.{d}f}", f"{obj.lateral_m:.{d}f}"]
+                [frame.recording, frame.index, stamp, obj.object_id, f"{obj.distance_m:.{d}f}", f"{obj.lateral_m:.{d}f}"]
                 + [f"{c:.{d}f}" for c in (x1, y1, x2, y2, obj.foot[0], obj.foot[1])]
+                + [pitch]
             )
 
     def close(self) -> None:
-        self._file.close()
+        for f in self._files:
+            f.close()
 
 
 class VideoFile:
@@ -216,6 +232,8 @@ def export(
     paths = {f: out_dir / names[f] for f in formats}
     for f, p in paths.items():
         _remove(p)
+    if "truth" in paths:
+        _remove(paths["truth"].with_name(CAMERA_NAME))
     if "marks" in paths:
         renderer.marks().save(paths["marks"])
     if "preview" in paths:
@@ -242,6 +260,8 @@ def export(
     finally:
         for sink in sinks:
             sink.close()
+    if "truth" in paths:
+        paths["camera"] = paths["truth"].with_name(CAMERA_NAME)
     scenario_copy = out_dir / "scenario.yaml"
     scenario_copy.write_text(yaml.safe_dump(renderer.scenario.model_dump(mode="json"), sort_keys=False))
     paths["scenario"] = scenario_copy

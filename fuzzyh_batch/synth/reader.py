@@ -21,7 +21,8 @@ from fuzzyh_batch.synth.scenario import Scenario, ScenarioError, load_scenario
 class SyntheticParams(StageParams):
     scenario: str = Field(
         "paper-site",
-        description="shipped scenario name (paper-site, angled-camera, hilly, night-noisy, curved) or path to a "
+        description="shipped scenario name (paper-site, angled-camera, hilly, night-noisy, curved, approach, "
+        "approach-hilly) or path to a "
         "scenario YAML file (relative to the pipeline file); used when the pipeline has no inputs",
     )
     duration_s: float | None = Field(None, gt=0, description="replaces the scenario's duration, seconds")

@@ -4,9 +4,10 @@ What is static is computed once: the scene as an ideal (undistorted) pinhole ima
 undisturbed camera, with a margin for vibration and distortion; the distortion remap tables; the
 fixed-pattern noise; a pool of temporal noise. A frame then costs one homography warp (when the
 camera vibrates: a pitch change is a pure rotation, hence a homography), one remap (when the lens
-distorts), the people (ray-cast on small patches), blur and noise. Everything random comes from
-the scenario's seed and the frame index, so frames are byte-identical and can be rendered in any
-order.
+distorts), the people (ray-cast on small patches), blur and noise. A camera on a moving train
+sees another scene in every frame: its background is shaded anew for each frame (see
+``ShiftingShader``), then warped for the vibration as a still camera's is. Everything random comes from the scenario's seed and the frame index, so frames are
+byte-identical and can be rendered in any order.
 """
 
 from __future__ import annotations
@@ -19,16 +20,18 @@ import cv2
 import numpy as np
 
 from fuzzyh_batch.calibration.marks import RailMark, RailMarks
-from fuzzyh_batch.synth.background import render_background
+from fuzzyh_batch.synth.background import ShiftingShader, render_background, surface_view
 from fuzzyh_batch.synth.camera import Camera, rotation_world_to_camera
 from fuzzyh_batch.synth.people import PlacedPerson, coverages, supersampling
 from fuzzyh_batch.synth.scenario import PersonModel, Scenario
 from fuzzyh_batch.synth.track import Track
+from fuzzyh_batch.synth.train import TrainPath
 from fuzzyh_batch.types import Frame, Rails
 
 KELVIN = 273.15
 CENTIKELVIN = 100.0  # 16-bit counts: 0.01 K per count, as radiometric cores' "TLinear" output
 CALIBRATION_DISTANCES = (400.0, 500.0, 600.0, 700.0, 800.0, 900.0, 950.0)
+SWAY_COMPONENTS = 8  # sinusoids summed into the random sway
 
 
 @dataclass(frozen=True)
@@ -61,12 +64,18 @@ class Renderer:
         fx, fy = cam.focal
         cx, cy = cam.principal_point
         rotation = rotation_world_to_camera(cam.pitch_deg, cam.yaw_deg, cam.roll_deg)
-        self.camera = Camera(fx, fy, cx, cy, cam.k1, cam.k2, np.array([cam.lateral_m, 0.0, cam.height_m]), rotation)
+        # the camera as calibrated: on its stand, or mounted on the train over a level straight track
+        self.mounted = Camera(fx, fy, cx, cy, cam.k1, cam.k2, np.array([cam.lateral_m, 0.0, cam.height_m]), rotation)
+        self.path = TrainPath(scenario, self.track) if scenario.train is not None else None
+        # a train at speed sees another scene in every frame; a standing one, one scene
+        self.moving = self.path is not None and scenario.train.speed_kmh > 0
+        self.camera = self._camera_at_chainage(self.chainage(0))
         self.width, self.height = cam.width, cam.height
         self.fps = float(cam.fps)
         self.frame_count = scenario.frame_count
         self.recording = scenario.name
         self._pitch = self._pitch_offsets()
+        self._roll = self._roll_offsets()
         self._rail_points: list[np.ndarray] | None = None
         self._patches: dict = {}  # (person, place, pitch offset) -> drawn patch: static people cost once
         self._placed: dict = {}  # (person, place) -> PlacedPerson
@@ -82,14 +91,47 @@ class Renderer:
     def timestamp_ns(self, index: int) -> int:
         return int(round(index * 1e9 / self.fps))
 
+    def chainage(self, index: int | None) -> float:
+        """Where along the track the camera of frame ``index`` is (None: at the start), metres:
+        0 for a still camera."""
+        if self.path is None:
+            return 0.0
+        return self.path.chainage(0.0 if index is None else index / float(self.scenario.camera.fps))
+
+    def _camera_at_chainage(self, chainage: float) -> Camera:
+        if self.path is None:
+            return self.mounted
+        position, rotation = self.path.pose(chainage)
+        m = self.mounted
+        return Camera(m.fx, m.fy, m.cx, m.cy, m.k1, m.k2, position, rotation)
+
     def camera_at(self, index: int) -> Camera:
-        """The camera of frame ``index`` (the undisturbed camera with that frame's pitch jitter)."""
+        """The camera of frame ``index``: where the train has taken it, with that frame's pitch
+        and roll jitter."""
+        base = self._camera_at_chainage(self.chainage(index)) if self.moving else self.camera
         delta = float(self._pitch[index]) if len(self._pitch) else 0.0
-        if delta == 0.0:
-            return self.camera
+        roll = float(self._roll[index]) if len(self._roll) else 0.0
+        if delta == 0.0 and roll == 0.0:
+            return base
         c, s = math.cos(delta), math.sin(delta)
         tilt = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])  # + = looking further down
-        return self.camera.with_rotation(tilt @ self.camera.rotation)
+        rotation = tilt @ base.rotation
+        if roll != 0.0:
+            c, s = math.cos(roll), math.sin(roll)
+            rotation = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]]) @ rotation  # + = clockwise from behind
+        return base.with_rotation(rotation)
+
+    def pitch_offset_px(self, index: int) -> float:
+        """How far frame ``index`` shows the scene below where its calibration puts it, pixels:
+        the row of the vanishing point of the rails under the camera, in this frame less in the
+        calibration (the camera on its stand, or mounted over a level straight track). + = the
+        scene appears lower (the camera pitched up), as ``Rails.pitch_offset_px``."""
+        ahead = self.track.tangent(self.chainage(index))
+        calibrated = np.array([0.0, 1.0, 0.0]) if self.path is not None else ahead  # level straight, or the scene itself
+        cam = self.camera_at(index)
+        v = cam.project(cam.position + 1e7 * ahead)[0, 1]
+        v_calibrated = self.mounted.project(self.mounted.position + 1e7 * calibrated)[0, 1]
+        return float(v - v_calibrated)
 
     def frame(self, index: int, *, people: bool = True) -> Frame:
         """Frame ``index``; ``people=False`` renders the empty scene (same noise)."""
@@ -107,9 +149,8 @@ class Renderer:
         """Every person visible in frame ``index``, nearest last."""
         self._check(index)
         cam = self.camera_at(index)
-        t = index / self.fps
         out = []
-        for pid, person, placed, (lat, dist) in self._people_at(t):
+        for pid, person, placed, (lat, dist) in self._people_at(index):
             box = placed.image_box(cam)
             if box is None:
                 continue
@@ -148,12 +189,17 @@ class Renderer:
         when None), clipped to the image and to the visible track, with a vertex about every
         ``step_px`` pixels along each rail; None when not visible."""
         cam = self.camera if index is None else self.camera_at(index)
-        if self._rail_points is None:  # the rails do not move: their world points are made once
-            s = self._rail_samples()
-            half = self.track.gauge_m / 2.0
-            self._rail_points = [self.track.to_world(np.full_like(s, x), s) for x in (-half, half)]
+        half = self.track.gauge_m / 2.0
+        if self.moving:  # sampled from where the camera is
+            s = self.chainage(index) + self._rail_samples(self.scenario.track.visible_length_m - self.chainage(index))
+            rail_points = [self.track.to_world(np.full_like(s, x), s) for x in (-half, half)]
+        else:
+            if self._rail_points is None:  # the rails do not move: their world points are made once
+                s = self._rail_samples(self.scenario.track.visible_length_m)
+                self._rail_points = [self.track.to_world(np.full_like(s, x), s) for x in (-half, half)]
+            rail_points = self._rail_points
         lines = []
-        for points in self._rail_points:
+        for points in rail_points:
             uv = cam.project(points)
             keep = self._visible_run(uv)
             if keep.sum() < 2:
@@ -161,8 +207,9 @@ class Renderer:
             lines.append(_decimate(uv[keep], step_px))
         return Rails(lines[0], lines[1], gauge_m=self.track.gauge_m)
 
-    def _rail_samples(self) -> np.ndarray:
-        end = self.scenario.track.visible_length_m
+    @staticmethod
+    def _rail_samples(end: float) -> np.ndarray:
+        """Distances from the camera along the track to sample the rails at, up to ``end``."""
         near = 1.0 / np.linspace(1.0 / 1.0, 1.0 / min(50.0, end), 400)
         far = np.arange(50.0, end, 0.25) if end > 50.0 else np.zeros(0)
         return np.unique(np.concatenate([near, far, [end]]))
@@ -170,18 +217,22 @@ class Renderer:
     def marks(self, distances=None) -> RailMarks:
         """Rail marks of the undisturbed camera: image points of both rails at known distances.
         Default: every 50 m from 50 m to the track's visible end plus 400, 500, ..., 950 m;
-        only marks whose both points are inside the image and in view."""
+        only marks whose both points are inside the image and in view.
+
+        On a train, the marks are those of its calibration: the camera as mounted, on the body
+        standing on a level straight track (the scene's own track moves under it)."""
+        camera, track = self._calibration_view()
         end = self.scenario.track.visible_length_m
         if distances is None:
             distances = sorted(set(np.arange(50.0, end + 1e-9, 50.0).tolist()) | {d for d in CALIBRATION_DISTANCES if d <= end})
         distances = np.asarray(sorted(float(d) for d in distances if 0 < d <= end))
         if len(distances) == 0:
             return RailMarks(image_size=self.image_size, gauge_m=self.track.gauge_m, marks=[])
-        half = self.track.gauge_m / 2.0
-        left = self.project(np.stack([np.full_like(distances, -half), distances, np.zeros_like(distances)], axis=1))
-        right = self.project(np.stack([np.full_like(distances, half), distances, np.zeros_like(distances)], axis=1))
+        half = track.gauge_m / 2.0
+        left = camera.project(track.to_world(np.full_like(distances, -half), distances))
+        right = camera.project(track.to_world(np.full_like(distances, half), distances))
         visible = self._visible_run(left, require_contiguous=False) & self._visible_run(right, require_contiguous=False)
-        visible &= self._unoccluded(distances)
+        visible &= self._unoccluded(distances, camera, track)
         marks = [
             RailMark(distance_m=float(d), left=(float(lp[0]), float(lp[1])), right=(float(rp[0]), float(rp[1])))
             for d, lp, rp, ok in zip(distances, left, right, visible)
@@ -190,19 +241,20 @@ class Renderer:
         return RailMarks(image_size=self.image_size, gauge_m=self.track.gauge_m, marks=marks)
 
     def project(self, xyz, index: int | None = None) -> np.ndarray:
-        """Track coordinates (N, 3): x across the track, y distance along it, z up from the track
-        surface -> (N, 2) image points of the undisturbed camera (or of frame ``index``);
-        NaN behind the camera."""
+        """Track coordinates (N, 3): x across the track, y distance along it from the camera,
+        z up from the track surface -> (N, 2) image points of the undisturbed camera at the
+        start (or of frame ``index``); NaN behind the camera."""
         xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
         cam = self.camera if index is None else self.camera_at(index)
-        return cam.project(self.track.to_world(xyz[:, 0], xyz[:, 1], xyz[:, 2]))
+        return cam.project(self.track.to_world(xyz[:, 0], xyz[:, 1] + self.chainage(index), xyz[:, 2]))
 
     def backproject(self, uv, index: int | None = None) -> np.ndarray:
-        """Image points (N, 2) -> (N, 2) track-surface coordinates (lateral, distance) where the
-        rays meet the surface; NaN where they do not (above the horizon)."""
+        """Image points (N, 2) -> (N, 2) track-surface coordinates (lateral, distance from the
+        camera) where the rays meet the surface; NaN where they do not (above the horizon)."""
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         cam = self.camera if index is None else self.camera_at(index)
         t, l, s = self.track.intersect(cam.position, cam.pixel_rays(uv[:, 0], uv[:, 1]))
+        s = s - self.chainage(index)
         return np.stack([np.where(np.isfinite(t), l, np.nan), np.where(np.isfinite(t), s, np.nan)], axis=1)
 
     def with_people(self, people) -> "Renderer":
@@ -255,10 +307,20 @@ class Renderer:
             keep[idx[starts[best]] : idx[ends[best]] + 1] = True
         return keep
 
-    def _unoccluded(self, distances: np.ndarray) -> np.ndarray:
+    def _calibration_view(self) -> tuple[Camera, Track]:
+        """The camera and track of the calibration: the scene itself for a still camera; for a
+        train, the mounted camera over a level straight track."""
+        if self.path is None:
+            return self.camera, self.track
+        tm = self.scenario.track
+        level = tm.model_copy(update={"profile": [tm.profile[0].model_copy(update={"grade_pct": 0.0})], "curve": None})
+        return self.mounted, Track(level)
+
+    @staticmethod
+    def _unoccluded(distances: np.ndarray, camera: Camera, track: Track) -> np.ndarray:
         """Whether the track centre at each distance is seen (no crest of the profile in front)."""
         s = 1.0 / np.linspace(1.0 / 2.0, 1.0 / max(float(distances.max()), 3.0), 2000)
-        uv = self.camera.project(self.track.to_world(np.zeros_like(s), s))
+        uv = camera.project(track.to_world(np.zeros_like(s), s))
         v = np.where(np.isfinite(uv[:, 1]), uv[:, 1], np.inf)
         v_at = np.interp(distances, s, v)
         min_before = np.array([v[s < d].min() if (s < d).any() else np.inf for d in distances])
@@ -266,30 +328,35 @@ class Renderer:
 
     # ------------------------------------------------------------------ people
 
-    def _people_at(self, t: float):
-        """(id, model, placed person, (lateral, distance)) of each person present at time t,
-        farthest first (the painter's order)."""
+    def _people_at(self, index: int):
+        """(id, model, placed person, (lateral, distance from the camera)) of each person
+        present in frame ``index``, farthest first (the painter's order)."""
+        t = index / self.fps
+        here = self.chainage(index)
+        camera_position = self.camera_at(index).position if self.moving else self.camera.position
         out = []
         for pid, person in zip(self.scenario.person_ids, self.scenario.people):
             where = _trajectory_at(person, t)
             if where is None:
                 continue
-            placed = self._placed.get((pid, where))
+            placed = None if self.moving else self._placed.get((pid, where))
             if placed is None:
                 foot = self.track.to_world(*where)
-                placed = PlacedPerson.facing(foot, self.camera.position, person.height_m, person.width_m)
-                if len(self._placed) > 4096:  # walkers: a new place every frame
-                    self._placed.clear()
-                self._placed[(pid, where)] = placed
-            out.append((pid, person, placed, where))
+                placed = PlacedPerson.facing(foot, camera_position, person.height_m, person.width_m)
+                if not self.moving:
+                    if len(self._placed) > 4096:  # walkers: a new place every frame
+                        self._placed.clear()
+                    self._placed[(pid, where)] = placed
+            out.append((pid, person, placed, (where[0], where[1] - here)))
         out.sort(key=lambda item: -item[3][1])
         return out
 
     def _draw_people(self, temps: np.ndarray, index: int) -> None:
         delta = float(self._pitch[index]) if len(self._pitch) else 0.0
         cam = self.camera_at(index)
-        present = self._people_at(index / self.fps)
-        keys = [(pid, where, delta) for pid, _, _, where in present]
+        present = self._people_at(index)
+        # a moving camera never sees a person the same way twice: its keys name the frame
+        keys = [(pid, where, delta, index if self.moving else None, float(self._roll[index]) if len(self._roll) else 0.0) for pid, _, _, where in present]
         missing = [(key, person, placed) for key, (_, person, placed, _) in zip(keys, present) if key not in self._patches]
         drawn_now = self._person_patches(cam, missing) if missing else {}
         patches = [drawn_now[key] if key in drawn_now else self._patches[key] for key in keys]
@@ -333,6 +400,9 @@ class Renderer:
     # ------------------------------------------------------------------ pixels
 
     def _pitch_offsets(self) -> np.ndarray:
+        """Pitch of each frame's camera against its mount, radians (+ = looking further down):
+        the sinusoid, the per-frame jitter and the sway. A frame's value depends on its time
+        alone, not on the recording's length."""
         vib = self.scenario.camera.vibration
         if not vib.active:
             return np.zeros(0)
@@ -340,12 +410,29 @@ class Renderer:
         t = np.arange(self.frame_count) / self.fps
         phase = rng.uniform(0, 2 * np.pi)
         jitter = np.clip(rng.standard_normal(self.frame_count), -4, 4) * vib.random_deg
-        return np.radians(vib.amplitude_deg * np.sin(2 * np.pi * vib.frequency_hz * t + phase) + jitter)
+        pitch = vib.amplitude_deg * np.sin(2 * np.pi * vib.frequency_hz * t + phase) + jitter
+        if vib.sway_deg > 0:
+            # a sum of sinusoids of random frequencies (a fifth of sway_hz to sway_hz) and
+            # phases: band-limited noise whose standard deviation is sway_deg
+            rng = np.random.default_rng([self.scenario.seed, 5])
+            freq = rng.uniform(0.2, 1.0, SWAY_COMPONENTS) * vib.sway_hz
+            phases = rng.uniform(0, 2 * np.pi, SWAY_COMPONENTS)
+            amplitude = vib.sway_deg * math.sqrt(2.0 / SWAY_COMPONENTS)
+            pitch = pitch + amplitude * np.sin(2 * np.pi * freq[None, :] * t[:, None] + phases[None, :]).sum(axis=1)
+        return np.radians(pitch)
+
+    def _roll_offsets(self) -> np.ndarray:
+        """Roll of each frame's camera against its mount, radians (+ = clockwise from behind)."""
+        vib = self.scenario.camera.vibration
+        if vib.roll_deg <= 0:
+            return np.zeros(0)
+        rng = np.random.default_rng([self.scenario.seed, 6])
+        return np.radians(np.clip(rng.standard_normal(self.frame_count), -4, 4) * vib.roll_deg)
 
     def _setup_background(self) -> None:
         cam, w, h = self.camera, self.width, self.height
         vib = self.scenario.camera.vibration
-        max_pitch = math.radians(vib.amplitude_deg + 4 * vib.random_deg)
+        max_pitch = math.radians(vib.amplitude_deg + 4 * vib.random_deg + 2 * vib.sway_deg + 4 * vib.roll_deg)
         margin = int(math.ceil(max_pitch * max(cam.fx, cam.fy))) + 3 if vib.active else 0
         if cam.distorted:
             # ideal-image positions of the output pixels: the canvas must hold all of them
@@ -360,18 +447,58 @@ class Renderer:
             ox, oy, cw, ch = -margin, -margin, w + 2 * margin, h + 2 * margin
             self._remap = None
         self._origin = (ox, oy)
-        self._canvas = render_background(self.scenario, cam, self.track, (ox, oy), (cw, ch))
+        self._canvas_size = (cw, ch)
+        self._canvas = None if self.moving else render_background(self.scenario, cam, self.track, (ox, oy), (cw, ch))
+        self._uniform_from = self._uniform_chainage()
+        self._shaders: dict = {}  # the uniform view's shader, shared by the copies with_people makes
+
+    def _uniform_chainage(self) -> float:
+        """Chainage from which on a moving camera sees the same view everywhere (the scene only
+        shifted along the track): the train is past the last gradient change and the curve's
+        start. -inf for a straight track of one gradient; inf for a still camera."""
+        if not self.moving:
+            return math.inf
+        tm = self.scenario.track
+        changes = [seg.from_m for seg in tm.profile[1:]] + ([tm.curve.start_m] if tm.curve is not None else [])
+        return max(changes) + self.scenario.train.bogie_spacing_m + 1.0 if changes else -math.inf
+
+    def _moving_canvas(self, index: int, base: Camera) -> np.ndarray:
+        """The scene as a moving camera without its vibration sees it in frame ``index``: once
+        the track looks the same from everywhere, one view of it shifted along the track;
+        before, the view of this very pose."""
+        here = self.chainage(index)
+        size, origin = self._canvas_size, self._origin
+        if here < self._uniform_from:
+            # this pose's own view; the last few kept (a frame is often drawn with and without people)
+            recent = self._shaders.setdefault("recent", {})
+            if index not in recent:
+                if len(recent) >= 2:
+                    recent.pop(next(iter(recent)))
+                view = surface_view(self.scenario, base, self.track, origin, size)
+                recent[index] = ShiftingShader(self.scenario, view, tabulate=False)(0.0)
+            return recent[index].copy()
+        reference = max(self._uniform_from, self.chainage(0))  # fixed: frames come in any order
+        shader = self._shaders.get("uniform")
+        if shader is None:
+            view = surface_view(self.scenario, self._camera_at_chainage(reference), self.track, origin, size)
+            shader = self._shaders["uniform"] = ShiftingShader(self.scenario, view)
+        return shader(here - reference)
 
     def _background(self, index: int) -> np.ndarray:
         """The empty scene as the camera of frame ``index`` sees it (float32, a fresh array)."""
         canvas, (ox, oy) = self._canvas, self._origin
         delta = float(self._pitch[index]) if len(self._pitch) else 0.0
+        roll = float(self._roll[index]) if len(self._roll) else 0.0
         w, h = self.width, self.height
-        if delta != 0.0:
-            cam = self.camera
+        base = self.camera
+        if self.moving:
+            base = self._camera_at_chainage(self.chainage(index))
+            canvas = self._moving_canvas(index, base)
+        if delta != 0.0 or roll != 0.0:
+            cam = base
             K = cam.K
             shift = np.array([[1.0, 0.0, -ox], [0.0, 1.0, -oy], [0.0, 0.0, 1.0]])
-            rotation = self.camera.rotation @ self.camera_at(index).rotation.T  # frame camera -> base camera
+            rotation = base.rotation @ self.camera_at(index).rotation.T  # frame camera -> base camera
             if self._remap is None:
                 # output pixel -> ray in frame camera -> base camera -> canvas pixel
                 M = shift @ K @ rotation @ np.linalg.inv(K)

@@ -26,15 +26,21 @@ class _Model(BaseModel):
 
 
 class Vibration(_Model):
-    """Pitch jitter of the camera: a sinusoid plus white per-frame jitter."""
+    """How the camera shakes on its mount: pitch as a sinusoid, a low-frequency random sway and
+    white per-frame jitter; roll as white per-frame jitter."""
 
     amplitude_deg: float = Field(0.0, ge=0, description="amplitude of the sinusoidal pitch oscillation, degrees")
     frequency_hz: float = Field(2.0, ge=0, description="frequency of the pitch oscillation, hertz")
     random_deg: float = Field(0.0, ge=0, description="standard deviation of random per-frame pitch jitter, degrees")
+    sway_deg: float = Field(
+        0.0, ge=0, description="standard deviation of a low-frequency random pitch sway (the body rocking on its springs), degrees"
+    )
+    sway_hz: float = Field(0.8, gt=0, description="highest frequency of the sway (its components lie between a fifth of it and it), hertz")
+    roll_deg: float = Field(0.0, ge=0, description="standard deviation of random per-frame roll jitter, degrees")
 
     @property
     def active(self) -> bool:
-        return self.amplitude_deg > 0 or self.random_deg > 0
+        return self.amplitude_deg > 0 or self.random_deg > 0 or self.sway_deg > 0 or self.roll_deg > 0
 
 
 class CameraModel(_Model):
@@ -161,7 +167,10 @@ class SceneModel(_Model):
 
 class Waypoint(_Model):
     t: float = Field(ge=0, description="time from the start of the recording, seconds")
-    distance_m: float = Field(gt=0, description="distance along the track from the camera, metres")
+    distance_m: float = Field(
+        gt=0, description="where along the track the person is (chainage from the track's start, where a still "
+        "camera stands): the distance from a still camera, metres"
+    )
     lateral_m: float = Field(0.0, description="offset from the track centre line, metres, + = right")
 
 
@@ -187,6 +196,24 @@ class PersonModel(_Model):
         return v
 
 
+class Train(_Model):
+    """The camera on a moving train: it runs along the track's centre line at a constant speed,
+    its body pitching and turning with the track (the chord between its bogies), the camera
+    mounted on it as ``camera`` says (height, lateral offset and angles against the track under
+    it)."""
+
+    speed_kmh: float = Field(0.0, ge=0, le=400, description="speed along the track, kilometres per hour")
+    start_m: float = Field(0.0, ge=0, description="where along the track (chainage) the camera is at the start, metres")
+    bogie_spacing_m: float = Field(
+        15.0, ge=0, description="distance between the bogies: the body lies along the chord from the rear one to the front one, "
+        "under the camera; 0: along the track's tangent at the camera, metres"
+    )
+
+    @property
+    def speed_m_s(self) -> float:
+        return self.speed_kmh / 3.6
+
+
 class Scenario(_Model):
     name: str = Field("", description="scenario name, also the recording id (default: the file name)")
     description: str = Field("", description="what the scenario shows")
@@ -196,6 +223,9 @@ class Scenario(_Model):
     track: TrackModel = Field(default_factory=TrackModel)
     scene: SceneModel = Field(default_factory=SceneModel)
     people: list[PersonModel] = Field(default_factory=list, description="people in the scene")
+    train: Train | None = Field(
+        None, description="the camera rides a train along the track (default: it stands still at the start of the track)"
+    )
 
     @model_validator(mode="after")
     def _ids(self):
@@ -203,6 +233,23 @@ class Scenario(_Model):
         if len(set(ids)) != len(ids):
             raise ValueError("people ids must be unique")
         return self
+
+    @model_validator(mode="after")
+    def _train_on_track(self):
+        if self.train is not None:
+            end = self.train.start_m + self.train.speed_m_s * self.duration_s
+            if end >= self.track.visible_length_m:
+                raise ValueError(
+                    f"train: the camera would run past the end of the track (at {end:.0f} m of "
+                    f"track.visible_length_m {self.track.visible_length_m:g} m)"
+                )
+        return self
+
+    def camera_chainage(self, t):
+        """Where along the track the camera is at time(s) t, metres (0 without a train)."""
+        if self.train is None:
+            return 0.0 * t
+        return self.train.start_m + self.train.speed_m_s * t
 
     @property
     def person_ids(self) -> list[int]:

@@ -89,6 +89,15 @@ class Track:
         # beyond the curve start the heading is psi; before, 0 (then psi = 0 and x = 0)
         return x, y, np.cos(psi), -np.sin(psi)
 
+    def tangent(self, distance) -> np.ndarray:
+        """Unit direction (..., 3) of the centre line at chainage s, in the direction of
+        increasing s (its heading in plan, rising with the gradient)."""
+        s = np.asarray(distance, dtype=np.float64)
+        _, _, nx, ny = self.centre_and_normal(self.h_of_s(s))
+        k = self.k[self._segment_of_s(s)]
+        d = np.stack([-ny, nx, k * np.ones_like(nx)], axis=-1)  # the normal points right of the heading
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
     def plan_to_track(self, X, Y):
         """Plan position -> (l, h): lateral offset and horizontal arc length of the nearest
         centre-line point."""
@@ -139,7 +148,12 @@ class Track:
             with np.errstate(divide="ignore", invalid="ignore"):
                 t = (z0 + k * (o[1] - h0) - o[2]) / (dz - k * dy)
                 if self.curved and k != 0.0:
-                    t = self._refine_curved(o, d, t, k, z0, h0)
+                    # only rays that meet the segment's plane ahead can meet its curved surface
+                    ahead = np.flatnonzero(np.isfinite(t) & (t > 0))
+                    flat_t, flat_d = t.reshape(-1), d.reshape(-1, 3)
+                    refined = np.full(flat_t.shape, np.nan)
+                    refined[ahead] = self._refine_curved(o, flat_d[ahead], flat_t[ahead], k, z0, h0)
+                    t = refined.reshape(t.shape)
                 px, py = o[0] + t * dx, o[1] + t * dy
                 _, h = self.plan_to_track(px, py)
                 ok = (t > 0) & (h >= lo) & (h < hi) & (h <= self.far_h)
@@ -149,13 +163,56 @@ class Track:
         l, h = self.plan_to_track(px, py)
         return t, l, self.s_of_h(h)
 
-    def _refine_curved(self, o, d, t, k, z0, h0, iterations: int = 6):
-        # Newton on f(t) = z_ray(t) - z_surface(h(t)); the surface is nearly flat so it converges fast
-        eps = 1e-3
+    def _refine_curved(self, o, d, t, k, z0, h0, iterations: int = 4):
+        """t where rays meet the (curved) surface of gradient k through (h0, z0): Newton on
+        f(t) = z_ray(t) - z_surface(h(t)) from the plane's t (in the curve h is the curve
+        start's h plus R times the angle about the curve's centre, so dh/dt is analytic). Rays
+        on which it does not converge (grazing the surface near the horizon) get the first
+        root along the ray, bracketed on a geometric grid and bisected."""
+        t = np.array(t, dtype=np.float64, copy=True)
+        dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
         for _ in range(iterations):
-            _, h = self.plan_to_track(o[0] + t * d[..., 0], o[1] + t * d[..., 1])
-            _, h2 = self.plan_to_track(o[0] + (t + eps) * d[..., 0], o[1] + (t + eps) * d[..., 1])
-            f = o[2] + t * d[..., 2] - z0 - k * (h - h0)
-            df = d[..., 2] - k * (h2 - h) / eps
-            t = t - f / df
+            h, dh = self._curved_h(o, dx, dy, t)
+            t = t - (o[2] + t * dz - z0 - k * (h - h0)) / (dz - k * dh)
+        h, _ = self._curved_h(o, dx, dy, t)
+        scale = np.maximum(np.abs(t), 1.0) * np.sqrt(dx * dx + dy * dy + dz * dz)
+        with np.errstate(invalid="ignore"):
+            bad = ~(np.abs(o[2] + t * dz - z0 - k * (h - h0)) <= 1e-9 * scale)
+        if bad.any():
+            t[bad] = self._first_root(o, d[bad], k, z0, h0)
         return t
+
+    def _curved_h(self, o, dx, dy, t):
+        """h of the nearest centre-line point along rays at t, and dh/dt."""
+        R, hc = self.curve_radius, self.curve_h
+        px, py = o[0] + t * dx, o[1] + t * dy
+        rx, ry = (px - R) / R, (py - hc) / R
+        in_curve = py > hc
+        h = np.where(in_curve, hc + R * np.arctan2(ry, -rx), py)
+        dh = np.where(in_curve, (ry * dx - rx * dy) / (rx * rx + ry * ry), dy)
+        return h, dh
+
+    def _first_root(self, o, d, k, z0, h0, samples: int = 48, steps: int = 40):
+        """The first t > 0 where each ray (N, 3) goes below the surface, NaN if it does not
+        within the terrain: a sign change on a geometric grid of t, then bisection."""
+        n = len(d)
+        if n == 0:
+            return np.zeros(0)
+        grid = np.geomspace(0.1, 4.0 * self.far_h, samples)
+        dx, dy, dz = d[:, 0:1], d[:, 1:2], d[:, 2:3]
+
+        def f(tt):
+            h, _ = self._curved_h(o, dx, dy, tt)
+            return o[2] + tt * dz - z0 - k * (h - h0)
+
+        values = f(np.broadcast_to(grid, (n, samples)))
+        below = values <= 0
+        first = np.argmax(below, axis=1)
+        found = below[np.arange(n), first] & (first > 0)
+        lo = grid[np.maximum(first - 1, 0)][:, None]
+        hi = grid[first][:, None]
+        for _ in range(steps):
+            mid = 0.5 * (lo + hi)
+            above = f(mid) > 0
+            lo, hi = np.where(above, mid, lo), np.where(above, hi, mid)
+        return np.where(found, 0.5 * (lo + hi)[:, 0], np.nan)

@@ -36,12 +36,19 @@ def test_synth_writes_video_bags_truth_and_marks(tmp_path):
 
     with open(tmp_path / "truth.csv", newline="") as fh:
         rows = list(csv.reader(fh))
-    assert rows[0] == TRUTH_COLUMNS == "recording,frame,timestamp_s,object,distance_m,lateral_m,x1,y1,x2,y2,foot_u,foot_v".split(",")
+    header = "recording,frame,timestamp_s,object,distance_m,lateral_m,x1,y1,x2,y2,foot_u,foot_v,pitch_offset_px"
+    assert rows[0] == TRUTH_COLUMNS == header.split(",")
     body = rows[1:]
     assert len(body) == sum(len(r.truth(i)) for i in range(r.frame_count)) == 6 * 5
     first = r.truth(0)[0]
     assert body[0][:6] == ["hilly", "0", "0.000000", str(first.object_id), f"{first.distance_m:.4f}", f"{first.lateral_m:.4f}"]
     assert float(body[0][11]) == pytest.approx(first.foot[1], abs=1e-4)
+    # hilly's mount vibrates: each frame's pitch offset, in truth.csv and per frame in camera.csv
+    assert float(body[0][12]) == pytest.approx(r.pitch_offset_px(0), abs=1e-4) and abs(r.pitch_offset_px(0)) > 0.01
+    with open(tmp_path / "camera.csv", newline="") as fh:
+        camera = list(csv.reader(fh))
+    assert camera[0] == ["recording", "frame", "timestamp_s", "chainage_m", "pitch_offset_px"]
+    assert [float(row[4]) for row in camera[1:]] == pytest.approx([r.pitch_offset_px(i) for i in range(6)], abs=1e-4)
 
     marks = load_marks(tmp_path / "marks.yaml")
     assert marks.image_size == (640, 480) and {400.0, 950.0} <= set(marks.distances)
@@ -97,5 +104,5 @@ def test_unknown_scenario_is_a_one_line_error(tmp_path):
     result = CliRunner().invoke(cli, ["synth", "nowhere", "-o", str(tmp_path)])
     assert result.exit_code == 2
     assert result.output.strip().splitlines() == [
-        "error: unknown scenario 'nowhere': not a file, and the shipped scenarios are angled-camera, curved, hilly, night-noisy, paper-site"
+        "error: unknown scenario 'nowhere': not a file, and the shipped scenarios are angled-camera, approach, approach-hilly, curved, hilly, night-noisy, paper-site"
     ]
