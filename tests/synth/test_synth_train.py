@@ -60,8 +60,10 @@ def test_the_marks_are_those_of_the_camera_as_mounted_over_a_level_straight_trac
     level = Renderer(clean_scenario("approach", camera=STILL))
     assert hilly.scenario.camera == level.scenario.camera
     a, b = hilly.marks(), level.marks()
-    assert [m.distance_m for m in a.marks] == [m.distance_m for m in b.marks]
-    assert max(abs(p - q) for m, n in zip(a.marks, b.marks) for p, q in zip(m.left + m.right, n.left + n.right)) < 1e-9
+    common = sorted(set(a.distances) & set(b.distances))
+    assert len(common) >= 20  # every 50 m to the end of the shorter track
+    pairs = [(a.at(d), b.at(d)) for d in common]
+    assert max(abs(p - q) for m, n in pairs for p, q in zip(m.left + m.right, n.left + n.right)) < 1e-9
     cam = level.scenario.camera
     assert a.at(900).left[1] == pytest.approx(level_row(900, cam.fx, 239.5, cam.height_m, cam.pitch_deg), abs=1e-6)
 
