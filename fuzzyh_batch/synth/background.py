@@ -303,6 +303,8 @@ class ShiftingShader:
         # shaded many times: each texture wave as its quadratures; once: the waves themselves
         self.ballast_quadratures = self.ballast_waves.quadratures(*self.near_planes) if tabulate else None
         self.quadratures = self.waves.quadratures(*planes) if tabulate else None
+        self.attenuation_m = scenario.scene.attenuation_length_m
+        self._rail_band = None
         tau = np.exp(-view.range_m / scenario.scene.attenuation_length_m)
         self.tau = tau.astype(np.float32)
         self.haze = (self.temps.atmosphere * (1.0 - tau)).astype(np.float32)
@@ -312,7 +314,9 @@ class ShiftingShader:
         # pixels whose centre misses but that are partly ground: the first hit below them
         self.edge, self.edge_source = _edge_sources(hit, view.ground_share)
 
-    def __call__(self, s_shift: float) -> np.ndarray:
+    def __call__(self, s_shift: float, rails: bool = True) -> np.ndarray:
+        """The canvas with the scene shifted by ``s_shift`` metres; with ``rails`` False
+        without the rails (for :meth:`add_rails` after a warp)."""
         temps, tm, near = self.temps, self.track_model, self.near
         value = self._texture(self.waves, self.quadratures, self.planes, s_shift)
         value += np.float32(temps.ground)
@@ -320,7 +324,7 @@ class ShiftingShader:
         sn = self.s_near + s_shift
         value[near] = _track_bed(
             temps, value[near], self.ballast_l, ballast_tex, self._track_coverage(sn, tm.visible_length_m),
-            self.sleeper_l, self._sleepers(s_shift), self.rails_l,
+            self.sleeper_l, self._sleepers(s_shift), self.rails_l if rails else 0.0,
         )  # fmt: skip
         value *= self.tau
         value += self.haze
@@ -329,6 +333,60 @@ class ShiftingShader:
         surface *= self.ground_share
         surface += self.sky_part
         return surface
+
+    def add_rails(self, image: np.ndarray, to_canvas: np.ndarray, s_shift: float) -> np.ndarray:
+        """Draw the rails into ``image``, a picture whose pixel q sees what the view's pixel at
+        ``to_canvas @ q`` sees (a warp of the canvas for the camera's vibration): at each pixel
+        near the rails, the track coordinates and footprint are interpolated from the view at
+        that point and the rails' coverage computed there, exactly as for an unwarped view.
+        (Warping drawn rails instead would resample their sub-pixel edges, and a rail's edges
+        then move by a few hundredths of a pixel with the warp's phase: more than the finders'
+        precision, and more than a real camera's optics do.)"""
+        if self._rail_band is None:
+            self._rail_band = self._band()
+        h, w = image.shape
+        band = cv2.warpPerspective(self._rail_band, to_canvas, (w, h), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP)
+        rows, cols = np.nonzero(cv2.dilate(band, np.ones((3, 3), np.uint8)))
+        if not len(rows):
+            return image
+        q = np.stack([cols, rows, np.ones_like(rows)]).astype(np.float64)
+        p = to_canvas @ q
+        x, y = p[0] / p[2], p[1] / p[2]
+        v = self.view
+        inside = (x >= 0) & (y >= 0) & (x <= v.hit.shape[1] - 1.001) & (y <= v.hit.shape[0] - 1.001)
+        rows, cols, x, y = rows[inside], cols[inside], x[inside], y[inside]
+        j, i = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+        fx, fy = x - j, y - i
+        corners = ((i, j), (i, j + 1), (i + 1, j), (i + 1, j + 1))
+        weights = ((1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy)
+        ok = np.logical_and.reduce([v.hit[a, b] for a, b in corners])
+        rows, cols = rows[ok], cols[ok]
+
+        def at(plane):
+            return sum(wt[ok] * plane[a[ok], b[ok]] for wt, (a, b) in zip(weights, corners))
+
+        ln, lu, lv = at(v.l0), at(v.dl_du), at(v.dl_dv)
+        sn, su, sv = at(v.s0) + s_shift, at(v.ds_du), at(v.ds_dv)
+        (a0, a1), (b0, b1) = _Bed.of(self.track_model).rails
+        cover = trapezoid_coverage(ln, lu, lv, _interval_antiderivative2, lo=a0, hi=a1)
+        cover += trapezoid_coverage(ln, lu, lv, _interval_antiderivative2, lo=b0, hi=b1)
+        end = self.track_model.visible_length_m
+        cover = np.clip(cover, 0, 1) * trapezoid_coverage(sn, su, sv, _interval_antiderivative2, lo=-50.0, hi=end)
+        tau = np.exp(-at(v.range_m) / self.attenuation_m)
+        # the bed's apparent temperature there becomes the rails' by their share of the pixel
+        target = tau * self.temps.rails + self.temps.atmosphere * (1.0 - tau)
+        seen = image[rows, cols]
+        image[rows, cols] = seen + cover * (target - seen)
+        return image
+
+    def _band(self) -> np.ndarray:
+        """uint8 mask of the view's pixels whose footprint reaches a rail (a margin of a pixel
+        beyond), where the track's surface fills the pixel."""
+        v = self.view
+        half_g, half_w = self.track_model.gauge_m / 2.0, self.track_model.rail_width_m / 2.0
+        reach = 2.0 * (np.abs(v.dl_du) + np.abs(v.dl_dv))
+        band = v.hit & (v.ground_share >= 1.0) & (np.abs(np.abs(v.l0) - half_g) < half_w + reach)
+        return band.astype(np.uint8)
 
     @staticmethod
     def _texture(waves: "TextureWaves", quadratures, planes, s_shift: float) -> np.ndarray:

@@ -462,54 +462,65 @@ class Renderer:
         changes = [seg.from_m for seg in tm.profile[1:]] + ([tm.curve.start_m] if tm.curve is not None else [])
         return max(changes) + self.scenario.train.bogie_spacing_m + 1.0 if changes else -math.inf
 
-    def _moving_canvas(self, index: int, base: Camera) -> np.ndarray:
-        """The scene as a moving camera without its vibration sees it in frame ``index``: once
-        the track looks the same from everywhere, one view of it shifted along the track;
-        before, the view of this very pose."""
+    def _moving_shader(self, index: int, base: Camera) -> tuple[ShiftingShader, float]:
+        """The shader of a moving camera's frame without its vibration, and the shift to shade
+        it with: once the track looks the same from everywhere, one view shifted along the
+        track; before, the view of this very pose (the last few kept: a frame is often drawn
+        with and without people)."""
         here = self.chainage(index)
         size, origin = self._canvas_size, self._origin
         if here < self._uniform_from:
-            # this pose's own view; the last few kept (a frame is often drawn with and without people)
             recent = self._shaders.setdefault("recent", {})
             if index not in recent:
                 if len(recent) >= 2:
                     recent.pop(next(iter(recent)))
                 view = surface_view(self.scenario, base, self.track, origin, size)
-                recent[index] = ShiftingShader(self.scenario, view, tabulate=False)(0.0)
-            return recent[index].copy()
+                recent[index] = ShiftingShader(self.scenario, view, tabulate=False)
+            return recent[index], 0.0
         reference = max(self._uniform_from, self.chainage(0))  # fixed: frames come in any order
         shader = self._shaders.get("uniform")
         if shader is None:
             view = surface_view(self.scenario, self._camera_at_chainage(reference), self.track, origin, size)
             shader = self._shaders["uniform"] = ShiftingShader(self.scenario, view)
-        return shader(here - reference)
+        return shader, here - reference
 
     def _background(self, index: int) -> np.ndarray:
-        """The empty scene as the camera of frame ``index`` sees it (float32, a fresh array)."""
-        canvas, (ox, oy) = self._canvas, self._origin
-        delta = float(self._pitch[index]) if len(self._pitch) else 0.0
-        roll = float(self._roll[index]) if len(self._roll) else 0.0
-        w, h = self.width, self.height
-        base = self.camera
+        """The empty scene as the camera of frame ``index`` sees it (float32, a fresh array): the
+        canvas of the camera without its vibration, warped by the vibration's rotation (a pure
+        rotation: a homography), remapped when the lens distorts. A moving camera's canvas is
+        shaded for the frame without the rails, which are drawn after the warp, exactly where
+        each pixel of the warped picture looks."""
+        (ox, oy), w, h = self._origin, self.width, self.height
         if self.moving:
             base = self._camera_at_chainage(self.chainage(index))
-            canvas = self._moving_canvas(index, base)
+            shader, shift = self._moving_shader(index, base)
+            canvas = shader(shift, rails=False)
+        else:
+            base, shader, shift, canvas = self.camera, None, 0.0, self._canvas
+        origin = np.array([[1.0, 0.0, -ox], [0.0, 1.0, -oy], [0.0, 0.0, 1.0]])  # image point -> canvas pixel
+        delta = float(self._pitch[index]) if len(self._pitch) else 0.0
+        roll = float(self._roll[index]) if len(self._roll) else 0.0
         if delta != 0.0 or roll != 0.0:
-            cam = base
-            K = cam.K
-            shift = np.array([[1.0, 0.0, -ox], [0.0, 1.0, -oy], [0.0, 0.0, 1.0]])
+            K = base.K
             rotation = base.rotation @ self.camera_at(index).rotation.T  # frame camera -> base camera
+            flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
             if self._remap is None:
                 # output pixel -> ray in frame camera -> base camera -> canvas pixel
-                M = shift @ K @ rotation @ np.linalg.inv(K)
-                return cv2.warpPerspective(canvas, M, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE)
-            M = shift @ K @ rotation @ np.linalg.inv(K) @ np.linalg.inv(shift)
-            canvas = cv2.warpPerspective(
-                canvas, M, (canvas.shape[1], canvas.shape[0]), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE
-            )
+                to_canvas = origin @ K @ rotation @ np.linalg.inv(K)
+                picture = cv2.warpPerspective(canvas, to_canvas, (w, h), flags=flags, borderMode=cv2.BORDER_REPLICATE)
+            else:  # a canvas still: the remap reads it
+                to_canvas = origin @ K @ rotation @ np.linalg.inv(K) @ np.linalg.inv(origin)
+                size = (canvas.shape[1], canvas.shape[0])
+                picture = cv2.warpPerspective(canvas, to_canvas, size, flags=flags, borderMode=cv2.BORDER_REPLICATE)
+        elif self._remap is None:
+            to_canvas, picture = origin, canvas[-oy : -oy + h, -ox : -ox + w].copy()
+        else:
+            to_canvas, picture = np.eye(3), canvas
+        if shader is not None:  # the canvas was shaded for this frame: it may be drawn on
+            picture = shader.add_rails(picture, to_canvas, shift)
         if self._remap is not None:
-            return cv2.remap(canvas, self._remap[0], self._remap[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        return canvas[-oy : -oy + h, -ox : -ox + w].copy()
+            return cv2.remap(picture, self._remap[0], self._remap[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return picture
 
     def _setup_noise(self) -> None:
         cam = self.scenario.camera
