@@ -9,8 +9,10 @@ it; the first frame, a cold start from seeds, apart), frames with both rails fou
 |u error| on rows where the true gauge is >= 4 px, and the fraction of those rows covered.
 The static finder runs on the scenario's own marks.
 
-Last line: ``region_growing_ms=<a> hough_ms=<b>``, the median wall-clock milliseconds per
-frame over all scenarios' followed frames.
+Last line: ``region_growing_ms=<a> hough_ms=<b> pitch_ms=<c>``: the median wall-clock
+milliseconds per frame over all scenarios' followed frames of the two finders, and of the
+camera-motion estimate (fuzzyh_batch.motion: the pitch offset from the near rails, measured on
+region-growing's rails with the scenario's marks as calibration; it runs after any finder).
 
     /work/venv/bin/python benchmarks/bench_rails.py [--frames 120] [--repeats 3]
 """
@@ -24,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fuzzyh_batch.motion import GaugeLaw, MotionParams, RailPitch
 from fuzzyh_batch.plugins import get_registry
 from fuzzyh_batch.synth import Renderer, load_scenario
 
@@ -47,18 +50,25 @@ def errors(found, truth) -> tuple[float, float]:
     return (float(err[ok].mean()) if ok.any() else float("nan")), float(ok.mean())
 
 
-def run(make_finder, frames, truths, repeats):
+def run(make_finder, frames, truths, repeats, pitch=None):
     """Per-frame wall-clock and CPU milliseconds of the repeat with the lowest median (the
-    least disturbed by other processes), and the accuracy of the first repeat."""
-    best = None
+    least disturbed by other processes), the accuracy of the first repeat, and with ``pitch``
+    (a function making a fresh motion estimate) the milliseconds of the estimate on each
+    frame's rails, of the fastest repeat."""
+    best, pitch_best = None, None
     for r in range(repeats):
         finder = make_finder()
-        times, cpu, found, errs, cover = [], [], 0, [], []
+        meter = pitch() if pitch is not None else None
+        times, cpu, found, errs, cover, pitch_times = [], [], 0, [], [], []
         for frame, truth in zip(frames, truths):
             t0, c0 = time.perf_counter(), time.thread_time()
             rails = finder.find(frame)
             times.append((time.perf_counter() - t0) * 1e3)
             cpu.append((time.thread_time() - c0) * 1e3)
+            if meter is not None:
+                t0 = time.perf_counter()
+                meter.measure(rails)
+                pitch_times.append((time.perf_counter() - t0) * 1e3)
             if r == 0 and rails is not None:
                 found += 1
                 e, c = errors(rails, truth)
@@ -68,7 +78,9 @@ def run(make_finder, frames, truths, repeats):
             accuracy = (found, errs, cover)
         if best is None or np.median(times[1:]) < np.median(best[0][1:]):
             best = (times, cpu)
-    return best[0], best[1], accuracy
+        if pitch_times and (pitch_best is None or np.median(pitch_times[1:]) < np.median(pitch_best[1:])):
+            pitch_best = pitch_times
+    return best[0], best[1], accuracy, pitch_best
 
 
 def main() -> None:
@@ -77,6 +89,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="runs per finder and scenario; the fastest counts")
     args = ap.parse_args()
     tracked = {"region-growing": [], "hough": [], "static": []}
+    pitch_times = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in SCENARIOS:
             renderer = Renderer(load_scenario(name))
@@ -90,16 +103,23 @@ def main() -> None:
                 "hough": lambda: build("hough"),
                 "static": lambda: build("static", calibration=str(marks)),
             }
+            motion = MotionParams()
+            law = GaugeLaw.from_marks(renderer.marks(), motion.min_gauge_px)
             for fname, make in finders.items():
-                times, cpu, (found, errs, cover) = run(make, frames, truths, args.repeats)
+                pitch = (lambda: RailPitch(law, motion)) if fname == "region-growing" else None
+                times, cpu, (found, errs, cover), measured = run(make, frames, truths, args.repeats, pitch)
                 tracked[fname] += times[1:]
+                pitch_times += (measured or [])[1:]
                 print(
                     f"{fname:15s} {name:12s} {np.median(times[1:]):6.2f} ms/frame (cpu {np.median(cpu[1:]):5.2f}; "
                     f"first frame {times[0]:6.1f})  found {found}/{n}  "
                     f"mean |u error| {np.mean(errs) if errs else float('nan'):.3f} px  "
                     f"rows covered {np.mean(cover) if cover else 0.0:.3f}"
                 )
-    print(f"region_growing_ms={np.median(tracked['region-growing']):.2f} hough_ms={np.median(tracked['hough']):.2f}")
+    print(
+        f"region_growing_ms={np.median(tracked['region-growing']):.2f} hough_ms={np.median(tracked['hough']):.2f} "
+        f"pitch_ms={np.median(pitch_times):.3f}"
+    )
 
 
 if __name__ == "__main__":

@@ -175,6 +175,12 @@ class Rails:
     may continue them along the straight lines of their farthest part (and never past where
     those lines meet): a finder sets it where its rails end short of the track's real end
     (e.g. at people standing on it), so that objects just beyond are still judged.
+
+    ``pitch_offset_px`` is how far this frame's picture has moved vertically against the
+    calibration, in pixels: ``v_observed = v_calibrated + pitch_offset_px`` (+ = the scene
+    appears lower, the camera pitched up), so a foot row corrected for the camera's pitch is
+    ``v - pitch_offset_px``; None when unknown. ``pitch_reason`` says why it is None, or
+    ``held`` when it is the last frame's measurement kept (see fuzzyh_batch.motion).
     """
 
     left: np.ndarray
@@ -182,6 +188,8 @@ class Rails:
     gauge_m: float = 1.435
     clearance_m: float = 0.0
     reach_rows: float = 0.0
+    pitch_offset_px: float | None = None
+    pitch_reason: str | None = None
 
     def __post_init__(self):
         self.left = _sorted_polyline(self.left)

@@ -9,6 +9,7 @@ from pathlib import Path
 import click
 
 from fuzzyh_batch.errors import FuzzyhError
+from fuzzyh_batch.motion.pitch import MotionParams
 from fuzzyh_batch.params import describe_params
 from fuzzyh_batch.pipeline.model import TOP_LEVEL_DOCS
 from fuzzyh_batch.plugins.manager import KIND_TITLES, KINDS, get_registry
@@ -42,6 +43,7 @@ def pipeline_reference() -> str:
     ]
     lines += [f"| `{k}` | {_cell(v)} |" for k, v in TOP_LEVEL_DOCS.items()]
     lines += ["| `x-NAME` | ignored: room for the file's own values, e.g. `x-calibration: &cal calib.yaml` then `calibration: *cal` |"]
+    lines += ["", "## Motion (`motion:`)", "", MOTION_DOC, ""] + _parameter_table(MotionParams)
     for kind in KINDS:
         specs = [s for s in registry.stages(kind) if s.plugin.startswith(BUILT_IN_PREFIX)]
         lines += ["", f"## {KIND_TITLES[kind].capitalize()} (`{PIPELINE_KEY_OF_KIND[kind]}:`)", ""]
@@ -49,15 +51,26 @@ def pipeline_reference() -> str:
             lines.append("No built-in stage of this kind.")
         for spec in specs:
             lines += ["", f"### `{spec.name}`", "", spec.description, ""]
-            params = describe_params(spec.params)
-            if not params:
-                lines.append("No parameters.")
-                continue
-            lines += ["| parameter | type | default | description |", "|---|---|---|---|"]
-            for p in params:
-                default = "**required**" if p["required"] else f"`{json.dumps(p['default'])}`"
-                lines.append(f"| `{p['name']}` | {_cell(p['type'])} | {_cell(default)} | {_cell(p['description'])} |")
+            lines += _parameter_table(spec.params)
     return "\n".join(lines) + "\n"
+
+
+MOTION_DOC = (
+    "Not a stage: how the runner measures, after the rail finder (any finder), how far each frame's picture has "
+    "moved against the calibration (`pitch_offset_px`, on the frame's rails, in the csv and the mcap), which the "
+    "estimators with `compensate: rails` take off their foot rows. See docs/method.md (camera motion)."
+)
+
+
+def _parameter_table(model) -> list[str]:
+    params = describe_params(model)
+    if not params:
+        return ["No parameters."]
+    lines = ["| parameter | type | default | description |", "|---|---|---|---|"]
+    for p in params:
+        default = "**required**" if p["required"] else f"`{json.dumps(p['default'])}`"
+        lines.append(f"| `{p['name']}` | {_cell(p['type'])} | {_cell(default)} | {_cell(p['description'])} |")
+    return lines
 
 
 def command_reference() -> str:

@@ -25,6 +25,7 @@ from fuzzyh_batch.errors import CalibrationError, FuzzyhError, PipelineError
 from fuzzyh_batch.estimators.ground import CalibratedParams, check_calibration
 from fuzzyh_batch.fuzzy import FuzzyRule, FuzzySet, FuzzySystemError, FuzzyVariable, MamdaniEngine, MamdaniSystem
 from fuzzyh_batch.fuzzy.engine import row_offsets
+from fuzzyh_batch.motion.compensate import compensated_boxes, frame_offset
 from fuzzyh_batch.types import REASON_ABOVE_HORIZON, REASON_EXTRAPOLATED, Detections, DistanceEstimates, Frame, Rails
 
 NAME = "fuzzyh"
@@ -380,6 +381,7 @@ class FuzzyhEstimator:
         self.calibration = load_calibration(params.calibration)
         self.full, self.system, self.blend = components(params, self.calibration)
         self.engine = MamdaniEngine(self.system)
+        self.compensate = params.compensate
         blend = self.blend
         self.range_m = (float(blend.breaks[0]), float(blend.breaks[-1]))
         # Boxes (x1, y1, x2, y2) straight to the projected columns: the foot point is
@@ -421,7 +423,7 @@ class FuzzyhEstimator:
         return d, ok, seg, kd
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
-        xyxy = detections.xyxy
+        xyxy = compensated_boxes(detections.xyxy, frame_offset(rails, self.compensate))
         q = xyxy @ self._box_project
         q += self._box_offset(len(q))
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -3,7 +3,9 @@
 Every estimator that stands on the track plane follows one rule so that no wrong number reaches
 a writer: a foot point at or above the horizon, or behind the camera, gives NaN with reason
 ``above_horizon``; a distance outside the calibrated range is given with reason
-``extrapolated``; anything negative or non-finite left over becomes NaN (``invalid``).
+``extrapolated``; anything negative or non-finite left over becomes NaN (``invalid``). Each
+corrects its foot points for the frame's pitch offset (``compensate: rails``, see
+fuzzyh_batch.motion) when the frame's rails carry one.
 
 The calibration file is read when the pipeline is validated (so ``fuzzyh-batch validate``
 reports a broken one, or an unknown matrix name, before any frame is read) and cached by path
@@ -21,6 +23,7 @@ from pydantic import AfterValidator, Field, ValidationInfo
 
 from fuzzyh_batch.calibration import Calibration, load_calibration
 from fuzzyh_batch.errors import CalibrationError
+from fuzzyh_batch.motion.compensate import Compensated
 from fuzzyh_batch.params import InputPath, StageParams
 from fuzzyh_batch.types import REASON_ABOVE_HORIZON, REASON_EXTRAPOLATED, DistanceEstimates
 
@@ -60,12 +63,15 @@ CalibrationFile = Annotated[InputPath, AfterValidator(_readable_calibration)]
 """A calibration file parameter, read (and so checked) when the pipeline is validated."""
 
 
-class CalibratedParams(StageParams):
-    """Parameters of an estimator that needs a calibration file."""
-
+class _CalibrationFileParams(StageParams):
     calibration: CalibrationFile = Field(
         description="calibration file written by `fuzzyh-batch calibrate` (YAML), relative to the pipeline file"
     )
+
+
+class CalibratedParams(Compensated, _CalibrationFileParams):
+    """Parameters of an estimator that needs a calibration file (and stands on its track
+    plane, so corrects its foot points for the camera's pitch: ``compensate``)."""
 
 
 def plane_estimates(name: str, metres: np.ndarray, inside: np.ndarray) -> DistanceEstimates:

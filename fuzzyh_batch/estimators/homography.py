@@ -5,6 +5,7 @@ from __future__ import annotations
 from pydantic import Field, ValidationInfo, field_validator
 
 from fuzzyh_batch.estimators.ground import CalibratedParams, cached_calibration, check_calibration, plane_estimates
+from fuzzyh_batch.motion.compensate import compensated_feet, frame_offset
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, Rails
 
 
@@ -28,7 +29,8 @@ class HomographyEstimator:
     def __init__(self, params: HomographyParams):
         self.calibration = cached_calibration(params.calibration)
         self.matrix = self.calibration.matrix(params.matrix)
+        self.compensate = params.compensate
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
-        d = self.matrix.distance(detections.foot_points)
+        d = self.matrix.distance(compensated_feet(detections, frame_offset(rails, self.compensate)))
         return plane_estimates("homography", d, self.matrix.in_range(d))

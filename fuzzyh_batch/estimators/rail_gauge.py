@@ -7,7 +7,9 @@ up the camera's pitch and height (on a flat straight track d is exactly a / g + 
 
 The gauge at the foot row comes from the frame's rails when the rail finder found them at that
 row, else from the calibration's marks: g is linear in the image row on a flat track, so it is
-interpolated linearly between the marks (and extrapolated from the two end marks beyond them).
+interpolated linearly between the marks (and extrapolated from the two end marks beyond them),
+at the foot row corrected for the frame's pitch (``compensate``; the frame's own rails moved
+with the picture and need no correction).
 A gauge of zero or less is at or above the vanishing point: NaN, ``above_horizon``. Distances
 outside the marked distances are ``extrapolated``; with neither rails at that row nor a
 calibration, NaN with ``no_rails``.
@@ -23,7 +25,7 @@ from pydantic import Field, model_validator
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.errors import CalibrationError
 from fuzzyh_batch.estimators.ground import CalibrationFile, cached_calibration
-from fuzzyh_batch.params import StageParams
+from fuzzyh_batch.motion.compensate import Compensated, frame_offset
 from fuzzyh_batch.types import (
     REASON_ABOVE_HORIZON,
     REASON_EXTRAPOLATED,
@@ -35,7 +37,7 @@ from fuzzyh_batch.types import (
 )
 
 
-class RailGaugeParams(StageParams):
+class RailGaugeParams(Compensated):
     calibration: CalibrationFile | None = Field(
         None, description="calibration file: its rail marks give the gauge-to-distance law and the gauge where the frame has no rails"
     )
@@ -78,6 +80,7 @@ class RailGaugeEstimator:
             raise CalibrationError(f"{cal.source}: rail-gauge needs rail marks at two or more distances, or focal_px")
         self.gauge_m = params.gauge_m or (cal.gauge_m if cal else 1.435)
         self.use_frame_rails = params.use_frame_rails
+        self.compensate = params.compensate
         self.mark_gauge = MarkGauge(cal.marks) if marked else None
         self.range_m = (float(cal.marks.distances.min()), float(cal.marks.distances.max())) if marked else None
         if params.focal_px is not None:
@@ -89,12 +92,13 @@ class RailGaugeEstimator:
             (self.a, self.b), *_ = np.linalg.lstsq(design, self.mark_gauge.distances, rcond=None)
 
     def gauge_px(self, v: np.ndarray, rails: Rails | None) -> np.ndarray:
-        """Gauge at each row: the frame's rails where known there, else the marks' (NaN if neither)."""
+        """Gauge at each row: the frame's rails where known there (they moved with the picture),
+        else the marks' at the row corrected for the frame's pitch (NaN if neither)."""
         g = np.full(len(v), np.nan)
         if rails is not None and self.use_frame_rails:
             g = rails.gauge_px(v)
         if self.mark_gauge is not None:
-            g = np.where(np.isnan(g), self.mark_gauge(v), g)
+            g = np.where(np.isnan(g), self.mark_gauge(v - frame_offset(rails, self.compensate)), g)
         return g
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:

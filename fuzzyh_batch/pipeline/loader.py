@@ -17,6 +17,7 @@ import yaml
 from pydantic import ValidationError
 
 from fuzzyh_batch.errors import PipelineError
+from fuzzyh_batch.motion.pitch import MotionParams
 from fuzzyh_batch.params import BASE_DIR_KEY, nested_model
 from fuzzyh_batch.pipeline.model import (
     LIST_STAGE_KEYS,
@@ -135,6 +136,7 @@ def build_pipeline(
     if not output_path.is_absolute():
         output_path = base_dir / output_path
 
+    motion = _motion(data.get("motion"), stages["rails"], lists["estimators"], source, context)
     resolved_inputs = tuple(_resolve_input(p, base_dir) for p in inputs)
     pipeline = Pipeline(
         name=name,
@@ -147,6 +149,7 @@ def build_pipeline(
         estimators=tuple(lists["estimators"]),
         writers=tuple(lists["writers"]),
         output=output_path,
+        motion=motion,
         raw=data,
     )
     if check_files:
@@ -174,6 +177,25 @@ def _is_glob(text: str) -> bool:
 def _resolve_input(text: str, base_dir: Path) -> str:
     path = Path(text).expanduser()
     return str(path if path.is_absolute() else base_dir / path)
+
+
+def _motion(item: Any, rails: StageConfig | None, estimators: list[StageConfig], source: str, context: dict) -> MotionParams:
+    """The ``motion:`` section, its calibration defaulting to the rail finder's, else to the
+    first estimator's that compensates for the pitch."""
+    if item is None:
+        item = {}
+    if not isinstance(item, dict):
+        raise PipelineError(f"{source}: key 'motion' must be a mapping of its parameters, not {_show(item)}")
+    try:
+        motion = MotionParams.model_validate(item, context=context)
+    except ValidationError as exc:
+        raise PipelineError(f"{source}: motion: {_explain(exc, MotionParams)}") from None
+    if motion.pitch == "rails" and motion.calibration is None:
+        candidates = ([rails] if rails is not None else []) + [e for e in estimators if getattr(e.params, "compensate", None) == "rails"]
+        found = next((c.params.calibration for c in candidates if getattr(c.params, "calibration", None) is not None), None)
+        if found is not None:
+            motion = motion.model_copy(update={"calibration": found})
+    return motion
 
 
 def _stage(registry: Registry, kind: str, item: Any, where: str, source: str, context: dict) -> StageConfig:
@@ -250,7 +272,8 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str], source: str)
 
     Forms: ``reader.stride=2`` / ``detector.long_range.mode=tiles`` (single stages, nested keys
     by dots), ``estimators.fuzzyh.calibration=c.yaml`` or ``fuzzyh.calibration=c.yaml`` (an
-    estimator or writer by its name, or by its index), ``output=runs/2`` (top-level keys).
+    estimator or writer by its name, or by its index), ``motion.hold_frames=3`` (the motion
+    section), ``output=runs/2`` (top-level keys).
     Values are read as YAML scalars (``5``, ``true``, ``[1, 2]``).
     """
     data = copy.deepcopy(data)
@@ -292,6 +315,11 @@ def _override_target(data: dict, parts: list[str], text: str, source: str) -> tu
         if len(parts) < 2:
             raise PipelineError(f"--set {text!r}: name the {LIST_STAGE_KEYS[head]}, e.g. {head}.NAME.KEY=VALUE")
         return _find_in_list(data, head, parts[1], text, source), parts[2:]
+    if head == "motion" and len(parts) > 1:  # a section of parameters that is not a stage
+        section = data.get(head)
+        if not isinstance(section, dict):
+            section = data[head] = {}
+        return section, parts[1:]
     if head in TOP_LEVEL_KEYS and len(parts) == 1:
         return data, parts
     for list_key in LIST_STAGE_KEYS:  # an estimator or writer named directly

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from fuzzyh_batch.motion.pitch import MotionParams
 from fuzzyh_batch.params import StageParams
 from fuzzyh_batch.plugins.manager import StageSpec
 
@@ -18,6 +19,7 @@ TOP_LEVEL_DOCS = {
     "reader": "the reader stage: `{use: NAME, ...parameters}`; required",
     "detector": "the detector stage; required",
     "rails": "the rail finder stage; optional (without it `on_track` is empty)",
+    "motion": "how the camera's pitch is measured on the rails near it, per frame (`pitch_offset_px`, and what the estimators with `compensate: rails` correct their foot points by): `{pitch: rails, calibration: FILE, hold_frames: 5, ...}`; optional (default: measured whenever there is a rail finder and a calibration); see Motion below",
     "estimators": "list of distance estimators, all run on every detection; `name:` (default the `use` value) must be unique and names the CSV column `distance_<name>`",
     "writers": "list of writer stages (default `[{use: csv}]`)",
     "output": "output folder, relative to the pipeline file (default `out`); `--output` replaces it",
@@ -62,6 +64,7 @@ class Pipeline:
     estimators: tuple[StageConfig, ...]
     writers: tuple[StageConfig, ...]
     output: Path
+    motion: MotionParams = field(default_factory=MotionParams)
     raw: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -84,6 +87,7 @@ class Pipeline:
             "rails": None if self.rails is None else self.rails.to_dict(),
             "estimators": [e.to_dict() for e in self.estimators],
             "writers": [w.to_dict() for w in self.writers],
+            "motion": self.motion.model_dump(mode="json"),
             "output": str(self.output),
         }
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pydantic import Field
 
+from fuzzyh_batch.motion.pitch import PITCH_FROM_MARKS
 from fuzzyh_batch.params import InputPath
 from fuzzyh_batch.rails.common import RailFinderParams
 from fuzzyh_batch.rails.marks_rails import check_image_size, load_rail_marks, rails_from_marks
@@ -36,6 +37,7 @@ class StaticFinder:
             self._rails = rails_from_marks(
                 self.marks, frame.height, self.params.extend_to_bottom, clearance_m=self.params.clearance_m
             )
-        # A copy per frame: results of different frames never share arrays.
+        # A copy per frame: results of different frames never share arrays. Rails from marks
+        # were not measured in this frame: they say nothing of how the camera moved.
         r = self._rails
-        return Rails(r.left.copy(), r.right.copy(), gauge_m=r.gauge_m, clearance_m=r.clearance_m)
+        return Rails(r.left.copy(), r.right.copy(), gauge_m=r.gauge_m, clearance_m=r.clearance_m, pitch_reason=PITCH_FROM_MARKS)

@@ -11,7 +11,10 @@ from pathlib import Path
 import numpy as np
 
 from fuzzyh_batch.errors import FuzzyhError
-from fuzzyh_batch.writers.csv_writer import BASE_COLUMNS as RESULT_COLUMNS
+from fuzzyh_batch.writers.csv_writer import BASE_COLUMNS
+
+# what a results CSV must have (pitch_offset_px came later: older runs lack it)
+RESULT_COLUMNS = tuple(c for c in BASE_COLUMNS if c != "pitch_offset_px")
 
 TRUTH_COLUMNS = (
     "recording", "frame", "timestamp_s", "object", "distance_m", "lateral_m",

@@ -23,6 +23,7 @@ import numpy as np
 
 from fuzzyh_batch import __version__
 from fuzzyh_batch.errors import FuzzyhError
+from fuzzyh_batch.motion.pitch import RailPitch
 from fuzzyh_batch.pipeline.model import Pipeline, StageConfig
 from fuzzyh_batch.readers.common import is_glob, recording_id
 from fuzzyh_batch.runner.manifest import (
@@ -36,6 +37,16 @@ from fuzzyh_batch.runner.manifest import (
 from fuzzyh_batch.runner.outputs import AtomicOutputs
 from fuzzyh_batch.runner.progress import batch_bar, progress_enabled, recording_bar
 from fuzzyh_batch.types import DistanceEstimates, FrameResult, RecordingInfo
+
+
+@dataclass(frozen=True)
+class _Section:
+    """A part of the pipeline that is not a stage, as error messages name it."""
+
+    where: str
+
+
+MOTION_STAGE = _Section("motion")
 
 
 @dataclass(frozen=True)
@@ -130,6 +141,7 @@ def process_recording(pipeline: Pipeline, ref: RecordingRef, *, show_progress: b
     source = None
     frames = detections = 0
     bar = None
+    pitch = None
     try:
         reader = stage.build()
         detector_cfg, rails_cfg = pipeline.detector, pipeline.rails
@@ -146,6 +158,8 @@ def process_recording(pipeline: Pipeline, ref: RecordingRef, *, show_progress: b
         for cfg in pipeline.writers:
             stage = cfg
             writers.append((cfg, cfg.build()))
+        stage = MOTION_STAGE
+        pitch = _pitch_meter(pipeline)  # measures on the rail finder's rails, whichever finder it is
 
         stage = pipeline.reader
         source = reader.open(ref.path)
@@ -165,6 +179,9 @@ def process_recording(pipeline: Pipeline, ref: RecordingRef, *, show_progress: b
             if find is not None:
                 stage = rails_cfg
                 rails = find(frame)
+                if pitch is not None:
+                    stage = MOTION_STAGE
+                    pitch.frame(frame, rails)
                 if rails is not None:
                     last_rails = rails
             estimates: dict[str, DistanceEstimates] = {}
@@ -223,9 +240,21 @@ def process_recording(pipeline: Pipeline, ref: RecordingRef, *, show_progress: b
         entry["skipped_reasons"] = {str(k): int(v) for k, v in skipped.items()}
     entry["frames_read"] = frames
     entry["detections"] = detections
+    if pitch is not None:
+        entry["pitch"] = {str(k): int(v) for k, v in sorted(pitch.counts.items())}
     entry["seconds"] = round(time.perf_counter() - started, 3)
     entry["finished"] = now_iso()
     return entry
+
+
+def _pitch_meter(pipeline: Pipeline) -> RailPitch | None:
+    """A fresh pitch meter for a recording, when the pipeline measures the pitch: a rail
+    finder, ``motion.pitch: rails`` and a calibration (the motion section's, or by default the
+    rail finder's or a compensating estimator's)."""
+    motion = pipeline.motion
+    if pipeline.rails is None or motion.pitch != "rails" or motion.calibration is None:
+        return None
+    return RailPitch.from_params(motion)
 
 
 def _one_line(stage: StageConfig, exc: BaseException) -> str:

@@ -1,4 +1,8 @@
-"""The `csv` writer: one row per detected object per frame, every estimator side by side."""
+"""The `csv` writer: one row per detected object per frame, every estimator side by side.
+
+``pitch_offset_px`` is the frame's pitch offset (the same on every row of a frame; empty when
+unknown): how far the picture had moved against the calibration, which the estimators with
+``compensate: rails`` took off the foot rows."""
 
 from __future__ import annotations
 
@@ -13,7 +17,7 @@ from fuzzyh_batch.types import FrameResult, RecordingInfo
 
 BASE_COLUMNS = (
     "recording", "frame", "timestamp_s", "object", "label", "score",
-    "x1", "y1", "x2", "y2", "foot_u", "foot_v", "on_track",
+    "x1", "y1", "x2", "y2", "foot_u", "foot_v", "on_track", "pitch_offset_px",
 )  # fmt: skip
 
 
@@ -59,12 +63,14 @@ class CsvWriter:
         scores = dets.score.round(4).tolist()
         track = dets.track_id.tolist()
         on_track = None if result.on_track is None else result.on_track.tolist()
+        pitch = None if result.rails is None else result.rails.pitch_offset_px
+        pitch = "" if pitch is None else round(float(pitch), d)
         distances = [result.estimates[name].metres.round(d).tolist() for name in self._names]
         rows = []
         for i in range(n):
             row = [
                 self._recording, frame.index, ts, track[i] if track[i] >= 0 else i, dets.label[i], scores[i],
-                *xyxy[i], *foot[i], "" if on_track is None else int(on_track[i]),
+                *xyxy[i], *foot[i], "" if on_track is None else int(on_track[i]), pitch,
             ]  # fmt: skip
             row.extend("" if math.isnan(col[i]) else col[i] for col in distances)
             rows.append(row)

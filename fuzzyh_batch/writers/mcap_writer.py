@@ -11,6 +11,9 @@ records, both of which Foxglove decodes with no extension):
 - ``/distances``: JSON, one message per object per frame, with one number per estimator under
   ``distance_m`` (null where the estimator gave none) and the reason under ``reason``;
   plottable in the Plot panel as ``/distances{object==3}.distance_m.fuzzyh``;
+- ``/camera/pitch``: JSON, one message per frame: the frame's pitch offset in pixels under
+  ``pitch_offset_px`` (null when unknown) and under ``reason`` why it is unknown or ``held``
+  (see fuzzyh_batch.motion); plottable as ``/camera/pitch.pitch_offset_px``;
 - ``/calibration``: JSON, the calibration file's content, once at the first frame's time
   (also attached as a file and as a metadata record).
 
@@ -51,9 +54,23 @@ TOPIC_IMAGE = "/camera/image"
 TOPIC_ANNOTATIONS = "/camera/annotations"
 TOPIC_DISTANCES = "/distances"
 TOPIC_CALIBRATION = "/calibration"
+TOPIC_PITCH = "/camera/pitch"
 FRAME_ID = "camera"
 DISTANCE_SCHEMA_NAME = "fuzzyh_batch.ObjectDistance"
 CALIBRATION_SCHEMA_NAME = "fuzzyh_batch.Calibration"
+PITCH_SCHEMA_NAME = "fuzzyh_batch.CameraPitch"
+PITCH_SCHEMA = {
+    "title": PITCH_SCHEMA_NAME,
+    "description": "how far the frame's picture moved vertically against the calibration (+ = the scene lower)",
+    "type": "object",
+    "properties": {
+        "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+        "recording": {"type": "string"},
+        "frame": {"type": "integer"},
+        "pitch_offset_px": {"type": ["number", "null"], "description": "pixels"},
+        "reason": {"type": ["string", "null"], "description": "why the offset is unknown, or 'held' (the last frame's)"},
+    },
+}
 
 _ANNOTATIONS_HAVE_TIMESTAMP = "timestamp" in ImageAnnotations.DESCRIPTOR.fields_by_name
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
@@ -139,6 +156,7 @@ class McapWriter:
         estimators = list(known)
         self._keys = field_names(estimators)
         self._distance_channel = self._json_channel(TOPIC_DISTANCES, DISTANCE_SCHEMA_NAME, distance_schema(estimators))
+        self._pitch_channel = self._json_channel(TOPIC_PITCH, PITCH_SCHEMA_NAME, PITCH_SCHEMA)
         self._calibration_channel = None
         if self._calibration is not None:
             schema = {"title": CALIBRATION_SCHEMA_NAME, "type": "object"}
@@ -169,6 +187,7 @@ class McapWriter:
         w.add_message(self._annotation_channel, t, self._annotations(result, stamp).SerializeToString(), t)
         for payload in self._distance_messages(result, stamp):
             w.add_message(self._distance_channel, t, payload, t)
+        w.add_message(self._pitch_channel, t, self._pitch_message(result, stamp), t)
 
     def close(self) -> None:
         if self._writer is not None:
@@ -280,6 +299,20 @@ class McapWriter:
             }
             out.append(json.dumps(msg, allow_nan=False).encode())
         return out
+
+    @staticmethod
+    def _pitch_message(result: FrameResult, stamp: Timestamp) -> bytes:
+        rails = result.rails
+        offset = None if rails is None or rails.pitch_offset_px is None else _json_number(rails.pitch_offset_px)
+        reason = "no_rails" if rails is None else rails.pitch_reason
+        msg = {
+            "timestamp": {"sec": stamp.seconds, "nsec": stamp.nanos},
+            "recording": result.frame.recording,
+            "frame": result.frame.index,
+            "pitch_offset_px": offset,
+            "reason": reason,
+        }
+        return json.dumps(msg, allow_nan=False).encode()
 
     # -- calibration -------------------------------------------------------------------------
     def _write_calibration(self, t: int) -> None:

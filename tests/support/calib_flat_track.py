@@ -14,7 +14,7 @@ import numpy as np
 
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.plugins import get_registry
-from fuzzyh_batch.types import Detections
+from fuzzyh_batch.types import Detections, Rails
 
 
 @dataclass(frozen=True)
@@ -74,6 +74,15 @@ class FlatTrackCamera:
         a, b = self.vanishing_point([0, 1, 0]), self.vanishing_point([1, 1, 0])
         u = np.asarray(u, dtype=np.float64)
         return a[1] + (u - a[0]) * (b[1] - a[1]) / (b[0] - a[0])
+
+    def rails(self, near_m: float = 20.0, far_m: float = 1000.0, samples: int = 300) -> Rails:
+        """The rails as this camera sees them from ``near_m`` (or the bottom of the image) to
+        ``far_m``: exact (the rails of a straight track are straight lines in the image)."""
+        d = np.geomspace(near_m, far_m, samples)
+        half = self.gauge_m / 2
+        left, right = self.ground(np.full_like(d, -half), d), self.ground(np.full_like(d, half), d)
+        inside = (left[:, 1] <= self.height - 1) & (right[:, 1] <= self.height - 1)
+        return Rails(left[inside], right[inside], gauge_m=self.gauge_m)
 
     def person_boxes(self, distances, lateral=0.0, height_m: float = 1.75) -> Detections:
         """Detections of people standing on the track plane at (lateral, distance): the exact

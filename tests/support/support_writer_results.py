@@ -30,7 +30,8 @@ def make_results(
     n: int = 6, size=(640, 480), bit16: bool = False, colour: bool = False, recording: str = "rec01"
 ) -> list[FrameResult]:
     """n frames: two tracked people (one on the track, one beside it) in most frames, none in
-    frame 2, no rails in frame 3; the fuzzyh estimator has no distance for person 7."""
+    frame 2, no rails in frame 3; the fuzzyh estimator has no distance for person 7; the rails
+    carry a pitch offset, but for frame 2 (a reason instead)."""
     w, h = size
     out = []
     for i in range(n):
@@ -48,7 +49,8 @@ def make_results(
             )
         nd = len(dets)
         rails = None if i == 3 else Rails(
-            left=[[0.48 * w, 0.35 * h], [0.30 * w, h - 1]], right=[[0.50 * w, 0.35 * h], [0.70 * w, h - 1]]
+            left=[[0.48 * w, 0.35 * h], [0.30 * w, h - 1]], right=[[0.50 * w, 0.35 * h], [0.70 * w, h - 1]],
+            pitch_offset_px=None if i == 2 else 0.25 * i - 0.5, pitch_reason="few_near_rows" if i == 2 else None,
         )  # fmt: skip
         homography = DistanceEstimates("homography", [500.0 + i, 120.0][:nd])
         fuzzyh = DistanceEstimates("fuzzyh", [490.0 + i, np.nan][:nd], [None, REASON_ABOVE_HORIZON][:nd])

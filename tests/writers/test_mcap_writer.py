@@ -25,7 +25,7 @@ from fuzzyh_batch.writers import annotate
 from fuzzyh_batch.writers.mcap_writer import McapParams, McapWriter, distance_schema
 from fuzzyh_batch.writers.viewer_common import field_names
 
-TOPICS = {"/camera/image", "/camera/annotations", "/distances"}
+TOPICS = {"/camera/image", "/camera/annotations", "/distances", "/camera/pitch"}
 
 
 def write_mcap(tmp_path, results=None, **params):
@@ -113,6 +113,17 @@ def test_round_trip_with_the_mcap_reader(tmp_path):
     assert first[0]["on_track"] is True and first[1]["on_track"] is False
     no_rails = [d for t, d in distances if t == frame_times[3]]
     assert all(d["on_track"] is None for d in no_rails)
+
+    # one pitch message per frame: the rails' offset, or why there is none
+    pitch = by_topic["/camera/pitch"]
+    assert [t for t, _ in pitch] == frame_times
+    for (_, msg), r in zip(pitch, results):
+        assert msg["frame"] == r.frame.index
+        if r.rails is None:
+            assert msg["pitch_offset_px"] is None and msg["reason"] == "no_rails"
+        else:
+            assert msg["pitch_offset_px"] == r.rails.pitch_offset_px and msg["reason"] == r.rails.pitch_reason
+    assert {m["reason"] for _, m in pitch} == {None, "few_near_rows", "no_rails"}
 
 
 def test_independent_reader_pybag_reads_the_same_file(tmp_path):

@@ -59,7 +59,9 @@ def test_run_writes_every_output_and_the_report_reads_them(tmp_path):
         stats = reader.get_summary().statistics
         counts = {c.topic: stats.channel_message_counts[c.id] for c in reader.get_summary().channels.values()}
         distances = [json.loads(m.data) for _, _, m in reader.iter_messages(topics=["/distances"])]
-    assert counts == {"/camera/image": frames, "/camera/annotations": frames, "/distances": len(rows), "/calibration": 1}
+    assert counts == {"/camera/image": frames, "/camera/annotations": frames, "/distances": len(rows), "/calibration": 1, "/camera/pitch": frames}
+    # the static finder's rails are the calibration's marks: no measurement of the camera's pitch
+    assert all(row["pitch_offset_px"] == "" for row in rows) and entry["pitch"] == {"from_marks": frames}
     # the mcap's distances are the csv's, row by row (keys made path-safe)
     for row, msg in zip(rows, distances):
         assert (int(row["frame"]), int(row["object"])) == (msg["frame"], msg["object"])

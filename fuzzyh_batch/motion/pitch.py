@@ -1,0 +1,295 @@
+"""How far the camera has pitched against its calibration, measured on the rails near it.
+
+On a plane, the gauge in pixels between the two rails is linear in the image row:
+``g(v) = k (v - v0)``, zero at the row ``v0`` where the rails meet (their vanishing point, on
+the horizon of the track plane under the camera). Near the camera the rails are wide and seen
+on hundreds of rows: their centres, measured on the image across each rail around the finder's
+polylines (an intensity centroid, a few hundredths of a pixel on each row), give that line, and
+``v0``, to a hundredth of a pixel or two in every frame. The calibration's rail marks give the
+same line for the camera as calibrated. A small pitch of the camera shifts the whole image by
+about ``f x angle`` rows: the rails' line moves by it, and so does every foot point. So
+
+    pitch_offset_px = v0(frame) - v0(calibration)
+
+(``Rails.pitch_offset_px``: + = the scene appears lower, the camera pitched up), and a foot
+row corrected for the pitch is ``v - pitch_offset_px``. Both ``k`` and ``v0`` are fitted in
+every frame: a camera that bounces changes ``k`` (``k = gauge / height`` on a level track) but
+not ``v0``, so the offset stays a pure pitch measure. See docs/method.md (camera motion).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+
+from fuzzyh_batch.calibration import RailMarks
+from fuzzyh_batch.errors import CalibrationError, StageError
+from fuzzyh_batch.params import InputPath, StageParams
+from fuzzyh_batch.rails.marks_rails import load_rail_marks
+from fuzzyh_batch.rails.ridge import working_image
+from fuzzyh_batch.types import Frame, Rails
+
+# Why a frame's rails carry no pitch offset (Rails.pitch_reason); "held" carries the last one.
+PITCH_HELD = "held"  # no measurement in this frame: the last one, a few frames old
+PITCH_NO_RAILS = "no_rails"  # the rail finder found no rails
+PITCH_FEW_ROWS = "few_near_rows"  # the rails are not known on enough rows near the camera
+PITCH_POOR_FIT = "poor_fit"  # the near rails do not follow a plane's gauge law
+PITCH_FROM_MARKS = "from_marks"  # the rails are where the calibration puts them (static finder)
+PITCH_REASONS = (PITCH_HELD, PITCH_NO_RAILS, PITCH_FEW_ROWS, PITCH_POOR_FIT, PITCH_FROM_MARKS)
+MAX_HALF_WINDOW_PX = 24  # the centroid's window: at most this many pixels each side of a rail
+
+
+class MotionParams(StageParams):
+    """The pipeline's ``motion:`` section: measuring the camera's pitch on the rails."""
+
+    pitch: Literal["rails", "none"] = Field(
+        "rails",
+        description="rails: measure each frame's pitch offset on the rails near the camera (needs a rail finder and a "
+        "calibration); none: do not (the csv column stays empty, no estimator compensates)",
+    )
+    calibration: InputPath | None = Field(
+        None,
+        description="calibration or rail marks file of the camera as mounted: where the rails are when it has not "
+        "pitched (default: the rail finder's calibration, else the first compensating estimator's)",
+    )
+    hold_frames: int = Field(
+        5, ge=0, description="frames without a measurement that keep the last one (reason 'held'), then none, frames"
+    )
+    min_gauge_px: float = Field(
+        15.0, gt=2, description="rows where the rails are at least this far apart count as near the camera, pixels"
+    )
+    min_rows: int = Field(40, ge=5, description="near rows the rails must be known on for a measurement, rows")
+    max_residual_px: float = Field(
+        0.6,
+        gt=0,
+        description="largest RMS gauge residual of the near rails about their straight gauge law, pixels: beyond, "
+        "the near track is not one plane (a gradient change, a bump) or the rails are not the rails ('poor_fit')",
+    )
+    rail_centres: Literal["image", "polylines"] = Field(
+        "image",
+        description="image: measure each near rail's centre on the frame, across the rail around the finder's polyline "
+        "(an intensity centroid: a few hundredths of a pixel); polylines: take the finder's polylines as they are",
+    )
+    rail_width_m: float = Field(0.072, gt=0, description="width of the rail head seen from above (the centroid's window), metres")
+    max_slope_change: float = Field(
+        0.05,
+        gt=0,
+        lt=1,
+        description="largest relative change of the gauge law's slope against the calibration, fraction: the slope is "
+        "gauge / height above the rails' plane, so a bounce of a few centimetres changes it by a percent or two; more "
+        "means the rails in view lie on another plane than the one under the camera (a gradient change just ahead), "
+        "other rails, or another camera's calibration ('poor_fit')",
+    )
+
+
+@dataclass(frozen=True)
+class GaugeLaw:
+    """``g(v) = slope * (v - vanishing_row)``: the gauge in pixels between the rails at row v."""
+
+    slope: float
+    vanishing_row: float
+
+    @classmethod
+    def from_marks(cls, marks: RailMarks, min_gauge_px: float) -> "GaugeLaw":
+        """The law of the calibration's marks near the camera (those at least ``min_gauge_px``
+        apart; the two nearest when fewer are)."""
+        rows = np.array([(m.left[1] + m.right[1]) / 2.0 for m in marks.marks])
+        gauges = np.array([m.right[0] - m.left[0] for m in marks.marks])
+        order = np.argsort(-gauges)
+        near = order[gauges[order] >= min_gauge_px]
+        if len(near) < 2:
+            near = order[:2]
+        if len(near) < 2 or np.ptp(rows[near]) <= 0:
+            raise ValueError("the calibration needs rail marks at two or more distances to measure the pitch")
+        slope, intercept = np.polyfit(rows[near], gauges[near], 1)
+        if not slope > 0:
+            raise ValueError("the calibration's rail marks do not come closer together with distance")
+        return cls(float(slope), float(-intercept / slope))
+
+
+@dataclass(frozen=True)
+class PitchFit:
+    """One frame's near-rail gauge law: its vanishing row, slope, RMS residual, rows used."""
+
+    vanishing_row: float
+    slope: float
+    residual_px: float
+    rows: int
+
+
+def near_rows(rails: Rails, min_gauge_px: float) -> np.ndarray:
+    """The image rows where both rails are known and at least ``min_gauge_px`` apart."""
+    top, bottom = math.ceil(rails.top_row), math.floor(rails.bottom_row)
+    if bottom < top:
+        return np.zeros(0)
+    v = np.arange(top, bottom + 1, dtype=np.float64)
+    g = rails.gauge_px(v)
+    return v[np.isfinite(g) & (g >= min_gauge_px)]
+
+
+def rail_centres(image: np.ndarray, rails: Rails, v: np.ndarray, rail_width_m: float) -> np.ndarray:
+    """(N, 2) centres of the left and right rail at rows v, measured on the image: the centroid
+    of each rail's contrast across it, in a window around the finder's polyline as wide as the
+    rail and 2 px each side, over a background straight through the two pixels beyond it each
+    side (a sleeper crossing the row is in the background). Once the optics have
+    spread a rail over two pixels or more (as any lens does a rail a fraction of a pixel wide),
+    the centroid of its pixel values is its centre to a few hundredths of a pixel whatever its
+    sub-pixel position, with no model of the profile. NaN where the window leaves the image,
+    the contrast is not clearly above the background's noise, the two rails' contrasts have
+    opposite signs, or the centre is more than 1.5 px from the polyline."""
+    h, w = image.shape[:2]
+    rows = v.astype(np.int64)
+    ul, ur = rails.u_at(v)
+    width = (ur - ul) * (rail_width_m / rails.gauge_m)
+    # the core holds the rail and what the optics spread of it; two background pixels beyond
+    core_half = np.clip(np.ceil(width / 2.0 + 2.0), 3, MAX_HALF_WINDOW_PX - 2).astype(np.int64)
+    half = core_half + 2
+    offsets = np.arange(-int(half.max()), int(half.max()) + 1)
+    distance = np.abs(offsets)[None, :]
+    window = distance <= half[:, None]
+    core = distance <= core_half[:, None]
+    edge = window & ~core
+    out, signs = [], []
+    for u in (ul, ur):
+        cols = np.rint(u).astype(np.int64)[:, None] + offsets[None, :]
+        inside = ((cols >= 0) | ~window).all(axis=1) & ((cols < w) | ~window).all(axis=1)
+        values = image[rows[:, None], np.clip(cols, 0, w - 1)].astype(np.float64)
+        x = cols.astype(np.float64)
+        # background: the straight line through the edge pixels (least squares, four of them)
+        n = edge.sum(axis=1)
+        xm = np.where(edge, x, 0.0).sum(axis=1) / n
+        vm = np.where(edge, values, 0.0).sum(axis=1) / n
+        dx = np.where(edge, x - xm[:, None], 0.0)
+        slope = (dx * (values - vm[:, None])).sum(axis=1) / (dx * dx).sum(axis=1)
+        background = vm[:, None] + slope[:, None] * (x - xm[:, None])
+        noise = np.sqrt(np.where(edge, (values - background) ** 2, 0.0).sum(axis=1) / np.maximum(n - 2, 1))
+        profile = np.where(core, values - background, 0.0)
+        total = profile.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            centre = (profile * x).sum(axis=1) / total
+        clear = np.abs(total) > 4.0 * np.maximum(noise, 0.5) * np.sqrt(core.sum(axis=1))
+        ok = inside & clear & (np.abs(centre - u) <= 1.5)
+        out.append(np.where(ok, centre, np.nan))
+        signs.append(np.sign(total))
+    same = signs[0] == signs[1]
+    return np.stack([np.where(same, out[0], np.nan), np.where(same, out[1], np.nan)], axis=1)
+
+
+def fit_gauge_law(v: np.ndarray, g: np.ndarray, min_rows: int) -> PitchFit | None:
+    """The straight gauge law g = slope * (v - vanishing_row) of gauges g at rows v: least
+    squares, then again without the rows more than three robust standard deviations off (a
+    person on a rail, a sleeper taken for it). None on fewer than ``min_rows`` rows."""
+    ok = np.isfinite(g)
+    v, g = v[ok], g[ok]
+    if len(v) < min_rows or np.ptp(v) <= 0:
+        return None
+    keep = np.ones(len(v), dtype=bool)
+    for _ in range(3):
+        slope, intercept = np.polyfit(v[keep], g[keep], 1)
+        residual = g - (slope * v + intercept)
+        spread = 1.4826 * np.median(np.abs(residual[keep]))
+        new = np.abs(residual) <= max(3.0 * spread, 0.02)
+        if new.sum() < min_rows or np.array_equal(new, keep):
+            break
+        keep = new
+    slope, intercept = np.polyfit(v[keep], g[keep], 1)
+    if not slope > 0:
+        return None
+    rms = float(np.sqrt(np.mean((g[keep] - (slope * v[keep] + intercept)) ** 2)))
+    return PitchFit(float(-intercept / slope), float(slope), rms, int(keep.sum()))
+
+
+def near_gauges(rails: Rails, params: MotionParams, image: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(rows, gauges in pixels) of the rails near the camera: measured on the image around the
+    polylines (``rail_centres``) when there is an image and ``params.rail_centres`` is
+    ``image``, else the polylines' own."""
+    v = near_rows(rails, params.min_gauge_px)
+    if image is not None and params.rail_centres == "image" and len(v):
+        centres = rail_centres(image, rails, v, params.rail_width_m)
+        return v, centres[:, 1] - centres[:, 0]
+    return v, rails.gauge_px(v)
+
+
+@dataclass(frozen=True)
+class PitchEstimate:
+    """A frame's pitch offset (pixels; None when unknown) and why it is what it is (None: measured)."""
+
+    offset_px: float | None
+    reason: str | None = None
+
+
+class RailPitch:
+    """The pitch of one recording's frames, frame after frame: measured on each frame's near
+    rails, else the last measurement for up to ``hold_frames`` frames, else unknown. Built
+    fresh for every recording (the hold is state). ``counts`` tallies the frames by outcome
+    (``measured``, ``held`` or the reason there is none), for the run's manifest."""
+
+    def __init__(self, law: GaugeLaw, params: MotionParams, image_size: tuple[int, int] | None = None):
+        self.law = law
+        self.params = params
+        self.image_size = image_size  # of the calibration: frames must match it
+        self.counts: Counter = Counter()
+        self._last: float | None = None
+        self._age = 0  # frames since the last measurement
+
+    @classmethod
+    def from_params(cls, params: MotionParams) -> "RailPitch":
+        """From the pipeline's motion section (its calibration must be set)."""
+        marks = load_rail_marks(params.calibration)
+        try:
+            law = GaugeLaw.from_marks(marks, params.min_gauge_px)
+        except ValueError as exc:
+            raise CalibrationError(f"{params.calibration}: {exc}") from None
+        return cls(law, params, tuple(marks.image_size))
+
+    def frame(self, frame: Frame, rails: Rails | None) -> PitchEstimate:
+        """:meth:`measure` for a frame of the recording, on its image (checked against the
+        calibration's image size)."""
+        if self.image_size is not None and (frame.width, frame.height) != self.image_size:
+            raise StageError(
+                f"{self.params.calibration}: motion: image_size {list(self.image_size)} in the calibration does not "
+                f"match the frames ({frame.width}x{frame.height})"
+            )
+        return self.measure(rails, frame.image if frame.image.ndim == 2 else working_image(frame))
+
+    def measure(self, rails: Rails | None, image: np.ndarray | None = None) -> PitchEstimate:
+        """This frame's estimate, set on its rails (``pitch_offset_px``, ``pitch_reason``), and
+        counted. With the frame's (grey) image the near rails' centres are measured on it,
+        without on the polylines. Rails whose finder already set either are taken as they are
+        (a finder that measures the pitch its own way, or knows its rails say nothing of it). A
+        frame without rails has no estimate: nothing would carry a held one to the estimators."""
+        estimate = self._measure(rails, image)
+        self.counts["measured" if estimate.reason is None else estimate.reason] += 1
+        return estimate
+
+    def _measure(self, rails: Rails | None, image: np.ndarray | None) -> PitchEstimate:
+        if rails is not None and (rails.pitch_offset_px is not None or rails.pitch_reason is not None):
+            if rails.pitch_offset_px is not None and rails.pitch_reason is None:
+                self._last, self._age = rails.pitch_offset_px, 0
+            return PitchEstimate(rails.pitch_offset_px, rails.pitch_reason)
+        if rails is None:  # nothing to carry a held value to the estimators
+            self._age += 1
+            return PitchEstimate(None, PITCH_NO_RAILS)
+        estimate = self._estimate(rails, image)
+        if estimate.reason is None:
+            self._last, self._age = estimate.offset_px, 0
+        else:
+            self._age += 1
+            if self._last is not None and self._age <= self.params.hold_frames:
+                estimate = PitchEstimate(self._last, PITCH_HELD)
+        rails.pitch_offset_px, rails.pitch_reason = estimate.offset_px, estimate.reason
+        return estimate
+
+    def _estimate(self, rails: Rails, image: np.ndarray | None) -> PitchEstimate:
+        p = self.params
+        fit = fit_gauge_law(*near_gauges(rails, p, image), p.min_rows)
+        if fit is None:
+            return PitchEstimate(None, PITCH_FEW_ROWS)
+        if fit.residual_px > p.max_residual_px or abs(fit.slope / self.law.slope - 1.0) > p.max_slope_change:
+            return PitchEstimate(None, PITCH_POOR_FIT)
+        return PitchEstimate(fit.vanishing_row - self.law.vanishing_row)
