@@ -67,7 +67,7 @@ def run(make_finder, frames, truths, repeats, pitch=None):
             cpu.append((time.thread_time() - c0) * 1e3)
             if meter is not None:
                 t0 = time.perf_counter()
-                meter.measure(rails)
+                meter.frame(frame, rails)  # the near rails' centres measured on the image, the gauge law fitted
                 pitch_times.append((time.perf_counter() - t0) * 1e3)
             if r == 0 and rails is not None:
                 found += 1

@@ -143,65 +143,68 @@ def rail_centres(image: np.ndarray, rails: Rails, v: np.ndarray, rail_width_m: f
     the contrast is not clearly above the background's noise, the two rails' contrasts have
     opposite signs, or the centre is more than 1.5 px from the polyline."""
     h, w = image.shape[:2]
-    rows = v.astype(np.int64)
     ul, ur = rails.u_at(v)
-    width = (ur - ul) * (rail_width_m / rails.gauge_m)
+    u = np.concatenate([ul, ur])  # both rails in one pass
+    rows = np.concatenate([v, v]).astype(np.int64)
+    width = np.tile((ur - ul) * (rail_width_m / rails.gauge_m), 2)
     # the core holds the rail and what the optics spread of it; two background pixels beyond
     core_half = np.clip(np.ceil(width / 2.0 + 2.0), 3, MAX_HALF_WINDOW_PX - 2).astype(np.int64)
-    half = core_half + 2
-    offsets = np.arange(-int(half.max()), int(half.max()) + 1)
-    distance = np.abs(offsets)[None, :]
-    window = distance <= half[:, None]
-    core = distance <= core_half[:, None]
-    edge = window & ~core
-    out, signs = [], []
-    for u in (ul, ur):
-        cols = np.rint(u).astype(np.int64)[:, None] + offsets[None, :]
-        inside = ((cols >= 0) | ~window).all(axis=1) & ((cols < w) | ~window).all(axis=1)
-        values = image[rows[:, None], np.clip(cols, 0, w - 1)].astype(np.float64)
-        x = cols.astype(np.float64)
-        # background: the straight line through the edge pixels (least squares, four of them)
-        n = edge.sum(axis=1)
-        xm = np.where(edge, x, 0.0).sum(axis=1) / n
-        vm = np.where(edge, values, 0.0).sum(axis=1) / n
-        dx = np.where(edge, x - xm[:, None], 0.0)
-        slope = (dx * (values - vm[:, None])).sum(axis=1) / (dx * dx).sum(axis=1)
-        background = vm[:, None] + slope[:, None] * (x - xm[:, None])
-        noise = np.sqrt(np.where(edge, (values - background) ** 2, 0.0).sum(axis=1) / np.maximum(n - 2, 1))
-        profile = np.where(core, values - background, 0.0)
-        total = profile.sum(axis=1)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            centre = (profile * x).sum(axis=1) / total
-        clear = np.abs(total) > 4.0 * np.maximum(noise, 0.5) * np.sqrt(core.sum(axis=1))
-        ok = inside & clear & (np.abs(centre - u) <= 1.5)
-        out.append(np.where(ok, centre, np.nan))
-        signs.append(np.sign(total))
-    same = signs[0] == signs[1]
-    return np.stack([np.where(same, out[0], np.nan), np.where(same, out[1], np.nan)], axis=1)
+    reach = int(core_half.max()) + 2
+    offsets = np.arange(-reach, reach + 1)
+    centre_col = np.rint(np.nan_to_num(u, nan=-1e6)).astype(np.int64)
+    inside = (centre_col - core_half - 2 >= 0) & (centre_col + core_half + 2 < w)
+    cols = np.clip(centre_col[:, None] + offsets[None, :], 0, w - 1)
+    values = image[rows[:, None], cols].astype(np.float64)
+    # background: the line through the two pixels beyond the core each side (offsets symmetric
+    # about the window's centre, so its mean is at the centre)
+    beyond = np.stack([-core_half - 2, -core_half - 1, core_half + 1, core_half + 2], axis=1)
+    around = np.take_along_axis(values, beyond + reach, axis=1)
+    level = around.mean(axis=1)
+    slope = (around * beyond).sum(axis=1) / (beyond * beyond).sum(axis=1)
+    noise = np.sqrt(((around - level[:, None] - slope[:, None] * beyond) ** 2).sum(axis=1) / 2.0)
+    core = np.abs(offsets)[None, :] <= core_half[:, None]
+    profile = np.where(core, values - level[:, None] - slope[:, None] * offsets[None, :], 0.0)
+    total = profile.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        centre = centre_col + (profile @ offsets) / total
+    clear = np.abs(total) > 4.0 * np.maximum(noise, 0.5) * np.sqrt(2.0 * core_half + 1.0)
+    ok = inside & clear & (np.abs(centre - u) <= 1.5)
+    centre = np.where(ok, centre, np.nan)
+    n = len(v)
+    same = np.sign(total[:n]) == np.sign(total[n:])  # one polarity for both rails
+    return np.stack([np.where(same, centre[:n], np.nan), np.where(same, centre[n:], np.nan)], axis=1)
 
 
 def fit_gauge_law(v: np.ndarray, g: np.ndarray, min_rows: int) -> PitchFit | None:
     """The straight gauge law g = slope * (v - vanishing_row) of gauges g at rows v: least
     squares, then again without the rows more than three robust standard deviations off (a
-    person on a rail, a sleeper taken for it). None on fewer than ``min_rows`` rows."""
+    person on a rail, a sleeper taken for it), up to three times. None on fewer than
+    ``min_rows`` rows."""
     ok = np.isfinite(g)
     v, g = v[ok], g[ok]
     if len(v) < min_rows or np.ptp(v) <= 0:
         return None
     keep = np.ones(len(v), dtype=bool)
     for _ in range(3):
-        slope, intercept = np.polyfit(v[keep], g[keep], 1)
-        residual = g - (slope * v + intercept)
-        spread = 1.4826 * np.median(np.abs(residual[keep]))
-        new = np.abs(residual) <= max(3.0 * spread, 0.02)
+        slope, intercept = _line(v[keep], g[keep])
+        residual = np.abs(g - (slope * v + intercept))
+        new = residual <= max(3.0 * 1.4826 * np.median(residual[keep]), 0.02)
         if new.sum() < min_rows or np.array_equal(new, keep):
             break
         keep = new
-    slope, intercept = np.polyfit(v[keep], g[keep], 1)
+    slope, intercept = _line(v[keep], g[keep])
     if not slope > 0:
         return None
     rms = float(np.sqrt(np.mean((g[keep] - (slope * v[keep] + intercept)) ** 2)))
     return PitchFit(float(-intercept / slope), float(slope), rms, int(keep.sum()))
+
+
+def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """(slope, intercept) of the least-squares line y = slope x + intercept."""
+    xm, ym = x.mean(), y.mean()
+    dx = x - xm
+    slope = float(dx @ (y - ym) / (dx @ dx))
+    return slope, float(ym - slope * xm)
 
 
 def near_gauges(rails: Rails, params: MotionParams, image: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
