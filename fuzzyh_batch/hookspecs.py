@@ -42,5 +42,11 @@ def register_estimators(register):
 
 
 @hookspec
+def register_trackers(register):
+    """Register trackers: stages that follow objects from frame to frame and, at the end of a
+    recording, give each track's smoothed distances."""
+
+
+@hookspec
 def register_writers(register):
     """Register writers: stages that write a recording's results to files."""

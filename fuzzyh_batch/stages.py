@@ -11,7 +11,9 @@ from collections import Counter
 from pathlib import Path
 from typing import Iterator, Protocol, runtime_checkable
 
-from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult, Rails, RecordingInfo
+import numpy as np
+
+from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult, Rails, RecordingInfo, Tracks
 
 
 class FrameSource(Protocol):
@@ -59,6 +61,24 @@ class Estimator(Protocol):
         estimator's pipeline name on the result."""
 
 
+@runtime_checkable
+class Tracker(Protocol):
+    """Follows objects through one recording (the runner builds a fresh tracker per recording).
+
+    ``update`` sees every frame's result (detections, rails, every estimator's distances) after
+    the estimators and before the writers, and gives each detection its confirmed track id (-1
+    for none, e.g. while a track is not yet confirmed); the runner puts them in
+    ``result.detections.track_id``. ``finish`` is called once after the last frame of a
+    recording that succeeded (or ended early but usable) and gives every confirmed track with
+    its smoothed distances; the runner hands them to each writer's ``finish``."""
+
+    def open(self, recording: RecordingInfo) -> None: ...
+
+    def update(self, result: FrameResult) -> np.ndarray: ...
+
+    def finish(self) -> Tracks: ...
+
+
 class OutputFiles(Protocol):
     """Where writers put files. ``path(name)`` gives a temporary path for the final file
     ``<output>/<name>``; the runner renames it when the recording completes and removes it
@@ -74,6 +94,10 @@ class Writer(Protocol):
     def open(self, recording: RecordingInfo, outputs: OutputFiles) -> None: ...
 
     def write(self, result: FrameResult) -> None: ...
+
+    # Optional: ``finish(tracks: Tracks) -> None``, called after the last ``write`` and before
+    # ``close`` when the pipeline has a tracker: every confirmed track of the recording with
+    # its smoothed distances, known only once the whole recording has been seen.
 
     def close(self) -> None:
         """Finish the files (flush, write footers). Called only when the recording succeeded

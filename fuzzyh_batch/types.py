@@ -139,8 +139,13 @@ class Detections:
 
     @property
     def foot_points(self) -> np.ndarray:
-        """(N, 2) array of (u, v): bottom centre of each box."""
-        return np.stack([(self.xyxy[:, 0] + self.xyxy[:, 2]) * 0.5, self.xyxy[:, 3]], axis=1)
+        """(N, 2) array of (u, v): bottom centre of each box (a new array)."""
+        xyxy = self.xyxy
+        out = np.empty((len(xyxy), 2))
+        np.add(xyxy[:, 0], xyxy[:, 2], out=out[:, 0])
+        out[:, 0] *= 0.5
+        out[:, 1] = xyxy[:, 3]
+        return out
 
     @property
     def heights(self) -> np.ndarray:
@@ -238,6 +243,18 @@ class Rails:
         return np.where(above & np.isnan(ul), el, ul), np.where(above & np.isnan(ur), er, ur)
 
 
+def compensated_foot_points(detections: Detections, rails: Rails | None) -> np.ndarray:
+    """(N, 2) foot points (u, v) to map through a calibration: the foot row less the frame's
+    camera pitch offset when its rails carry one (``Rails.pitch_offset_px``; + = the scene
+    appears lower, so the compensated row is v - offset), else the foot points as detected.
+    The one place that applies the offset, so that every ground-plane user agrees."""
+    foot = detections.foot_points
+    offset = getattr(rails, "pitch_offset_px", None) if rails is not None else None
+    if offset is not None and np.isfinite(offset) and offset != 0.0:
+        foot[:, 1] -= offset
+    return foot
+
+
 def _sorted_polyline(points) -> np.ndarray:
     arr = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     if len(arr) < 2:
@@ -324,3 +341,104 @@ class RecordingInfo:
     path: Path | None
     pipeline_name: str
     estimator_names: list[str] = field(default_factory=list)
+    tracker: str | None = None  # the pipeline's tracker stage, when it has one
+
+
+@dataclass(slots=True)
+class Track:
+    """One confirmed track of a recording, as a tracker gives it at the end: its hits (the
+    detections associated with it, in time order) as columns, and per estimator the raw and
+    the smoothed distance of each hit and the smoothed rate of change of distance (negative
+    while the distance shrinks). ``rate_std_mps`` is the standard deviation of the rate at the
+    last hit, per estimator (NaN when unknown)."""
+
+    id: int
+    label: str
+    frame: np.ndarray  # (K,) int64 frame index
+    timestamp_ns: np.ndarray  # (K,) int64
+    detection: np.ndarray  # (K,) int64 index of the detection in its frame
+    on_track: np.ndarray  # (K,) int8: 1, 0, or -1 for a frame without rails
+    distance: dict[str, np.ndarray] = field(default_factory=dict)  # raw, (K,) metres, NaN where none
+    smoothed: dict[str, np.ndarray] = field(default_factory=dict)  # (K,) metres, NaN where none
+    rate_mps: dict[str, np.ndarray] = field(default_factory=dict)  # (K,) m/s
+    rate_std_mps: dict[str, float] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.frame)
+
+    def summary(self, estimators: Sequence[str], closing_from: str | None) -> dict:
+        """The track as one row of ``<recording>.tracks.csv`` (None where there is no value):
+        first and last frame and time, hits, hits on the track, per estimator the first and
+        the least smoothed distance, the closing speed at the last hit from ``closing_from``'s
+        smoothed distances, and the time to reach the object at that speed (None unless the
+        distance shrinks by more than twice the speed's uncertainty)."""
+        row: dict = {
+            "track": self.id, "label": self.label,
+            "first_frame": int(self.frame[0]), "first_time_s": int(self.timestamp_ns[0]) * 1e-9,
+            "last_frame": int(self.frame[-1]), "last_time_s": int(self.timestamp_ns[-1]) * 1e-9,
+            "frames": len(self), "on_track_frames": int((self.on_track == 1).sum()),
+        }  # fmt: skip
+        for name in estimators:
+            values = self.smoothed.get(name, np.zeros(0))
+            ok = np.flatnonzero(np.isfinite(values))
+            row[f"first_{name}"] = float(values[ok[0]]) if len(ok) else None
+            row[f"min_{name}"] = float(values[ok].min()) if len(ok) else None
+        row["closing_speed_mps"] = row["time_to_reach_s"] = None
+        if closing_from is not None and closing_from in self.smoothed:
+            values, rates = self.smoothed[closing_from], self.rate_mps[closing_from]
+            ok = np.flatnonzero(np.isfinite(values) & np.isfinite(rates))
+            if len(ok):
+                closing = -float(rates[ok[-1]])
+                row["closing_speed_mps"] = closing
+                spread = self.rate_std_mps.get(closing_from, math.nan)
+                significant = closing > MIN_CLOSING_SPEED_MPS and not closing <= 2.0 * spread
+                if significant:
+                    row["time_to_reach_s"] = float(values[ok[-1]]) / closing
+        return row
+
+
+MIN_CLOSING_SPEED_MPS = 0.1  # below this an object counts as not closing (no time to reach)
+
+
+class Tracks:
+    """Every confirmed track of a recording. ``estimators`` are the pipeline's estimator names,
+    ``closing_from`` the estimator whose smoothed distances give closing speeds."""
+
+    def __init__(self, tracks: Sequence[Track], estimators: Sequence[str], closing_from: str | None = None):
+        self.tracks = list(tracks)
+        self.estimators = list(estimators)
+        self.closing_from = closing_from
+        self._index: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def __len__(self) -> int:
+        return len(self.tracks)
+
+    def __iter__(self) -> Iterator[Track]:
+        return iter(self.tracks)
+
+    @staticmethod
+    def _keys(frame, detection) -> np.ndarray:
+        return (np.asarray(frame, dtype=np.int64) << 20) + np.asarray(detection, dtype=np.int64)
+
+    def lookup(self, frame, detection) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """For detections given by (frame index, index in the frame) arrays: the track id of
+        each (-1 for none) and, per estimator, its smoothed distance (NaN for none)."""
+        if self._index is None:  # every hit in one sorted key array: lookups stay vectorised
+            def cat(parts, dtype=np.float64):
+                return np.concatenate(parts).astype(dtype, copy=False) if parts else np.zeros(0, dtype)
+
+            keys = cat([self._keys(t.frame, t.detection) for t in self.tracks], np.int64)
+            order = np.argsort(keys, kind="stable")
+            ids = cat([np.full(len(t), t.id) for t in self.tracks], np.int64)[order]
+            smoothed = {
+                name: cat([t.smoothed.get(name, np.full(len(t), np.nan)) for t in self.tracks])[order]
+                for name in self.estimators
+            }
+            self._index = (keys[order], ids, smoothed)
+        keys, ids, smoothed = self._index
+        wanted = self._keys(frame, detection).reshape(-1)
+        if not len(keys):
+            return np.full(len(wanted), -1, np.int64), {n: np.full(len(wanted), np.nan) for n in self.estimators}
+        pos = np.minimum(np.searchsorted(keys, wanted), len(keys) - 1)
+        found = keys[pos] == wanted
+        return np.where(found, ids[pos], -1), {n: np.where(found, v[pos], np.nan) for n, v in smoothed.items()}

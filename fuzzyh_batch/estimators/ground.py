@@ -60,6 +60,15 @@ CalibrationFile = Annotated[InputPath, AfterValidator(_readable_calibration)]
 """A calibration file parameter, read (and so checked) when the pipeline is validated."""
 
 
+def known_matrix(value: str | None, info: ValidationInfo) -> str | None:
+    """Validator of a ``matrix`` parameter: a matrix name the stage's ``calibration`` has
+    (checked when the calibration is read at validation)."""
+    cal = check_calibration(info.data.get("calibration"), info)
+    if cal is not None and value is not None and value not in cal.matrices:
+        raise ValueError(f"no matrix {value!r} in {cal.source}; it has: {', '.join(cal.matrices)}")
+    return value
+
+
 class CalibratedParams(StageParams):
     """Parameters of an estimator that needs a calibration file."""
 

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from pydantic import Field, ValidationInfo, field_validator
+from pydantic import Field, field_validator
 
-from fuzzyh_batch.estimators.ground import CalibratedParams, cached_calibration, check_calibration, plane_estimates
+from fuzzyh_batch.estimators.ground import CalibratedParams, cached_calibration, known_matrix, plane_estimates
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, Rails
 
 
@@ -13,13 +13,7 @@ class HomographyParams(CalibratedParams):
         None, description="name of the calibration matrix to use, e.g. H400-600 (default: the full-range one)"
     )
 
-    @field_validator("matrix")
-    @classmethod
-    def _known(cls, value, info: ValidationInfo):
-        cal = check_calibration(info.data.get("calibration"), info)
-        if cal is not None and value is not None and value not in cal.matrices:
-            raise ValueError(f"no matrix {value!r} in {cal.source}; it has: {', '.join(cal.matrices)}")
-        return value
+    _known = field_validator("matrix")(known_matrix)
 
 
 class HomographyEstimator:

@@ -29,7 +29,7 @@ from fuzzyh_batch.plugins.manager import Registry, get_registry
 
 DEFAULT_WRITERS = [{"use": "csv"}]
 DEFAULT_OUTPUT = "out"
-OPTIONAL_STAGES = {"rails"}
+OPTIONAL_STAGES = {"rails", "tracker"}
 EXTENSION_PREFIX = "x-"
 
 
@@ -148,6 +148,7 @@ def build_pipeline(
         writers=tuple(lists["writers"]),
         output=output_path,
         raw=data,
+        tracker=stages["tracker"],
     )
     if check_files:
         for raw_input, resolved in zip(inputs, resolved_inputs):
@@ -305,7 +306,7 @@ def _override_target(data: dict, parts: list[str], text: str, source: str) -> tu
         if isinstance(item, dict)
     ]
     raise PipelineError(
-        f"{source}: --set {text!r}: no stage {head!r}; use reader, detector, rails, estimators.NAME, writers.NAME"
+        f"{source}: --set {text!r}: no stage {head!r}; use reader, detector, rails, tracker, estimators.NAME, writers.NAME"
         + (f" (names: {', '.join(names)})" if names else "")
     )
 

@@ -19,11 +19,12 @@ TOP_LEVEL_DOCS = {
     "detector": "the detector stage; required",
     "rails": "the rail finder stage; optional (without it `on_track` is empty)",
     "estimators": "list of distance estimators, all run on every detection; `name:` (default the `use` value) must be unique and names the CSV column `distance_<name>`",
+    "tracker": "the tracker stage; optional (without it there are no tracks: no `track` and `smoothed_<name>` columns, no `<recording>.tracks.csv`)",
     "writers": "list of writer stages (default `[{use: csv}]`)",
     "output": "output folder, relative to the pipeline file (default `out`); `--output` replaces it",
 }
 TOP_LEVEL_KEYS = tuple(TOP_LEVEL_DOCS)
-SINGLE_STAGE_KEYS = {"reader": "reader", "detector": "detector", "rails": "rails"}
+SINGLE_STAGE_KEYS = {"reader": "reader", "detector": "detector", "rails": "rails", "tracker": "tracker"}
 LIST_STAGE_KEYS = {"estimators": "estimator", "writers": "writer"}
 
 
@@ -63,6 +64,7 @@ class Pipeline:
     writers: tuple[StageConfig, ...]
     output: Path
     raw: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    tracker: StageConfig | None = None
 
     @property
     def estimator_names(self) -> list[str]:
@@ -72,11 +74,16 @@ class Pipeline:
         out = [self.reader, self.detector]
         if self.rails is not None:
             out.append(self.rails)
-        return out + list(self.estimators) + list(self.writers)
+        out += list(self.estimators)
+        if self.tracker is not None:
+            out.append(self.tracker)
+        return out + list(self.writers)
 
     def to_dict(self) -> dict[str, Any]:
-        """The effective pipeline: every stage with every parameter, defaults filled in."""
-        return {
+        """The effective pipeline: every stage with every parameter, defaults filled in. The
+        optional tracker appears only when there is one, so that a pipeline without it keeps
+        the hash it had before trackers existed (and ``--resume`` keeps its finished work)."""
+        out = {
             "name": self.name,
             "inputs": list(self.inputs),
             "reader": self.reader.to_dict(),
@@ -86,6 +93,9 @@ class Pipeline:
             "writers": [w.to_dict() for w in self.writers],
             "output": str(self.output),
         }
+        if self.tracker is not None:
+            out["tracker"] = self.tracker.to_dict()
+        return out
 
     def hash(self) -> str:
         """A hash of what decides a recording's results: the stages and their parameters

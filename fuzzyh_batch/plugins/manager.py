@@ -19,6 +19,7 @@ KINDS: dict[str, str] = {
     "detector": "register_detectors",
     "rails": "register_rail_finders",
     "estimator": "register_estimators",
+    "tracker": "register_trackers",
     "writer": "register_writers",
 }
 
@@ -27,6 +28,7 @@ KIND_TITLES = {
     "detector": "detectors",
     "rails": "rail finders",
     "estimator": "estimators",
+    "tracker": "trackers",
     "writer": "writers",
 }
 

@@ -25,6 +25,7 @@ from fuzzyh_batch.report.metrics import (
     distribution,
 )
 from fuzzyh_batch.report.render import markdown
+from fuzzyh_batch.report.tracking import TrackingReport, smoothing_rows, tracking_metrics
 
 REPORT_NAME = "report.md"
 METRICS_NAME = "metrics.json"
@@ -55,6 +56,7 @@ class Report:
     disagreements: list[Disagreement] = field(default_factory=list)
     plots: list[plotting.Plot] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    tracking: TrackingReport = field(default_factory=TrackingReport)
 
 
 def make_report(run_dir: Path, truth_path: Path | None = None, config: ReportConfig = ReportConfig()) -> Report:
@@ -81,6 +83,9 @@ def make_report(run_dir: Path, truth_path: Path | None = None, config: ReportCon
         report.matches = match(dets, truth, config.match)
         report.accuracy = accuracy(dets, truth, report.matches, config.bands)
         report.recordings = per_recording(dets, truth, report.matches, run.recordings)
+        if dets.track is not None:
+            per_rec, overall = tracking_metrics(dets, truth, config.match)
+            report.tracking = TrackingReport(per_rec, overall, smoothing_rows(dets, truth, report.matches, run.recordings))
     return report
 
 
@@ -126,6 +131,13 @@ def metrics_dict(report: Report) -> dict:
              "accuracy": {k: asdict(v) for k, v in r.errors.items()}}
             for r in report.recordings
         ]  # fmt: skip
+        if report.tracking.overall is not None:
+            out["tracking"] = {
+                "overall": {**asdict(report.tracking.overall), "switches_per_1000": report.tracking.overall.switches_per_1000},
+                "recordings": [{**asdict(r), "switches_per_1000": r.switches_per_1000} for r in report.tracking.recordings],
+            }
+        if report.tracking.smoothing:
+            out["smoothing"] = [{**asdict(r), "ratio": r.ratio} for r in report.tracking.smoothing]
     return _jsonable(out)
 
 
@@ -141,6 +153,8 @@ def write_report(report: Report, out_dir: Path) -> Path:
     if report.accuracy is not None:
         report.plots += plotting.estimate_vs_truth(dets, report.truth, report.matches, out_dir)
         report.plots.append(plotting.error_vs_distance(dets, report.truth, report.matches, cfg.bands, out_dir))
+        if report.tracking.smoothing:
+            report.plots.append(plotting.raw_vs_smoothed(dets, report.truth, report.matches, out_dir))
     else:
         report.plots.append(plotting.distance_histogram(dets, cfg.bands, out_dir))
     if len(dets):

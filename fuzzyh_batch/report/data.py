@@ -12,6 +12,7 @@ import numpy as np
 
 from fuzzyh_batch.errors import FuzzyhError
 from fuzzyh_batch.writers.csv_writer import BASE_COLUMNS as RESULT_COLUMNS
+from fuzzyh_batch.writers.csv_writer import SMOOTHED_PREFIX, TRACK_COLUMN
 
 TRUTH_COLUMNS = (
     "recording", "frame", "timestamp_s", "object", "distance_m", "lateral_m",
@@ -41,6 +42,8 @@ class Table:
     on_track: np.ndarray | None = None  # float: 1, 0 or NaN (no rails)
     distance_m: np.ndarray | None = None  # truth only
     distances: dict[str, np.ndarray] = field(default_factory=dict)  # run only: estimator -> metres
+    track: np.ndarray | None = None  # run with a tracker only: track id as float, NaN for none
+    smoothed: dict[str, np.ndarray] = field(default_factory=dict)  # run with a tracker: estimator -> metres
 
     def __len__(self) -> int:
         return len(self.frame)
@@ -53,6 +56,7 @@ class Table:
             None if self.on_track is None else self.on_track[index],
             None if self.distance_m is None else self.distance_m[index],
             {k: v[index] for k, v in self.distances.items()},
+            None if self.track is None else self.track[index], {k: v[index] for k, v in self.smoothed.items()},
         )  # fmt: skip
 
     @property
@@ -134,12 +138,16 @@ def concatenate(tables: list[Table], estimators: list[str]) -> Table:
     def cat(attr):
         return np.concatenate([getattr(t, attr) for t in tables])
 
-    distances = {
-        e: np.concatenate([t.distances.get(e, np.full(len(t), np.nan)) for t in tables]) for e in estimators
-    }
+    def per_estimator(attr: str) -> dict[str, np.ndarray]:
+        names = [e for e in estimators if any(e in getattr(t, attr) for t in tables)]
+        return {e: np.concatenate([getattr(t, attr).get(e, np.full(len(t), np.nan)) for t in tables]) for e in names}
+
+    tracked = any(t.track is not None for t in tables)
+    track = np.concatenate([t.track if t.track is not None else np.full(len(t), np.nan) for t in tables]) if tracked else None
+    distances = {e: np.concatenate([t.distances.get(e, np.full(len(t), np.nan)) for t in tables]) for e in estimators}
     return Table(
         cat("recording"), cat("frame"), cat("timestamp_s"), cat("object"), cat("xyxy"), cat("foot"),
-        cat("label"), cat("score"), cat("on_track"), None, distances,
+        cat("label"), cat("score"), cat("on_track"), None, distances, track, per_estimator("smoothed"),
     )  # fmt: skip
 
 
@@ -198,12 +206,16 @@ def load_run(run_dir: Path) -> Run:
         table.label = np.array(columns["label"], dtype=object)
         table.score = _floats(columns["score"], str(path), "score")
         table.on_track = _floats(columns["on_track"], str(path), "on_track")
+        if TRACK_COLUMN in columns:
+            table.track = _floats(columns[TRACK_COLUMN], str(path), TRACK_COLUMN)
         for h in header:
             if h.startswith(DISTANCE_PREFIX):
                 name = h[len(DISTANCE_PREFIX) :]
                 table.distances[name] = _floats(columns[h], str(path), h)
                 if name not in estimators:
                     estimators.append(name)
+            elif h.startswith(SMOOTHED_PREFIX):
+                table.smoothed[h[len(SMOOTHED_PREFIX) :]] = _floats(columns[h], str(path), h)
         tables.append(table)
         files.append(path)
     if not files:

@@ -14,6 +14,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from fuzzyh_batch.report.data import Table
+from fuzzyh_batch.report.tracking import raw_and_smoothed
 from fuzzyh_batch.report.matching import Matches
 
 DPI = 100
@@ -142,3 +143,26 @@ def distance_over_time(
         path = _save(fig, out / f"distance_over_time_{safe_name(str(recording))}.png")
         plots.append(Plot(f"{recording}: distance over time", path))
     return plots
+
+
+def raw_vs_smoothed(detections: Table, truth: Table, matches: Matches, out: Path) -> Plot:
+    """Per estimator with smoothed distances: the share of matched pairs whose error is within
+    x % (cumulative), raw (dashed) against smoothed (solid)."""
+    fig = Figure(figsize=(8, 4.5))
+    ax = fig.add_subplot()
+    top = 1.0
+    for k, name in enumerate(detections.smoothed):
+        raw, smoothed = raw_and_smoothed(detections, truth, matches, name)
+        if not len(raw):
+            continue
+        colour = f"C{k % 10}"
+        for values, style, what in ((raw, "--", "raw"), (smoothed, "-", "smoothed")):
+            err = np.sort(values)
+            share = np.arange(1, len(err) + 1) / len(err)
+            ax.plot(err, share, style, color=colour, lw=1.4, label=f"{name} {what} (median {np.median(err):.2f} %)")
+            top = max(top, float(np.percentile(err, 99)))
+    ax.set(xlim=(0, top), ylim=(0, 1.01), xlabel="|error| (% of true distance)", ylabel="share of matched detections",
+           title="Raw against smoothed distance errors")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    return Plot("Raw against smoothed distance errors", _save(fig, out / "raw_vs_smoothed.png"))

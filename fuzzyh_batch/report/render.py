@@ -84,6 +84,39 @@ def accuracy_tables(report: "Report") -> list[tuple[str, list[str], list[list[st
     ]
 
 
+TRACKING_HEADER = ["recording", "truth rows", "objects", "tracks", "MOTA", "IDF1", "IDP", "IDR", "ID switches", "per 1000", "FP", "misses", "frag.", "left out"]
+SMOOTHING_HEADER = ["recording", "estimator", "n", "raw median %", "smoothed median %", "smoothed / raw", "raw MAE %", "smoothed MAE %", "raw p95 %", "smoothed p95 %"]
+
+
+def tracking_rows(report: "Report") -> list[list[str]]:
+    t = report.tracking
+    rows = []
+    for r in [*t.recordings, *([t.overall] if t.overall is not None and len(t.recordings) > 1 else [])]:
+        rows.append([
+            r.recording, str(r.truth_rows), str(r.unique_objects), str(r.tracks), pct(r.mota), fmt(r.idf1, 3), fmt(r.idp, 3),
+            fmt(r.idr, 3), str(r.switches), fmt(r.switches_per_1000, 2), str(r.false_positives), str(r.misses),
+            str(r.fragmentations), ", ".join(r.excluded_objects) or "-",
+        ])  # fmt: skip
+    return rows
+
+
+def smoothing_table_rows(report: "Report") -> list[list[str]]:
+    return [
+        [s.recording, s.estimator, str(s.n), fmt(s.raw_median_pct, 2), fmt(s.smoothed_median_pct, 2), fmt(s.ratio, 2),
+         fmt(s.raw_mae_pct, 2), fmt(s.smoothed_mae_pct, 2), fmt(s.raw_p95_pct, 2), fmt(s.smoothed_p95_pct, 2)]
+        for s in report.tracking.smoothing
+    ]  # fmt: skip
+
+
+TRACKING_DEFINITIONS = """Tracking (motmetrics, CLEAR MOT and identity metrics): hypotheses are the detections with a track id;
+candidate pairs are those of the matching above. A true row whose whole body is hidden behind nearer
+objects is left out (hidden rows: {hidden}); a person hidden longer than {limit:g} s at a stretch is left out
+altogether ("left out"), with the tracked detections matched to them. MOTA = 1 - (misses + false positives
++ identity switches) / true rows; IDF1 = 2 IDTP / (2 IDTP + IDFP + IDFN) over the best one-to-one pairing
+of tracks with true objects; per 1000 = identity switches per 1000 true rows. Smoothed / raw: median
+|error| of the smoothed distances over that of the raw ones, on the same matched detections."""
+
+
 DIST_HEADER = ["estimator", "rows", "valid", "mean m", "min m", "p5 m", "median m", "p95 m", "max m"]
 DISAGREE_HEADER = ["a - b", "n", "mean m", "mean |d| m", "median |d| m", "max |d| m", "mean |d| %"]
 
@@ -133,6 +166,11 @@ def terminal(report: "Report") -> str:
         parts += ["", "MAE % per distance band", text_table(["band", "truth", "recall", *names], band_rows)]
     else:
         parts += ["", "Distances (no truth given)", text_table(DIST_HEADER, distribution_rows(report))]
+    if report.tracking.overall is not None:
+        parts += ["", "Tracking", text_table(TRACKING_HEADER, tracking_rows(report))]
+    if report.tracking.smoothing:
+        rows = [r for r in smoothing_table_rows(report) if r[0] == "all"]
+        parts += ["", "Raw against smoothed distances (all recordings)", text_table(SMOOTHING_HEADER, rows)]
     if report.disagreements:
         parts += ["", "Disagreement between estimators", text_table(DISAGREE_HEADER, disagreement_rows(report))]
     return "\n".join(parts)
@@ -167,6 +205,10 @@ def markdown(report: "Report", out_dir) -> str:
         lines += ["", "## Detection", "", detection_summary(report).replace("detection: ", "").capitalize() + "."]
         for title, header, rows in accuracy_tables(report):
             lines += ["", f"## {title}", "", markdown_table(header, rows)]
+        if report.tracking.overall is not None:
+            lines += ["", "## Tracking", "", markdown_table(TRACKING_HEADER, tracking_rows(report))]
+        if report.tracking.smoothing:
+            lines += ["", "## Raw against smoothed distances", "", markdown_table(SMOOTHING_HEADER, smoothing_table_rows(report))]
     lines += ["", "## Distances", "", markdown_table(DIST_HEADER, distribution_rows(report))]
     if report.disagreements:
         lines += ["", "## Disagreement between estimators", "", markdown_table(DISAGREE_HEADER, disagreement_rows(report))]
@@ -176,4 +218,8 @@ def markdown(report: "Report", out_dir) -> str:
             rel = os.path.relpath(plot.path, out_dir)
             lines += ["", f"### {plot.title}", "", f"![{plot.title}]({rel})"]
     lines += ["", "## Definitions", "", DEFINITIONS.format(iou=m.iou_threshold, tiny=m.tiny_box_px, foot=m.foot_tolerance_px), ""]
+    if report.tracking.overall is not None:
+        from fuzzyh_batch.report.tracking import HIDDEN_LIMIT_S
+
+        lines += [TRACKING_DEFINITIONS.format(hidden=report.tracking.overall.hidden_rows, limit=HIDDEN_LIMIT_S), ""]
     return "\n".join(lines)

@@ -1,8 +1,9 @@
 """The batch runner: every recording through the pipeline's stages, one frame at a time.
 
 Per recording: fresh stage instances; frames stream from the reader (memory does not grow with
-the recording); per frame the detector, the rail finder, every estimator on all detections,
-then the writers. Outputs are written under temporary names and renamed when the recording is
+the recording); per frame the detector, the rail finder, every estimator on all detections, the
+tracker (which keeps a few numbers per hit, no image), then the writers. With a tracker, once
+the last frame is through, its smoothed tracks go to every writer's ``finish``. Outputs are written under temporary names and renamed when the recording is
 done; the manifest records each recording's status. A recording that cannot be opened or breaks
 mid-way is recorded as failed and the batch goes on.
 """
@@ -124,7 +125,10 @@ def process_recording(pipeline: Pipeline, ref: RecordingRef, *, show_progress: b
         return entry
 
     outputs = AtomicOutputs(pipeline.output)
-    info = RecordingInfo(ref.id, ref.path, pipeline.name, pipeline.estimator_names)
+    tracker_cfg = pipeline.tracker
+    info = RecordingInfo(
+        ref.id, ref.path, pipeline.name, pipeline.estimator_names, None if tracker_cfg is None else tracker_cfg.name
+    )
     stage: StageConfig = pipeline.reader
     writers: list[tuple[StageConfig, Any]] = []
     source = None
@@ -143,6 +147,11 @@ def process_recording(pipeline: Pipeline, ref: RecordingRef, *, show_progress: b
         for cfg in pipeline.estimators:
             stage = cfg
             estimators.append((cfg.name, cfg.build()))
+        tracker = None
+        if tracker_cfg is not None:
+            stage = tracker_cfg
+            tracker = tracker_cfg.build()
+            tracker.open(info)
         for cfg in pipeline.writers:
             stage = cfg
             writers.append((cfg, cfg.build()))
@@ -182,6 +191,12 @@ def process_recording(pipeline: Pipeline, ref: RecordingRef, *, show_progress: b
             elif rails is not None:
                 on_track = np.zeros(0, dtype=bool)
             frame_result = FrameResult(frame, dets, rails, estimates, on_track)
+            if tracker is not None:
+                stage = tracker_cfg
+                ids = np.asarray(tracker.update(frame_result), dtype=np.int64)
+                if ids.shape != (len(dets),):
+                    raise FuzzyhError(f"gave {ids.size} track ids for {len(dets)} detections")
+                dets.track_id = ids
             for cfg, write in writer_calls:
                 stage = cfg
                 write(frame_result)
@@ -192,6 +207,15 @@ def process_recording(pipeline: Pipeline, ref: RecordingRef, *, show_progress: b
 
         stage = pipeline.reader
         source.close()
+        if tracker is not None:
+            stage = tracker_cfg
+            tracks = tracker.finish()
+            entry["tracks"] = len(tracks)
+            for cfg, writer in writers:
+                finish = getattr(writer, "finish", None)
+                if finish is not None:
+                    stage = cfg
+                    finish(tracks)
         for cfg, writer in writers:
             stage = cfg
             writer.close()

@@ -55,10 +55,18 @@ class Overlay:
     rails: list[np.ndarray] = field(default_factory=list)  # polylines (K, 2) of (u, v)
 
 
-def object_ids(result: FrameResult) -> list[int]:
-    """The number of each detection, as every output (csv too) gives it: its track id when it
-    has one, else its index in the frame."""
+def object_ids(result: FrameResult, tracked: bool = False) -> list[int]:
+    """The number of each detection, as every output (csv too) gives it in ``object``: with a
+    tracker in the pipeline (``tracked``) its index in the frame (the track id is apart);
+    otherwise its track id when the detector gave one, else its index in the frame."""
+    if tracked:
+        return list(range(len(result.detections)))
     return [int(t) if t >= 0 else i for i, t in enumerate(result.detections.track_id.tolist())]
+
+
+def track_ids(result: FrameResult) -> list[int | None]:
+    """The track id of each detection, None for none."""
+    return [int(t) if t >= 0 else None for t in result.detections.track_id.tolist()]
 
 
 def check_label_estimators(stage: str, chosen: Sequence[str] | None, known: Sequence[str]) -> None:
@@ -78,16 +86,20 @@ def format_distance(metres: float) -> str:
     return "-" if not math.isfinite(metres) else f"{metres:.0f} m"
 
 
-def overlay_for(result: FrameResult, estimators: Sequence[str] | None = None) -> Overlay:
+def overlay_for(result: FrameResult, estimators: Sequence[str] | None = None, tracked: bool = False) -> Overlay:
     """The overlay of one frame. ``estimators`` picks whose distances the labels show, in that
-    order (None = every estimator of the frame; names missing from the frame are left out)."""
+    order (None = every estimator of the frame; names missing from the frame are left out).
+    With a tracker (``tracked``) a label names the detection's track, ``T7``, or its index in
+    the frame, ``#2``, while it has no (confirmed) track."""
     dets = result.detections
     names = list(result.estimates) if estimators is None else [e for e in estimators if e in result.estimates]
-    ids = object_ids(result)
+    ids = object_ids(result, tracked)
+    tracks = track_ids(result) if tracked else [None] * len(dets)
     on_track = result.on_track
     boxes = []
     for i in range(len(dets)):
-        head = f"{dets.label[i]} #{ids[i]} {dets.score[i]:.2f}"
+        name = f"T{tracks[i]}" if tracks[i] is not None else f"#{ids[i]}"
+        head = f"{dets.label[i]} {name} {dets.score[i]:.2f}"
         lines = [head] + [f"{n}: {format_distance(result.estimates[n].metres[i])}" for n in names]
         flag = None if on_track is None else bool(on_track[i])
         boxes.append(Box(tuple(float(v) for v in dets.xyxy[i]), flag, lines))

@@ -12,7 +12,12 @@ records, both of which Foxglove decodes with no extension):
   ``distance_m`` (null where the estimator gave none) and the reason under ``reason``;
   plottable in the Plot panel as ``/distances{object==3}.distance_m.fuzzyh``;
 - ``/calibration``: JSON, the calibration file's content, once at the first frame's time
-  (also attached as a file and as a metadata record).
+  (also attached as a file and as a metadata record);
+- ``/tracks`` (with a tracker): JSON, one message per hit of every confirmed track, with its raw
+  and smoothed distances per estimator and the smoothed rate; smoothing needs the whole
+  recording, so these are written at its end, each with its own frame's log time (MCAP readers
+  order messages by log time, whatever the order in the file); the tracks' summaries (as in
+  ``<recording>.tracks.csv``) are a metadata record ``tracks``.
 
 Every message is stamped (log and publish time, and the ``timestamp`` fields) with the
 frame's own ``timestamp_ns``, never the wall clock.
@@ -41,7 +46,7 @@ from pydantic import Field
 from fuzzyh_batch import __version__
 from fuzzyh_batch.errors import StageError
 from fuzzyh_batch.stages import OutputFiles
-from fuzzyh_batch.types import FrameResult, RecordingInfo
+from fuzzyh_batch.types import FrameResult, RecordingInfo, Tracks
 from fuzzyh_batch.writers import annotate
 from fuzzyh_batch.writers.images import encode_compressed, frame_pixels, raw_encoding
 from fuzzyh_batch.writers.viewer_common import ViewerParams, field_names, jsonable, load_calibration
@@ -51,8 +56,10 @@ TOPIC_IMAGE = "/camera/image"
 TOPIC_ANNOTATIONS = "/camera/annotations"
 TOPIC_DISTANCES = "/distances"
 TOPIC_CALIBRATION = "/calibration"
+TOPIC_TRACKS = "/tracks"
 FRAME_ID = "camera"
 DISTANCE_SCHEMA_NAME = "fuzzyh_batch.ObjectDistance"
+TRACK_SCHEMA_NAME = "fuzzyh_batch.TrackState"
 CALIBRATION_SCHEMA_NAME = "fuzzyh_batch.Calibration"
 
 _ANNOTATIONS_HAVE_TIMESTAMP = "timestamp" in ImageAnnotations.DESCRIPTOR.fields_by_name
@@ -78,11 +85,41 @@ def _json_number(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
 
 
-def distance_schema(estimators: list[str]) -> dict:
-    """JSON Schema of a ``/distances`` message for these estimator names (keys from
-    :func:`field_names`, each titled with the estimator's own name)."""
+def _per_estimator(estimators: list[str], kind: str, description: str) -> dict:
     keys = field_names(estimators)
     return {
+        "type": "object",
+        "properties": {keys[e]: {"type": [kind, "null"], "title": e, "description": description} for e in estimators},
+    }
+
+
+def track_schema(estimators: list[str]) -> dict:
+    """JSON Schema of a ``/tracks`` message: one hit of one confirmed track."""
+    return {
+        "title": TRACK_SCHEMA_NAME,
+        "description": "one hit (detection) of a confirmed track, with raw and smoothed distances",
+        "type": "object",
+        "properties": {
+            "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+            "recording": {"type": "string"},
+            "frame": {"type": "integer"},
+            "track": {"type": "integer"},
+            "object": {"type": "integer", "description": "index of the detection in its frame"},
+            "label": {"type": "string"},
+            "on_track": {"type": ["boolean", "null"]},
+            "distance_m": _per_estimator(estimators, "number", "raw distance, metres"),
+            "smoothed_m": _per_estimator(estimators, "number", "smoothed distance, metres"),
+            "rate_mps": _per_estimator(estimators, "number", "smoothed rate of change of distance, m/s (negative: closing)"),
+        },
+    }
+
+
+def distance_schema(estimators: list[str], tracked: bool = False) -> dict:
+    """JSON Schema of a ``/distances`` message for these estimator names (keys from
+    :func:`field_names`, each titled with the estimator's own name); ``tracked`` adds the
+    ``track`` field."""
+    keys = field_names(estimators)
+    schema = {
         "title": DISTANCE_SCHEMA_NAME,
         "description": "one detected object in one frame, with every estimator's distance",
         "type": "object",
@@ -109,6 +146,10 @@ def distance_schema(estimators: list[str]) -> dict:
             },
         },
     }
+    if tracked:
+        schema["properties"]["object"]["description"] = "index of the detection in its frame"
+        schema["properties"]["track"] = {"type": ["integer", "null"], "description": "confirmed track id, null for none (yet)"}
+    return schema
 
 
 class McapWriter:
@@ -121,6 +162,7 @@ class McapWriter:
         self._path: Path | None = None
         self._wrote_first = False
         self._calibration: tuple[bytes, dict] | None = None
+        self._tracked = False
 
     # -- lifecycle -------------------------------------------------------------------------
     def open(self, recording: RecordingInfo, outputs: OutputFiles) -> None:
@@ -137,8 +179,13 @@ class McapWriter:
         self._image_channel = self._protobuf_channel(TOPIC_IMAGE, image_type)
         self._annotation_channel = self._protobuf_channel(TOPIC_ANNOTATIONS, ImageAnnotations)
         estimators = list(known)
+        self._estimators = estimators
+        self._recording = recording.id
+        self._tracked = recording.tracker is not None
         self._keys = field_names(estimators)
-        self._distance_channel = self._json_channel(TOPIC_DISTANCES, DISTANCE_SCHEMA_NAME, distance_schema(estimators))
+        self._distance_channel = self._json_channel(
+            TOPIC_DISTANCES, DISTANCE_SCHEMA_NAME, distance_schema(estimators, self._tracked)
+        )
         self._calibration_channel = None
         if self._calibration is not None:
             schema = {"title": CALIBRATION_SCHEMA_NAME, "type": "object"}
@@ -169,6 +216,34 @@ class McapWriter:
         w.add_message(self._annotation_channel, t, self._annotations(result, stamp).SerializeToString(), t)
         for payload in self._distance_messages(result, stamp):
             w.add_message(self._distance_channel, t, payload, t)
+
+    def finish(self, tracks: Tracks) -> None:
+        """The tracks, known at the end of the recording: a ``/tracks`` message per hit at its
+        frame's log time, and their summaries as the metadata record ``tracks``."""
+        w = self._writer
+        if w is None:
+            return
+        estimators = self._estimators
+        channel = self._json_channel(TOPIC_TRACKS, TRACK_SCHEMA_NAME, track_schema(estimators))
+        keys = field_names(estimators)
+        summaries = {}
+        for track in tracks:
+            raw = {e: track.distance.get(e, np.full(len(track), np.nan)).tolist() for e in estimators}
+            smooth = {e: track.smoothed.get(e, np.full(len(track), np.nan)).tolist() for e in estimators}
+            rate = {e: track.rate_mps.get(e, np.full(len(track), np.nan)).tolist() for e in estimators}
+            on_track = track.on_track.tolist()
+            for k, (frame, t, index) in enumerate(zip(track.frame.tolist(), track.timestamp_ns.tolist(), track.detection.tolist())):
+                msg = {
+                    "timestamp": {"sec": t // 1_000_000_000, "nsec": t % 1_000_000_000},
+                    "recording": self._recording, "frame": frame, "track": track.id, "object": index,
+                    "label": track.label, "on_track": None if on_track[k] < 0 else bool(on_track[k]),
+                    "distance_m": {keys[e]: _json_number(raw[e][k]) for e in estimators},
+                    "smoothed_m": {keys[e]: _json_number(smooth[e][k]) for e in estimators},
+                    "rate_mps": {keys[e]: _json_number(rate[e][k]) for e in estimators},
+                }  # fmt: skip
+                w.add_message(channel, t, json.dumps(msg, allow_nan=False).encode(), t)
+            summaries[str(track.id)] = json.dumps(jsonable(track.summary(estimators, tracks.closing_from)), allow_nan=False)
+        w.add_metadata("tracks", summaries)
 
     def close(self) -> None:
         if self._writer is not None:
@@ -227,7 +302,7 @@ class McapWriter:
         )
 
     def _annotations(self, result: FrameResult, stamp: Timestamp) -> ImageAnnotations:
-        overlay = annotate.overlay_for(result, self.params.estimators_in_labels)
+        overlay = annotate.overlay_for(result, self.params.estimators_in_labels, self._tracked)
         points, texts = annotate.annotation_items(overlay, (result.frame.width, result.frame.height))
         background = _colour(annotate.COLOUR_TEXT_BACKGROUND, annotate.TEXT_BACKGROUND_ALPHA)
         msg = ImageAnnotations(
@@ -254,7 +329,8 @@ class McapWriter:
         dets = result.detections
         if not len(dets):
             return []
-        ids = annotate.object_ids(result)
+        ids = annotate.object_ids(result, self._tracked)
+        tracks = annotate.track_ids(result) if self._tracked else None
         feet = dets.foot_points
         missing = [n for n in result.estimates if n not in self._keys]
         if missing:  # estimators the recording info did not name: same rule, existing keys kept
@@ -278,6 +354,8 @@ class McapWriter:
                 "distance_m": {keys[n]: _json_number(e.metres[i]) for n, e in estimates},
                 "reason": {keys[n]: (None if e.reasons[i] is None else str(e.reasons[i])) for n, e in estimates},
             }
+            if tracks is not None:
+                msg["track"] = tracks[i]
             out.append(json.dumps(msg, allow_nan=False).encode())
         return out
 

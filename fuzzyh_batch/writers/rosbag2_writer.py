@@ -86,7 +86,8 @@ def distance_msgs(keys: list[str]) -> dict[str, str]:
         "fuzzyh_batch_msgs/msg/Reasons": "".join(f"string {k}\n" for k in keys) or "bool none\n",
         "fuzzyh_batch_msgs/msg/ObjectDistance": (
             "int8 ON_TRACK=1\nint8 OFF_TRACK=0\nint8 TRACK_UNKNOWN=-1\n"
-            "int64 object\nstring label\nfloat64 score\nint8 on_track\nfloat64 foot_u\nfloat64 foot_v\n"
+            "int64 NO_TRACK=-1\n"
+            "int64 object\nint64 track\nstring label\nfloat64 score\nint8 on_track\nfloat64 foot_u\nfloat64 foot_v\n"
             "fuzzyh_batch_msgs/Distances distance_m\nfuzzyh_batch_msgs/Reasons reason\n"
         ),
         DISTANCES_TYPE: "std_msgs/Header header\nfuzzyh_batch_msgs/ObjectDistance[] objects\n",
@@ -115,6 +116,7 @@ class Rosbag2Writer:
         if p.calibration is not None:
             self._calibration = load_calibration(STAGE, p.calibration)
         self._estimators = estimators
+        self._tracked = recording.tracker is not None
         self._keys = ros_field_names(estimators)
         store = get_typestore(Stores.ROS2_HUMBLE)
         for name, text in {**FOXGLOVE_MSGS, **distance_msgs([self._keys[e] for e in estimators])}.items():
@@ -202,7 +204,7 @@ class Rosbag2Writer:
         def colour(rgb, alpha=1.0):
             return Color(r=rgb[0], g=rgb[1], b=rgb[2], a=alpha)
 
-        overlay = annotate.overlay_for(result, self.params.estimators_in_labels)
+        overlay = annotate.overlay_for(result, self.params.estimators_in_labels, self._tracked)
         points, texts = annotate.annotation_items(overlay, (result.frame.width, result.frame.height))
         background = colour(annotate.COLOUR_TEXT_BACKGROUND, annotate.TEXT_BACKGROUND_ALPHA)
         clear = colour((0.0, 0.0, 0.0), 0.0)
@@ -227,7 +229,8 @@ class Rosbag2Writer:
     def _distance_message(self, result: FrameResult, header):
         T = self._types
         dets = result.detections
-        ids = annotate.object_ids(result)
+        ids = annotate.object_ids(result, self._tracked)
+        tracks = dets.track_id.tolist()
         feet = dets.foot_points
         keys = [self._keys[e] for e in self._estimators]
         objects = []
@@ -242,7 +245,7 @@ class Rosbag2Writer:
             on_track = TRACK_UNKNOWN if result.on_track is None else (ON_TRACK if result.on_track[i] else OFF_TRACK)
             objects.append(
                 T["fuzzyh_batch_msgs/msg/ObjectDistance"](
-                    object=ids[i], label=str(dets.label[i]), score=float(dets.score[i]), on_track=on_track,
+                    object=ids[i], track=max(int(tracks[i]), -1), label=str(dets.label[i]), score=float(dets.score[i]), on_track=on_track,
                     foot_u=float(feet[i, 0]), foot_v=float(feet[i, 1]),
                     distance_m=T["fuzzyh_batch_msgs/msg/Distances"](**metres),
                     reason=T["fuzzyh_batch_msgs/msg/Reasons"](**reasons),

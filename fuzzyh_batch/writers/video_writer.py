@@ -1,7 +1,8 @@
 """The ``video`` writer: an annotated MP4 per recording, for watching a run in any player.
 
 Each frame is drawn as 8-bit colour (16-bit frames stretched) with the rails, the boxes
-(on-track objects red) and labels with the chosen estimators' distances, through OpenCV's
+(on-track objects red) and labels with the track id (with a tracker) and the chosen estimators'
+distances, through OpenCV's
 ``VideoWriter``. The frame rate is a parameter, or the median interval of the first frames'
 timestamps, so the video plays at the recording's own speed.
 """
@@ -79,11 +80,13 @@ class VideoWriter:
         self._file: Path | None = None
         self.frames_written = 0
         self.fps: float | None = None
+        self._tracked = False
 
     def open(self, recording: RecordingInfo, outputs: OutputFiles) -> None:
         p = self.params
         known = recording.estimator_names
         annotate.check_label_estimators(STAGE, p.estimators_in_labels, known)
+        self._tracked = recording.tracker is not None
         self._target = outputs.path(f"{recording.id}.mp4")
         # OpenCV picks the container from the file name: write to a .mp4 name, rename at close
         self._file = self._target if self._target.suffix.lower() == ".mp4" else self._target.with_name(
@@ -97,7 +100,7 @@ class VideoWriter:
 
     def write(self, result: FrameResult) -> None:
         frame = result.frame
-        overlay = annotate.overlay_for(result, self.params.estimators_in_labels)
+        overlay = annotate.overlay_for(result, self.params.estimators_in_labels, self._tracked)
         canvas = annotate.draw(frame.image, overlay, self.params.font_scale, self.params.scale)
         size = (canvas.shape[1], canvas.shape[0])
         if self._size is None:

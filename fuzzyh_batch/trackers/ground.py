@@ -1,0 +1,425 @@
+"""The ``ground`` tracker: objects followed in the track's ground plane, distances smoothed offline.
+
+Per frame (see docs/tracking.md for the method and its parameters):
+
+1. every foot point goes through the calibration to the ground plane, (x across, y along the
+   track) in metres, with the frame's camera pitch compensated (``compensated_foot_points``);
+   its measurement covariance is the pixel uncertainty of the foot point propagated through the
+   homography (``R = J diag(su^2, sv^2) J^T``), so a far object's along-track uncertainty grows
+   with the square of its distance as its foot row's metres per pixel do. Without a
+   calibration, the foot point in pixels, with the model's metres scaled to pixels by the
+   object's box height;
+2. every track's constant-velocity Kalman state (x, y, vx, vy) is predicted to the frame's time;
+3. detections are assigned to tracks by ``scipy.optimize.linear_sum_assignment`` on the
+   negative log-likelihood of each pairing (squared Mahalanobis distance plus log det S),
+   pairs beyond the chi-square gate or of different labels excluded; confirmed tracks choose
+   first, then tentative ones;
+4. matched tracks are updated; a track is confirmed after ``confirm_hits`` hits and kept
+   without detections (behind a nearer person, a post) for ``max_age_s``; every other
+   detection starts a tentative track.
+
+Each hit is kept as a few numbers (frame, time, index in the frame, on-track flag, each
+estimator's distance): no image, no per-frame object. At the end of the recording
+:meth:`GroundTracker.finish` smooths each confirmed track's distances
+(:mod:`fuzzyh_batch.trackers.smoothing`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated
+
+import numpy as np
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
+from scipy.optimize import linear_sum_assignment
+
+from fuzzyh_batch.calibration.calibration import HORIZON_MARGIN_PX
+from fuzzyh_batch.errors import StageError
+from fuzzyh_batch.estimators.ground import CalibrationFile, cached_calibration, known_matrix
+from fuzzyh_batch.params import StageParams
+from fuzzyh_batch.trackers.buffers import ColumnBuffer
+from fuzzyh_batch.trackers.smoothing import SmoothingConfig, smooth_distances
+from fuzzyh_batch.types import FrameResult, RecordingInfo, Track, Tracks, compensated_foot_points
+
+STAGE = "tracker (ground)"
+UNASSIGNED = 1e9  # cost of a pair the gate excludes (linear_sum_assignment needs finite costs)
+
+
+def _pair(value: tuple[float, float]) -> tuple[float, float]:
+    if any(not (v > 0 and math.isfinite(v)) for v in value):
+        raise ValueError("both values must be positive numbers")
+    return value
+
+
+PositivePair = Annotated[tuple[float, float], AfterValidator(_pair)]
+
+
+class SmoothingParams(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    enabled: bool = Field(True, description="smooth the distances at the end of the recording (false: smoothed = raw)")
+    accel_mps2: float = Field(
+        0.5, gt=0, description="how fast a track's rate of change of distance may change, m/s^2 (white-noise "
+        "acceleration of the constant-velocity model; smaller smooths more)",
+    )
+    noise_window_s: float = Field(
+        1.0, gt=0, description="the measurement noise is each track's spread about its running median over this many seconds",
+    )
+    min_relative_noise: float = Field(1e-4, gt=0, description="floor of the measurement noise, relative to distance")
+    outlier_sigma: float = Field(
+        3.0, gt=0, description="residuals beyond this many sigmas weigh less, beyond three times this nothing",
+    )
+    max_gap_s: float = Field(
+        1.0, ge=0, description="hits without a distance get a smoothed one only inside gaps up to this long, seconds",
+    )
+    iterations: int = Field(3, ge=1, le=20, description="Gauss-Newton / reweighting passes")
+
+    def config(self) -> SmoothingConfig:
+        return SmoothingConfig(
+            accel_mps2=self.accel_mps2, noise_window_s=self.noise_window_s, min_relative_noise=self.min_relative_noise,
+            outlier_sigma=self.outlier_sigma, max_gap_s=self.max_gap_s, iterations=self.iterations,
+        )  # fmt: skip
+
+
+class GroundTrackerParams(StageParams):
+    calibration: CalibrationFile | None = Field(
+        None, description="calibration file (YAML): tracks in metres on the track plane; without it, in image pixels",
+    )
+    matrix: str | None = Field(None, description="calibration matrix to map foot points with (default: the full-range one)")
+    foot_sigma_px: PositivePair = Field(
+        (1.0, 2.0), description="uncertainty of a foot point, pixels: column, row (the row also carries the camera's pitch jitter)",
+    )
+    accel_mps2: float = Field(
+        3.0, gt=0, description="white-noise acceleration of a track's constant-velocity model, m/s^2 (people and the train's own speed changes)",
+    )
+    initial_speed_mps: PositivePair = Field(
+        (3.0, 40.0), description="standard deviation of a new track's unknown velocity, m/s: across, along the track (the train's speed)",
+    )
+    gate: float = Field(
+        16.0, gt=0, description="association gate: squared Mahalanobis distance (chi-square with 2 degrees of freedom; 16 keeps 99.97 %)",
+    )
+    confirm_hits: int = Field(3, ge=1, description="hits that confirm a track (it gets its id then)")
+    tentative_misses: int = Field(2, ge=1, description="a tentative track is dropped after this many frames in a row without a hit")
+    max_age_s: float = Field(2.5, ge=0, description="a confirmed track is kept this long without a hit (occlusions), seconds")
+    object_height_m: float = Field(
+        1.75, gt=0, description="without a calibration: the object height that scales metres to pixels (box height / this)",
+    )
+    closing_speed_from: str | None = Field(
+        None, description="estimator whose smoothed distances give closing_speed_mps and time_to_reach_s (null: the first in pipeline order)",
+    )
+    smoothing: SmoothingParams = Field(default_factory=SmoothingParams, description="offline smoothing of each track's distances")
+
+    _known = field_validator("matrix")(known_matrix)
+
+
+class GroundTracker:
+    """See the module docstring. State of the live tracks as arrays (T rows)."""
+
+    def __init__(self, params: GroundTrackerParams):
+        self.params = params
+        self.matrix = None
+        if params.calibration is not None:
+            self.matrix = cached_calibration(params.calibration).matrix(params.matrix)
+        su, sv = params.foot_sigma_px
+        self._pixel_var = (su * su, sv * sv)
+        self._q = params.accel_mps2**2
+        self._f = np.eye(4)  # transition and process noise of the last step, filled in place
+        self._q_unit = np.zeros((4, 4))
+        self._ones = np.ones(64)
+        self._range = np.arange(64)
+        if self.matrix is not None:
+            self._h_inv = self.matrix.H_inv.tolist()
+            horizon = self.matrix.H_inv[2]
+            self._front = self.matrix.front_sign
+            self._horizon_margin = HORIZON_MARGIN_PX * math.hypot(horizon[0], horizon[1])
+        self._estimators: list[str] = []
+        self._closing_from: str | None = None
+        # live tracks
+        self._x = np.zeros((0, 4))
+        self._p = np.zeros((0, 4, 4))
+        self._scale = np.zeros(0)  # pixels per metre (1 on the ground plane)
+        self._uid = np.zeros(0, dtype=np.int64)  # internal id of every track ever started
+        self._public = np.zeros(0, dtype=np.int64)  # confirmed id, -1 while tentative
+        self._hits = np.zeros(0, dtype=np.int64)
+        self._misses = np.zeros(0, dtype=np.int64)
+        self._last_hit = np.zeros(0)
+        self._label = np.zeros(0, dtype=object)
+        self._time: float | None = None
+        self._next_uid = 0
+        self._next_id = 1
+        self._confirmed: dict[int, int] = {}  # uid -> public id
+        self._labels: dict[int, str] = {}  # uid -> label (association keeps labels apart)
+        self._buffer: ColumnBuffer | None = None
+
+    # -- the stage protocol ------------------------------------------------------------------
+    def open(self, recording: RecordingInfo) -> None:
+        self._estimators = list(recording.estimator_names)
+        wanted = self.params.closing_speed_from
+        if wanted is not None and self._estimators and wanted not in self._estimators:
+            raise StageError(
+                f"{STAGE}: key 'closing_speed_from': {wanted!r} is not an estimator of the pipeline ({', '.join(self._estimators)})"
+            )
+        self._closing_from = wanted if wanted is not None else (self._estimators[0] if self._estimators else None)
+
+    def update(self, result: FrameResult) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):  # once a frame: foot points on the horizon
+            return self._update(result)
+
+    def _update(self, result: FrameResult) -> np.ndarray:
+        dets = result.detections
+        n = len(dets)
+        t = result.frame.timestamp_ns * 1e-9
+        self._predict(t)
+        ids = np.full(n, -1, dtype=np.int64)
+        live = len(self._x)
+        if n == 0:
+            self._age(np.zeros(live, dtype=bool), t)
+            return ids
+        z, r00, r01, r11, ok, scale = self._measure(result)
+        track_of = np.full(n, -1, dtype=np.int64)  # row of the live track each detection joined
+        uid_of = np.full(n, -1, dtype=np.int64)
+        if live:
+            cost = self._cost(z, r00, r01, r11, ok, dets.label)
+            public = self._public
+            tentative = public < 0
+            if not tentative.any():
+                self._assign(cost, self._rows(live), self._rows(n), track_of)
+            else:  # confirmed tracks choose first, tentative ones take what is left
+                self._assign(cost, np.nonzero(~tentative)[0], self._rows(n), track_of)
+                self._assign(cost, np.nonzero(tentative)[0], np.nonzero(track_of < 0)[0], track_of)
+            joined = np.nonzero(track_of >= 0)[0]
+            matched = np.zeros(live, dtype=bool)
+            if len(joined):
+                rows = track_of[joined]
+                self._correct(rows, z[joined], r00[joined], r01[joined], r11[joined])
+                if self.matrix is None:
+                    self._scale[rows] = scale[joined]
+                matched[rows] = True
+                self._hits[rows] += 1
+                self._misses[rows] = 0
+                self._last_hit[rows] = t
+                if tentative.any():
+                    self._confirm(rows)
+                ids[joined] = public[rows]
+                uid_of[joined] = self._uid[rows]
+            self._age(matched, t)
+        new = np.nonzero((track_of < 0) & ok)[0]
+        if len(new):
+            uid_of[new] = self._start(z[new], r00[new], r01[new], r11[new], scale[new], dets.label[new], t)
+            if self.params.confirm_hits <= 1:
+                self._confirm(self._rows(len(self._x))[-len(new) :])
+                ids[new] = self._public[-len(new) :]
+        rows = np.nonzero(uid_of >= 0)[0]
+        if len(rows):
+            self._record(result, rows, uid_of[rows])
+        return ids
+
+    def _rows(self, n: int) -> np.ndarray:
+        """0..n-1 (cached: the common frame needs it twice)."""
+        if len(self._range) < n:
+            self._range = np.arange(2 * n)
+        return self._range[:n]
+
+    @staticmethod
+    def _assign(cost: np.ndarray, rows: np.ndarray, columns: np.ndarray, track_of: np.ndarray) -> None:
+        """Optimal assignment of ``rows`` (tracks) to ``columns`` (detections) on ``cost``;
+        ``track_of[detection]`` gets the track of each pair the gate allows."""
+        if not len(rows) or not len(columns):
+            return
+        sub = cost[rows][:, columns] if len(columns) < cost.shape[1] else cost[rows]
+        ti, di = linear_sum_assignment(sub)
+        good = sub[ti, di] < UNASSIGNED
+        track_of[columns[di[good]]] = rows[ti[good]]
+
+    def finish(self) -> Tracks:
+        """Every confirmed track, its hits in time order, each estimator's distances smoothed."""
+        out: list[Track] = []
+        buf = self._buffer
+        if buf is not None and buf.size and self._confirmed:
+            cols = buf.columns()
+            order = np.argsort(cols["uid"], kind="stable")  # hits arrive in time order: stable keeps it
+            uid = cols["uid"][order]
+            starts = np.flatnonzero(np.r_[True, uid[1:] != uid[:-1]])
+            ends = np.r_[starts[1:], len(uid)]
+            smoothing = self.params.smoothing
+            config = smoothing.config()
+            for s, e in zip(starts, ends):
+                public = self._confirmed.get(int(uid[s]))
+                if public is None:
+                    continue
+                take = order[s:e]
+                t_ns = cols["timestamp_ns"][take]
+                track = Track(
+                    id=public,
+                    label=self._labels[int(uid[s])],
+                    frame=cols["frame"][take], timestamp_ns=t_ns, detection=cols["detection"][take],
+                    on_track=cols["on_track"][take],
+                )  # fmt: skip
+                t_s = (t_ns - t_ns[0]) * 1e-9
+                for j, name in enumerate(self._estimators):
+                    raw = cols["distance"][take, j].astype(np.float64)
+                    track.distance[name] = raw
+                    if smoothing.enabled:
+                        sm = smooth_distances(t_s, raw, config)
+                        track.smoothed[name], track.rate_mps[name], track.rate_std_mps[name] = sm.distance, sm.rate, sm.rate_std_last
+                    else:
+                        track.smoothed[name], track.rate_mps[name] = raw.copy(), np.full(len(raw), np.nan)
+                        track.rate_std_mps[name] = math.nan
+                out.append(track)
+        out.sort(key=lambda tr: tr.id)
+        return Tracks(out, self._estimators, self._closing_from)
+
+    # -- measurement ---------------------------------------------------------------------------
+    def _measure(self, result: FrameResult):
+        """Ground-plane positions (N, 2), their covariances (three (N,) entries), whether each
+        is usable, and the pixels-per-metre scale of each (1 on the ground plane)."""
+        feet = compensated_foot_points(result.detections, result.rails)
+        su2, sv2 = self._pixel_var
+        n = len(feet)
+        if self.matrix is None:
+            scale = np.maximum(result.detections.heights, 1.0) / self.params.object_height_m
+            return feet, np.full(n, su2), np.zeros(n), np.full(n, sv2), np.isfinite(feet).all(axis=1), scale
+        (a, b, c), (d, e, f), (g, h, i) = self._h_inv
+        u, v = feet[:, 0], feet[:, 1]
+        w = g * u + h * v + i
+        x = (a * u + b * v + c) / w
+        y = (d * u + e * v + f) / w
+        # Jacobian of (x, y) with respect to (u, v)
+        jxu, jxv = (a - x * g) / w, (b - x * h) / w
+        jyu, jyv = (d - y * g) / w, (e - y * h) / w
+        # in front of the camera: the homogeneous coordinate has the front side's sign
+        ok = (self._front * w > self._horizon_margin) & (y > 0)  # False for NaN too
+        r00 = jxu * jxu * su2 + jxv * jxv * sv2
+        r01 = jxu * jyu * su2 + jxv * jyv * sv2
+        r11 = jyu * jyu * su2 + jyv * jyv * sv2
+        feet[:, 0], feet[:, 1] = x, y
+        return feet, r00, r01, r11, ok, self._unit_scale(n)
+
+    def _unit_scale(self, n: int) -> np.ndarray:
+        if len(self._ones) < n:
+            self._ones = np.ones(2 * n)
+        return self._ones[:n]
+
+    # -- Kalman filter -------------------------------------------------------------------------
+    def _predict(self, t: float) -> None:
+        if self._time is None or not len(self._x):
+            self._time = t if self._time is None else max(self._time, t)
+            return
+        dt = t - self._time
+        if dt <= 0:
+            return
+        self._time = t
+        f = self._f
+        f[0, 2] = f[1, 3] = dt
+        self._x = self._x @ f.T
+        q = self._q_unit
+        a, b, c = self._q * dt**3 / 3.0, self._q * dt**2 / 2.0, self._q * dt
+        q[0, 0] = q[1, 1] = a
+        q[0, 2] = q[2, 0] = q[1, 3] = q[3, 1] = b
+        q[2, 2] = q[3, 3] = c
+        p = f @ self._p @ f.T
+        if self.matrix is None:  # pixels: the model's metres scaled per track
+            p += (self._scale**2)[:, None, None] * q
+        else:
+            p += q
+        self._p = p
+
+    def _cost(self, z, r00, r01, r11, ok, labels) -> np.ndarray:
+        """(T, N) negative log-likelihood of each track-detection pair; gated pairs UNASSIGNED."""
+        p = self._p
+        s00 = p[:, 0, 0][:, None] + r00[None, :]
+        s01 = p[:, 0, 1][:, None] + r01[None, :]
+        s11 = p[:, 1, 1][:, None] + r11[None, :]
+        det = s00 * s11 - s01 * s01
+        dx = z[None, :, 0] - self._x[:, 0][:, None]
+        dy = z[None, :, 1] - self._x[:, 1][:, None]
+        d2 = (dx * dx * s11 - 2.0 * dx * dy * s01 + dy * dy * s00) / det
+        cost = d2 + np.log(det)
+        allowed = (d2 <= self.params.gate) & ok[None, :] & (det > 0) & (self._label[:, None] == labels[None, :])
+        return np.where(allowed, cost, UNASSIGNED)
+
+    def _correct(self, rows, z, r00, r01, r11) -> None:
+        x, p = self._x[rows], self._p[rows]
+        s00, s01, s11 = p[:, 0, 0] + r00, p[:, 0, 1] + r01, p[:, 1, 1] + r11
+        det = s00 * s11 - s01 * s01
+        p0, p1 = p[:, :, 0], p[:, :, 1]
+        gain = np.empty((len(rows), 4, 2))
+        gain[:, :, 0] = (p0 * s11[:, None] - p1 * s01[:, None]) / det[:, None]
+        gain[:, :, 1] = (p1 * s00[:, None] - p0 * s01[:, None]) / det[:, None]
+        innovation = z - x[:, :2]
+        x += gain[:, :, 0] * innovation[:, 0:1] + gain[:, :, 1] * innovation[:, 1:2]
+        p -= gain @ p[:, :2, :]
+        self._x[rows], self._p[rows] = x, p
+
+    # -- track management ----------------------------------------------------------------------
+    def _age(self, matched: np.ndarray, t: float) -> None:
+        """Count misses; drop tentative tracks missed too often, confirmed ones unseen for
+        longer than ``max_age_s``, and tracks that went behind the camera."""
+        if not len(self._x):
+            return
+        if matched.all():  # the common frame: every track seen, nothing to drop
+            return
+        self._misses[~matched] += 1
+        tentative = self._public < 0
+        drop = (tentative & (self._misses >= self.params.tentative_misses)) | (
+            ~tentative & (t - self._last_hit > self.params.max_age_s)
+        )
+        if self.matrix is not None:
+            drop |= self._x[:, 1] <= 0
+        if drop.any():
+            keep = ~drop
+            self._x, self._p, self._scale = self._x[keep], self._p[keep], self._scale[keep]
+            self._uid, self._public, self._label = self._uid[keep], self._public[keep], self._label[keep]
+            self._hits, self._misses, self._last_hit = self._hits[keep], self._misses[keep], self._last_hit[keep]
+
+    def _start(self, z, r00, r01, r11, scale, labels, t: float) -> np.ndarray:
+        m = len(z)
+        uid = np.arange(self._next_uid, self._next_uid + m, dtype=np.int64)
+        self._next_uid += m
+        x = np.zeros((m, 4))
+        x[:, :2] = z
+        p = np.zeros((m, 4, 4))
+        p[:, 0, 0], p[:, 0, 1], p[:, 1, 0], p[:, 1, 1] = r00, r01, r01, r11
+        sx, sy = self.params.initial_speed_mps
+        p[:, 2, 2] = (sx * scale) ** 2
+        p[:, 3, 3] = (sy * scale) ** 2
+        self._x, self._p = np.concatenate([self._x, x]), np.concatenate([self._p, p])
+        self._scale = np.concatenate([self._scale, scale])
+        self._uid = np.concatenate([self._uid, uid])
+        self._public = np.concatenate([self._public, np.full(m, -1, dtype=np.int64)])
+        self._hits = np.concatenate([self._hits, np.ones(m, dtype=np.int64)])
+        self._misses = np.concatenate([self._misses, np.zeros(m, dtype=np.int64)])
+        self._last_hit = np.concatenate([self._last_hit, np.full(m, t)])
+        self._label = np.concatenate([self._label, np.asarray(labels, dtype=object)])
+        self._labels.update(zip(uid.tolist(), (str(lb) for lb in labels)))
+        if self._time is None:
+            self._time = t
+        return uid
+
+    def _confirm(self, rows: np.ndarray) -> None:
+        """Give the tentative tracks among ``rows`` with enough hits their ids."""
+        due = rows[(self._public[rows] < 0) & (self._hits[rows] >= self.params.confirm_hits)]
+        for row in due.tolist():
+            self._public[row] = self._next_id
+            self._confirmed[int(self._uid[row])] = self._next_id
+            self._next_id += 1
+
+    def _record(self, result: FrameResult, rows: np.ndarray, uid: np.ndarray) -> None:
+        """Keep each hit as a few numbers, for the smoothing at the end."""
+        buf = self._buffer
+        if buf is None:
+            buf = self._buffer = ColumnBuffer(
+                uid=np.int64, frame=np.int64, timestamp_ns=np.int64, detection=np.int64, on_track=np.int8,
+                distance=(np.float64, len(self._estimators)),
+            )  # fmt: skip
+        at = buf.extend(len(rows))
+        cols = buf.data
+        cols["uid"][at] = uid
+        cols["frame"][at] = result.frame.index
+        cols["timestamp_ns"][at] = result.frame.timestamp_ns
+        cols["detection"][at] = rows
+        cols["on_track"][at] = -1 if result.on_track is None else result.on_track[rows]
+        distance = cols["distance"]
+        estimates = result.estimates
+        for j, name in enumerate(self._estimators):
+            distance[at, j] = estimates[name].metres[rows]
