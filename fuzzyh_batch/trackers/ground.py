@@ -42,7 +42,6 @@ from fuzzyh_batch.trackers.smoothing import SmoothingConfig, smooth_distances
 from fuzzyh_batch.types import FrameResult, RecordingInfo, Track, Tracks, compensated_foot_points
 
 STAGE = "tracker (ground)"
-UNASSIGNED = 1e9  # cost of a pair the gate excludes (linear_sum_assignment needs finite costs)
 
 
 def _pair(value: tuple[float, float]) -> tuple[float, float]:
@@ -87,10 +86,10 @@ class GroundTrackerParams(StageParams):
     )
     matrix: str | None = Field(None, description="calibration matrix to map foot points with (default: the full-range one)")
     foot_sigma_px: PositivePair = Field(
-        (1.0, 2.0), description="uncertainty of a foot point, pixels: column, row (the row also carries the camera's pitch jitter)",
+        (1.0, 3.0), description="uncertainty of a foot point, pixels: column, row (the row also carries the camera's pitch jitter)",
     )
     accel_mps2: float = Field(
-        3.0, gt=0, description="white-noise acceleration of a track's constant-velocity model, m/s^2 (people and the train's own speed changes)",
+        1.0, gt=0, description="white-noise acceleration of a track's constant-velocity model, m/s^2 (people and the train's own speed changes)",
     )
     initial_speed_mps: PositivePair = Field(
         (3.0, 40.0), description="standard deviation of a new track's unknown velocity, m/s: across, along the track (the train's speed)",
@@ -214,6 +213,19 @@ class GroundTracker:
             self._record(result, rows, uid_of[rows])
         return ids
 
+    @staticmethod
+    def _not_split(xyxy: np.ndarray, new: np.ndarray, ids: np.ndarray) -> np.ndarray:
+        """The unpaired detections that may start a track: not those whose box touches the box
+        a confirmed track took this frame (a detector's second box on one person, e.g. the
+        head apart from the legs, would start a false track on the same line of sight)."""
+        taken = xyxy[ids >= 0]
+        box = xyxy[new]
+        touch = (
+            (box[:, None, 0] <= taken[None, :, 2] + 1.0) & (taken[None, :, 0] <= box[:, None, 2] + 1.0)
+            & (box[:, None, 1] <= taken[None, :, 3] + 1.0) & (taken[None, :, 1] <= box[:, None, 3] + 1.0)
+        ).any(axis=1)  # fmt: skip
+        return new[~touch]
+
     def _rows(self, n: int) -> np.ndarray:
         """0..n-1 (cached: the common frame needs it twice)."""
         if len(self._range) < n:
@@ -228,7 +240,7 @@ class GroundTracker:
             return
         sub = cost[rows][:, columns] if len(columns) < cost.shape[1] else cost[rows]
         ti, di = linear_sum_assignment(sub)
-        good = sub[ti, di] < UNASSIGNED
+        good = sub[ti, di] < 0
         track_of[columns[di[good]]] = rows[ti[good]]
 
     def finish(self) -> Tracks:
@@ -325,7 +337,12 @@ class GroundTracker:
         self._p = p
 
     def _cost(self, z, r00, r01, r11, ok, labels) -> np.ndarray:
-        """(T, N) negative log-likelihood of each track-detection pair; gated pairs UNASSIGNED."""
+        """(T, N) cost of each track-detection pair against leaving both unpaired: the squared
+        Mahalanobis distance plus ln(det S / det R) (how much the track's own uncertainty
+        widens the detection's: a coasting track pays for its spread, the same everywhere
+        along the track because both determinants scale alike with distance), less the gate;
+        0 for pairs the gate or the labels exclude. Only negative pairs are worth making, so
+        the optimal assignment never pairs a track with a poor detection just to pair more."""
         p = self._p
         s00 = p[:, 0, 0][:, None] + r00[None, :]
         s01 = p[:, 0, 1][:, None] + r01[None, :]
@@ -334,9 +351,10 @@ class GroundTracker:
         dx = z[None, :, 0] - self._x[:, 0][:, None]
         dy = z[None, :, 1] - self._x[:, 1][:, None]
         d2 = (dx * dx * s11 - 2.0 * dx * dy * s01 + dy * dy * s00) / det
-        cost = d2 + np.log(det)
-        allowed = (d2 <= self.params.gate) & ok[None, :] & (det > 0) & (self._label[:, None] == labels[None, :])
-        return np.where(allowed, cost, UNASSIGNED)
+        gate = self.params.gate
+        cost = d2 + np.log(det / (r00 * r11 - r01 * r01)[None, :]) - gate
+        allowed = (d2 <= gate) & ok[None, :] & (det > 0) & (cost < 0) & (self._label[:, None] == labels[None, :])
+        return np.where(allowed, cost, 0.0)
 
     def _correct(self, rows, z, r00, r01, r11) -> None:
         x, p = self._x[rows], self._p[rows]

@@ -152,3 +152,23 @@ def test_arbitrary_text_never_raises_anything_but_pipeline_error(tmp_path, test_
         build_pipeline(parse_yaml(text, "fuzz.yaml"), source="fuzz.yaml", base_dir=tmp_path)
     except PipelineError as exc:
         assert "\n" not in str(exc)
+
+
+def test_the_tracker_is_optional_and_leaves_the_hash_of_a_pipeline_without_one(tmp_path):
+    base = "reader: {use: video}\ndetector: {use: hotspot}\ninputs: []\n"
+    (tmp_path / "a.yaml").write_text(base)
+    (tmp_path / "b.yaml").write_text(base + "tracker: {use: ground, gate: 9}\n")
+    plain, tracked = load_pipeline(tmp_path / "a.yaml"), load_pipeline(tmp_path / "b.yaml")
+    assert plain.tracker is None and "tracker" not in plain.to_dict()
+    assert tracked.tracker.name == "ground" and tracked.tracker.params.gate == 9
+    assert tracked.tracker in tracked.stages() and plain.hash() != tracked.hash()
+    assert load_pipeline(tmp_path / "b.yaml", overrides=["tracker.gate=12"]).tracker.params.gate == 12
+
+
+def test_a_bad_tracker_is_a_one_line_error(tmp_path):
+    (tmp_path / "p.yaml").write_text("reader: {use: video}\ndetector: {use: hotspot}\ntracker: {use: ground, gaet: 3}\n")
+    with pytest.raises(PipelineError, match=r"p.yaml: tracker \(ground\): unknown key 'gaet'; valid keys: calibration"):
+        load_pipeline(tmp_path / "p.yaml")
+    (tmp_path / "q.yaml").write_text("reader: {use: video}\ndetector: {use: hotspot}\ntracker: {use: sort}\n")
+    with pytest.raises(PipelineError, match=r"q.yaml: tracker: key 'use': unknown tracker stage 'sort'; registered trackers: ground"):
+        load_pipeline(tmp_path / "q.yaml")

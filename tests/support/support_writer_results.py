@@ -74,3 +74,23 @@ def run_writer(writer, results: list[FrameResult], out_dir: Path, recording: str
         writer.write(r)
     writer.close()
     return outputs.commit()
+
+
+def run_tracked_writer(writer, results: list[FrameResult], out_dir: Path, recording: str = "rec01", **tracker_params) -> list[Path]:
+    """Drive a writer as the runner does with a tracker in the pipeline: a ``ground`` tracker
+    (in pixels: no calibration) gives every frame's track ids before the writer sees it, and
+    its smoothed tracks go to the writer's ``finish`` after the last frame."""
+    from fuzzyh_batch.plugins import get_registry
+
+    spec = get_registry().get("tracker", "ground")
+    tracker = spec.build(spec.params.model_validate(tracker_params))
+    info = RecordingInfo(recording, Path(f"/data/{recording}.mkv"), "test-pipeline", list(ESTIMATORS), "ground")
+    tracker.open(info)
+    outputs = AtomicOutputs(out_dir)
+    writer.open(info, outputs)
+    for r in results:
+        r.detections.track_id = tracker.update(r)
+        writer.write(r)
+    writer.finish(tracker.finish())
+    writer.close()
+    return outputs.commit()
