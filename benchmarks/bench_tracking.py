@@ -24,7 +24,8 @@ import numpy as np
 
 from fuzzyh_batch.calibration import calibrate
 from fuzzyh_batch.synth import Renderer, load_scenario
-from fuzzyh_batch.trackers.ground import GroundTracker, GroundTrackerParams
+from fuzzyh_batch.trackers.ground import GroundTracker
+from fuzzyh_batch.trackers.params import GroundTrackerParams
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult, RecordingInfo
 
 FPS = 60.0

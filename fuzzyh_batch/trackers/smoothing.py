@@ -29,19 +29,10 @@ import numpy as np
 from scipy.linalg import solveh_banded
 from scipy.ndimage import median_filter
 
+from fuzzyh_batch.trackers.params import SmoothingParams
+
 MIN_STEP_S = 1e-3  # hits closer in time than this are taken this far apart (Q stays invertible)
 MAD_TO_SIGMA = 1.4826
-
-
-@dataclass(frozen=True)
-class SmoothingConfig:
-    accel_mps2: float = 0.5  # white-noise acceleration: q = accel^2 x 1 s
-    noise_window_s: float = 1.0  # window of the running median the noise level is measured against
-    min_relative_noise: float = 1e-4  # floor of the noise, relative to distance (0.1 m at 1 km)
-    outlier_sigma: float = 3.0  # residuals beyond this many sigmas are down-weighted (beyond 3x: dropped)
-    max_gap_s: float = 1.0  # no smoothed value inside a gap of measurements longer than this
-    iterations: int = 3
-    initial_rate_mps: float = 50.0  # prior standard deviation of the rate (keeps a short track solvable)
 
 
 @dataclass
@@ -89,7 +80,7 @@ def solve_constant_velocity(
     return x[0::2, 0], x[1::2, 0], cov
 
 
-def smooth_distances(t_s: np.ndarray, z: np.ndarray, config: SmoothingConfig = SmoothingConfig()) -> Smoothed:
+def smooth_distances(t_s: np.ndarray, z: np.ndarray, config: SmoothingParams = SmoothingParams()) -> Smoothed:
     """Smooth one track's raw distances ``z`` (NaN where the estimator gave none) at times
     ``t_s`` (see the module docstring). Values are given from the first to the last measured
     hit, also inside gaps of at most ``max_gap_s``; a track with fewer than three measured hits

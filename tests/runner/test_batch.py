@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from support_video import TEST_PLUGIN_PATHS, box_at, write_video
+from support_video import TEST_PLUGIN_PATHS, box_at, make_video_run
 from fuzzyh_batch.pipeline import load_pipeline
 from fuzzyh_batch.runner import run_batch
 from fuzzyh_batch.writers.csv_writer import csv_columns
@@ -33,13 +33,7 @@ output: out
 
 
 def make_run(tmp_path: Path, names=("a.mkv",), frames=8, text=PIPELINE) -> Path:
-    videos = tmp_path / "videos"
-    videos.mkdir(exist_ok=True)
-    for name in names:
-        write_video(videos / name, frames=frames, fps=25.0)
-    path = tmp_path / "pipeline.yaml"
-    path.write_text(text)
-    return path
+    return make_video_run(tmp_path, text, names, frames)
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:

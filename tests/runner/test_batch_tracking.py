@@ -6,7 +6,7 @@ import csv
 import json
 from pathlib import Path
 
-from support_video import write_video
+from support_video import make_video_run
 from fuzzyh_batch.pipeline import load_pipeline
 from fuzzyh_batch.runner import run_batch
 
@@ -24,14 +24,8 @@ output: out
 """
 
 
-def make_run(tmp_path: Path, names=("a.mkv", "b.mkv"), frames=6) -> Path:
-    videos = tmp_path / "videos"
-    videos.mkdir(exist_ok=True)
-    for name in names:
-        write_video(videos / name, frames=frames, fps=25.0)
-    path = tmp_path / "pipeline.yaml"
-    path.write_text(PIPELINE)
-    return path
+def make_run(tmp_path: Path) -> Path:
+    return make_video_run(tmp_path, PIPELINE, ("a.mkv", "b.mkv"), frames=6)
 
 
 def rows(path: Path) -> list[dict]:

@@ -32,3 +32,15 @@ def write_video(path: Path, frames: int = 8, fps: float = 25.0, size=(160, 120))
         writer.write(image)
     writer.release()
     return path
+
+
+def make_video_run(tmp_path: Path, text: str, names=("a.mkv",), frames: int = 8, fps: float = 25.0) -> Path:
+    """Videos ``names`` in ``tmp_path/videos`` and the pipeline ``text`` in
+    ``tmp_path/pipeline.yaml`` (whose path is returned)."""
+    videos = tmp_path / "videos"
+    videos.mkdir(exist_ok=True)
+    for name in names:
+        write_video(videos / name, frames=frames, fps=fps)
+    path = tmp_path / "pipeline.yaml"
+    path.write_text(text)
+    return path

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fuzzyh_batch.trackers.smoothing import SmoothingConfig, smooth_distances, solve_constant_velocity
+from fuzzyh_batch.trackers.params import SmoothingParams
+from fuzzyh_batch.trackers.smoothing import smooth_distances, solve_constant_velocity
 
 FOCAL_HEIGHT = 5000.0 * 3.5  # f h: one pixel of foot row is d^2 / (f h) metres
 
@@ -79,7 +80,7 @@ def test_gaps_are_bridged_when_short_and_outliers_do_not_pull():
     z[200:290] = np.nan  # 1.5 s: not bridged (max_gap_s 1)
     z[150] = 5000.0  # a far outlier (a foot point near the horizon)
     z[151] = 40.0  # and a near one
-    s = smooth_distances(t, z, SmoothingConfig(max_gap_s=1.0))
+    s = smooth_distances(t, z, SmoothingParams(max_gap_s=1.0))
     assert np.isfinite(s.distance[60:90]).all()
     assert np.isnan(s.distance[200:290]).all()
     assert np.all(np.abs(s.distance[140:160] - d[140:160]) / d[140:160] < 0.01)
