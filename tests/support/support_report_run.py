@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fuzzyh_batch.plugins import get_registry
 from fuzzyh_batch.runner.outputs import AtomicOutputs
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult, RecordingInfo
 from fuzzyh_batch.writers.csv_writer import CsvParams, CsvWriter
@@ -41,9 +42,12 @@ def true_objects(frame: int, frames: int):
 
 
 def make_run(
-    out: Path, recordings=("trip-a", "trip-b"), frames: int = 40, drop: float = 0.0, fp_every: int = 10, seed: int = 1
+    out: Path, recordings=("trip-a", "trip-b"), frames: int = 40, drop: float = 0.0, fp_every: int = 10, seed: int = 1,
+    tracked: bool = False,
 ) -> Path:
-    """Write <out>/run (results CSVs + manifest.json) and <out>/truth.csv; returns the run folder."""
+    """Write <out>/run (results CSVs + manifest.json) and <out>/truth.csv; returns the run folder.
+    ``tracked``: a ``ground`` tracker (in pixels) runs as in a pipeline with ``tracker:``, so the
+    CSVs have track ids and smoothed distances and a tracks.csv each."""
     rng = np.random.default_rng(seed)
     run_dir = out / "run"
     truth_rows = []
@@ -51,7 +55,13 @@ def make_run(
     for rec in recordings:
         outputs = AtomicOutputs(run_dir)
         writer = CsvWriter(CsvParams(decimals=3))
-        writer.open(RecordingInfo(rec, None, "synthetic", ESTIMATORS), outputs)
+        info = RecordingInfo(rec, None, "synthetic", ESTIMATORS, "ground" if tracked else None)
+        writer.open(info, outputs)
+        tracker = None
+        if tracked:
+            spec = get_registry().get("tracker", "ground")
+            tracker = spec.build(spec.params())
+            tracker.open(info)
         for i in range(frames):
             ts_ns = int(round(i * 1e9 / FPS))
             boxes, dist, ids = [], [], []
@@ -75,7 +85,12 @@ def make_run(
             dets = Detections(np.array(boxes).reshape(-1, 4), np.full(len(boxes), 0.8), ["person"] * len(boxes), ids)
             frame = Frame(rec, i, ts_ns, np.zeros((480, 640), np.uint8))
             estimates = {"exact": DistanceEstimates("exact", exact), "biased": DistanceEstimates("biased", biased)}
-            writer.write(FrameResult(frame, dets, None, estimates, None))
+            result = FrameResult(frame, dets, None, estimates, None)
+            if tracker is not None:
+                dets.track_id = tracker.update(result)
+            writer.write(result)
+        if tracker is not None:
+            writer.finish(tracker.finish())
         writer.close()
         entries.append({"recording": rec, "status": "ok", "outputs": [str(p) for p in outputs.commit()]})
     (run_dir / "manifest.json").write_text(json.dumps({"pipeline": "synthetic", "recordings": entries}))
