@@ -44,6 +44,14 @@ HELD_OUT = {
     "night-noisy-seed9": ("night-noisy", {"seed": 9}),
     "angled-camera-seed21": ("angled-camera", {"seed": 21}),
     "paper-site-seed5": ("paper-site", {"seed": 5}),
+    # people crossing the track in front of others (whole bodies hidden for a moment), vibrating
+    "crossing-vib": ("paper-site", {"seed": 23, "camera": {"vibration": {"amplitude_deg": 0.01, "frequency_hz": 1.1, "random_deg": 0.025}}, "people": [
+        {"id": 1, "trajectory": [{"t": 0, "distance_m": 650, "lateral_m": 0.0}]},
+        {"id": 2, "height_m": 1.8, "width_m": 0.52, "trajectory": [{"t": 0, "distance_m": 600, "lateral_m": -6.0}, {"t": 8.5, "distance_m": 600, "lateral_m": 6.0}]},
+        {"id": 3, "height_m": 1.7, "width_m": 0.48, "trajectory": [{"t": 0, "distance_m": 820, "lateral_m": 0.8}]},
+        {"id": 4, "trajectory": [{"t": 0, "distance_m": 780, "lateral_m": 5.0}, {"t": 10, "distance_m": 780, "lateral_m": -4.0}]},
+        {"id": 5, "height_m": 1.65, "width_m": 0.46, "trajectory": [{"t": 0, "distance_m": 450, "lateral_m": 1.6}, {"t": 10, "distance_m": 470, "lateral_m": 1.6}]},
+    ]}),
 }
 SETS = {"tuning": TUNING, "held-out": HELD_OUT}
 

@@ -194,7 +194,8 @@ class GroundTracker:
                 track = Track(
                     id=public,
                     label=self._labels[int(uid[s])],
-                    frame=cols["frame"][take], timestamp_ns=t_ns, detection=cols["detection"][take],
+                    frame=cols["frame"][take].astype(np.int64), timestamp_ns=t_ns,
+                    detection=cols["detection"][take].astype(np.int64),
                     on_track=cols["on_track"][take],
                 )  # fmt: skip
                 t_s = (t_ns - t_ns[0]) * 1e-9
@@ -357,7 +358,7 @@ class GroundTracker:
         buf = self._buffer
         if buf is None:
             buf = self._buffer = ColumnBuffer(
-                uid=np.int64, frame=np.int64, timestamp_ns=np.int64, detection=np.int64, on_track=np.int8,
+                uid=np.int32, frame=np.int32, timestamp_ns=np.int64, detection=np.int32, on_track=np.int8,
                 distance=(np.float64, len(self._estimators)),
             )  # fmt: skip
         at = buf.extend(len(rows))
