@@ -4,9 +4,9 @@ Ten people at 400-1000 m (some walking, the camera approaching at 80 km/h) seen 
 paper-site calibration at 60 fps, foot points with a pixel of noise and a shared pitch jitter of
 two pixels a frame, two estimators. ``tracker_ms`` is the cost of ``update`` a frame;
 ``smoother_ms`` is the cost of ``finish`` (smoothing every track's distances per estimator, the
-whole run) divided by the frames. Times are CPU time of this process (time.process_time), so
-that a machine shared with other work gives figures close to a quiet one. Also prints the
-memory the tracker keeps per hit.
+whole run) divided by the frames. Other processes on a shared machine only ever add time, so
+``update`` is timed in blocks of 50 frames and the fastest block counts (over ``--repeat``
+runs), and ``finish`` by its fastest run. Also prints the memory the tracker keeps per hit.
 
     python benchmarks/bench_tracking.py [--frames 3000] [--objects 10]
 
@@ -29,6 +29,7 @@ from fuzzyh_batch.trackers.params import GroundTrackerParams
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult, RecordingInfo
 
 FPS = 60.0
+BLOCK = 50  # frames timed together
 TRAIN_MPS = 80 / 3.6
 
 
@@ -79,13 +80,14 @@ def main(argv=None) -> None:
         for _ in range(args.repeat):
             tracker = GroundTracker(params)
             tracker.open(RecordingInfo("bench", None, "bench", ["fuzzyh", "h400_950"], "ground"))
-            t0 = time.process_time()
-            for r in results:
-                tracker.update(r)
-            t1 = time.process_time()
+            for start in range(0, len(results) - BLOCK + 1, BLOCK):
+                t0 = time.perf_counter()
+                for r in results[start : start + BLOCK]:
+                    tracker.update(r)
+                best_update = min(best_update, (time.perf_counter() - t0) / BLOCK)
+            t1 = time.perf_counter()
             tracks = tracker.finish()
-            t2 = time.process_time()
-            best_update, best_finish = min(best_update, t1 - t0), min(best_finish, t2 - t1)
+            best_finish = min(best_finish, time.perf_counter() - t1)
         hits = tracker._buffer.size
         print(f"{args.frames} frames, {in_view:.1f} objects a frame in view on average, {len(tracks)} confirmed tracks, {hits} hits")
         print(
@@ -93,7 +95,7 @@ def main(argv=None) -> None:
             "buffer's spare capacity); an hour at 60 fps with 10 objects in view: "
             f"{tracker._buffer.bytes_per_row * 60 * 3600 * 10 / 2**20:.0f} MiB"
         )
-    print(f"tracker_ms={1000 * best_update / args.frames:.3f} smoother_ms={1000 * best_finish / args.frames:.3f}")
+    print(f"tracker_ms={1000 * best_update:.3f} smoother_ms={1000 * best_finish / args.frames:.3f}")
 
 
 if __name__ == "__main__":

@@ -40,6 +40,8 @@ from fuzzyh_batch.trackers.smoothing import smooth_distances
 from fuzzyh_batch.types import FrameResult, RecordingInfo, Track, Tracks, compensated_foot_points
 
 STAGE = "tracker (ground)"
+SHIFT_AGREEMENT_PX = 1.5  # votes for the frame's row shift within this of each other agree
+MAD_TO_SIGMA = 1.4826
 
 
 class GroundTracker:
@@ -59,6 +61,7 @@ class GroundTracker:
         self._range = np.arange(64)
         if self.matrix is not None:
             self._h_inv = self.matrix.H_inv.tolist()
+            self._h = self.matrix.H.tolist()
             horizon = self.matrix.H_inv[2]
             self._front = self.matrix.front_sign
             self._horizon_margin = HORIZON_MARGIN_PX * math.hypot(horizon[0], horizon[1])
@@ -105,7 +108,14 @@ class GroundTracker:
         if n == 0:
             self._age(np.zeros(live, dtype=bool), t)
             return ids
-        z, r00, r01, r11, ok, scale = self._measure(result)
+        feet = compensated_foot_points(dets, result.rails)
+        row_var = self._pixel_var[1]
+        if self.params.pitch_shift_px > 0 and live:
+            shift, row_sigma = self._frame_shift(feet)
+            if shift is not None:
+                feet[:, 1] -= shift
+                row_var = row_sigma * row_sigma
+        z, r00, r01, r11, ok, scale = self._measure(feet, dets, row_var)
         track_of = np.full(n, -1, dtype=np.int64)  # row of the live track each detection joined
         uid_of = np.full(n, -1, dtype=np.int64)
         if live:
@@ -134,6 +144,8 @@ class GroundTracker:
                 uid_of[joined] = self._uid[rows]
             self._age(matched, t)
         new = np.nonzero((track_of < 0) & ok)[0]
+        if len(new) and (ids >= 0).any():
+            new = self._not_split(dets.xyxy, new, ids)
         if len(new):
             uid_of[new] = self._start(z[new], r00[new], r01[new], r11[new], scale[new], dets.label[new], t)
             if self.params.confirm_hits <= 1:
@@ -213,14 +225,54 @@ class GroundTracker:
         return Tracks(out, self._estimators, self._closing_from)
 
     # -- measurement ---------------------------------------------------------------------------
-    def _measure(self, result: FrameResult):
-        """Ground-plane positions (N, 2), their covariances (three (N,) entries), whether each
-        is usable, and the pixels-per-metre scale of each (1 on the ground plane)."""
-        feet = compensated_foot_points(result.detections, result.rails)
-        su2, sv2 = self._pixel_var
+    def _frame_shift(self, feet: np.ndarray) -> tuple[float | None, float]:
+        """The row shift common to this frame's detections (the camera pitched), from the
+        confirmed tracks seen in the last frame: each votes the row differences between its
+        predicted foot point and the detections in its column; the shift most tracks agree on
+        (within 1.5 px) is the median of their votes, and the spread of those votes the
+        frame's remaining row uncertainty. None unless two tracks and half of those with a
+        vote agree (one track cannot tell its own motion from the camera's)."""
+        seen = np.nonzero((self._public >= 0) & (self._misses == 0))[0]
+        if len(seen) < 2:
+            return None, 0.0
+        x, y = self._x[seen, 0], self._x[seen, 1]
+        if self.matrix is None:
+            pu, pv = x, y
+        else:
+            (a, b, c), (d, e, f), (g, h, i) = self._h
+            w = g * x + h * y + i
+            pu, pv = (a * x + b * y + c) / w, (d * x + e * y + f) / w
+        du = feet[None, :, 0] - pu[:, None]
+        dv = feet[None, :, 1] - pv[:, None]
+        su, sv = self.params.foot_sigma_px
+        near = (np.abs(du) <= max(2.0, 3.0 * su)) & (np.abs(dv) <= self.params.pitch_shift_px)
+        voter, which = np.nonzero(near)
+        if len(np.unique(voter)) < 2:
+            return None, 0.0
+        votes = dv[voter, which]
+        close = np.abs(votes[:, None] - votes[None, :]) <= SHIFT_AGREEMENT_PX
+        onehot = voter[None, :] == np.unique(voter)[:, None]  # (voters, votes)
+        support = (close[:, None, :] & onehot[None, :, :]).any(axis=2).sum(axis=1)
+        best = int(np.lexsort((np.abs(votes), -support))[0])
+        tracks_voting = onehot.shape[0]
+        if support[best] < max(2, (tracks_voting + 1) // 2):
+            return None, 0.0
+        agree = close[best]
+        # one vote per agreeing track: its closest to the mode
+        per_track = [votes[agree & (voter == k)] for k in np.unique(voter[agree])]
+        chosen = np.array([v[np.argmin(np.abs(v - votes[best]))] for v in per_track])
+        shift = float(np.median(chosen))
+        spread = MAD_TO_SIGMA * float(np.median(np.abs(chosen - shift))) if len(chosen) >= 3 else su
+        return shift, min(sv, max(su, spread))
+
+    def _measure(self, feet: np.ndarray, dets, row_var: float):
+        """Ground-plane positions (N, 2) of foot points, their covariances (three (N,)
+        entries), whether each is usable, and the pixels-per-metre scale of each (1 on the
+        ground plane)."""
+        su2, sv2 = self._pixel_var[0], row_var
         n = len(feet)
         if self.matrix is None:
-            scale = np.maximum(result.detections.heights, 1.0) / self.params.object_height_m
+            scale = np.maximum(dets.heights, 1.0) / self.params.object_height_m
             return feet, np.full(n, su2), np.zeros(n), np.full(n, sv2), np.isfinite(feet).all(axis=1), scale
         (a, b, c), (d, e, f), (g, h, i) = self._h_inv
         u, v = feet[:, 0], feet[:, 1]

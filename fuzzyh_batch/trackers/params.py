@@ -53,6 +53,10 @@ class GroundTrackerParams(StageParams):
     foot_sigma_px: PositivePair = Field(
         (1.0, 3.0), description="uncertainty of a foot point, pixels: column, row (the row also carries the camera's pitch jitter)",
     )
+    pitch_shift_px: float = Field(
+        15.0, ge=0, description="largest row shift of the whole image from one frame to the next (camera pitch) that the "
+        "tracker estimates from its tracks and removes before association, pixels; 0: none",
+    )
     accel_mps2: float = Field(
         1.0, gt=0, description="white-noise acceleration of a track's constant-velocity model, m/s^2 (people and the train's own speed changes)",
     )

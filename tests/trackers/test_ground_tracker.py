@@ -96,3 +96,21 @@ def test_an_unknown_closing_speed_estimator_is_a_one_line_error(calibration_file
     tracker = spec.build(spec.params.model_validate({"calibration": calibration_file, "closing_speed_from": "nope"}))
     with pytest.raises(StageError, match=r"tracker \(ground\): key 'closing_speed_from': 'nope'"):
         tracker.open(RecordingInfo("r", None, "p", ["fuzzyh"], "ground"))
+
+
+def test_a_second_box_on_a_tracked_person_starts_no_track(calibration_file):
+    """A hot-spot detector sometimes boxes a far person's head apart from the legs: the head
+    box lies on the same line of sight, farther along the track; it must not become a track."""
+    from fuzzyh_batch.types import Detections, DistanceEstimates
+
+    tracker = build_tracker(calibration=calibration_file)
+    for i in range(40):
+        result = frame_result(i, [(0.0, 900.0)])
+        if i >= 5 and i % 2:  # from frame 5 on, every other frame: legs and head apart
+            x1, y1, x2, y2 = result.detections.xyxy[0]
+            middle = (y1 + y2) / 2
+            result.detections = Detections([[x1, middle, x2, y2], [x1, y1, x2, middle - 0.5]], label=["person"] * 2)
+            result.estimates = {"exact": DistanceEstimates("exact", [900.0, 1400.0])}
+        ids = tracker.update(result).tolist()
+        assert ids[0] == (1 if i >= 2 else -1) and all(k == -1 for k in ids[1:])
+    assert len(tracker.finish()) == 1
