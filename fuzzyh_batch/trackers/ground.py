@@ -109,17 +109,21 @@ class GroundTracker:
             self._age(np.zeros(live, dtype=bool), t)
             return ids
         feet = compensated_foot_points(dets, result.rails)
-        row_var = self._pixel_var[1]
+        shift = None
         if self.params.pitch_shift_px > 0 and live:
             shift, row_sigma = self._frame_shift(feet)
-            if shift is not None:
-                feet[:, 1] -= shift
-                row_var = row_sigma * row_sigma
-        z, r00, r01, r11, ok, scale = self._measure(feet, dets, row_var)
+        z, r00, r01, r11, ok, scale = self._measure(feet.copy(), dets, self._pixel_var[1])
         track_of = np.full(n, -1, dtype=np.int64)  # row of the live track each detection joined
         uid_of = np.full(n, -1, dtype=np.int64)
         if live:
-            cost = self._cost(z, r00, r01, r11, ok, dets.label)
+            if shift is None:
+                cost = self._cost(z, r00, r01, r11, ok, dets.label)
+            else:
+                # the frame's common shift removed for association only: the tracks are updated
+                # with the foot points as measured, so nothing lets them drift with the shifts
+                feet[:, 1] -= shift
+                zc, c00, c01, c11, okc, _ = self._measure(feet, dets, row_sigma * row_sigma)
+                cost = self._cost(zc, c00, c01, c11, okc & ok, dets.label)
             public = self._public
             tentative = public < 0
             if not tentative.any():
@@ -271,9 +275,11 @@ class GroundTracker:
         ground plane)."""
         su2, sv2 = self._pixel_var[0], row_var
         n = len(feet)
+        widths = dets.widths
         if self.matrix is None:
             scale = np.maximum(dets.heights, 1.0) / self.params.object_height_m
-            return feet, np.full(n, su2), np.zeros(n), np.full(n, sv2), np.isfinite(feet).all(axis=1), scale
+            su2 = self._column_var(widths, self.params.object_width_m * scale)
+            return feet, su2, np.zeros(n), np.full(n, sv2), np.isfinite(feet).all(axis=1), scale
         (a, b, c), (d, e, f), (g, h, i) = self._h_inv
         u, v = feet[:, 0], feet[:, 1]
         w = g * u + h * v + i
@@ -284,11 +290,20 @@ class GroundTracker:
         jyu, jyv = (d - y * g) / w, (e - y * h) / w
         # in front of the camera: the homogeneous coordinate has the front side's sign
         ok = (self._front * w > self._horizon_margin) & (y > 0)  # False for NaN too
+        su2 = self._column_var(widths, self.params.object_width_m / np.abs(jxu))
         r00 = jxu * jxu * su2 + jxv * jxv * sv2
         r01 = jxu * jyu * su2 + jxv * jyv * sv2
         r11 = jyu * jyu * su2 + jyv * jyv * sv2
         feet[:, 0], feet[:, 1] = x, y
         return feet, r00, r01, r11, ok, self._unit_scale(n)
+
+    def _column_var(self, widths: np.ndarray, single_px: np.ndarray) -> np.ndarray:
+        """Variance of each foot point's column: the pixel uncertainty, and for a box wider than
+        one object can be at its place (people merged in the image as one passes another) half
+        the excess as well, so that the merged box barely moves a track across: its velocity
+        survives the crossing."""
+        excess = np.maximum(widths - single_px, 0.0) * 0.5
+        return self._pixel_var[0] + excess * excess
 
     def _unit_scale(self, n: int) -> np.ndarray:
         if len(self._ones) < n:

@@ -69,6 +69,10 @@ class GroundTrackerParams(StageParams):
     confirm_hits: int = Field(3, ge=1, description="hits that confirm a track (it gets its id then)")
     tentative_misses: int = Field(2, ge=1, description="a tentative track is dropped after this many frames in a row without a hit")
     max_age_s: float = Field(2.5, ge=0, description="a confirmed track is kept this long without a hit (occlusions), seconds")
+    object_width_m: float = Field(
+        0.7, gt=0, description="the widest one object is, m: a wider box (two people merged in the image) gets the excess "
+        "as uncertainty of its column",
+    )
     object_height_m: float = Field(
         1.75, gt=0, description="without a calibration: the object height that scales metres to pixels (box height / this)",
     )
