@@ -24,8 +24,8 @@ from pathlib import Path
 
 import yaml
 
-# the tuning set: every shipped scenario with people, and paper-site with a train-like mount's
-# pitch jitter (a few hundredths of a degree, as a moving train shows) and a slow sway
+# the tuning set: every shipped scenario with people (the approach ones of a moving train too),
+# and paper-site with a train-like mount's pitch jitter (a few hundredths of a degree) and a sway
 VIBRATION = {"amplitude_deg": 0.02, "frequency_hz": 1.3, "random_deg": 0.03}
 TUNING = {
     "paper-site": ("paper-site", {}),
@@ -34,6 +34,9 @@ TUNING = {
     "hilly": ("hilly", {}),
     "night-noisy": ("night-noisy", {}),
     "paper-site-vibration": ("paper-site", {"camera": {"vibration": VIBRATION}}),
+    # a moving train (issue 12's scenarios): 80 km/h, 1100 m to 300 m, 0.04 deg jitter and sway
+    "approach": ("approach", {}),
+    "approach-hilly": ("approach-hilly", {}),
 }
 # footage not tuned on: other seeds, the f 4200 px / 2.4 m lens of a train camera, stronger and
 # other vibration
