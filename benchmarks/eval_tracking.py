@@ -8,6 +8,11 @@ raw-versus-smoothed table (FuzzyH median error, smoothed over raw).
     python benchmarks/eval_tracking.py                      # the tuning set (shipped scenarios + a vibrating one)
     python benchmarks/eval_tracking.py --set held-out       # footage not tuned on: other seeds, lenses, vibration
     python benchmarks/eval_tracking.py --only paper-site --duration 3
+    python benchmarks/eval_tracking.py --set all --work runs/ --retrack   # only the tracker again
+
+``--retrack`` reuses the runs already in ``--work`` (detections, rails and distances do not
+depend on the tracker): it feeds their CSVs' rows to a fresh tracker and the csv writer, as the
+runner does, and scores that; a quick way to try tracker parameters.
 
 The last line is ``worst_idf1=<a> worst_switches_per_1000=<b> worst_vibration_ratio=<c>
 worst_static_ratio=<d>`` over the scenarios run (ratio = smoothed / raw FuzzyH median error;
@@ -77,7 +82,51 @@ def pipeline_text(scenario_file: Path, calibration: Path, tracker: dict | None) 
     return yaml.safe_dump(doc, sort_keys=False)
 
 
-def evaluate(label: str, base: str, changes: dict, duration: float | None, work: Path, tracker: dict | None) -> dict:
+def retrack(folder: Path, label: str, tracker: dict | None) -> None:
+    """Run the tracker again over the detections of ``folder/run/<label>.csv`` (from an earlier
+    run) and write the CSV anew through the csv writer, as the runner would."""
+    import csv as csvlib
+
+    import numpy as np
+
+    from fuzzyh_batch.pipeline import load_pipeline
+    from fuzzyh_batch.runner.outputs import AtomicOutputs
+    from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult, RecordingInfo
+
+    pipeline_file = folder / "pipeline.yaml"
+    pipeline_file.write_text(pipeline_text(folder / f"{label}.yaml", folder / "calibration.yaml", tracker))
+    pipeline = load_pipeline(pipeline_file, check_files=False)
+    with open(folder / "run" / f"{label}.csv", newline="") as f:
+        rows = list(csvlib.DictReader(f))
+    names = pipeline.estimator_names
+    info = RecordingInfo(label, None, pipeline.name, names, pipeline.tracker.name)
+    tracker_stage = pipeline.tracker.build()
+    tracker_stage.open(info)
+    outputs = AtomicOutputs(folder / "run")
+    writer = pipeline.writers[0].build()
+    writer.open(info, outputs)
+    by_frame: dict[int, list] = {}
+    times: dict[int, int] = {}
+    for r in rows:
+        by_frame.setdefault(int(r["frame"]), []).append(r)
+        times[int(r["frame"])] = int(round(float(r["timestamp_s"]) * 1e9))
+    image = np.zeros((2, 2), np.uint8)
+    for index in sorted(by_frame):
+        group = sorted(by_frame[index], key=lambda r: int(r["object"]))
+        dets = Detections([[float(r[k]) for k in ("x1", "y1", "x2", "y2")] for r in group], [float(r["score"]) for r in group], [r["label"] for r in group])
+        estimates = {n: DistanceEstimates(n, [float(r[f"distance_{n}"] or "nan") for r in group]) for n in names}
+        on_track = None if group[0]["on_track"] == "" else np.array([r["on_track"] == "1" for r in group])
+        result = FrameResult(Frame(label, index, times[index], image), dets, None, estimates, on_track)
+        dets.track_id = tracker_stage.update(result)
+        writer.write(result)
+    writer.finish(tracker_stage.finish())
+    writer.close()
+    outputs.commit()
+    # the manifest is the first run's (and may name its files elsewhere): the folder is what counts
+    (folder / "run" / "manifest.json").unlink(missing_ok=True)
+
+
+def evaluate(label: str, base: str, changes: dict, duration: float | None, work: Path, tracker: dict | None, again: bool = False) -> dict:
     from fuzzyh_batch.calibration import calibrate
     from fuzzyh_batch.pipeline import load_pipeline
     from fuzzyh_batch.report.build import make_report
@@ -86,6 +135,9 @@ def evaluate(label: str, base: str, changes: dict, duration: float | None, work:
 
     folder = work / label
     folder.mkdir(parents=True, exist_ok=True)
+    if again:
+        retrack(folder, label, tracker)
+        return score(folder, label, load_scenario(folder / f"{label}.yaml"), None)
     scenario = load_scenario(base).with_overrides(name=label, **changes)
     if duration is not None:
         scenario = scenario.with_overrides(duration_s=duration)
@@ -109,14 +161,20 @@ def evaluate(label: str, base: str, changes: dict, duration: float | None, work:
     entry = batch.entries[0]
     if entry["status"] != "ok":
         return {"label": label, "error": entry.get("error")}
-    report = make_report(folder / "run", truth)
+    return score(folder, label, scenario, entry["frames_read"])
+
+
+def score(folder: Path, label: str, scenario, frames: int | None) -> dict:
+    from fuzzyh_batch.report.build import make_report
+
+    report = make_report(folder / "run", folder / "truth.csv")
     overall = report.tracking.overall
     smoothing = {row.estimator: row for row in report.tracking.smoothing if row.recording == "all"}
     fz = smoothing.get("fuzzyh")
     return {
         "label": label,
         "vibration": scenario.camera.vibration.active,
-        "frames": entry["frames_read"],
+        "frames": frames if frames is not None else len({int(f) for f in report.run.detections.frame}),
         "truth_rows": overall.truth_rows,
         "excluded": overall.excluded_objects,
         "hidden_rows": overall.hidden_rows,
@@ -143,6 +201,7 @@ def main(argv=None) -> int:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--work", type=Path, default=None, help="folder for the runs (default: a temporary one)")
     parser.add_argument("--tracker", default="{}", help="tracker parameters as YAML, e.g. '{gate: 20}'")
+    parser.add_argument("--retrack", action="store_true", help="only run the tracker again over the runs in --work")
     args = parser.parse_args(argv)
     chosen = {**TUNING, **HELD_OUT} if args.set == "all" else SETS[args.set]
     if args.only:
@@ -151,8 +210,16 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         work = args.work or Path(tmp)
         with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-            futures = [pool.submit(evaluate, label, base, changes, args.duration, work, tracker) for label, (base, changes) in chosen.items()]
-            results = [f.result() for f in futures]
+            futures = [
+                pool.submit(evaluate, label, base, changes, args.duration, work, tracker, args.retrack)
+                for label, (base, changes) in chosen.items()
+            ]
+            results = []
+            for label, future in zip(chosen, futures):
+                try:
+                    results.append(future.result())
+                except Exception as exc:  # one scenario's failure is its row, not the end of the table
+                    results.append({"label": label, "error": f"{type(exc).__name__}: {exc}"})
     header = f"{'scenario':24} {'frames':>6} {'truth':>6} {'hidden':>6} {'objs':>4} {'tracks':>6} {'recall':>6} {'IDF1':>6} {'MOTA':>6} {'IDSW':>4} {'/1000':>6} {'raw med %':>9} {'smooth %':>8} {'ratio':>6} {'raw p95':>7} {'sm p95':>7}  excluded"
     print(header)
     for r in results:
