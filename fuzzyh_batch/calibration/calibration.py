@@ -11,8 +11,12 @@ plus the matrices computed from it::
       H400-950: {range_m: [400, 950], method: ends, marks_m: [400, 950],
                  H: [[h11, h12, h13], [h21, h22, h23], [h31, h32, 1.0]]}
       H400-600: {...}
+    camera: {...}                    # optional: the camera model it was made from (calibrate-camera)
 
 ``H`` maps the track plane (x, y, 1) to the image (u, v, 1), x across the track, y = distance.
+With a ``camera`` block (see :mod:`fuzzyh_batch.calibration.camera`) whose lens distorts, the
+marks stay where the rails are in the frames and the matrices map to the ideal (undistorted)
+image: :meth:`Calibration.to_ideal` takes image points there before they meet a matrix.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from fuzzyh_batch.calibration import homography
+from fuzzyh_batch.calibration.camera import CameraModel
 from fuzzyh_batch.calibration.marks import RailMark, RailMarks, read_yaml_model
 from fuzzyh_batch.errors import CalibrationError
 
@@ -174,12 +179,14 @@ class MatrixSet:
 
 @dataclass
 class Calibration:
-    """Rail marks plus the named matrices computed from them (full-range matrix first)."""
+    """Rail marks plus the named matrices computed from them (full-range matrix first), and
+    the camera model they came from when they came from one."""
 
     marks: RailMarks
     matrices: dict[str, NamedMatrix]
     full_range_name: str
     source: Path | None = field(default=None, compare=False)
+    camera: CameraModel | None = None
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -211,9 +218,35 @@ class Calibration:
         return sorted(ranged, key=lambda m: m.range_m)
 
     def focal_px(self) -> float:
-        """Focal length in pixels derived from the marks: the median over marks of
+        """Vertical focal length in pixels: the camera model's ``fy`` where the calibration has
+        one, else derived from the marks: the median over marks of
         ``gauge_px * distance_m / gauge_m`` (pinhole, square pixels, depth ~ distance)."""
+        if self.camera is not None:
+            return self.camera.focal[1]
         return focal_from_marks(self.marks)
+
+    @property
+    def corrects_distortion(self) -> bool:
+        """Whether image points are undistorted before they meet a matrix."""
+        return self.camera is not None and self.camera.distorted
+
+    def to_ideal(self, uv) -> np.ndarray:
+        """Image points (N, 2) where the matrices expect them: through the camera model's
+        undistortion when its lens distorts, else as they are (the same array)."""
+        if not self.corrects_distortion:
+            return np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        return self.camera.undistort(uv)
+
+    def ideal_marks(self) -> RailMarks:
+        """The rail marks in the image the matrices map to (see :meth:`to_ideal`)."""
+        if not self.corrects_distortion or not self.marks.marks:
+            return self.marks
+        ideal = self.to_ideal(self.marks.image_points())
+        marks = [
+            RailMark(distance_m=k.distance_m, left=tuple(ideal[2 * i]), right=tuple(ideal[2 * i + 1]))
+            for i, k in enumerate(self.marks.marks)
+        ]
+        return self.marks.model_copy(update={"marks": marks})
 
     def to_dict(self) -> dict:
         m = self.marks
@@ -226,6 +259,7 @@ class Calibration:
             ],
             "full_range": self.full_range_name,
             "matrices": {name: mat.to_dict() for name, mat in self.matrices.items()},
+            **({"camera": self.camera.to_dict()} if self.camera is not None else {}),
         }
 
     def save(self, path: str | Path) -> None:
@@ -374,6 +408,7 @@ class _CalibrationFile(BaseModel):
     marks: list[RailMark]
     full_range: str | None = None
     matrices: dict[str, _MatrixEntry]
+    camera: CameraModel | None = None
 
 
 def load_calibration(path: str | Path) -> Calibration:
@@ -399,4 +434,4 @@ def load_calibration(path: str | Path) -> Calibration:
         raise CalibrationError(f"{path}: full_range: no matrix named {full!r}; matrices: {', '.join(matrices)}")
     # Full-range matrix first, then the others in file order.
     matrices = {full: matrices[full], **{n: m for n, m in matrices.items() if n != full}}
-    return Calibration(marks, matrices, full, source=path)
+    return Calibration(marks, matrices, full, source=path, camera=parsed.camera)

@@ -89,9 +89,9 @@ class RailMarks(BaseModel):
         Path(path).write_text(yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
 
 
-def read_yaml_model(path: str | Path, model: type[BaseModel], what: str, keys: str):
-    """Read a YAML mapping and validate it with ``model``; any problem is a one-line
-    CalibrationError naming the file and the key (``what``/``keys`` word the messages)."""
+def read_yaml_mapping(path: str | Path, what: str, keys: str) -> dict:
+    """A YAML file that must hold a mapping; any problem is a one-line CalibrationError naming
+    the file (``what``/``keys`` word the messages)."""
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
@@ -101,12 +101,24 @@ def read_yaml_model(path: str | Path, model: type[BaseModel], what: str, keys: s
         raise CalibrationError(f"{path}: not valid YAML: {str(exc).splitlines()[0]}") from None
     if not isinstance(data, dict):
         raise CalibrationError(f"{path}: a {what} file is a mapping with {keys}")
+    return data
+
+
+def validate_mapping(data: dict, model: type[BaseModel], source: str | Path):
+    """``model`` validated from ``data``; the first problem is a one-line CalibrationError
+    naming the source and the key."""
     try:
         return model.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
         where = ".".join(str(p) for p in err["loc"])
-        raise CalibrationError(f"{path}: {where}: {err['msg']}") from None
+        raise CalibrationError(f"{source}: {where}: {err['msg']}") from None
+
+
+def read_yaml_model(path: str | Path, model: type[BaseModel], what: str, keys: str):
+    """Read a YAML mapping and validate it with ``model``; any problem is a one-line
+    CalibrationError naming the file and the key (``what``/``keys`` word the messages)."""
+    return validate_mapping(read_yaml_mapping(path, what, keys), model, path)
 
 
 def load_marks(path: str | Path) -> RailMarks:

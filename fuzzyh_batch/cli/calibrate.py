@@ -15,7 +15,7 @@ from fuzzyh_batch.errors import FuzzyhError
 def mark_errors(cal: Calibration) -> list[dict]:
     """For every matrix and every mark: the distance the matrix gives for the mark's centre
     point (midpoint of its left and right rail points) and the error."""
-    marks = cal.marks.sorted().marks
+    marks = cal.ideal_marks().sorted().marks  # where the matrices see them (undistorted)
     centres = np.array([[(k.left[0] + k.right[0]) / 2, (k.left[1] + k.right[1]) / 2] for k in marks])
     truth = np.array([k.distance_m for k in marks])
     rows = []
@@ -48,17 +48,34 @@ def format_report(cal: Calibration) -> list[str]:
     return lines
 
 
+def matrix_options(command):
+    """The options that choose the matrices, shared by `calibrate` and `calibrate-camera`."""
+    options = [
+        click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path), help="Calibration file to write (YAML)."),
+        click.option("--full-range", nargs=2, type=float, default=None, metavar="NEAR FAR",
+                     help="Range of the full-range matrix, metres (default 400 950 if marked there, else nearest to farthest mark)."),
+        click.option("--range", "ranges", nargs=2, type=float, multiple=True, metavar="NEAR FAR",
+                     help="A range matrix, metres; repeat for several (default the paper's five: 400-600 ... 800-950, if marked)."),
+        click.option("--consecutive", is_flag=True, help="Also fit a matrix for every pair of consecutive marks."),
+        click.option("--method", type=click.Choice(["ends", "lstsq"]), default="ends", show_default=True,
+                     help="ends: the four rail points at the two ends of each range (the paper's way); "
+                          "lstsq: least squares over every mark inside the range."),
+    ]  # fmt: skip
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def _write(cal: Calibration, output: Path) -> None:
+    for line in format_report(cal):
+        click.echo(line)
+    cal.save(output)
+    click.echo(f"wrote {output} ({len(cal.matrices)} matrices: {', '.join(cal.matrices)})")
+
+
 @click.command()
 @click.argument("marks_file", metavar="MARKS", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False, path_type=Path), help="Calibration file to write (YAML).")
-@click.option("--full-range", nargs=2, type=float, default=None, metavar="NEAR FAR",
-              help="Range of the full-range matrix, metres (default 400 950 if marked there, else nearest to farthest mark).")
-@click.option("--range", "ranges", nargs=2, type=float, multiple=True, metavar="NEAR FAR",
-              help="A range matrix, metres; repeat for several (default the paper's five: 400-600 ... 800-950, if marked).")
-@click.option("--consecutive", is_flag=True, help="Also fit a matrix for every pair of consecutive marks.")
-@click.option("--method", type=click.Choice(["ends", "lstsq"]), default="ends", show_default=True,
-              help="ends: the four rail points at the two ends of each range (the paper's way); "
-                   "lstsq: least squares over every mark inside the range.")
+@matrix_options
 def calibrate(marks_file: Path, output: Path, full_range, ranges, consecutive: bool, method: str):
     """Compute the named homography matrices from a rail marks file and write a calibration
     file. Prints, for every matrix and every mark, the distance the matrix gives and its error."""
@@ -71,10 +88,72 @@ def calibrate(marks_file: Path, output: Path, full_range, ranges, consecutive: b
         consecutive=consecutive,
         source=marks_file,
     )
-    for line in format_report(cal):
-        click.echo(line)
-    cal.save(output)
-    click.echo(f"wrote {output} ({len(cal.matrices)} matrices: {', '.join(cal.matrices)})")
+    _write(cal, output)
+
+
+@click.command("calibrate-camera")
+@click.argument("camera_file", metavar="[CAMERA]", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--openlabel", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Take the camera from this OpenLABEL file (e.g. OSDaR23's labels JSON) instead of a CAMERA file.")
+@click.option("--stream", default=None, help="The OpenLABEL camera stream, e.g. ir_center (default: the file's only camera stream).")
+@click.option("--mounting", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="YAML file with the mounting (height_m, pitch_deg, roll_deg, yaw_deg, lateral_m), e.g. for a CameraInfo CAMERA.")
+@click.option("--height-m", type=float, default=None, help="Height of the optical centre above the rail plane, metres.")
+@click.option("--pitch-deg", type=float, default=None, help="Downward tilt of the optical axis, degrees (+ = looking down).")
+@click.option("--roll-deg", type=float, default=None, help="Rotation about the optical axis, degrees (+ = clockwise as seen from behind).")
+@click.option("--yaw-deg", type=float, default=None, help="Turn of the optical axis from the track direction, degrees (+ = right).")
+@click.option("--lateral-m", type=float, default=None, help="Offset of the camera from the track centre line, metres (+ = right).")
+@click.option("--gauge", type=float, default=1.435, show_default=True, help="Track gauge, metres.")
+@click.option("--distance", "distances", type=float, multiple=True, metavar="METRES",
+              help="Distance of a synthesised rail mark; repeat for several (default every 50 m from 50 to 1000 m; those out of view are left out).")
+@matrix_options
+def calibrate_camera(camera_file: Path | None, openlabel: Path | None, stream: str | None, mounting: Path | None, height_m, pitch_deg,
+                     roll_deg, yaw_deg, lateral_m, gauge: float, distances, output: Path, full_range, ranges, consecutive: bool,
+                     method: str):
+    """Compute the calibration from a camera model instead of surveyed marks: a CAMERA file
+    (image_size, fx, fy, cx, cy, k1 k2 p1 p2 k3, height_m, pitch_deg, roll_deg, yaw_deg,
+    lateral_m), a ROS CameraInfo YAML plus the mounting, or an OpenLABEL stream (--openlabel FILE
+    --stream NAME). Rail marks are synthesised on a straight level track, the named matrices
+    fitted to them as `calibrate` does, and the camera model is kept in the calibration file
+    (pinhole-height takes its fy; foot points are undistorted before the matrices)."""
+    from fuzzyh_batch.calibration.camera import CameraModel
+    from fuzzyh_batch.calibration.camera_files import MOUNTING_HINT, load_camera, load_mounting
+    from fuzzyh_batch.calibration.from_camera import calibrate_camera as from_camera
+    from fuzzyh_batch.calibration.marks import validate_mapping
+    from fuzzyh_batch.errors import CalibrationError
+
+    if (camera_file is None) == (openlabel is None):
+        raise click.UsageError("give either a CAMERA file or --openlabel FILE (with --stream NAME)")
+    if stream is not None and openlabel is None:
+        raise click.UsageError("--stream names a stream of the --openlabel file")
+    mount = load_mounting(mounting) if mounting is not None else {}
+    given = {"height_m": height_m, "pitch_deg": pitch_deg, "roll_deg": roll_deg, "yaw_deg": yaw_deg, "lateral_m": lateral_m}
+    mount.update({k: v for k, v in given.items() if v is not None})
+    if openlabel is not None:
+        from fuzzyh_batch.labels.openlabel import camera_stream, load_scene, stream_camera_keys
+
+        name = camera_stream(load_scene(openlabel), stream, openlabel)[0]
+        source = f"{openlabel} (stream {name})"
+        keys = stream_camera_keys(openlabel, name)
+        if "height_m" not in keys and "height_m" not in mount:
+            raise CalibrationError(f"{source}: height_m: the stream has no extrinsics (pose_wrt_parent); {MOUNTING_HINT}")
+        camera = validate_mapping({**keys, **mount}, CameraModel, source)
+    else:
+        source = str(camera_file)
+        camera = load_camera(camera_file, mount)
+    cal = from_camera(
+        camera, source=source, distances=distances or None, gauge_m=gauge,
+        full_range=tuple(full_range) if full_range else None, ranges=[tuple(r) for r in ranges] if ranges else None,
+        method=method, consecutive=consecutive,
+    )  # fmt: skip
+    (fx, fy), (cx, cy) = camera.focal, camera.principal_point
+    click.echo(
+        f"camera from {source}: {camera.image_size[0]}x{camera.image_size[1]}, fx {fx:g}, fy {fy:g}, c ({cx:g}, {cy:g}), "
+        f"{'distortion ' + ' '.join(f'{c:g}' for c in camera.dist_coeffs) if camera.distorted else 'no distortion'}; "
+        f"{camera.height_m:g} m above the rails, pitch {camera.pitch_deg:.3f}, roll {camera.roll_deg:.3f}, yaw {camera.yaw_deg:.3f} deg, "
+        f"lateral {camera.lateral_m:g} m; horizon at row {float(camera.horizon_v(cx)):.1f}"
+    )
+    _write(cal, output)
 
 
 @click.command("calibrate-footage")

@@ -24,6 +24,7 @@ COMMANDS: dict[str, str] = {
     "demo": "fuzzyh_batch.cli.demo:demo",
     "calibrate": "fuzzyh_batch.cli.calibrate:calibrate",
     "calibrate-footage": "fuzzyh_batch.cli.calibrate:calibrate_footage",
+    "calibrate-camera": "fuzzyh_batch.cli.calibrate:calibrate_camera",
     "report": "fuzzyh_batch.cli.report:report",
     "synth": "fuzzyh_batch.cli.synth:synth",
 }

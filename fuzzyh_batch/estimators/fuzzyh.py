@@ -422,10 +422,15 @@ class FuzzyhEstimator:
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
         xyxy = detections.xyxy
-        q = xyxy @ self._box_project
-        q += self._box_offset(len(q))
+        if self.calibration.corrects_distortion:  # the matrices map the undistorted image
+            uv = self.calibration.to_ideal(detections.foot_points)
+            q, v = self.project(uv), uv[:, 1]
+        else:
+            q = xyxy @ self._box_project
+            q += self._box_offset(len(q))
+            v = xyxy[:, 3]
         with np.errstate(divide="ignore", invalid="ignore"):
-            metres, ok, seg, _ = self._distances(q, xyxy[:, 3])
+            metres, ok, seg, _ = self._distances(q, v)
         reasons = self._reasons.take(seg)
         if ok is not None:
             reasons[~ok] = REASON_ABOVE_HORIZON

@@ -30,5 +30,5 @@ class HomographyEstimator:
         self.matrix = self.calibration.matrix(params.matrix)
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
-        d = self.matrix.distance(detections.foot_points)
+        d = self.matrix.distance(self.calibration.to_ideal(detections.foot_points))
         return plane_estimates("homography", d, self.matrix.in_range(d))

@@ -41,8 +41,10 @@ class MultiHomographyParams(CalibratedParams):
 class MultiHomographyEstimator:
     def __init__(self, params: MultiHomographyParams):
         cal = cached_calibration(params.calibration)
+        self.calibration = cal
         if params.ranges == "consecutive":
-            found = [fit_range(cal.marks, near, far, "ends") for near, far in consecutive_ranges(cal.marks)]
+            marks = cal.ideal_marks()  # where the matrices see the rails (undistorted)
+            found = [fit_range(marks, near, far, "ends") for near, far in consecutive_ranges(marks)]
         elif params.matrices:
             found = sorted((cal.matrix(n) for n in params.matrices), key=lambda m: m.range_m)
         else:
@@ -69,7 +71,7 @@ class MultiHomographyEstimator:
         return np.argmin(key, axis=1)
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
-        uv = detections.foot_points
+        uv = self.calibration.to_ideal(detections.foot_points)
         which = self.choose(uv[:, 1]) if len(uv) else np.zeros(0, dtype=int)
         d = self._stack.world(which, uv)[:, 1]
         with np.errstate(invalid="ignore"):

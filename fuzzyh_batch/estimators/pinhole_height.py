@@ -2,9 +2,11 @@
 
 A pinhole camera sees an object of height H metres at depth Z as h = fy * H / Z pixels, so
 Z = fy * H / h. H comes from the object's label (a person 1.75 m by default); fy from the
-parameter ``focal_px`` or, without it, from the calibration's rail marks (see
+parameter ``focal_px`` or, without it, from the calibration: its camera model's fy where it has
+one (``calibrate-camera``), else its rail marks (see
 :meth:`fuzzyh_batch.calibration.Calibration.focal_px`: square pixels, so fy = fx, measured
-on the rail gauge). This method does not use the track plane, so it has no horizon and no
+on the rail gauge). With a camera model whose lens distorts, the box height is measured
+between its top and bottom centre points undistorted. This method does not use the track plane, so it has no horizon and no
 calibrated range: boxes of unknown label give NaN with reason ``unsupported``.
 """
 
@@ -42,10 +44,11 @@ class PinholeHeightParams(StageParams):
 
 class PinholeHeightEstimator:
     def __init__(self, params: PinholeHeightParams):
+        cal = cached_calibration(params.calibration) if params.calibration is not None else None
+        self._undistort = cal if cal is not None and cal.corrects_distortion else None
         if params.focal_px is not None:
             self.focal_px = params.focal_px
         else:
-            cal = cached_calibration(params.calibration)
             try:
                 self.focal_px = cal.focal_px()
             except CalibrationError as exc:
@@ -59,6 +62,11 @@ class PinholeHeightEstimator:
         labels, which = np.unique(detections.label.astype(str), return_inverse=True)
         real = np.array([self.heights_m.get(label, fallback) for label in labels], dtype=np.float64)[which.reshape(-1)]
         px = detections.heights
+        if self._undistort is not None and len(detections):
+            xyxy = detections.xyxy
+            centre = (xyxy[:, 0] + xyxy[:, 2]) * 0.5
+            ends = self._undistort.to_ideal(np.concatenate([np.c_[centre, xyxy[:, 1]], np.c_[centre, xyxy[:, 3]]]))
+            px = ends[len(xyxy):, 1] - ends[: len(xyxy), 1]
         with np.errstate(divide="ignore", invalid="ignore"):
             d = np.where(px > 0, self.focal_px * real / px, np.nan)
         reasons = np.full(len(d), None, dtype=object)

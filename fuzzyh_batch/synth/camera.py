@@ -8,24 +8,12 @@ in the rail plane. Image coordinates are OpenCV's: pixel (column j, row i) has i
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-
-def rotation_world_to_camera(pitch_deg: float, yaw_deg: float, roll_deg: float) -> np.ndarray:
-    """Rows are the camera's x (right), y (down) and z (forward) axes in world coordinates.
-
-    Yaw turns the optical axis right from +Y, pitch tilts it down, roll turns the image
-    about the optical axis (clockwise as seen from behind the camera)."""
-    yaw, pitch, roll = (math.radians(a) for a in (yaw_deg, pitch_deg, roll_deg))
-    forward = np.array([math.sin(yaw) * math.cos(pitch), math.cos(yaw) * math.cos(pitch), -math.sin(pitch)])
-    right0 = np.array([math.cos(yaw), -math.sin(yaw), 0.0])
-    down0 = np.cross(forward, right0)
-    right = math.cos(roll) * right0 + math.sin(roll) * down0
-    down = -math.sin(roll) * right0 + math.cos(roll) * down0
-    return np.stack([right, down, forward])
+# One convention of axes and angles for the generator and the calibration from a camera model.
+from fuzzyh_batch.calibration.camera import rotation_world_to_camera  # noqa: F401  (re-exported)
 
 
 @dataclass(frozen=True)

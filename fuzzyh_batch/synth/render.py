@@ -70,7 +70,7 @@ class Renderer:
         self._rail_points: list[np.ndarray] | None = None
         self._patches: dict = {}  # (person, place, pitch offset) -> drawn patch: static people cost once
         self._placed: dict = {}  # (person, place) -> PlacedPerson
-        self._setup_background()
+        self._canvas = None  # the empty scene, rendered for the first frame: marks, truth and rails need none
         self._setup_noise()
 
     # ------------------------------------------------------------------ public contract
@@ -209,6 +209,8 @@ class Renderer:
         """The same scene with other people (a list of person models or mappings): shares the
         rendered background and noise, so it costs nothing to set up."""
         scenario = self.scenario.with_overrides(people=[p if isinstance(p, dict) else p.model_dump() for p in people])
+        if self._canvas is None:
+            self._setup_background()  # before the copy, so that every copy shares it
         other = copy.copy(self)
         other.scenario = scenario
         other._patches = {}
@@ -364,6 +366,8 @@ class Renderer:
 
     def _background(self, index: int) -> np.ndarray:
         """The empty scene as the camera of frame ``index`` sees it (float32, a fresh array)."""
+        if self._canvas is None:
+            self._setup_background()
         canvas, (ox, oy) = self._canvas, self._origin
         delta = float(self._pitch[index]) if len(self._pitch) else 0.0
         w, h = self.width, self.height

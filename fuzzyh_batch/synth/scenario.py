@@ -13,6 +13,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from fuzzyh_batch.calibration.camera import PinholeIntrinsics
 from fuzzyh_batch.calibration.marks import read_yaml_model
 from fuzzyh_batch.errors import CalibrationError, FuzzyhError
 
@@ -37,12 +38,12 @@ class Vibration(_Model):
         return self.amplitude_deg > 0 or self.random_deg > 0
 
 
-class CameraModel(_Model):
+class CameraModel(PinholeIntrinsics):
+    """The scenario's camera: intrinsics as a calibration's camera model has them (the same
+    axes and angles), a lens with k1 and k2, and the sensor's noise."""
+
     image_size: tuple[int, int] = Field((640, 480), description="image width and height, pixels")
     fx: float = Field(5000.0, gt=0, description="focal length along image columns, pixels")
-    fy: float | None = Field(None, gt=0, description="focal length along image rows, pixels (default fx)")
-    cx: float | None = Field(None, description="principal point column, pixels (default (width-1)/2)")
-    cy: float | None = Field(None, description="principal point row, pixels (default (height-1)/2)")
     height_m: float = Field(3.5, gt=0, description="height of the optical centre above the rail plane, metres")
     lateral_m: float = Field(0.0, description="offset of the camera from the track centre line, metres, + = right")
     pitch_deg: float = Field(0.0, description="downward tilt of the optical axis, degrees (+ = looking down)")
@@ -64,23 +65,6 @@ class CameraModel(_Model):
     @property
     def height(self) -> int:
         return int(self.image_size[1])
-
-    @property
-    def focal(self) -> tuple[float, float]:
-        return float(self.fx), float(self.fy if self.fy is not None else self.fx)
-
-    @property
-    def principal_point(self) -> tuple[float, float]:
-        cx = (self.width - 1) / 2.0 if self.cx is None else float(self.cx)
-        cy = (self.height - 1) / 2.0 if self.cy is None else float(self.cy)
-        return cx, cy
-
-    @field_validator("image_size")
-    @classmethod
-    def _size(cls, v):
-        if v[0] < 16 or v[1] < 16:
-            raise ValueError("image_size must be at least 16x16 pixels")
-        return v
 
 
 class GradeSegment(_Model):
