@@ -31,6 +31,8 @@ class Frame:
     ``image`` is what detectors see: 8-bit after a reader's normalisation, else as read
     (uint8 or uint16, HxW mono or HxWx3 BGR). ``raw`` keeps the frame as it came from the
     recording (e.g. 16-bit radiometric counts) when normalisation changed it, else None.
+    ``source_name`` is the frame's own name in the recording where it has one (the image
+    file's name for the ``images`` reader), so that labels made per file find their frame.
     """
 
     recording: str
@@ -38,6 +40,7 @@ class Frame:
     timestamp_ns: int
     image: np.ndarray
     raw: np.ndarray | None = None
+    source_name: str | None = None
 
     @property
     def timestamp_s(self) -> float:

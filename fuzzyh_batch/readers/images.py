@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import glob
 import re
+from decimal import Decimal, InvalidOperation
 from pathlib import Path
 from typing import Iterator, Literal
 
@@ -137,10 +138,10 @@ class ImageSequence(FrameSourceBase):
                 )
             text = m.group("t") if "t" in regex.groupindex else m.group(0)
             try:
-                value = float(text) if "." in text else int(text)
-            except ValueError:
+                # decimal arithmetic: a float would round a Unix time in seconds to 1/4 us
+                out.append(int((Decimal(text) * unit).to_integral_value()))
+            except (InvalidOperation, ValueError):
                 raise RecordingError(f"{f}: {text!r} from the file name is not a number") from None
-            out.append(int(round(value * unit)) if isinstance(value, float) else value * unit)
         return out
 
     def _frames(self) -> Iterator[Frame]:
@@ -157,7 +158,7 @@ class ImageSequence(FrameSourceBase):
             if image.dtype not in (np.uint8, np.uint16) and p.normalize is None:
                 self.skip(SKIP_UNSUPPORTED_TYPE)
                 continue
-            yield Frame(self.recording, index, self.timestamps_ns[index], image)
+            yield Frame(self.recording, index, self.timestamps_ns[index], image, source_name=path.name)
 
 
 def _read(path: Path) -> np.ndarray | None:

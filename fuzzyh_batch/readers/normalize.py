@@ -133,6 +133,7 @@ class Normalizer:
             timestamp_ns=frame.timestamp_ns,
             image=self.apply(frame.image),
             raw=frame.image if frame.raw is None else frame.raw,
+            source_name=frame.source_name,
         )
 
 
