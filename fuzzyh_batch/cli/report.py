@@ -16,7 +16,13 @@ from fuzzyh_batch.report.render import terminal
 @click.argument("run_dir", metavar="RUN_DIR", type=click.Path(path_type=Path))
 @click.option("--truth", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Ground truth CSV (recording,frame,timestamp_s,object,distance_m,lateral_m,x1,y1,x2,y2,foot_u,foot_v), "
-                   "e.g. the scenario generator's truth.csv. Without it: distributions and disagreement only.")
+                   "e.g. the scenario generator's truth.csv, or an OpenLABEL JSON file (OSDaR23): the 2D boxes of --stream, "
+                   "distances from the objects' 3D cuboids. Without it: distributions and disagreement only.")
+@click.option("--stream", default=None, help="OpenLABEL truth: the camera stream the run saw, e.g. ir_center (default: the only one).")
+@click.option("--truth-label", "truth_labels", multiple=True, default=("person",), show_default=True,
+              help="OpenLABEL truth: object types to score; repeat for several, '*' for every type.")
+@click.option("--truth-recording", default=None,
+              help="OpenLABEL truth: the run's recording the file labels (default: the run's only recording).")
 @click.option("-o", "--output", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Folder for report.md, its PNG plots and metrics.json.")
 @click.option("--bands", default=",".join(f"{b:g}" for b in DEFAULT_BANDS), show_default=True,
@@ -27,13 +33,16 @@ from fuzzyh_batch.report.render import terminal
               help="Boxes shorter than this (pixels) may also match by foot point.")
 @click.option("--foot-tolerance", "foot_tolerance_px", type=click.FloatRange(0), default=MatchConfig.foot_tolerance_px,
               show_default=True, help="Foot-point match distance for tiny boxes, pixels (at least half the true box height).")
-def report(run_dir: Path, truth: Path | None, output: Path, bands: str, iou_threshold: float, tiny_box_px: float,
-           foot_tolerance_px: float):
+def report(run_dir: Path, truth: Path | None, stream: str | None, truth_labels, truth_recording: str | None, output: Path,
+           bands: str, iou_threshold: float, tiny_box_px: float, foot_tolerance_px: float):
     """Compare the estimators over a run: with --truth, detection recall/precision and distance
     errors (MAE, RMSE, bias, max/min, in metres and per cent) overall and per distance band;
     always, the distribution of each estimator's distances and how much they disagree. Prints the
     main tables and writes REPORT_DIR/report.md with plots."""
-    config = ReportConfig(parse_bands(bands), MatchConfig(iou_threshold, tiny_box_px, foot_tolerance_px))
+    config = ReportConfig(
+        parse_bands(bands), MatchConfig(iou_threshold, tiny_box_px, foot_tolerance_px), truth_stream=stream,
+        truth_labels=None if "*" in truth_labels else tuple(truth_labels), truth_recording=truth_recording,
+    )  # fmt: skip
     result = make_report(run_dir, truth, config)
     path = write_report(result, output)
     click.echo(terminal(result))

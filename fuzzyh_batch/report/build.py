@@ -35,6 +35,10 @@ class ReportConfig:
     bands: tuple[float, ...] = DEFAULT_BANDS
     match: MatchConfig = field(default_factory=MatchConfig)
     max_objects_plotted: int = 6
+    # an OpenLABEL truth file: its camera stream, the object types scored, the run's recording it labels
+    truth_stream: str | None = None
+    truth_labels: tuple[str, ...] | None = ("person",)
+    truth_recording: str | None = None
 
     def __post_init__(self):
         b = self.bands
@@ -68,7 +72,7 @@ def make_report(run_dir: Path, truth_path: Path | None = None, config: ReportCon
     report.distributions = {e: distribution(dets.distances[e], config.bands) for e in dets.estimators}
     report.disagreements = disagreements(dets)
     if truth_path is not None:
-        truth = load_truth(Path(truth_path))
+        truth = _load_truth(Path(truth_path), run, config, report.notes)
         recordings = set(run.recordings)
         in_run = np.array([r in recordings for r in truth.recording.tolist()], dtype=bool)
         missing = sorted(set(truth.recording.tolist()) - recordings)
@@ -82,6 +86,19 @@ def make_report(run_dir: Path, truth_path: Path | None = None, config: ReportCon
         report.accuracy = accuracy(dets, truth, report.matches, config.bands)
         report.recordings = per_recording(dets, truth, report.matches, run.recordings)
     return report
+
+
+def _load_truth(path: Path, run: Run, config: ReportConfig, notes: list[str]) -> Table:
+    """A truth CSV, or an OpenLABEL file (JSON) put on the run's frames."""
+    if path.suffix.lower() != ".json":
+        return load_truth(path)
+    from fuzzyh_batch.report.openlabel_truth import openlabel_truth
+
+    table, said = openlabel_truth(
+        path, run, stream=config.truth_stream, labels=config.truth_labels, recording=config.truth_recording
+    )
+    notes.extend(said)
+    return table
 
 
 def _jsonable(value):

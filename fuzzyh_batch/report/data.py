@@ -3,7 +3,6 @@ as column arrays."""
 
 from __future__ import annotations
 
-import csv
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -11,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from fuzzyh_batch.errors import FuzzyhError
+from fuzzyh_batch.labels.csvfile import read_csv_columns
 from fuzzyh_batch.writers.csv_writer import BASE_COLUMNS as RESULT_COLUMNS
 
 TRUTH_COLUMNS = (
@@ -79,29 +79,9 @@ def _floats(values: list[str], where: str, column: str) -> np.ndarray:
         raise ReportError(f"{where}: column {column!r}: {exc}") from None
 
 
-DELIMITERS = (",", ";", "\t", "|")  # the csv writer's ``delimiter`` may be any one character
-
-
 def _read_csv(path: Path, required: tuple[str, ...]) -> tuple[list[str], dict[str, list[str]]] | None:
-    """Header and columns of a CSV, or None when its header lacks a required column. The
-    delimiter is the one that splits the header into the required columns."""
-    with open(path, newline="", encoding="utf-8") as f:
-        first = f.readline()
-        delimiter = next((d for d in DELIMITERS if set(required) <= set(first.rstrip("\r\n").split(d))), None)
-        if delimiter is None:
-            return None
-        f.seek(0)
-        reader = csv.reader(f, delimiter=delimiter)
-        header = next(reader)
-        columns: dict[str, list[str]] = {h: [] for h in header}
-        for line, row in enumerate(reader, start=2):
-            if not row:
-                continue
-            if len(row) != len(header):
-                raise ReportError(f"{path}: line {line}: {len(row)} fields, the header has {len(header)}")
-            for h, v in zip(header, row):
-                columns[h].append(v)
-    return header, columns
+    """Header and columns of a CSV, or None when its header lacks a required column."""
+    return read_csv_columns(path, required, ReportError)
 
 
 def _table(columns: dict[str, list[str]], where: str) -> Table:
