@@ -240,3 +240,13 @@ def test_the_lens_model_inverts_and_matches_the_generators():
     radial = lens.model_copy(update={"p1": 0.0, "p2": 0.0, "k3": 0.0})
     synth = Camera(900.0, 905.0, 322.0, 236.5, -0.3, 0.12, radial.position, radial.rotation)
     np.testing.assert_allclose(radial.project(points), synth.project(points), atol=1e-9)
+
+
+def test_without_raillabel_openlabel_says_how_to_install_it(tmp_path, monkeypatch):
+    import sys
+
+    labels, _ = openlabel_camera(tmp_path)
+    monkeypatch.setitem(sys.modules, "raillabel", None)  # as if it were not installed
+    code, text = run_cli("calibrate-camera", "--openlabel", labels, "--stream", "ir_center", "-o", tmp_path / "cal.yaml")
+    assert code == 2 and text.count("\n") == 1
+    assert "reading OpenLABEL needs the raillabel package: pip install 'fuzzyh-batch[openlabel]'" in text
