@@ -396,7 +396,8 @@ class FuzzyhEstimator:
         return np.concatenate([uv, np.ones((len(uv), 1))], axis=1) @ self.blend.project
 
     def distances(self, uv):
-        """(metres, ok, interval, Kd) for (N, 2) foot points; metres NaN where not ok (at or
+        """(metres, ok, interval, Kd) for (N, 2) foot points in the image the matrices map (see
+        :meth:`fuzzyh_batch.calibration.Calibration.to_ideal`); metres NaN where not ok (at or
         above the horizon, behind the camera)."""
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -92,7 +92,12 @@ def _load_truth(path: Path, run: Run, config: ReportConfig, notes: list[str]) ->
     """A truth CSV, or an OpenLABEL file (JSON) put on the run's frames."""
     if path.suffix.lower() != ".json":
         return load_truth(path)
+    from fuzzyh_batch.labels.coco import load_json
+    from fuzzyh_batch.labels.openlabel import is_openlabel
     from fuzzyh_batch.report.openlabel_truth import openlabel_truth
+
+    if not is_openlabel(load_json(path)):
+        raise ReportError(f"{path}: a JSON truth file must be OpenLABEL (a top-level 'openlabel' key); else give a truth CSV")
 
     table, said = openlabel_truth(
         path, run, stream=config.truth_stream, labels=config.truth_labels, recording=config.truth_recording

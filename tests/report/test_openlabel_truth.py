@@ -107,3 +107,12 @@ def test_which_recording_and_stream(tmp_path):
         make_report(run, labels, ReportConfig(truth_stream="rgb_center", truth_recording="a"))
     with pytest.raises(ReportError, match="has no 2D boxes of train to score against"):
         make_report(run, labels, ReportConfig(truth_labels=("train",), truth_recording="a"))
+
+
+def test_a_json_truth_that_is_not_openlabel(tmp_path):
+    labels, frames = labelled(tmp_path)
+    run = results(tmp_path / "run", [("a", 0, frames[0].timestamp, box((450.0, -0.4, 0.875)), 450.0)])
+    coco = tmp_path / "coco.json"
+    coco.write_text('{"images": [], "annotations": []}')
+    with pytest.raises(ReportError, match="coco.json: a JSON truth file must be OpenLABEL"):
+        make_report(run, coco)
