@@ -93,6 +93,9 @@ def calibrate_camera(
     where = str(source)
     if not gauge_m > 0:
         raise CalibrationError(f"{where}: gauge_m must be a positive number of metres, got {gauge_m:g}")
+    bad = [d for d in (distances or ()) if not (np.isfinite(d) and d > 0)]
+    if bad:
+        raise CalibrationError(f"{where}: mark distances must be positive numbers of metres, got {bad[0]:g}")
     check_camera(camera, where)
     needed = required_distances(full_range, ranges)
     d, seen, ideal, depth = synthesise_marks(camera, sorted(set(distances or DEFAULT_DISTANCES_M) | needed), gauge_m)

@@ -68,6 +68,9 @@ class BoxesParams(StageParams):
         keep = table.score >= self.min_score
         if self.labels is not None:
             keep &= np.isin(table.label.astype(str), self.labels)
+            if len(table) and not keep.any():
+                have = ", ".join(sorted(set(table.label.astype(str).tolist())))
+                raise LabelsError(f"{table.source}: labels {self.labels}: no box of these labels; the file has: {have}")
         table = table.take(np.flatnonzero(keep))  # a copy: the cached table is shared
         if self.rename:
             table.label = np.array([self.rename.get(str(x), x) for x in table.label], dtype=object)

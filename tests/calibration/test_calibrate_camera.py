@@ -215,6 +215,7 @@ def test_impossible_sources_are_one_line_each(tmp_path):
         ([fisheye, "--height-m", 3], "fish.yaml: distortion_model: 'equidistant' is not supported"),
         ([info, "--height-m", -1], "info.yaml: height_m: Input should be greater than 0"),
         ([tmp_path / "missing.yaml"], "missing.yaml: cannot read camera"),
+        ([info, "--height-m", 3, "--distance", -50], "info.yaml: mark distances must be positive numbers of metres, got -50"),
     ]
     for args, message in cases:
         code, text = run_cli("calibrate-camera", *args, "-o", tmp_path / "cal.yaml")

@@ -20,6 +20,7 @@ from fuzzyh_batch.detectors.external import BoxesDetector, BoxesParams
 from fuzzyh_batch.errors import PipelineError, StageError
 from fuzzyh_batch.pipeline import load_pipeline
 from fuzzyh_batch.readers.images import ImagesParams, ImagesReader
+from fuzzyh_batch.report.build import make_report
 from fuzzyh_batch.synth import Renderer, load_scenario
 from fuzzyh_batch.synth.export import TruthCsv
 from fuzzyh_batch.types import Frame
@@ -90,6 +91,8 @@ def test_rows_are_matched_by_recording(tmp_path, truth_csv):
         boxes.detect(frame(0, "c"), None)
     chosen = detector(path, recording="b", labels=["person"], rename={"person": "walker"})
     assert chosen.detect(frame(1, "c"), None).label.tolist() == ["walker"] and len(chosen.detect(frame(0, "c"), None)) == 0
+    with pytest.raises(ValueError, match=r"labels \['Person'\]: no box of these labels; the file has: car, person"):
+        detector(path, labels=["Person"])
 
 
 def test_a_results_csv_by_timestamp(tmp_path):
@@ -191,9 +194,6 @@ def test_truth_boxes_score_the_estimators_without_detector_noise(tmp_path, truth
     )
     result = CliRunner().invoke(cli, ["-q", "run", str(pipeline)])
     assert result.exit_code == 0, result.output
-    result = CliRunner().invoke(cli, ["report", str(tmp_path / "out"), "--truth", str(truth_csv), "-o", str(tmp_path / "rep")])
-    assert result.exit_code == 0, result.output
-    metrics = json.loads((tmp_path / "rep" / "metrics.json").read_text())
-    assert metrics["detection"]["recall"] == 1.0 and metrics["detection"]["precision"] == 1.0
-    assert metrics["accuracy"]["homography"]["n"] >= 20
-    assert metrics["accuracy"]["homography"]["max_abs_pct"] < 0.05
+    acc = make_report(tmp_path / "out", truth_csv).accuracy
+    assert acc.recall == 1.0 and acc.precision == 1.0
+    assert acc.errors["homography"].n >= 20 and acc.errors["homography"].max_abs_pct < 0.05
