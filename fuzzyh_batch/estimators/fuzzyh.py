@@ -396,7 +396,8 @@ class FuzzyhEstimator:
         return np.concatenate([uv, np.ones((len(uv), 1))], axis=1) @ self.blend.project
 
     def distances(self, uv):
-        """(metres, ok, interval, Kd) for (N, 2) foot points; metres NaN where not ok (at or
+        """(metres, ok, interval, Kd) for (N, 2) foot points in the image the matrices map (see
+        :meth:`fuzzyh_batch.calibration.Calibration.to_ideal`); metres NaN where not ok (at or
         above the horizon, behind the camera)."""
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -422,10 +423,15 @@ class FuzzyhEstimator:
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
         xyxy = detections.xyxy
-        q = xyxy @ self._box_project
-        q += self._box_offset(len(q))
+        if self.calibration.corrects_distortion:  # the matrices map the undistorted image
+            uv = self.calibration.to_ideal(detections.foot_points)
+            q, v = self.project(uv), uv[:, 1]
+        else:
+            q = xyxy @ self._box_project
+            q += self._box_offset(len(q))
+            v = xyxy[:, 3]
         with np.errstate(divide="ignore", invalid="ignore"):
-            metres, ok, seg, _ = self._distances(q, xyxy[:, 3])
+            metres, ok, seg, _ = self._distances(q, v)
         reasons = self._reasons.take(seg)
         if ok is not None:
             reasons[~ok] = REASON_ABOVE_HORIZON
