@@ -8,7 +8,7 @@ paths in the pipeline file:
     fuzzyh-batch calibrate DIR/scenario/marks.yaml -o DIR/calibration.yaml
     fuzzyh-batch run pipelines/paper-site.yaml --input DIR/scenario/paper-site.mp4 --output DIR/run \
         --set <every stage's calibration>=DIR/calibration.yaml
-    fuzzyh-batch report DIR/run --truth DIR/scenario/truth.csv -o DIR/report
+    fuzzyh-batch report DIR/run --truth DIR/scenario/truth.csv -o DIR/report   (report.md, index.html)
 """
 
 from __future__ import annotations
@@ -49,10 +49,12 @@ def calibration_overrides(pipeline_file: Path, calibration: Path) -> list[str]:
 @click.pass_context
 def demo(ctx, output: Path, scenario: str, pipeline_file: Path | None, duration: float | None, jobs: int):
     """Render a synthetic site, calibrate from its rail marks, run every estimator over it and
-    report their errors against the exact ground truth (DIR/report/report.md)."""
+    report their errors against the exact ground truth (DIR/report/report.md) and write the
+    review page (DIR/report/index.html)."""
     from fuzzyh_batch.calibration import calibrate, load_marks
     from fuzzyh_batch.pipeline import load_pipeline
     from fuzzyh_batch.report.build import ReportConfig, make_report, write_report
+    from fuzzyh_batch.report.page import write_page
     from fuzzyh_batch.report.render import terminal
     from fuzzyh_batch.runner import run_batch
     from fuzzyh_batch.synth.export import export, output_names
@@ -95,6 +97,10 @@ def demo(ctx, output: Path, scenario: str, pipeline_file: Path | None, duration:
     click.echo(f"4/4 report: {run_dir} + {scenario_dir / 'truth.csv'} -> {report_dir}")
     result = make_report(run_dir, scenario_dir / "truth.csv", ReportConfig())
     path = write_report(result, report_dir)
+    page = write_page(result, report_dir)
     click.echo(terminal(result))
+    for note in page.notes:
+        click.echo(f"note: {note}", err=True)
     click.echo(f"\nreport: {path}  ({time.perf_counter() - started:.0f} s)")
+    click.echo(f"review page: {page.path}  ({page.cards} cards; open it in a browser)")
     ctx.exit(batch.exit_code)

@@ -159,6 +159,23 @@ def build_pipeline(
     return pipeline
 
 
+def build_stage(
+    kind: str,
+    item: Any,
+    *,
+    where: str,
+    source: str,
+    base_dir: Path,
+    registry: Registry | None = None,
+    check_files: bool = True,
+) -> StageConfig:
+    """One stage from its mapping in a pipeline document (``{use: NAME, ...parameters}``),
+    validated as :func:`build_pipeline` validates it; e.g. the reader of a run's effective
+    pipeline, to read a recording again."""
+    context = {BASE_DIR_KEY: base_dir, "check_files": check_files}
+    return _stage(registry or get_registry(), kind, item, where, source, context)
+
+
 def _inputs(value: Any, source: str) -> list[str]:
     if isinstance(value, (str, Path)):
         value = [value]

@@ -18,6 +18,10 @@ TRUTH_COLUMNS = (
     "x1", "y1", "x2", "y2", "foot_u", "foot_v",
 )  # fmt: skip
 DISTANCE_PREFIX = "distance_"
+SMOOTHED_PREFIX = "smoothed_"
+TRACK_COLUMN = "track"
+TRACKS_SUFFIX = ".tracks.csv"  # <recording>.tracks.csv beside <recording>.csv: one row per confirmed track
+TRACKS_COLUMNS = ("track", "label", "first_frame", "first_time_s", "last_frame", "last_time_s", "frames", "on_track_frames")
 MANIFEST_NAME = "manifest.json"
 
 
@@ -41,6 +45,8 @@ class Table:
     on_track: np.ndarray | None = None  # float: 1, 0 or NaN (no rails)
     distance_m: np.ndarray | None = None  # truth only
     distances: dict[str, np.ndarray] = field(default_factory=dict)  # run only: estimator -> metres
+    track: np.ndarray | None = None  # run only, with a tracker: int track id, -1 for an unconfirmed detection
+    smoothed: dict[str, np.ndarray] = field(default_factory=dict)  # run only, with a tracker: estimator -> metres
 
     def __len__(self) -> int:
         return len(self.frame)
@@ -53,11 +59,37 @@ class Table:
             None if self.on_track is None else self.on_track[index],
             None if self.distance_m is None else self.distance_m[index],
             {k: v[index] for k, v in self.distances.items()},
+            None if self.track is None else self.track[index],
+            {k: v[index] for k, v in self.smoothed.items()},
         )  # fmt: skip
 
     @property
     def estimators(self) -> list[str]:
         return list(self.distances)
+
+
+@dataclass
+class Tracks:
+    """One recording's ``<recording>.tracks.csv``: a row per confirmed track, as columns.
+    ``first`` and ``minimum`` map estimator -> smoothed metres at first sight and at the
+    closest approach."""
+
+    path: Path
+    track: np.ndarray  # int
+    label: np.ndarray  # str
+    first_frame: np.ndarray  # int
+    first_time_s: np.ndarray
+    last_frame: np.ndarray  # int
+    last_time_s: np.ndarray
+    frames: np.ndarray  # int
+    on_track_frames: np.ndarray  # int
+    first: dict[str, np.ndarray] = field(default_factory=dict)
+    minimum: dict[str, np.ndarray] = field(default_factory=dict)
+    closing_speed_mps: np.ndarray | None = None
+    time_to_reach_s: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.track)
 
 
 @dataclass
@@ -70,6 +102,12 @@ class Run:
     manifest: dict
     failed: list[str]  # recording ids the manifest marks failed
     recordings: list[str] = field(default_factory=list)  # processed, even those without a detection
+    tracks: dict[str, Tracks] = field(default_factory=dict)  # recording -> its tracks table (runs with a tracker)
+
+    @property
+    def tracked(self) -> bool:
+        """Whether the run's results carry track ids (the pipeline had a tracker)."""
+        return self.detections.track is not None
 
 
 def _floats(values: list[str], where: str, column: str) -> np.ndarray:
@@ -134,12 +172,16 @@ def concatenate(tables: list[Table], estimators: list[str]) -> Table:
     def cat(attr):
         return np.concatenate([getattr(t, attr) for t in tables])
 
-    distances = {
-        e: np.concatenate([t.distances.get(e, np.full(len(t), np.nan)) for t in tables]) for e in estimators
-    }
+    def per_estimator(attr: str, names: list[str]) -> dict[str, np.ndarray]:
+        return {e: np.concatenate([getattr(t, attr).get(e, np.full(len(t), np.nan)) for t in tables]) for e in names}
+
+    tracked = any(t.track is not None for t in tables)
+    track = np.concatenate([t.track if t.track is not None else np.full(len(t), -1, np.int64) for t in tables]) if tracked else None
+    smoothed_names = [e for e in estimators if any(e in t.smoothed for t in tables)]
     return Table(
         cat("recording"), cat("frame"), cat("timestamp_s"), cat("object"), cat("xyxy"), cat("foot"),
-        cat("label"), cat("score"), cat("on_track"), None, distances,
+        cat("label"), cat("score"), cat("on_track"), None, per_estimator("distances", estimators),
+        track, per_estimator("smoothed", smoothed_names),
     )  # fmt: skip
 
 
@@ -204,6 +246,11 @@ def load_run(run_dir: Path) -> Run:
                 table.distances[name] = _floats(columns[h], str(path), h)
                 if name not in estimators:
                     estimators.append(name)
+            elif h.startswith(SMOOTHED_PREFIX):
+                table.smoothed[h[len(SMOOTHED_PREFIX) :]] = _floats(columns[h], str(path), h)
+        if TRACK_COLUMN in columns:
+            track = _floats(columns[TRACK_COLUMN], str(path), TRACK_COLUMN)
+            table.track = np.where(np.isnan(track), -1, track).astype(np.int64)
         tables.append(table)
         files.append(path)
     if not files:
@@ -214,7 +261,39 @@ def load_run(run_dir: Path) -> Run:
     detections = concatenate(tables, estimators)
     # a recording with no detection has a CSV with a header only, named after the recording
     recordings = list(dict.fromkeys([*detections.recording.tolist(), *(p.stem for p in files)]))
-    return Run(run_dir, detections, files, manifest, failed, recordings)
+    tracks = {}
+    for path in files:
+        tracks_path = path.with_name(path.stem + TRACKS_SUFFIX)
+        if tracks_path.exists():
+            tracks[path.stem] = load_tracks(tracks_path)
+    return Run(run_dir, detections, files, manifest, failed, recordings, tracks)
+
+
+def load_tracks(path: Path) -> Tracks:
+    """A ``<recording>.tracks.csv`` (see :class:`Tracks`)."""
+    read = _read_csv(path, TRACKS_COLUMNS)
+    if read is None:
+        raise ReportError(f"{path}: not a tracks file: the header must have the columns {','.join(TRACKS_COLUMNS)}")
+    header, columns = read
+    where = str(path)
+
+    def ints(name: str) -> np.ndarray:
+        values = _floats(columns[name], where, name)
+        if np.isnan(values).any():
+            raise ReportError(f"{where}: column {name!r} has an empty value")
+        return values.astype(np.int64)
+
+    def optional(name: str) -> np.ndarray | None:
+        return _floats(columns[name], where, name) if name in columns else None
+
+    first = {h[len("first_") :]: _floats(columns[h], where, h) for h in header if h.startswith("first_") and h not in TRACKS_COLUMNS}
+    minimum = {h[len("min_") :]: _floats(columns[h], where, h) for h in header if h.startswith("min_")}
+    return Tracks(
+        path, ints("track"), np.array(columns["label"], dtype=object), ints("first_frame"),
+        _floats(columns["first_time_s"], where, "first_time_s"), ints("last_frame"),
+        _floats(columns["last_time_s"], where, "last_time_s"), ints("frames"), ints("on_track_frames"),
+        first, minimum, optional("closing_speed_mps"), optional("time_to_reach_s"),
+    )  # fmt: skip
 
 
 def load_truth(path: Path) -> Table:

@@ -170,7 +170,7 @@ def to_display(image: np.ndarray) -> np.ndarray:
     return image.copy()
 
 
-def _bgr(rgb: tuple[float, float, float]) -> tuple[int, int, int]:
+def bgr(rgb: tuple[float, float, float]) -> tuple[int, int, int]:
     return (int(rgb[2] * 255), int(rgb[1] * 255), int(rgb[0] * 255))
 
 
@@ -190,7 +190,7 @@ def draw(image: np.ndarray, overlay: Overlay, font_scale: float = 0.4, scale: fl
         h, w = canvas.shape[:2]
         canvas = cv2.resize(canvas, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_LINEAR)
         overlay = scaled(overlay, scale)
-    rail_colour = _bgr(COLOUR_RAILS)
+    rail_colour = bgr(COLOUR_RAILS)
     for rail in overlay.rails:
         pts = np.round(rail).astype(np.int32).reshape(-1, 1, 2)
         cv2.polylines(canvas, [pts], False, rail_colour, int(RAIL_THICKNESS_PX), cv2.LINE_AA)
@@ -200,7 +200,7 @@ def draw(image: np.ndarray, overlay: Overlay, font_scale: float = 0.4, scale: fl
     size = (canvas.shape[1], canvas.shape[0])
     places = layout_labels(overlay.boxes, line_h, lambda t: cv2.getTextSize(t, font, font_scale, 1)[0][0], size)
     for box, place in zip(overlay.boxes, places):
-        colour = _bgr(box.colour)
+        colour = bgr(box.colour)
         x1, y1, x2, y2 = (int(round(v)) for v in box.xyxy)
         cv2.rectangle(canvas, (x1, y1), (x2, y2), colour, int(BOX_THICKNESS_PX), cv2.LINE_AA)
         if place.moved:

@@ -14,6 +14,9 @@ records, both of which Foxglove decodes with no extension):
 - ``/calibration``: JSON, the calibration file's content, once at the first frame's time
   (also attached as a file and as a metadata record).
 
+Beside each MCAP, ``<recording>.layout.json`` (parameter ``layout``) is a Foxglove layout with
+these topics: the image with its annotations, the distances plotted, the raw records.
+
 Every message is stamped (log and publish time, and the ``timestamp`` fields) with the
 frame's own ``timestamp_ns``, never the wall clock.
 """
@@ -43,6 +46,7 @@ from fuzzyh_batch.errors import StageError
 from fuzzyh_batch.stages import OutputFiles
 from fuzzyh_batch.types import FrameResult, RecordingInfo
 from fuzzyh_batch.writers import annotate
+from fuzzyh_batch.writers.foxglove_layout import layout as foxglove_layout
 from fuzzyh_batch.writers.images import encode_compressed, frame_pixels, raw_encoding
 from fuzzyh_batch.writers.viewer_common import ViewerParams, field_names, jsonable, load_calibration
 
@@ -52,6 +56,7 @@ TOPIC_ANNOTATIONS = "/camera/annotations"
 TOPIC_DISTANCES = "/distances"
 TOPIC_CALIBRATION = "/calibration"
 FRAME_ID = "camera"
+LAYOUT_SUFFIX = ".layout.json"
 DISTANCE_SCHEMA_NAME = "fuzzyh_batch.ObjectDistance"
 CALIBRATION_SCHEMA_NAME = "fuzzyh_batch.Calibration"
 
@@ -64,6 +69,11 @@ class McapParams(ViewerParams):
         "lz4", description="compression of the MCAP chunks (lz4 is fast, zstd smaller)"
     )
     chunk_size: int = Field(4 * 1024 * 1024, ge=1024, description="target size of an MCAP chunk, in bytes")
+    layout: bool = Field(
+        True,
+        description="also write <recording>.layout.json beside the MCAP: a Foxglove layout (image with the "
+        "annotations, the distances plotted) to import with Layouts > Import from file",
+    )
 
 
 def _stamp(ns: int) -> Timestamp:
@@ -130,6 +140,9 @@ class McapWriter:
         if p.calibration is not None:
             self._calibration = load_calibration(STAGE, p.calibration)
         self._path = outputs.path(f"{recording.id}.mcap")
+        if p.layout:
+            doc = foxglove_layout(TOPIC_IMAGE, TOPIC_ANNOTATIONS, TOPIC_DISTANCES, list(known), recording.pipeline_name)
+            outputs.path(f"{recording.id}{LAYOUT_SUFFIX}").write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
         self._file = open(self._path, "wb")
         self._writer = w = Writer(self._file, chunk_size=p.chunk_size, compression=_COMPRESSION[p.chunk_compression])
         w.start(profile="", library=f"fuzzyh-batch {__version__}")

@@ -7,9 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 
-from fuzzyh_batch.cli.main import cli
 from fuzzyh_batch.report.build import ReportConfig, make_report, write_report
 
 PIPELINES = Path(__file__).resolve().parents[2] / "pipelines"
@@ -17,10 +15,10 @@ ESTIMATORS = ["h400_950", "multi_h", "fuzzyh", "pinhole", "gauge"]
 
 
 @pytest.mark.e2e
-def test_demo_reports_every_estimator_and_fuzzyh_beats_the_single_homography(tmp_path):
-    out = tmp_path / "demo"
-    result = CliRunner().invoke(cli, ["-q", "demo", "-o", str(out), "--duration", "4"])
-    assert result.exit_code == 0, result.output
+def test_demo_reports_every_estimator_and_fuzzyh_beats_the_single_homography(tmp_path, demo_run):
+    out = demo_run.folder
+    assert demo_run.exit_code == 0, demo_run.output
+    assert f"review page: {out / 'report' / 'index.html'}" in demo_run.output
     metrics = json.loads((out / "report" / "metrics.json").read_text())
     assert sorted(metrics["accuracy"]) == sorted(ESTIMATORS)
     assert all(metrics["accuracy"][name]["n"] > 0 for name in ESTIMATORS)

@@ -31,7 +31,8 @@ TOPICS = {"/camera/image", "/camera/annotations", "/distances"}
 def write_mcap(tmp_path, results=None, **params):
     results = make_results() if results is None else results
     writer = get_registry().get("writer", "mcap").build(McapParams(**params))
-    (path,) = run_writer(writer, results, tmp_path / "out")
+    written = run_writer(writer, results, tmp_path / "out")
+    path = next(p for p in written if p.suffix == ".mcap")
     return path, results
 
 
@@ -234,7 +235,7 @@ def test_user_errors_are_one_line_stage_errors(tmp_path):
     with pytest.raises(StageError, match="image_format 'raw' cannot store a float32 image"):
         writer.write(results[0])
     writer.abort()
-    (partial,) = outputs.leftovers()  # still a readable MCAP for inspection
+    partial = next(p for p in outputs.leftovers() if p.name.endswith(".mcap.partial"))  # still a readable MCAP for inspection
     with open(partial, "rb") as f:
         assert {c.topic for c in make_reader(f).get_summary().channels.values()} == TOPICS
 
@@ -249,3 +250,30 @@ def test_user_errors_are_one_line_stage_errors(tmp_path):
         McapParams(image_format="bmp")
     with pytest.raises(ValidationError):
         McapParams(jpeg_quality=0)
+
+
+def test_a_foxglove_layout_beside_the_mcap_shows_its_topics(tmp_path):
+    """The layout names the image and annotation topics the file has and plots every
+    estimator's distance by the message path the file's records answer to."""
+    path, results = write_mcap(tmp_path)
+    layout_path = path.with_name("rec01.layout.json")
+    layout = json.loads(layout_path.read_text())
+    panels = layout["configById"]
+    image = next(v for k, v in panels.items() if k.startswith("Image!"))
+    assert image["imageMode"]["imageTopic"] == "/camera/image"
+    assert image["imageMode"]["annotations"] == {"/camera/annotations": {"visible": True}}
+    plot = next(v for k, v in panels.items() if k.startswith("Plot!"))
+    keys = field_names(list(ESTIMATORS))
+    assert [p["value"] for p in plot["paths"]] == [f"/distances.distance_m.{keys[e]}" for e in ESTIMATORS]
+    # every panel of the config is in the layout tree, and the tree names no other
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+    assert sorted(leaves(layout["layout"])) == sorted(panels)
+    # the plotted paths exist in the file's records
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[JsonDecoderFactory()])
+        record = next(d for _, c, _, d in reader.iter_decoded_messages(topics=["/distances"]))
+    assert set(record["distance_m"]) == set(keys.values())
+    # without it, only the MCAP
+    writer = McapWriter(McapParams(layout=False))
+    assert [p.name for p in run_writer(writer, results, tmp_path / "bare")] == ["rec01.mcap"]

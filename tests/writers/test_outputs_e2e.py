@@ -48,7 +48,7 @@ def test_run_writes_every_output_and_the_report_reads_them(tmp_path):
     (entry,) = json.loads((run / "manifest.json").read_text())["recordings"]
     rec = entry["recording"]
     assert entry["status"] == "ok"
-    assert sorted(p.split("/")[-1] for p in entry["outputs"]) == sorted([f"{rec}.csv", f"{rec}.mcap", f"{rec}_ros2.mcap", f"{rec}.mp4"])
+    assert sorted(p.split("/")[-1] for p in entry["outputs"]) == sorted([f"{rec}.csv", f"{rec}.mcap", f"{rec}.layout.json", f"{rec}_ros2.mcap", f"{rec}.mp4"])
     with open(run / f"{rec}.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     frames = entry["frames_read"]
