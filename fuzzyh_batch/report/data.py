@@ -45,8 +45,8 @@ class Table:
     on_track: np.ndarray | None = None  # float: 1, 0 or NaN (no rails)
     distance_m: np.ndarray | None = None  # truth only
     distances: dict[str, np.ndarray] = field(default_factory=dict)  # run only: estimator -> metres
-    track: np.ndarray | None = None  # run only, with a tracker: int track id, -1 for an unconfirmed detection
-    smoothed: dict[str, np.ndarray] = field(default_factory=dict)  # run only, with a tracker: estimator -> metres
+    track: np.ndarray | None = None  # run with a tracker only: track id as float, NaN for none
+    smoothed: dict[str, np.ndarray] = field(default_factory=dict)  # run with a tracker: estimator -> metres
 
     def __len__(self) -> int:
         return len(self.frame)
@@ -172,16 +172,16 @@ def concatenate(tables: list[Table], estimators: list[str]) -> Table:
     def cat(attr):
         return np.concatenate([getattr(t, attr) for t in tables])
 
-    def per_estimator(attr: str, names: list[str]) -> dict[str, np.ndarray]:
+    def per_estimator(attr: str) -> dict[str, np.ndarray]:
+        names = [e for e in estimators if any(e in getattr(t, attr) for t in tables)]
         return {e: np.concatenate([getattr(t, attr).get(e, np.full(len(t), np.nan)) for t in tables]) for e in names}
 
     tracked = any(t.track is not None for t in tables)
-    track = np.concatenate([t.track if t.track is not None else np.full(len(t), -1, np.int64) for t in tables]) if tracked else None
-    smoothed_names = [e for e in estimators if any(e in t.smoothed for t in tables)]
+    track = np.concatenate([t.track if t.track is not None else np.full(len(t), np.nan) for t in tables]) if tracked else None
+    distances = {e: np.concatenate([t.distances.get(e, np.full(len(t), np.nan)) for t in tables]) for e in estimators}
     return Table(
         cat("recording"), cat("frame"), cat("timestamp_s"), cat("object"), cat("xyxy"), cat("foot"),
-        cat("label"), cat("score"), cat("on_track"), None, per_estimator("distances", estimators),
-        track, per_estimator("smoothed", smoothed_names),
+        cat("label"), cat("score"), cat("on_track"), None, distances, track, per_estimator("smoothed"),
     )  # fmt: skip
 
 
@@ -240,6 +240,8 @@ def load_run(run_dir: Path) -> Run:
         table.label = np.array(columns["label"], dtype=object)
         table.score = _floats(columns["score"], str(path), "score")
         table.on_track = _floats(columns["on_track"], str(path), "on_track")
+        if TRACK_COLUMN in columns:
+            table.track = _floats(columns[TRACK_COLUMN], str(path), TRACK_COLUMN)
         for h in header:
             if h.startswith(DISTANCE_PREFIX):
                 name = h[len(DISTANCE_PREFIX) :]
@@ -248,9 +250,6 @@ def load_run(run_dir: Path) -> Run:
                     estimators.append(name)
             elif h.startswith(SMOOTHED_PREFIX):
                 table.smoothed[h[len(SMOOTHED_PREFIX) :]] = _floats(columns[h], str(path), h)
-        if TRACK_COLUMN in columns:
-            track = _floats(columns[TRACK_COLUMN], str(path), TRACK_COLUMN)
-            table.track = np.where(np.isnan(track), -1, track).astype(np.int64)
         tables.append(table)
         files.append(path)
     if not files:

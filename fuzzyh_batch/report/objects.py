@@ -239,10 +239,10 @@ def cluster_detections(frame: np.ndarray, foot: np.ndarray, height: np.ndarray, 
 def _tracks(dets: Table, rows: np.ndarray, recording: str, table: Tracks | None) -> tuple[list[ReviewObject], int]:
     """Objects for the confirmed tracks: numbers from the tracks table when there is one (the
     tracker's own, from smoothed distances), the rows from the ``track`` column."""
-    track = dets.track[rows]
+    track = dets.track[rows]  # NaN: not in a confirmed track
     smoothed = bool(dets.smoothed)
     objects = []
-    ids = table.track.tolist() if table is not None else sorted(set(track[track >= 0].tolist()))
+    ids = table.track.tolist() if table is not None else sorted(set(track[np.isfinite(track)].astype(np.int64).tolist()))
     for k, tid in enumerate(ids):
         mine = rows[track == tid]
         if not len(mine):
@@ -251,7 +251,7 @@ def _tracks(dets: Table, rows: np.ndarray, recording: str, table: Tracks | None)
         if table is not None:
             _take_tracks_row(obj, table, k)
         objects.append(obj)
-    return objects, int((track < 0).sum())
+    return objects, int(np.isnan(track).sum())
 
 
 def _take_tracks_row(obj: ReviewObject, table: Tracks, k: int) -> None:
