@@ -20,6 +20,7 @@ import click
 import yaml
 
 from fuzzyh_batch.errors import PipelineError
+from fuzzyh_batch.pipeline.model import LIST_STAGE_KEYS, SINGLE_STAGE_KEYS
 
 REPO_PIPELINES = Path(__file__).resolve().parents[2] / "pipelines"
 
@@ -28,11 +29,11 @@ def calibration_overrides(pipeline_file: Path, calibration: Path) -> list[str]:
     """``--set`` strings pointing every stage parameter named ``calibration`` at one file."""
     data = yaml.safe_load(pipeline_file.read_text()) or {}
     sets = []
-    for key in ("reader", "detector", "rails"):
+    for key in SINGLE_STAGE_KEYS:
         stage = data.get(key)
         if isinstance(stage, dict) and "calibration" in stage:
             sets.append(f"{key}.calibration={calibration}")
-    for key in ("estimators", "writers"):
+    for key in LIST_STAGE_KEYS:
         for i, stage in enumerate(data.get(key) or []):
             if isinstance(stage, dict) and "calibration" in stage:
                 sets.append(f"{key}.{i}.calibration={calibration}")

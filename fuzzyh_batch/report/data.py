@@ -12,16 +12,14 @@ import numpy as np
 
 from fuzzyh_batch.errors import FuzzyhError
 from fuzzyh_batch.writers.csv_writer import BASE_COLUMNS as RESULT_COLUMNS
+from fuzzyh_batch.writers.csv_writer import SMOOTHED_PREFIX, TRACK_COLUMN, TRACKS_SUFFIX, tracks_columns
 
 TRUTH_COLUMNS = (
     "recording", "frame", "timestamp_s", "object", "distance_m", "lateral_m",
     "x1", "y1", "x2", "y2", "foot_u", "foot_v",
 )  # fmt: skip
 DISTANCE_PREFIX = "distance_"
-SMOOTHED_PREFIX = "smoothed_"
-TRACK_COLUMN = "track"
-TRACKS_SUFFIX = ".tracks.csv"  # <recording>.tracks.csv beside <recording>.csv: one row per confirmed track
-TRACKS_COLUMNS = ("track", "label", "first_frame", "first_time_s", "last_frame", "last_time_s", "frames", "on_track_frames")
+TRACKS_COLUMNS = tuple(tracks_columns([]))  # of <recording>.tracks.csv, beside <recording>.csv; then first_/min_<name>
 MANIFEST_NAME = "manifest.json"
 
 
@@ -59,8 +57,7 @@ class Table:
             None if self.on_track is None else self.on_track[index],
             None if self.distance_m is None else self.distance_m[index],
             {k: v[index] for k, v in self.distances.items()},
-            None if self.track is None else self.track[index],
-            {k: v[index] for k, v in self.smoothed.items()},
+            None if self.track is None else self.track[index], {k: v[index] for k, v in self.smoothed.items()},
         )  # fmt: skip
 
     @property
@@ -69,7 +66,7 @@ class Table:
 
 
 @dataclass
-class Tracks:
+class TracksTable:
     """One recording's ``<recording>.tracks.csv``: a row per confirmed track, as columns.
     ``first`` and ``minimum`` map estimator -> smoothed metres at first sight and at the
     closest approach."""
@@ -83,10 +80,10 @@ class Tracks:
     last_time_s: np.ndarray
     frames: np.ndarray  # int
     on_track_frames: np.ndarray  # int
+    closing_speed_mps: np.ndarray
+    time_to_reach_s: np.ndarray  # NaN where not closing
     first: dict[str, np.ndarray] = field(default_factory=dict)
     minimum: dict[str, np.ndarray] = field(default_factory=dict)
-    closing_speed_mps: np.ndarray | None = None
-    time_to_reach_s: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.track)
@@ -102,7 +99,7 @@ class Run:
     manifest: dict
     failed: list[str]  # recording ids the manifest marks failed
     recordings: list[str] = field(default_factory=list)  # processed, even those without a detection
-    tracks: dict[str, Tracks] = field(default_factory=dict)  # recording -> its tracks table (runs with a tracker)
+    tracks: dict[str, TracksTable] = field(default_factory=dict)  # recording -> its tracks table (runs with a tracker)
 
     @property
     def tracked(self) -> bool:
@@ -268,8 +265,8 @@ def load_run(run_dir: Path) -> Run:
     return Run(run_dir, detections, files, manifest, failed, recordings, tracks)
 
 
-def load_tracks(path: Path) -> Tracks:
-    """A ``<recording>.tracks.csv`` (see :class:`Tracks`)."""
+def load_tracks(path: Path) -> TracksTable:
+    """A ``<recording>.tracks.csv`` (see :class:`TracksTable`)."""
     read = _read_csv(path, TRACKS_COLUMNS)
     if read is None:
         raise ReportError(f"{path}: not a tracks file: the header must have the columns {','.join(TRACKS_COLUMNS)}")
@@ -282,16 +279,14 @@ def load_tracks(path: Path) -> Tracks:
             raise ReportError(f"{where}: column {name!r} has an empty value")
         return values.astype(np.int64)
 
-    def optional(name: str) -> np.ndarray | None:
-        return _floats(columns[name], where, name) if name in columns else None
-
     first = {h[len("first_") :]: _floats(columns[h], where, h) for h in header if h.startswith("first_") and h not in TRACKS_COLUMNS}
     minimum = {h[len("min_") :]: _floats(columns[h], where, h) for h in header if h.startswith("min_")}
-    return Tracks(
+    return TracksTable(
         path, ints("track"), np.array(columns["label"], dtype=object), ints("first_frame"),
         _floats(columns["first_time_s"], where, "first_time_s"), ints("last_frame"),
         _floats(columns["last_time_s"], where, "last_time_s"), ints("frames"), ints("on_track_frames"),
-        first, minimum, optional("closing_speed_mps"), optional("time_to_reach_s"),
+        _floats(columns["closing_speed_mps"], where, "closing_speed_mps"),
+        _floats(columns["time_to_reach_s"], where, "time_to_reach_s"), first, minimum,
     )  # fmt: skip
 
 

@@ -24,7 +24,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from fuzzyh_batch.report.data import Run, Table, Tracks
+from fuzzyh_batch.report.data import Run, Table, TracksTable
 
 KIND_TRACK, KIND_CLUSTER = "track", "cluster"
 MOMENTS = {"first": "first sight", "closest": "closest approach", "disagreement": "largest disagreement"}
@@ -236,7 +236,7 @@ def cluster_detections(frame: np.ndarray, foot: np.ndarray, height: np.ndarray, 
     return labels.astype(np.int64)
 
 
-def _tracks(dets: Table, rows: np.ndarray, recording: str, table: Tracks | None) -> tuple[list[ReviewObject], int]:
+def _tracks(dets: Table, rows: np.ndarray, recording: str, table: TracksTable | None) -> tuple[list[ReviewObject], int]:
     """Objects for the confirmed tracks: numbers from the tracks table when there is one (the
     tracker's own, from smoothed distances), the rows from the ``track`` column."""
     track = dets.track[rows]  # NaN: not in a confirmed track
@@ -254,15 +254,13 @@ def _tracks(dets: Table, rows: np.ndarray, recording: str, table: Tracks | None)
     return objects, int(np.isnan(track).sum())
 
 
-def _take_tracks_row(obj: ReviewObject, table: Tracks, k: int) -> None:
+def _take_tracks_row(obj: ReviewObject, table: TracksTable, k: int) -> None:
     obj.label = str(table.label[k])
     obj.first_frame, obj.last_frame = int(table.first_frame[k]), int(table.last_frame[k])
     obj.first_time_s, obj.last_time_s = float(table.first_time_s[k]), float(table.last_time_s[k])
     obj.frames, obj.on_track_frames = int(table.frames[k]), int(table.on_track_frames[k])
     obj.first = {e: float(v[k]) for e, v in table.first.items()} or obj.first
     obj.closest = {e: float(v[k]) for e, v in table.minimum.items()} or obj.closest
-    if table.closing_speed_mps is not None:
-        obj.closing_speed_mps = float(table.closing_speed_mps[k])
-    if table.time_to_reach_s is not None:
-        obj.time_to_reach_s = float(table.time_to_reach_s[k])
+    obj.closing_speed_mps = float(table.closing_speed_mps[k])
+    obj.time_to_reach_s = float(table.time_to_reach_s[k])
     obj.smoothed = True

@@ -27,7 +27,7 @@ from fuzzyh_batch.errors import FuzzyhError
 from fuzzyh_batch.report import charts
 from fuzzyh_batch.report.crops import Crop, CropRequest, cut_crops, mcap_rails
 from fuzzyh_batch.report.objects import MOMENTS, ClusterConfig, RecordingObjects, ReviewObject, review_objects
-from fuzzyh_batch.report.render import accuracy_tables, detection_summary, fmt, pct
+from fuzzyh_batch.report.render import detection_summary, fmt, pct, truth_tables
 
 PAGE_NAME = "index.html"
 TEMPLATE = "index.html.j2"
@@ -298,7 +298,7 @@ def page_context(report, out_dir: Path, config: PageConfig = PageConfig()) -> tu
 
     accuracy = None
     if report.accuracy is not None:
-        accuracy = {"summary": detection_summary(report).replace("detection: ", ""), "tables": accuracy_tables(report)}
+        accuracy = {"summary": detection_summary(report).replace("detection: ", ""), "tables": truth_tables(report)}
     context = {
         "title": f"{manifest.get('pipeline') or run.directory.name}: review",
         "generated": time.strftime("%Y-%m-%d %H:%M:%S"),

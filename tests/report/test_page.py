@@ -86,10 +86,14 @@ def test_with_a_tracker_objects_are_the_tracks_of_the_tracks_table(tracked):
     (rec,) = review_objects(run)
     assert rec.kind == "track" and [o.id for o in rec.objects] == [7, 9]
     assert rec.hidden_detections == 1  # the unconfirmed detection
-    t7 = rec.objects[0]
+    t7, t9 = rec.objects
     assert t7.smoothed and t7.first == {"near": 600.0, "far": 612.0} and t7.closest == {"near": 500.0, "far": 510.0}
-    assert (t7.closing_speed_mps, t7.time_to_reach_s) == (43.5, 11.5)  # the tracker's, as written
-    assert len(t7.rows) == FRAMES and np.isnan(rec.objects[1].time_to_reach_s)
+    # the tracker's closing speed and time to reach, as the tracks table has them
+    speed = 100.0 / ((FRAMES - 1) / FPS)
+    assert t7.closing_speed_mps == pytest.approx(speed, abs=0.01) and t7.time_to_reach_s == pytest.approx(500.0 / speed, abs=0.01)
+    assert len(t7.rows) == FRAMES and (t9.first_frame, t9.last_frame) == (4, 21) and np.isnan(t9.time_to_reach_s)
+    # the smoothed distances have no spike: the largest disagreement is still found in the raw ones
+    assert run.detections.frame[t7.moments["disagreement"]] == SPIKE_FRAME
 
 
 def test_a_six_pixel_person_is_shown_large_with_its_box(tmp_path):
@@ -148,6 +152,7 @@ def test_with_a_tracker_there_is_a_card_per_track(tmp_path, tracked):
     card = html[html.index(f'id="{RECORDING}-track-7"') :]
     card = card[: card.index("</article>")]
     assert "43.5 m/s" in card and "11.5 s" in card and "smoothed distance" in card and "612 m" in card
+    assert "largest disagreement (frame 15, raw)" in card and "695 m" in card
 
 
 def test_text_from_the_files_is_shown_not_interpreted(tmp_path):

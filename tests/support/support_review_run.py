@@ -5,14 +5,15 @@ writes it (the reader to read the video again, the recording's path and outputs)
 Person 1 walks towards the camera from 600 m to 500 m (its box grows from 6 px), on the
 track; person 2 stands beside the track at 800 m, seen from frame 4 to 21 only. Estimator
 ``near`` is exact, ``far`` is 2 % long except at frame ``SPIKE_FRAME``, where it reads 30 %
-long for person 1 (the largest disagreement). With ``tracked``, the results have a ``track``
-column (person 1 is track 7, person 2 track 9, one stray detection unconfirmed), smoothed
-columns and a ``<recording>.tracks.csv``, as a pipeline with a tracker writes them.
+long for person 1 (the largest disagreement). With ``tracked``, the writers are told the
+pipeline has a tracker and get its tracks at the end, as the runner gives them: person 1 is
+track 7, person 2 track 9, one stray detection stays unconfirmed; the smoothed distances are
+the true ones (``far`` 2 % long, without the spike), so the csv writer adds the ``track`` and
+``smoothed_<name>`` columns and writes ``<recording>.tracks.csv``.
 """
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
@@ -20,7 +21,7 @@ import cv2
 import numpy as np
 
 from fuzzyh_batch.runner.outputs import AtomicOutputs
-from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult, Rails, RecordingInfo
+from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult, Rails, RecordingInfo, Track, Tracks
 from fuzzyh_batch.writers.csv_writer import CsvParams, CsvWriter
 from fuzzyh_batch.writers.mcap_writer import McapParams, McapWriter
 
@@ -62,7 +63,7 @@ def write_video(path: Path) -> Path:
     return path
 
 
-def frame_results(video: Path, label: str = "person") -> list[FrameResult]:
+def frame_results(video: Path, label: str = "person", tracked: bool = False) -> list[FrameResult]:
     cap = cv2.VideoCapture(str(video))
     results = []
     for i in range(FRAMES):
@@ -84,12 +85,32 @@ def frame_results(video: Path, label: str = "person") -> list[FrameResult]:
             on.append(False)
         near = np.array(dists)
         far = near * np.where((np.array(ids) == 1) & (i == SPIKE_FRAME), 1.30, 1.02)
-        dets = Detections(np.array(boxes, float), np.full(len(boxes), 0.9), [label] * len(boxes), ids)
+        track_ids = [TRACK_IDS.get(o, -1) for o in ids] if tracked else ids
+        dets = Detections(np.array(boxes, float), np.full(len(boxes), 0.9), [label] * len(boxes), track_ids)
         frame = Frame(RECORDING, i, int(round(i * 1e9 / FPS)), image[:, :, 0].copy())
         estimates = {"near": DistanceEstimates("near", near), "far": DistanceEstimates("far", far)}
         results.append(FrameResult(frame, dets, RAILS, estimates, np.array(on, bool)))
     cap.release()
     return results
+
+
+def tracks_of(results: list[FrameResult]) -> Tracks:
+    """The confirmed tracks of the scene, as a tracker gives them at the end of the recording."""
+    tracks = []
+    for obj, tid in TRACK_IDS.items():
+        hits = [(r, i) for r in results for i, t in enumerate(r.detections.track_id.tolist()) if t == tid]
+        frame = np.array([r.frame.index for r, _ in hits])
+        true = np.array([person(obj, r.frame.index)[0] for r, _ in hits])
+        t_s = np.array([r.frame.timestamp_ns for r, _ in hits]) * 1e-9
+        rate = np.gradient(true, t_s)
+        tracks.append(Track(
+            tid, "person", frame, np.array([r.frame.timestamp_ns for r, _ in hits]), np.array([i for _, i in hits]),
+            np.array([int(r.on_track[i]) for r, i in hits], np.int8),
+            distance={e: np.array([r.estimates[e].metres[i] for r, i in hits]) for e in ESTIMATORS},
+            smoothed={"near": true, "far": true * 1.02}, rate_mps={"near": rate, "far": rate * 1.02},
+            rate_std_mps={"near": 0.5, "far": 0.5},
+        ))  # fmt: skip
+    return Tracks(tracks, ESTIMATORS, closing_from="near")
 
 
 def make_review_run(out: Path, tracked: bool = False, label: str = "person") -> Path:
@@ -99,17 +120,20 @@ def make_review_run(out: Path, tracked: bool = False, label: str = "person") -> 
     run_dir = out / "run"
     outputs = AtomicOutputs(run_dir)
     writers = [CsvWriter(CsvParams()), McapWriter(McapParams())]
-    info = RecordingInfo(RECORDING, video, "review-test", ESTIMATORS)
+    info = RecordingInfo(RECORDING, video, "review-test", ESTIMATORS, "ground" if tracked else None)
     for w in writers:
         w.open(info, outputs)
-    for result in frame_results(video, label):
+    results = frame_results(video, label, tracked)
+    for result in results:
         for w in writers:
             w.write(result)
+    if tracked:
+        tracks = tracks_of(results)
+        for w in writers:
+            w.finish(tracks)
     for w in writers:
         w.close()
     files = outputs.commit()
-    if tracked:
-        files.append(add_tracks(run_dir / f"{RECORDING}.csv"))
     manifest = {
         "pipeline": "review-test",
         "pipeline_file": str(out / "review-test.yaml"),
@@ -129,31 +153,3 @@ def make_review_run(out: Path, tracked: bool = False, label: str = "person") -> 
     }  # fmt: skip
     (run_dir / "manifest.json").write_text(json.dumps(manifest, indent=2))
     return run_dir
-
-
-def add_tracks(results_csv: Path) -> Path:
-    """Turn the csv writer's file into a tracked run's: a ``track`` column after ``object``
-    (empty for the stray detection), ``smoothed_<name>`` columns after the distances (here the
-    raw ones, rounded), and ``<recording>.tracks.csv``."""
-    with open(results_csv, newline="") as f:
-        rows = list(csv.DictReader(f))
-    header = list(rows[0])
-    at = header.index("object") + 1
-    header = header[:at] + ["track"] + header[at:] + [f"smoothed_{e}" for e in ESTIMATORS]
-    for r in rows:
-        r["track"] = TRACK_IDS.get(int(r["object"]), "")
-        for e in ESTIMATORS:
-            r[f"smoothed_{e}"] = round(float(r[f"distance_{e}"]), 1)
-    with open(results_csv, "w", newline="") as f:
-        w = csv.DictWriter(f, header, lineterminator="\n")
-        w.writeheader()
-        w.writerows(rows)
-    tracks_path = results_csv.with_name(f"{RECORDING}.tracks.csv")
-    cols = ["track", "label", "first_frame", "first_time_s", "last_frame", "last_time_s", "frames", "on_track_frames",
-            *(f"first_{e}" for e in ESTIMATORS), *(f"min_{e}" for e in ESTIMATORS), "closing_speed_mps", "time_to_reach_s"]  # fmt: skip
-    with open(tracks_path, "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(cols)
-        w.writerow([7, "person", 0, 0.0, FRAMES - 1, (FRAMES - 1) / FPS, FRAMES, FRAMES, 600.0, 612.0, 500.0, 510.0, 43.5, 11.5])
-        w.writerow([9, "person", 4, 0.4, 21, 2.1, 18, 0, 800.0, 816.0, 800.0, 816.0, 0.0, ""])
-    return tracks_path

@@ -22,6 +22,7 @@ from fuzzyh_batch.errors import StageError
 from fuzzyh_batch.plugins import get_registry
 from fuzzyh_batch.runner.outputs import AtomicOutputs
 from fuzzyh_batch.writers import annotate
+from fuzzyh_batch.writers.foxglove_layout import layout as foxglove_layout
 from fuzzyh_batch.writers.mcap_writer import McapParams, McapWriter, distance_schema
 from fuzzyh_batch.writers.viewer_common import field_names
 
@@ -274,6 +275,10 @@ def test_a_foxglove_layout_beside_the_mcap_shows_its_topics(tmp_path):
         reader = make_reader(f, decoder_factories=[JsonDecoderFactory()])
         record = next(d for _, c, _, d in reader.iter_decoded_messages(topics=["/distances"]))
     assert set(record["distance_m"]) == set(keys.values())
+    # a tracked run's layout plots the tracks' smoothed distances
+    tracked = foxglove_layout("/camera/image", "/camera/annotations", "/distances", list(ESTIMATORS), tracks_topic="/tracks")
+    plot = next(v for k, v in tracked["configById"].items() if k.startswith("Plot!"))
+    assert [p["value"] for p in plot["paths"]] == [f"/tracks.smoothed_m.{keys[e]}" for e in ESTIMATORS]
     # without it, only the MCAP
     writer = McapWriter(McapParams(layout=False))
     assert [p.name for p in run_writer(writer, results, tmp_path / "bare")] == ["rec01.mcap"]
