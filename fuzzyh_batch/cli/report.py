@@ -9,7 +9,6 @@ import click
 from fuzzyh_batch.report.build import ReportConfig, make_report, parse_bands, write_report
 from fuzzyh_batch.report.matching import MatchConfig
 from fuzzyh_batch.report.metrics import DEFAULT_BANDS
-from fuzzyh_batch.report.page import PageConfig, write_page
 from fuzzyh_batch.report.render import terminal
 
 
@@ -47,6 +46,8 @@ def report(run_dir: Path, truth: Path | None, output: Path, bands: str, iou_thre
     click.echo(terminal(result))
     click.echo(f"\nreport: {path}")
     if page:
+        from fuzzyh_batch.report.page import PageConfig, write_page
+
         written = write_page(result, output, PageConfig(mcap_url=mcap_url))
         for note in written.notes:
             click.echo(f"note: {note}", err=True)

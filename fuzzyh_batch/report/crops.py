@@ -124,23 +124,35 @@ def cut_crops(frames: Iterable[Frame], requests: Sequence[CropRequest], rails_fo
     return out
 
 
-def mcap_rails(path: Path) -> dict[int, list[np.ndarray]]:
+class McapRails:
     """The rails the run drew in each frame of its MCAP (the line strips of the
-    ``/camera/annotations`` messages), by log time in nanoseconds."""
-    from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
-    from mcap.reader import make_reader
+    ``/camera/annotations`` messages), looked up by the frame's timestamp; a message is
+    decoded only when its frame is asked for."""
 
-    from fuzzyh_batch.writers.mcap_writer import TOPIC_ANNOTATIONS
+    def __init__(self, path: Path):
+        from mcap.reader import make_reader
 
-    out: dict[int, list[np.ndarray]] = {}
-    with open(path, "rb") as f:
-        for _schema, _channel, message in make_reader(f).iter_messages(topics=[TOPIC_ANNOTATIONS]):
-            msg = ImageAnnotations()
-            msg.ParseFromString(message.data)
-            strips = [
-                np.array([(p.x, p.y) for p in item.points], dtype=np.float64)
-                for item in msg.points
-                if item.type == annotate.LINE_STRIP and len(item.points) >= 2
-            ]
-            out[message.log_time] = strips
-    return out
+        from fuzzyh_batch.writers.mcap_writer import TOPIC_ANNOTATIONS
+
+        self._raw: dict[int, bytes] = {}
+        with open(path, "rb") as f:
+            for _schema, _channel, message in make_reader(f).iter_messages(topics=[TOPIC_ANNOTATIONS]):
+                self._raw[message.log_time] = message.data
+
+    def __call__(self, frame: Frame) -> list[np.ndarray] | None:
+        from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
+
+        from google.protobuf.message import DecodeError
+
+        data = self._raw.get(frame.timestamp_ns)
+        if data is None:
+            return None
+        try:
+            msg = ImageAnnotations.FromString(data)
+        except DecodeError:  # not the mcap writer's annotations: no rails rather than no page
+            return None
+        return [
+            np.array([(p.x, p.y) for p in item.points], dtype=np.float64)
+            for item in msg.points
+            if item.type == annotate.LINE_STRIP and len(item.points) >= 2
+        ]

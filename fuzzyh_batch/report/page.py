@@ -25,9 +25,10 @@ import numpy as np
 
 from fuzzyh_batch.errors import FuzzyhError
 from fuzzyh_batch.report import charts
-from fuzzyh_batch.report.crops import Crop, CropRequest, cut_crops, mcap_rails
+from fuzzyh_batch.report.crops import Crop, CropRequest, McapRails, cut_crops
 from fuzzyh_batch.report.objects import MOMENTS, ClusterConfig, RecordingObjects, ReviewObject, review_objects
 from fuzzyh_batch.report.render import detection_summary, fmt, pct, truth_tables
+from fuzzyh_batch.writers.mcap_writer import LAYOUT_SUFFIX
 
 PAGE_NAME = "index.html"
 TEMPLATE = "index.html.j2"
@@ -101,20 +102,25 @@ def _entries(manifest: dict) -> dict[str, dict]:
     return {str(e.get("recording")): e for e in entries if isinstance(e, dict)} if isinstance(entries, list) else {}
 
 
-def _output(entry: dict, run_dir: Path, suffix: str) -> Path | None:
+def _output(entry: dict, run_dir: Path, name: str) -> Path | None:
+    """The recording's output file of that name (in the run folder when the run was moved)."""
     for out in entry.get("outputs") or []:
-        if isinstance(out, str) and out.endswith(suffix):
+        if isinstance(out, str) and Path(out).name == name:
             p = Path(out)
-            return p if p.exists() else (run_dir / p.name if (run_dir / p.name).exists() else None)
+            return p if p.exists() else (run_dir / name if (run_dir / name).exists() else None)
     return None
+
+
+def _mcap_of(entry: dict, run_dir: Path) -> Path | None:
+    """The mcap writer's file of a recording (not the rosbag2 writer's ``_ros2.mcap``)."""
+    return _output(entry, run_dir, f"{entry.get('recording')}.mcap")
 
 
 def _rails_source(run_dir: Path, manifest: dict, mcap: Path | None):
     """A per-frame rails function for the crops: the MCAP's annotations, else the run's rail
     finder fed every frame; None when the run had no rails."""
     if mcap is not None:
-        by_time = mcap_rails(mcap)
-        return lambda frame: by_time.get(frame.timestamp_ns)
+        return McapRails(mcap)
     stage = (manifest.get("effective_pipeline") or {}).get("rails")
     if not stage:
         return None
@@ -147,7 +153,7 @@ def recording_crops(run_dir: Path, manifest: dict, recording: str, requests: lis
         raise FuzzyhError(f"{where}: recording {recording!r}: {path} not found (moved?)")
     reader = build_stage("reader", reader_item, where="reader", source=f"{where} (effective_pipeline)", base_dir=run_dir,
                          check_files=False).build()  # fmt: skip
-    rails_for = _rails_source(run_dir, manifest, _output(entry, run_dir, ".mcap"))
+    rails_for = _rails_source(run_dir, manifest, _mcap_of(entry, run_dir))
     source = reader.open(path)
     try:
         return cut_crops(source, requests, rails_for)
@@ -214,13 +220,13 @@ def _card(obj: ReviewObject, report, crops: dict, mcap_url: str | None) -> dict:
     }
 
 
-def _mcap_files(entry: dict | None, run_dir: Path, out_dir: Path, mcap_url: str | None) -> dict | None:
+def _mcap_files(entry: dict | None, run_dir: Path, mcap_url: str | None) -> dict | None:
     if entry is None:
         return None
-    mcap = _output(entry, run_dir, ".mcap")
+    mcap = _mcap_of(entry, run_dir)
     if mcap is None:
         return None
-    layout = mcap.with_name(mcap.name[: -len(".mcap")] + ".layout.json")
+    layout = mcap.with_name(f"{entry.get('recording')}{LAYOUT_SUFFIX}")
     base = None if mcap_url is None else mcap_url.rstrip("/") + "/"
     return {
         "path": str(mcap.resolve()),
@@ -236,7 +242,7 @@ def _skipped(entry: dict) -> str:
     return ", ".join(f"{k}: {v}" for k, v in reasons.items()) if isinstance(reasons, dict) else ""
 
 
-def page_context(report, out_dir: Path, config: PageConfig = PageConfig()) -> tuple[dict, int, list[str]]:
+def page_context(report, config: PageConfig = PageConfig()) -> tuple[dict, int, list[str]]:
     """Everything the template shows, the number of crops cut, and notes for the terminal."""
     run = report.run
     manifest = run.manifest
@@ -251,7 +257,7 @@ def page_context(report, out_dir: Path, config: PageConfig = PageConfig()) -> tu
     for rec_id in [*grouped, *failed_only]:
         entry = entries.get(rec_id)
         group: RecordingObjects | None = grouped.get(rec_id)
-        mcap = _mcap_files(entry, run.directory, out_dir, config.mcap_url)
+        mcap = _mcap_files(entry, run.directory, config.mcap_url)
         crops: dict = {}
         crop_note = None
         if group is not None and group.objects:
@@ -330,7 +336,7 @@ def write_page(report, out_dir: Path, config: PageConfig = PageConfig()) -> Page
     started = time.perf_counter()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    context, crops, notes = page_context(report, out_dir, config)
+    context, crops, notes = page_context(report, config)
     html = _environment().get_template(TEMPLATE).render(**context, vega_js=_vega_scripts())
     path = out_dir / PAGE_NAME
     tmp = path.with_name(f".{PAGE_NAME}.{os.getpid()}.tmp")
