@@ -27,89 +27,19 @@ estimator's distance): no image, no per-frame object. At the end of the recordin
 from __future__ import annotations
 
 import math
-from typing import Annotated
 
 import numpy as np
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
 from scipy.optimize import linear_sum_assignment
 
 from fuzzyh_batch.calibration.calibration import HORIZON_MARGIN_PX
 from fuzzyh_batch.errors import StageError
-from fuzzyh_batch.estimators.ground import CalibrationFile, cached_calibration, known_matrix
-from fuzzyh_batch.params import StageParams
+from fuzzyh_batch.estimators.ground import cached_calibration
 from fuzzyh_batch.trackers.buffers import ColumnBuffer
-from fuzzyh_batch.trackers.smoothing import SmoothingConfig, smooth_distances
+from fuzzyh_batch.trackers.params import GroundTrackerParams
+from fuzzyh_batch.trackers.smoothing import smooth_distances
 from fuzzyh_batch.types import FrameResult, RecordingInfo, Track, Tracks, compensated_foot_points
 
 STAGE = "tracker (ground)"
-UNASSIGNED = 1e9  # cost of a pair the gate excludes (linear_sum_assignment needs finite costs)
-
-
-def _pair(value: tuple[float, float]) -> tuple[float, float]:
-    if any(not (v > 0 and math.isfinite(v)) for v in value):
-        raise ValueError("both values must be positive numbers")
-    return value
-
-
-PositivePair = Annotated[tuple[float, float], AfterValidator(_pair)]
-
-
-class SmoothingParams(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    enabled: bool = Field(True, description="smooth the distances at the end of the recording (false: smoothed = raw)")
-    accel_mps2: float = Field(
-        0.5, gt=0, description="how fast a track's rate of change of distance may change, m/s^2 (white-noise "
-        "acceleration of the constant-velocity model; smaller smooths more)",
-    )
-    noise_window_s: float = Field(
-        1.0, gt=0, description="the measurement noise is each track's spread about its running median over this many seconds",
-    )
-    min_relative_noise: float = Field(1e-4, gt=0, description="floor of the measurement noise, relative to distance")
-    outlier_sigma: float = Field(
-        3.0, gt=0, description="residuals beyond this many sigmas weigh less, beyond three times this nothing",
-    )
-    max_gap_s: float = Field(
-        1.0, ge=0, description="hits without a distance get a smoothed one only inside gaps up to this long, seconds",
-    )
-    iterations: int = Field(3, ge=1, le=20, description="Gauss-Newton / reweighting passes")
-
-    def config(self) -> SmoothingConfig:
-        return SmoothingConfig(
-            accel_mps2=self.accel_mps2, noise_window_s=self.noise_window_s, min_relative_noise=self.min_relative_noise,
-            outlier_sigma=self.outlier_sigma, max_gap_s=self.max_gap_s, iterations=self.iterations,
-        )  # fmt: skip
-
-
-class GroundTrackerParams(StageParams):
-    calibration: CalibrationFile | None = Field(
-        None, description="calibration file (YAML): tracks in metres on the track plane; without it, in image pixels",
-    )
-    matrix: str | None = Field(None, description="calibration matrix to map foot points with (default: the full-range one)")
-    foot_sigma_px: PositivePair = Field(
-        (1.0, 2.0), description="uncertainty of a foot point, pixels: column, row (the row also carries the camera's pitch jitter)",
-    )
-    accel_mps2: float = Field(
-        3.0, gt=0, description="white-noise acceleration of a track's constant-velocity model, m/s^2 (people and the train's own speed changes)",
-    )
-    initial_speed_mps: PositivePair = Field(
-        (3.0, 40.0), description="standard deviation of a new track's unknown velocity, m/s: across, along the track (the train's speed)",
-    )
-    gate: float = Field(
-        16.0, gt=0, description="association gate: squared Mahalanobis distance (chi-square with 2 degrees of freedom; 16 keeps 99.97 %)",
-    )
-    confirm_hits: int = Field(3, ge=1, description="hits that confirm a track (it gets its id then)")
-    tentative_misses: int = Field(2, ge=1, description="a tentative track is dropped after this many frames in a row without a hit")
-    max_age_s: float = Field(2.5, ge=0, description="a confirmed track is kept this long without a hit (occlusions), seconds")
-    object_height_m: float = Field(
-        1.75, gt=0, description="without a calibration: the object height that scales metres to pixels (box height / this)",
-    )
-    closing_speed_from: str | None = Field(
-        None, description="estimator whose smoothed distances give closing_speed_mps and time_to_reach_s (null: the first in pipeline order)",
-    )
-    smoothing: SmoothingParams = Field(default_factory=SmoothingParams, description="offline smoothing of each track's distances")
-
-    _known = field_validator("matrix")(known_matrix)
 
 
 class GroundTracker:
@@ -214,6 +144,19 @@ class GroundTracker:
             self._record(result, rows, uid_of[rows])
         return ids
 
+    @staticmethod
+    def _not_split(xyxy: np.ndarray, new: np.ndarray, ids: np.ndarray) -> np.ndarray:
+        """The unpaired detections that may start a track: not those whose box touches the box
+        a confirmed track took this frame (a detector's second box on one person, e.g. the
+        head apart from the legs, would start a false track on the same line of sight)."""
+        taken = xyxy[ids >= 0]
+        box = xyxy[new]
+        touch = (
+            (box[:, None, 0] <= taken[None, :, 2] + 1.0) & (taken[None, :, 0] <= box[:, None, 2] + 1.0)
+            & (box[:, None, 1] <= taken[None, :, 3] + 1.0) & (taken[None, :, 1] <= box[:, None, 3] + 1.0)
+        ).any(axis=1)  # fmt: skip
+        return new[~touch]
+
     def _rows(self, n: int) -> np.ndarray:
         """0..n-1 (cached: the common frame needs it twice)."""
         if len(self._range) < n:
@@ -228,7 +171,7 @@ class GroundTracker:
             return
         sub = cost[rows][:, columns] if len(columns) < cost.shape[1] else cost[rows]
         ti, di = linear_sum_assignment(sub)
-        good = sub[ti, di] < UNASSIGNED
+        good = sub[ti, di] < 0
         track_of[columns[di[good]]] = rows[ti[good]]
 
     def finish(self) -> Tracks:
@@ -242,7 +185,6 @@ class GroundTracker:
             starts = np.flatnonzero(np.r_[True, uid[1:] != uid[:-1]])
             ends = np.r_[starts[1:], len(uid)]
             smoothing = self.params.smoothing
-            config = smoothing.config()
             for s, e in zip(starts, ends):
                 public = self._confirmed.get(int(uid[s]))
                 if public is None:
@@ -252,7 +194,8 @@ class GroundTracker:
                 track = Track(
                     id=public,
                     label=self._labels[int(uid[s])],
-                    frame=cols["frame"][take], timestamp_ns=t_ns, detection=cols["detection"][take],
+                    frame=cols["frame"][take].astype(np.int64), timestamp_ns=t_ns,
+                    detection=cols["detection"][take].astype(np.int64),
                     on_track=cols["on_track"][take],
                 )  # fmt: skip
                 t_s = (t_ns - t_ns[0]) * 1e-9
@@ -260,7 +203,7 @@ class GroundTracker:
                     raw = cols["distance"][take, j].astype(np.float64)
                     track.distance[name] = raw
                     if smoothing.enabled:
-                        sm = smooth_distances(t_s, raw, config)
+                        sm = smooth_distances(t_s, raw, smoothing)
                         track.smoothed[name], track.rate_mps[name], track.rate_std_mps[name] = sm.distance, sm.rate, sm.rate_std_last
                     else:
                         track.smoothed[name], track.rate_mps[name] = raw.copy(), np.full(len(raw), np.nan)
@@ -325,7 +268,12 @@ class GroundTracker:
         self._p = p
 
     def _cost(self, z, r00, r01, r11, ok, labels) -> np.ndarray:
-        """(T, N) negative log-likelihood of each track-detection pair; gated pairs UNASSIGNED."""
+        """(T, N) cost of each track-detection pair against leaving both unpaired: the squared
+        Mahalanobis distance plus ln(det S / det R) (how much the track's own uncertainty
+        widens the detection's: a coasting track pays for its spread, the same everywhere
+        along the track because both determinants scale alike with distance), less the gate;
+        0 for pairs the gate or the labels exclude. Only negative pairs are worth making, so
+        the optimal assignment never pairs a track with a poor detection just to pair more."""
         p = self._p
         s00 = p[:, 0, 0][:, None] + r00[None, :]
         s01 = p[:, 0, 1][:, None] + r01[None, :]
@@ -334,9 +282,10 @@ class GroundTracker:
         dx = z[None, :, 0] - self._x[:, 0][:, None]
         dy = z[None, :, 1] - self._x[:, 1][:, None]
         d2 = (dx * dx * s11 - 2.0 * dx * dy * s01 + dy * dy * s00) / det
-        cost = d2 + np.log(det)
-        allowed = (d2 <= self.params.gate) & ok[None, :] & (det > 0) & (self._label[:, None] == labels[None, :])
-        return np.where(allowed, cost, UNASSIGNED)
+        gate = self.params.gate
+        cost = d2 + np.log(det / (r00 * r11 - r01 * r01)[None, :]) - gate
+        allowed = (d2 <= gate) & ok[None, :] & (det > 0) & (cost < 0) & (self._label[:, None] == labels[None, :])
+        return np.where(allowed, cost, 0.0)
 
     def _correct(self, rows, z, r00, r01, r11) -> None:
         x, p = self._x[rows], self._p[rows]
@@ -409,7 +358,7 @@ class GroundTracker:
         buf = self._buffer
         if buf is None:
             buf = self._buffer = ColumnBuffer(
-                uid=np.int64, frame=np.int64, timestamp_ns=np.int64, detection=np.int64, on_track=np.int8,
+                uid=np.int32, frame=np.int32, timestamp_ns=np.int64, detection=np.int32, on_track=np.int8,
                 distance=(np.float64, len(self._estimators)),
             )  # fmt: skip
         at = buf.extend(len(rows))
