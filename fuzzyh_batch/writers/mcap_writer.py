@@ -80,7 +80,8 @@ class McapParams(ViewerParams):
     layout: bool = Field(
         True,
         description="also write <recording>.layout.json beside the MCAP: a Foxglove layout (image with the "
-        "annotations, the distances plotted) to import with Layouts > Import from file",
+        "annotations, the distances plotted, the tracks' smoothed ones with a tracker) to import with "
+        "Layouts > Import from file",
     )
 
 

@@ -66,7 +66,7 @@ def test_tracks_csv_has_one_row_per_track(tmp_path):
 
 def test_mcap_publishes_tracks_at_their_frames_times(tmp_path):
     results = make_results(N)
-    (path,) = run_tracked_writer(McapWriter(McapParams()), results, tmp_path)
+    path = next(p for p in run_tracked_writer(McapWriter(McapParams()), results, tmp_path) if p.suffix == ".mcap")
     times = {r.frame.index: r.frame.timestamp_ns for r in results}
     with open(path, "rb") as f:
         reader = make_reader(f)
