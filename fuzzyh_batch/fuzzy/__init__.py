@@ -7,8 +7,19 @@ conversion to scikit-fuzzy's control API (the reference the engine is tested aga
 """
 
 from fuzzyh_batch.fuzzy.engine import MamdaniEngine
-from fuzzyh_batch.fuzzy.reference import skfuzzy_control_system, skfuzzy_simulation
 from fuzzyh_batch.fuzzy.system import FuzzyRule, FuzzySet, FuzzySystemError, FuzzyVariable, MamdaniSystem
+
+_REFERENCE = ("skfuzzy_control_system", "skfuzzy_simulation")
+
+
+def __getattr__(name: str):
+    # the scikit-fuzzy reference on first use only: skfuzzy.control imports matplotlib.pyplot,
+    # about a second that every command loading the estimators would pay otherwise
+    if name in _REFERENCE:
+        from fuzzyh_batch.fuzzy import reference
+
+        return getattr(reference, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 __all__ = [
     "FuzzyRule",
