@@ -55,7 +55,7 @@ def demo(ctx, output: Path, scenario: str, pipeline_file: Path | None, duration:
     from fuzzyh_batch.calibration import calibrate, load_marks
     from fuzzyh_batch.pipeline import load_pipeline
     from fuzzyh_batch.report.build import ReportConfig, make_report, write_report
-    from fuzzyh_batch.report.page import write_page
+    from fuzzyh_batch.report.page import write_page_alongside
     from fuzzyh_batch.report.render import terminal
     from fuzzyh_batch.runner import run_batch
     from fuzzyh_batch.synth.export import export, output_names
@@ -97,8 +97,7 @@ def demo(ctx, output: Path, scenario: str, pipeline_file: Path | None, duration:
     report_dir = output / "report"
     click.echo(f"4/4 report: {run_dir} + {scenario_dir / 'truth.csv'} -> {report_dir}")
     result = make_report(run_dir, scenario_dir / "truth.csv", ReportConfig())
-    path = write_report(result, report_dir)
-    page = write_page(result, report_dir)
+    path, page = write_page_alongside(result, report_dir, lambda: write_report(result, report_dir))
     click.echo(terminal(result))
     for note in page.notes:
         click.echo(f"note: {note}", err=True)

@@ -42,13 +42,16 @@ def report(run_dir: Path, truth: Path | None, output: Path, bands: str, iou_thre
     (crops at first sight, closest approach and largest disagreement) and interactive charts."""
     config = ReportConfig(parse_bands(bands), MatchConfig(iou_threshold, tiny_box_px, foot_tolerance_px))
     result = make_report(run_dir, truth, config)
-    path = write_report(result, output)
+    if not page:
+        path = write_report(result, output)
+        click.echo(terminal(result))
+        click.echo(f"\nreport: {path}")
+        return
+    from fuzzyh_batch.report.page import PageConfig, write_page_alongside
+
+    path, written = write_page_alongside(result, output, lambda: write_report(result, output), PageConfig(mcap_url=mcap_url))
     click.echo(terminal(result))
     click.echo(f"\nreport: {path}")
-    if page:
-        from fuzzyh_batch.report.page import PageConfig, write_page
-
-        written = write_page(result, output, PageConfig(mcap_url=mcap_url))
-        for note in written.notes:
-            click.echo(f"note: {note}", err=True)
-        click.echo(f"review page: {written.path}  ({written.cards} cards)")
+    for note in written.notes:
+        click.echo(f"note: {note}", err=True)
+    click.echo(f"review page: {written.path}  ({written.cards} cards)")

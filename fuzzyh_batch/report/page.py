@@ -11,14 +11,16 @@ from __future__ import annotations
 
 import base64
 import math
+import multiprocessing
 import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from functools import lru_cache
 from datetime import datetime, timezone
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, TypeVar
 from urllib.parse import quote, urlencode
 
 import numpy as np
@@ -30,6 +32,7 @@ from fuzzyh_batch.report.objects import MOMENTS, ClusterConfig, RecordingObjects
 from fuzzyh_batch.report.render import detection_summary, fmt, pct, truth_tables
 from fuzzyh_batch.writers.mcap_writer import LAYOUT_SUFFIX
 
+T = TypeVar("T")
 PAGE_NAME = "index.html"
 TEMPLATE = "index.html.j2"
 VEGA_SCRIPTS = ("vega.min.js", "vega-lite.min.js", "vega-embed.min.js")  # in load order
@@ -343,3 +346,28 @@ def write_page(report, out_dir: Path, config: PageConfig = PageConfig()) -> Page
     tmp.write_text(html, encoding="utf-8")
     os.replace(tmp, path)
     return PageResult(path, context["cards"], crops, time.perf_counter() - started, notes)
+
+
+_pending: tuple | None = None  # (report, out_dir, config) for the forked writer: inherited, not pickled
+
+
+def _write_pending_page() -> PageResult:
+    report, out_dir, config = _pending
+    return write_page(report, out_dir, config)
+
+
+def write_page_alongside(report, out_dir: Path, alongside: Callable[[], T], config: PageConfig = PageConfig()) -> tuple[T, PageResult]:
+    """``alongside()`` (e.g. writing report.md and its plots) in this process while the page is
+    written in a forked one, so that on two cores the report takes the longer of the two rather
+    than their sum; one after the other where processes cannot be forked."""
+    global _pending
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return alongside(), write_page(report, out_dir, config)
+    _pending = (report, Path(out_dir), config)
+    try:
+        with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("fork")) as pool:
+            page = pool.submit(_write_pending_page)
+            done = alongside()
+            return done, page.result()
+    finally:
+        _pending = None
