@@ -53,6 +53,10 @@ class GroundTrackerParams(StageParams):
     foot_sigma_px: PositivePair = Field(
         (1.0, 3.0), description="uncertainty of a foot point, pixels: column, row (the row also carries the camera's pitch jitter)",
     )
+    pitch_shift_px: float = Field(
+        15.0, ge=0, description="largest row shift of the whole image from one frame to the next (camera pitch) that the "
+        "tracker estimates from its tracks and removes before association, pixels; 0: none",
+    )
     accel_mps2: float = Field(
         1.0, gt=0, description="white-noise acceleration of a track's constant-velocity model, m/s^2 (people and the train's own speed changes)",
     )
@@ -65,6 +69,10 @@ class GroundTrackerParams(StageParams):
     confirm_hits: int = Field(3, ge=1, description="hits that confirm a track (it gets its id then)")
     tentative_misses: int = Field(2, ge=1, description="a tentative track is dropped after this many frames in a row without a hit")
     max_age_s: float = Field(2.5, ge=0, description="a confirmed track is kept this long without a hit (occlusions), seconds")
+    object_width_m: float = Field(
+        0.7, gt=0, description="the widest one object is, m: a wider box (two people merged in the image) gets the excess "
+        "as uncertainty of its column",
+    )
     object_height_m: float = Field(
         1.75, gt=0, description="without a calibration: the object height that scales metres to pixels (box height / this)",
     )
