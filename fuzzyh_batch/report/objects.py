@@ -201,7 +201,7 @@ def _clusters(dets: Table, rows: np.ndarray, recording: str, config: ClusterConf
     objects = []
     sizes = np.bincount(labels) if len(labels) else np.zeros(0, int)
     # clusters numbered by first sight, from 1
-    order = [c for c in dict.fromkeys(labels.tolist())]
+    order = list(dict.fromkeys(labels.tolist()))
     for number, c in enumerate((c for c in order if sizes[c] >= config.min_detections), start=1):
         objects.append(_from_rows(dets, rows[labels == c], recording, KIND_CLUSTER, number, smoothed=False))
     hidden = int(sizes[sizes < config.min_detections].sum())
