@@ -16,7 +16,13 @@ from fuzzyh_batch.report.render import terminal
 @click.argument("run_dir", metavar="RUN_DIR", type=click.Path(path_type=Path))
 @click.option("--truth", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Ground truth CSV (recording,frame,timestamp_s,object,distance_m,lateral_m,x1,y1,x2,y2,foot_u,foot_v), "
-                   "e.g. the scenario generator's truth.csv. Without it: distributions and disagreement only.")
+                   "e.g. the scenario generator's truth.csv, or an OpenLABEL JSON file (OSDaR23): the 2D boxes of --stream, "
+                   "distances from the objects' 3D cuboids. Without it: distributions and disagreement only.")
+@click.option("--stream", default=None, help="OpenLABEL truth: the camera stream the run saw, e.g. ir_center (default: the only one).")
+@click.option("--truth-label", "truth_labels", multiple=True, default=("person",), show_default=True,
+              help="OpenLABEL truth: object types to score; repeat for several, '*' for every type.")
+@click.option("--truth-recording", default=None,
+              help="OpenLABEL truth: the run's recording the file labels (default: the run's only recording).")
 @click.option("-o", "--output", required=True, type=click.Path(file_okay=False, path_type=Path),
               help="Folder for report.md, its PNG plots, metrics.json and the review page index.html.")
 @click.option("--bands", default=",".join(f"{b:g}" for b in DEFAULT_BANDS), show_default=True,
@@ -32,15 +38,18 @@ from fuzzyh_batch.report.render import terminal
 @click.option("--mcap-url", default=None, metavar="URL",
               help="Where the run's MCAP files can be fetched over HTTP(S) (e.g. the run folder on a web server): "
                    "the review page then links every crop's time to Foxglove opening that file there.")
-def report(run_dir: Path, truth: Path | None, output: Path, bands: str, iou_threshold: float, tiny_box_px: float,
-           foot_tolerance_px: float, page: bool, mcap_url: str | None):
+def report(run_dir: Path, truth: Path | None, stream: str | None, truth_labels, truth_recording: str | None, output: Path,
+           bands: str, iou_threshold: float, tiny_box_px: float, foot_tolerance_px: float, page: bool, mcap_url: str | None):
     """Compare the estimators over a run: with --truth, detection recall/precision and distance
     errors (MAE, RMSE, bias, max/min, in metres and per cent) overall and per distance band;
     always, the distribution of each estimator's distances and how much they disagree. Prints the
     main tables and writes REPORT_DIR/report.md with plots, and the review page
     REPORT_DIR/index.html: one self-contained file to open in a browser, with a card per track
     (crops at first sight, closest approach and largest disagreement) and interactive charts."""
-    config = ReportConfig(parse_bands(bands), MatchConfig(iou_threshold, tiny_box_px, foot_tolerance_px))
+    config = ReportConfig(
+        parse_bands(bands), MatchConfig(iou_threshold, tiny_box_px, foot_tolerance_px), truth_stream=stream,
+        truth_labels=None if "*" in truth_labels else tuple(truth_labels), truth_recording=truth_recording,
+    )  # fmt: skip
     result = make_report(run_dir, truth, config)
     if not page:
         path = write_report(result, output)
