@@ -50,8 +50,12 @@ class GroundTracker:
     def __init__(self, params: GroundTrackerParams):
         self.params = params
         self.matrix = None
+        self._to_ideal = None  # undistortion of foot points, when the calibration's camera model has one
         if params.calibration is not None:
-            self.matrix = cached_calibration(params.calibration).matrix(params.matrix)
+            calibration = cached_calibration(params.calibration)
+            self.matrix = calibration.matrix(params.matrix)
+            if getattr(calibration, "corrects_distortion", False):
+                self._to_ideal = calibration.to_ideal
         su, sv = params.foot_sigma_px
         self._pixel_var = (su * su, sv * sv)
         self._q = params.accel_mps2**2
@@ -109,6 +113,8 @@ class GroundTracker:
             self._age(np.zeros(live, dtype=bool), t)
             return ids
         feet = compensated_foot_points(dets, result.rails)
+        if self._to_ideal is not None:  # the matrices map the undistorted image (as the estimators do)
+            feet = self._to_ideal(feet)
         shift = None
         if self.params.pitch_shift_px > 0 and live:
             shift, row_sigma = self._frame_shift(feet)
