@@ -16,6 +16,10 @@ detector:
 rails:
   use: region-growing
   calibration: *calibration          # where to look for the rails first
+tracker:                             # tracks in metres on the track plane, distances smoothed
+  use: ground
+  calibration: *calibration
+  closing_speed_from: fuzzyh
 estimators:
   - {use: homography, name: h400_950, calibration: *calibration, matrix: H400-950}
   - {use: multi-homography, name: multi_h, calibration: *calibration}

@@ -12,13 +12,14 @@ import numpy as np
 from fuzzyh_batch.errors import FuzzyhError
 from fuzzyh_batch.labels.csvfile import read_csv_columns
 from fuzzyh_batch.writers.csv_writer import BASE_COLUMNS as RESULT_COLUMNS
-from fuzzyh_batch.writers.csv_writer import SMOOTHED_PREFIX, TRACK_COLUMN
+from fuzzyh_batch.writers.csv_writer import SMOOTHED_PREFIX, TRACK_COLUMN, TRACKS_SUFFIX, tracks_columns
 
 TRUTH_COLUMNS = (
     "recording", "frame", "timestamp_s", "object", "distance_m", "lateral_m",
     "x1", "y1", "x2", "y2", "foot_u", "foot_v",
 )  # fmt: skip
 DISTANCE_PREFIX = "distance_"
+TRACKS_COLUMNS = tuple(tracks_columns([]))  # of <recording>.tracks.csv, beside <recording>.csv; then first_/min_<name>
 MANIFEST_NAME = "manifest.json"
 
 
@@ -65,6 +66,30 @@ class Table:
 
 
 @dataclass
+class TracksTable:
+    """One recording's ``<recording>.tracks.csv``: a row per confirmed track, as columns.
+    ``first`` and ``minimum`` map estimator -> smoothed metres at first sight and at the
+    closest approach."""
+
+    path: Path
+    track: np.ndarray  # int
+    label: np.ndarray  # str
+    first_frame: np.ndarray  # int
+    first_time_s: np.ndarray
+    last_frame: np.ndarray  # int
+    last_time_s: np.ndarray
+    frames: np.ndarray  # int
+    on_track_frames: np.ndarray  # int
+    closing_speed_mps: np.ndarray
+    time_to_reach_s: np.ndarray  # NaN where not closing
+    first: dict[str, np.ndarray] = field(default_factory=dict)
+    minimum: dict[str, np.ndarray] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.track)
+
+
+@dataclass
 class Run:
     """A run folder: its detections, the CSV files read and what the manifest says."""
 
@@ -74,6 +99,12 @@ class Run:
     manifest: dict
     failed: list[str]  # recording ids the manifest marks failed
     recordings: list[str] = field(default_factory=list)  # processed, even those without a detection
+    tracks: dict[str, TracksTable] = field(default_factory=dict)  # recording -> its tracks table (runs with a tracker)
+
+    @property
+    def tracked(self) -> bool:
+        """Whether the run's results carry track ids (the pipeline had a tracker)."""
+        return self.detections.track is not None
 
 
 def _floats(values: list[str], where: str, column: str) -> np.ndarray:
@@ -206,7 +237,37 @@ def load_run(run_dir: Path) -> Run:
     detections = concatenate(tables, estimators)
     # a recording with no detection has a CSV with a header only, named after the recording
     recordings = list(dict.fromkeys([*detections.recording.tolist(), *(p.stem for p in files)]))
-    return Run(run_dir, detections, files, manifest, failed, recordings)
+    tracks = {}
+    for path in files:
+        tracks_path = path.with_name(path.stem + TRACKS_SUFFIX)
+        if tracks_path.exists():
+            tracks[path.stem] = load_tracks(tracks_path)
+    return Run(run_dir, detections, files, manifest, failed, recordings, tracks)
+
+
+def load_tracks(path: Path) -> TracksTable:
+    """A ``<recording>.tracks.csv`` (see :class:`TracksTable`)."""
+    read = _read_csv(path, TRACKS_COLUMNS)
+    if read is None:
+        raise ReportError(f"{path}: not a tracks file: the header must have the columns {','.join(TRACKS_COLUMNS)}")
+    header, columns = read
+    where = str(path)
+
+    def ints(name: str) -> np.ndarray:
+        values = _floats(columns[name], where, name)
+        if np.isnan(values).any():
+            raise ReportError(f"{where}: column {name!r} has an empty value")
+        return values.astype(np.int64)
+
+    first = {h[len("first_") :]: _floats(columns[h], where, h) for h in header if h.startswith("first_") and h not in TRACKS_COLUMNS}
+    minimum = {h[len("min_") :]: _floats(columns[h], where, h) for h in header if h.startswith("min_")}
+    return TracksTable(
+        path, ints("track"), np.array(columns["label"], dtype=object), ints("first_frame"),
+        _floats(columns["first_time_s"], where, "first_time_s"), ints("last_frame"),
+        _floats(columns["last_time_s"], where, "last_time_s"), ints("frames"), ints("on_track_frames"),
+        _floats(columns["closing_speed_mps"], where, "closing_speed_mps"),
+        _floats(columns["time_to_reach_s"], where, "time_to_reach_s"), first, minimum,
+    )  # fmt: skip
 
 
 def load_truth(path: Path) -> Table:

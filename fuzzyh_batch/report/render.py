@@ -117,6 +117,17 @@ of tracks with true objects; per 1000 = identity switches per 1000 true rows. Sm
 |error| of the smoothed distances over that of the raw ones, on the same matched detections."""
 
 
+def truth_tables(report: "Report") -> list[tuple[str, list[str], list[list[str]]]]:
+    """Every table of a report with truth: accuracy, and with tracks, tracking and raw
+    against smoothed distances (title, header, rows)."""
+    tables = accuracy_tables(report)
+    if report.tracking.overall is not None:
+        tables.append(("Tracking", TRACKING_HEADER, tracking_rows(report)))
+    if report.tracking.smoothing:
+        tables.append(("Raw against smoothed distances", SMOOTHING_HEADER, smoothing_table_rows(report)))
+    return tables
+
+
 DIST_HEADER = ["estimator", "rows", "valid", "mean m", "min m", "p5 m", "median m", "p95 m", "max m"]
 DISAGREE_HEADER = ["a - b", "n", "mean m", "mean |d| m", "median |d| m", "max |d| m", "mean |d| %"]
 
@@ -203,12 +214,8 @@ def markdown(report: "Report", out_dir) -> str:
     lines += [f"- note: {n}" for n in report.notes]
     if report.accuracy is not None:
         lines += ["", "## Detection", "", detection_summary(report).replace("detection: ", "").capitalize() + "."]
-        for title, header, rows in accuracy_tables(report):
+        for title, header, rows in truth_tables(report):
             lines += ["", f"## {title}", "", markdown_table(header, rows)]
-        if report.tracking.overall is not None:
-            lines += ["", "## Tracking", "", markdown_table(TRACKING_HEADER, tracking_rows(report))]
-        if report.tracking.smoothing:
-            lines += ["", "## Raw against smoothed distances", "", markdown_table(SMOOTHING_HEADER, smoothing_table_rows(report))]
     lines += ["", "## Distances", "", markdown_table(DIST_HEADER, distribution_rows(report))]
     if report.disagreements:
         lines += ["", "## Disagreement between estimators", "", markdown_table(DISAGREE_HEADER, disagreement_rows(report))]
