@@ -398,7 +398,8 @@ class FuzzyhEstimator:
         return np.concatenate([uv, np.ones((len(uv), 1))], axis=1) @ self.blend.project
 
     def distances(self, uv):
-        """(metres, ok, interval, Kd) for (N, 2) foot points; metres NaN where not ok (at or
+        """(metres, ok, interval, Kd) for (N, 2) foot points in the image the matrices map (see
+        :meth:`fuzzyh_batch.calibration.Calibration.to_ideal`); metres NaN where not ok (at or
         above the horizon, behind the camera)."""
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -424,10 +425,15 @@ class FuzzyhEstimator:
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
         xyxy = compensated_boxes(detections.xyxy, frame_offset(rails, self.compensate))
-        q = xyxy @ self._box_project
-        q += self._box_offset(len(q))
+        if self.calibration.corrects_distortion:  # the matrices map the undistorted image
+            uv = self.calibration.to_ideal(np.stack([(xyxy[:, 0] + xyxy[:, 2]) * 0.5, xyxy[:, 3]], axis=1))
+            q, v = self.project(uv), uv[:, 1]
+        else:
+            q = xyxy @ self._box_project
+            q += self._box_offset(len(q))
+            v = xyxy[:, 3]
         with np.errstate(divide="ignore", invalid="ignore"):
-            metres, ok, seg, _ = self._distances(q, xyxy[:, 3])
+            metres, ok, seg, _ = self._distances(q, v)
         reasons = self._reasons.take(seg)
         if ok is not None:
             reasons[~ok] = REASON_ABOVE_HORIZON

@@ -30,7 +30,7 @@ from fuzzyh_batch.plugins.manager import Registry, get_registry
 
 DEFAULT_WRITERS = [{"use": "csv"}]
 DEFAULT_OUTPUT = "out"
-OPTIONAL_STAGES = {"rails"}
+OPTIONAL_STAGES = {"rails", "tracker"}
 EXTENSION_PREFIX = "x-"
 
 
@@ -151,6 +151,7 @@ def build_pipeline(
         output=output_path,
         motion=motion,
         raw=data,
+        tracker=stages["tracker"],
     )
     if check_files:
         for raw_input, resolved in zip(inputs, resolved_inputs):
@@ -160,6 +161,23 @@ def build_pipeline(
             elif not Path(resolved).exists():
                 raise PipelineError(f"{source}: key 'inputs': input not found: {raw_input!r} ({resolved})")
     return pipeline
+
+
+def build_stage(
+    kind: str,
+    item: Any,
+    *,
+    where: str,
+    source: str,
+    base_dir: Path,
+    registry: Registry | None = None,
+    check_files: bool = True,
+) -> StageConfig:
+    """One stage from its mapping in a pipeline document (``{use: NAME, ...parameters}``),
+    validated as :func:`build_pipeline` validates it; e.g. the reader of a run's effective
+    pipeline, to read a recording again."""
+    context = {BASE_DIR_KEY: base_dir, "check_files": check_files}
+    return _stage(registry or get_registry(), kind, item, where, source, context)
 
 
 def _inputs(value: Any, source: str) -> list[str]:
@@ -333,7 +351,7 @@ def _override_target(data: dict, parts: list[str], text: str, source: str) -> tu
         if isinstance(item, dict)
     ]
     raise PipelineError(
-        f"{source}: --set {text!r}: no stage {head!r}; use reader, detector, rails, estimators.NAME, writers.NAME"
+        f"{source}: --set {text!r}: no stage {head!r}; use reader, detector, rails, tracker, estimators.NAME, writers.NAME"
         + (f" (names: {', '.join(names)})" if names else "")
     )
 

@@ -25,6 +25,7 @@ from fuzzyh_batch.report.metrics import (
     distribution,
 )
 from fuzzyh_batch.report.render import markdown
+from fuzzyh_batch.report.tracking import TrackingReport, smoothing_rows, tracking_metrics
 
 REPORT_NAME = "report.md"
 METRICS_NAME = "metrics.json"
@@ -35,6 +36,10 @@ class ReportConfig:
     bands: tuple[float, ...] = DEFAULT_BANDS
     match: MatchConfig = field(default_factory=MatchConfig)
     max_objects_plotted: int = 6
+    # an OpenLABEL truth file: its camera stream, the object types scored, the run's recording it labels
+    truth_stream: str | None = None
+    truth_labels: tuple[str, ...] | None = ("person",)
+    truth_recording: str | None = None
 
     def __post_init__(self):
         b = self.bands
@@ -55,6 +60,7 @@ class Report:
     disagreements: list[Disagreement] = field(default_factory=list)
     plots: list[plotting.Plot] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    tracking: TrackingReport = field(default_factory=TrackingReport)
 
 
 def make_report(run_dir: Path, truth_path: Path | None = None, config: ReportConfig = ReportConfig()) -> Report:
@@ -68,7 +74,7 @@ def make_report(run_dir: Path, truth_path: Path | None = None, config: ReportCon
     report.distributions = {e: distribution(dets.distances[e], config.bands) for e in dets.estimators}
     report.disagreements = disagreements(dets)
     if truth_path is not None:
-        truth = load_truth(Path(truth_path))
+        truth = _load_truth(Path(truth_path), run, config, report.notes)
         recordings = set(run.recordings)
         in_run = np.array([r in recordings for r in truth.recording.tolist()], dtype=bool)
         missing = sorted(set(truth.recording.tolist()) - recordings)
@@ -81,7 +87,28 @@ def make_report(run_dir: Path, truth_path: Path | None = None, config: ReportCon
         report.matches = match(dets, truth, config.match)
         report.accuracy = accuracy(dets, truth, report.matches, config.bands)
         report.recordings = per_recording(dets, truth, report.matches, run.recordings)
+        if dets.track is not None:
+            per_rec, overall = tracking_metrics(dets, truth, config.match)
+            report.tracking = TrackingReport(per_rec, overall, smoothing_rows(dets, truth, report.matches, run.recordings))
     return report
+
+
+def _load_truth(path: Path, run: Run, config: ReportConfig, notes: list[str]) -> Table:
+    """A truth CSV, or an OpenLABEL file (JSON) put on the run's frames."""
+    if path.suffix.lower() != ".json":
+        return load_truth(path)
+    from fuzzyh_batch.labels.coco import load_json
+    from fuzzyh_batch.labels.openlabel import is_openlabel
+    from fuzzyh_batch.report.openlabel_truth import openlabel_truth
+
+    if not is_openlabel(load_json(path)):
+        raise ReportError(f"{path}: a JSON truth file must be OpenLABEL (a top-level 'openlabel' key); else give a truth CSV")
+
+    table, said = openlabel_truth(
+        path, run, stream=config.truth_stream, labels=config.truth_labels, recording=config.truth_recording
+    )
+    notes.extend(said)
+    return table
 
 
 def _jsonable(value):
@@ -126,6 +153,13 @@ def metrics_dict(report: Report) -> dict:
              "accuracy": {k: asdict(v) for k, v in r.errors.items()}}
             for r in report.recordings
         ]  # fmt: skip
+        if report.tracking.overall is not None:
+            out["tracking"] = {
+                "overall": {**asdict(report.tracking.overall), "switches_per_1000": report.tracking.overall.switches_per_1000},
+                "recordings": [{**asdict(r), "switches_per_1000": r.switches_per_1000} for r in report.tracking.recordings],
+            }
+        if report.tracking.smoothing:
+            out["smoothing"] = [{**asdict(r), "ratio": r.ratio} for r in report.tracking.smoothing]
     return _jsonable(out)
 
 
@@ -141,6 +175,8 @@ def write_report(report: Report, out_dir: Path) -> Path:
     if report.accuracy is not None:
         report.plots += plotting.estimate_vs_truth(dets, report.truth, report.matches, out_dir)
         report.plots.append(plotting.error_vs_distance(dets, report.truth, report.matches, cfg.bands, out_dir))
+        if report.tracking.smoothing:
+            report.plots.append(plotting.raw_vs_smoothed(dets, report.truth, report.matches, out_dir))
     else:
         report.plots.append(plotting.distance_histogram(dets, cfg.bands, out_dir))
     if len(dets):

@@ -79,7 +79,8 @@ class Renderer:
         self._rail_points: list[np.ndarray] | None = None
         self._patches: dict = {}  # (person, place, pitch offset) -> drawn patch: static people cost once
         self._placed: dict = {}  # (person, place) -> PlacedPerson
-        self._setup_background()
+        self._canvas = None  # the empty scene, rendered for the first frame: marks, truth and rails need none
+        self._background_ready = False
         self._setup_noise()
 
     # ------------------------------------------------------------------ public contract
@@ -261,6 +262,8 @@ class Renderer:
         """The same scene with other people (a list of person models or mappings): shares the
         rendered background and noise, so it costs nothing to set up."""
         scenario = self.scenario.with_overrides(people=[p if isinstance(p, dict) else p.model_dump() for p in people])
+        if not self._background_ready:
+            self._setup_background()  # before the copy, so that every copy shares it
         other = copy.copy(self)
         other.scenario = scenario
         other._patches = {}
@@ -449,6 +452,7 @@ class Renderer:
         self._origin = (ox, oy)
         self._canvas_size = (cw, ch)
         self._canvas = None if self.moving else render_background(self.scenario, cam, self.track, (ox, oy), (cw, ch))
+        self._background_ready = True
         self._uniform_from = self._uniform_chainage()
         self._shaders: dict = {}  # the uniform view's shader, shared by the copies with_people makes
 
@@ -490,6 +494,8 @@ class Renderer:
         rotation: a homography), remapped when the lens distorts. A moving camera's canvas is
         shaded for the frame without the rails, which are drawn after the warp, exactly where
         each pixel of the warped picture looks."""
+        if not self._background_ready:
+            self._setup_background()
         (ox, oy), w, h = self._origin, self.width, self.height
         if self.moving:
             base = self._camera_at_chainage(self.chainage(index))
