@@ -33,17 +33,19 @@ scene:
   ground_texture_k: 1.2
   attenuation_length_m: 6000
   display_range_c: [-15, 35]
-# positions along the track (chainage); the camera starts at 70 m and ends at 870 m
+# positions along the track (chainage); the camera starts at 70 m and ends at 870 m. The curve
+# brings people on either side of the track into one line of sight: those beside it stand 5-14 m
+# from it so that no one hides another's feet at 300-1100 m.
 people:
   - {id: 1, height_m: 1.75, width_m: 0.5, temperature_c: 28, trajectory: [{t: 0, distance_m: 1170, lateral_m: 0.45}]}
   - {id: 2, height_m: 1.80, width_m: 0.52, temperature_c: 27, trajectory: [{t: 0, distance_m: 1320, lateral_m: -0.45}]}
-  - {id: 3, height_m: 1.70, width_m: 0.48, temperature_c: 29, trajectory: [{t: 0, distance_m: 1250, lateral_m: 4.5}]}
+  - {id: 3, height_m: 1.70, width_m: 0.48, temperature_c: 29, trajectory: [{t: 0, distance_m: 1250, lateral_m: 6.0}]}
   - {id: 4, height_m: 1.75, width_m: 0.5, temperature_c: 28, trajectory: [{t: 0, distance_m: 1470, lateral_m: -5.0}]}
   - id: 5
     height_m: 1.65
     width_m: 0.46
     temperature_c: 29
-    trajectory:
-      - {t: 0, distance_m: 1350, lateral_m: -10.0}
-      - {t: 30, distance_m: 1350, lateral_m: -6.0}
-      - {t: 36, distance_m: 1350, lateral_m: -6.0}
+    trajectory:  # walks towards the track, stopping 10 m from it
+      - {t: 0, distance_m: 1350, lateral_m: -14.0}
+      - {t: 30, distance_m: 1350, lateral_m: -10.0}
+      - {t: 36, distance_m: 1350, lateral_m: -10.0}
