@@ -14,6 +14,12 @@ it was unknown.
     python benchmarks/bench_motion.py                       # approach, approach-hilly
     python benchmarks/bench_motion.py --held-out --no-still # footage not tuned on (see HELD_OUT)
     python benchmarks/bench_motion.py --scenario approach --duration 12 --keep out/
+    python benchmarks/bench_motion.py --pitch-only          # the pitch estimate on every frame, no detector
+
+``--pitch-only`` renders each scenario's frames, runs region-growing and the motion estimate on
+each (no detector, no estimator) and compares every frame's estimate with the truth: the RMS
+error over the frames with an estimate, how many frames had none and why, and the frames where
+the estimate is more than 0.3 px off.
 
 Last line: ``pitch_rms_px=<worst over the runs with vibration> fuzzyh_median_pct=<worst>
 fuzzyh_max_pct=<worst>``.
@@ -159,6 +165,34 @@ def table(scenario_name: str, shaken: dict, still: dict | None) -> list[str]:
     return lines
 
 
+def pitch_only(name: str, scenario) -> tuple[float, dict]:
+    """(RMS error px over the frames with an estimate, the estimate's outcome counts) on every frame."""
+    from fuzzyh_batch.motion import GaugeLaw, MotionParams, RailPitch
+    from fuzzyh_batch.plugins import get_registry
+
+    renderer = Renderer(scenario)
+    marks = renderer.marks()
+    params = MotionParams()
+    pitch = RailPitch(GaugeLaw.from_marks(marks, params.min_gauge_px), params, tuple(marks.image_size))
+    spec = get_registry().get("rails", "region-growing")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "marks.yaml"
+        marks.save(path)
+        finder = spec.build(spec.params.model_validate({"calibration": str(path)}))
+        errors, off = [], []
+        for i in range(renderer.frame_count):
+            frame = renderer.frame(i)
+            estimate = pitch.frame(frame, finder.find(frame))
+            if estimate.offset_px is not None:
+                errors.append(estimate.offset_px - renderer.pitch_offset_px(i))
+                if abs(errors[-1]) > 0.3:
+                    off.append((i, round(renderer.chainage(i), 1), round(errors[-1], 2), estimate.reason))
+    rms = float(np.sqrt(np.mean(np.square(errors)))) if errors else float("nan")
+    print(f"{name}: pitch RMS error {rms:.4f} px over {len(errors)} of {renderer.frame_count} frames; "
+          f"outcomes {dict(sorted(pitch.counts.items()))}; more than 0.3 px off: {len(off)} frames {off[:6]}{' ...' if len(off) > 6 else ''}", flush=True)
+    return rms, dict(pitch.counts)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", action="append", help="shipped scenario name or YAML file (repeatable; default: approach, approach-hilly)")
@@ -166,6 +200,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, help="replaces the scenarios' duration, seconds")
     ap.add_argument("--keep", type=Path, help="keep the runs in this folder (default: a temporary one)")
     ap.add_argument("--no-still", action="store_true", help="only the runs with vibration (no comparison with a still camera)")
+    ap.add_argument("--pitch-only", action="store_true", help="only the pitch estimate, on every frame (no detector, no estimator)")
     args = ap.parse_args()
     if args.held_out:
         variants = {k: load_scenario(s).with_overrides(**o) for k, (s, o) in HELD_OUT.items()}
@@ -174,6 +209,11 @@ def main() -> None:
     if args.duration:
         variants = {k: v.with_overrides(duration_s=args.duration) for k, v in variants.items()}
     worst = defaultdict(float)
+    if args.pitch_only:
+        for name, scenario in variants.items():
+            worst["pitch_rms_px"] = max(worst["pitch_rms_px"], pitch_only(name, scenario)[0])
+        print(f"pitch_rms_px={worst['pitch_rms_px']:.4f}")
+        return
     with tempfile.TemporaryDirectory() as tmp:
         root = args.keep or Path(tmp)
         for name, scenario in variants.items():

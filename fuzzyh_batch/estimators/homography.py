@@ -5,7 +5,7 @@ from __future__ import annotations
 from pydantic import Field, field_validator
 
 from fuzzyh_batch.estimators.ground import CalibratedParams, cached_calibration, known_matrix, plane_estimates
-from fuzzyh_batch.motion.compensate import compensated_feet, frame_offset
+from fuzzyh_batch.motion.compensate import compensated_feet
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, Rails
 
 
@@ -26,6 +26,6 @@ class HomographyEstimator:
         self.compensate = params.compensate
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
-        feet = compensated_feet(detections, frame_offset(rails, self.compensate))
+        feet = compensated_feet(detections, rails, self.compensate)
         d = self.matrix.distance(self.calibration.to_ideal(feet))
         return plane_estimates("homography", d, self.matrix.in_range(d))

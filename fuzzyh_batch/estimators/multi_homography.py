@@ -15,7 +15,7 @@ from pydantic import Field, ValidationInfo, field_validator
 from fuzzyh_batch.calibration import MatrixSet, NamedMatrix, consecutive_ranges, fit_range
 from fuzzyh_batch.errors import CalibrationError
 from fuzzyh_batch.estimators.ground import CalibratedParams, cached_calibration, check_calibration, plane_estimates
-from fuzzyh_batch.motion.compensate import compensated_feet, frame_offset
+from fuzzyh_batch.motion.compensate import compensated_feet
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, Rails
 
 
@@ -73,7 +73,7 @@ class MultiHomographyEstimator:
         return np.argmin(key, axis=1)
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
-        uv = self.calibration.to_ideal(compensated_feet(detections, frame_offset(rails, self.compensate)))
+        uv = self.calibration.to_ideal(compensated_feet(detections, rails, self.compensate))
         which = self.choose(uv[:, 1]) if len(uv) else np.zeros(0, dtype=int)
         d = self._stack.world(which, uv)[:, 1]
         with np.errstate(invalid="ignore"):

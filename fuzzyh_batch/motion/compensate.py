@@ -3,8 +3,9 @@
 A pitch of the camera by a small angle shifts the whole image by about ``f x angle`` rows, so
 a foot point seen at row ``v`` is where the calibration expects row ``v - pitch_offset_px``.
 Each estimator that stands on the calibrated track plane takes the ``compensate`` parameter
-(declared once, here) and corrects its foot points with :func:`compensated_feet` (or its boxes with
-:func:`compensated_boxes`) by :func:`frame_offset`.
+(declared once, here) and corrects its foot points with :func:`compensated_feet`, its boxes
+with :func:`compensated_boxes`, or a row with :func:`frame_offset`. The correction comes before
+a calibration's undistortion (``Calibration.to_ideal``): the offset is measured in the image.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 from pydantic import Field
 
 from fuzzyh_batch.params import StageParams
-from fuzzyh_batch.types import Detections, Rails
+from fuzzyh_batch.types import Detections, Rails, compensated_foot_points
 
 Compensation = Literal["rails", "none"]
 
@@ -38,12 +39,11 @@ def frame_offset(rails: Rails | None, compensate: Compensation) -> float:
     return float(rails.pitch_offset_px)
 
 
-def compensated_feet(detections: Detections, offset: float) -> np.ndarray:
-    """(N, 2) foot points where the calibration expects them: ``(u, v - offset)``."""
-    feet = detections.foot_points
-    if offset:
-        feet[:, 1] -= offset
-    return feet
+def compensated_feet(detections: Detections, rails: Rails | None, compensate: Compensation) -> np.ndarray:
+    """(N, 2) foot points where the calibration expects them: ``(u, v - pitch_offset_px)`` with
+    ``compensate: rails`` (``fuzzyh_batch.types.compensated_foot_points``, which the trackers
+    use too), the foot points as detected with ``none``."""
+    return compensated_foot_points(detections, rails) if compensate == "rails" else detections.foot_points
 
 
 def compensated_boxes(xyxy: np.ndarray, offset: float) -> np.ndarray:

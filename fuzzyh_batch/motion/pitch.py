@@ -42,6 +42,9 @@ PITCH_POOR_FIT = "poor_fit"  # the near rails do not follow a plane's gauge law
 PITCH_FROM_MARKS = "from_marks"  # the rails are where the calibration puts them (static finder)
 PITCH_REASONS = (PITCH_HELD, PITCH_NO_RAILS, PITCH_FEW_ROWS, PITCH_POOR_FIT, PITCH_FROM_MARKS)
 MAX_HALF_WINDOW_PX = 24  # the centroid's window: at most this many pixels each side of a rail
+WINDOW_MARGIN_PX = 1.0  # the centroid's window: the rail and this much each side
+CENTROID_STEPS = 3  # the window re-centred on the centroid so many times
+BACKGROUND_GAP_PX = 1.0  # between the window and the background pixels beyond it (the tails of the blur)
 
 
 class MotionParams(StageParams):
@@ -134,40 +137,51 @@ def near_rows(rails: Rails, min_gauge_px: float) -> np.ndarray:
 
 def rail_centres(image: np.ndarray, rails: Rails, v: np.ndarray, rail_width_m: float) -> np.ndarray:
     """(N, 2) centres of the left and right rail at rows v, measured on the image: the centroid
-    of each rail's contrast across it, in a window around the finder's polyline as wide as the
-    rail and 2 px each side, over a background straight through the two pixels beyond it each
-    side (a sleeper crossing the row is in the background). Once the optics have
-    spread a rail over two pixels or more (as any lens does a rail a fraction of a pixel wide),
-    the centroid of its pixel values is its centre to a few hundredths of a pixel whatever its
-    sub-pixel position, with no model of the profile. NaN where the window leaves the image,
-    the contrast is not clearly above the background's noise, the two rails' contrasts have
-    opposite signs, or the centre is more than 1.5 px from the polyline."""
+    of each rail's contrast across it, in a window as wide as the rail and ``WINDOW_MARGIN_PX``
+    each side, over a background line fitted to the two pixels beyond the window each side (a
+    sleeper crossing the row is background). The window is centred on the finder's polyline,
+    then on the centroid, ``CENTROID_STEPS`` times, its end pixels weighted by their share in
+    it: centred on the rail, it cuts the rail's profile (and what the optics spread of it)
+    symmetrically, so the centroid of the pixel values is the rail's centre whatever its
+    sub-pixel position and blur, and the window can stay narrow (little of the background's
+    noise in it). NaN where the window leaves the image, the contrast is not clearly above the
+    background's scatter, the two rails' contrasts have opposite signs, or the centre is more
+    than 1.5 px from the polyline."""
     h, w = image.shape[:2]
     ul, ur = rails.u_at(v)
     u = np.concatenate([ul, ur])  # both rails in one pass
     rows = np.concatenate([v, v]).astype(np.int64)
-    width = np.tile((ur - ul) * (rail_width_m / rails.gauge_m), 2)
-    # the core holds the rail and what the optics spread of it; two background pixels beyond
-    core_half = np.clip(np.ceil(width / 2.0 + 2.0), 3, MAX_HALF_WINDOW_PX - 2).astype(np.int64)
-    reach = int(core_half.max()) + 2
-    offsets = np.arange(-reach, reach + 1)
-    centre_col = np.rint(np.nan_to_num(u, nan=-1e6)).astype(np.int64)
-    inside = (centre_col - core_half - 2 >= 0) & (centre_col + core_half + 2 < w)
-    cols = np.clip(centre_col[:, None] + offsets[None, :], 0, w - 1)
+    half = np.minimum(np.tile((ur - ul) * (rail_width_m / rails.gauge_m), 2) / 2.0 + WINDOW_MARGIN_PX, MAX_HALF_WINDOW_PX)
+    reach = int(np.ceil(np.nan_to_num(half, nan=0.0).max())) + 5  # the window's travel and the background beyond
+    offsets = np.arange(-reach, reach + 1, dtype=np.float64)
+    start = np.rint(np.nan_to_num(u, nan=-1e6))
+    inside = (start - reach >= 0) & (start + reach < w)
+    cols = np.clip(start[:, None] + offsets[None, :], 0, w - 1).astype(np.int64)
     values = image[rows[:, None], cols].astype(np.float64)
-    # background: the line through the two pixels beyond the core each side (offsets symmetric
-    # about the window's centre, so its mean is at the centre)
-    beyond = np.stack([-core_half - 2, -core_half - 1, core_half + 1, core_half + 2], axis=1)
-    around = np.take_along_axis(values, beyond + reach, axis=1)
-    level = around.mean(axis=1)
-    slope = (around * beyond).sum(axis=1) / (beyond * beyond).sum(axis=1)
-    noise = np.sqrt(((around - level[:, None] - slope[:, None] * beyond) ** 2).sum(axis=1) / 2.0)
-    core = np.abs(offsets)[None, :] <= core_half[:, None]
-    profile = np.where(core, values - level[:, None] - slope[:, None] * offsets[None, :], 0.0)
-    total = profile.sum(axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        centre = centre_col + (profile @ offsets) / total
-    clear = np.abs(total) > 4.0 * np.maximum(noise, 0.5) * np.sqrt(2.0 * core_half + 1.0)
+    x = start[:, None] + offsets[None, :]
+    centre = np.where(inside, u, start)
+
+    def share(lo, hi):  # of each pixel inside [lo, hi] (per row)
+        return np.clip(np.minimum(x + 0.5, hi[:, None]) - np.maximum(x - 0.5, lo[:, None]), 0.0, 1.0)
+
+    for _ in range(CENTROID_STEPS):
+        lo, hi = centre - half, centre + half
+        weight = share(lo, hi)
+        back = share(lo - BACKGROUND_GAP_PX - 2.0, lo - BACKGROUND_GAP_PX) + share(hi + BACKGROUND_GAP_PX, hi + BACKGROUND_GAP_PX + 2.0)
+        # the background line, least squares over the pixels beyond the window (weighted)
+        bw = back.sum(axis=1)
+        xm = (back * x).sum(axis=1) / bw
+        level = (back * values).sum(axis=1) / bw
+        dx = x - xm[:, None]
+        slope = (back * dx * (values - level[:, None])).sum(axis=1) / (back * dx * dx).sum(axis=1)
+        profile = weight * (values - level[:, None] - slope[:, None] * dx)
+        total = profile.sum(axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            centre = centre + (profile * (x - centre[:, None])).sum(axis=1) / total
+        centre = np.where(np.isfinite(centre), centre, start)
+    residual = values - level[:, None] - slope[:, None] * dx
+    noise = np.sqrt((back * residual**2).sum(axis=1) / np.maximum(bw - 2.0, 1.0))
+    clear = np.abs(total) > 4.0 * np.maximum(noise, 0.5) * np.sqrt(weight.sum(axis=1))
     ok = inside & clear & (np.abs(centre - u) <= 1.5)
     centre = np.where(ok, centre, np.nan)
     n = len(v)
