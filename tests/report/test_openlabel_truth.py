@@ -45,7 +45,7 @@ def results(run: Path, rows: list[tuple[str, int, str, list[float], float]]) -> 
             w.writerow(csv_columns(["h"]))
             for k, (rec, index, t, (x1, y1, x2, y2), d) in enumerate(rows):
                 if rec == recording:
-                    w.writerow([rec, index, t, k, "person", 1.0, x1, y1, x2, y2, (x1 + x2) / 2, y2, 1, d])
+                    w.writerow([rec, index, t, k, "person", 1.0, x1, y1, x2, y2, (x1 + x2) / 2, y2, 1, "", d])
     return run
 
 
