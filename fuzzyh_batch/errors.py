@@ -23,3 +23,8 @@ class RecordingError(StageError):
 
 class CalibrationError(FuzzyhError):
     """Rail marks or a calibration file are unusable (degenerate, inconsistent, malformed)."""
+
+
+class ExecutorError(FuzzyhError):
+    """The batch cannot be run where it was sent: Dask missing, a scheduler out of reach,
+    workers without fuzzyh-batch, a plugin or the output folder (exit code 2)."""

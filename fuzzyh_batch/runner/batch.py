@@ -1,30 +1,28 @@
-"""The batch runner: every recording through the pipeline's stages, one frame at a time.
+"""The batch runner: every recording of a pipeline through its stages, wherever an executor
+runs them.
 
-Per recording: fresh stage instances; frames stream from the reader (memory does not grow with
-the recording); per frame the detector, the rail finder, every estimator on all detections,
-then the writers. Outputs are written under temporary names and renamed when the recording is
-done; the manifest records each recording's status. A recording that cannot be opened or breaks
-mid-way is recorded as failed and the batch goes on.
+Per recording (:func:`fuzzyh_batch.runner.recording.process_recording`): fresh stage
+instances; frames stream from the reader (memory does not grow with the recording) through
+the frame loop; outputs are written under temporary names and renamed when the recording is
+done. The batch (here) decides what to run (``--resume``), records each recording's entry in
+the manifest as it finishes, and gives the exit code; the executor
+(:mod:`fuzzyh_batch.runner.executors`) decides where recordings run. A recording that cannot be
+opened or breaks mid-way is recorded as failed and the batch goes on.
 """
 
 from __future__ import annotations
 
 import glob
-import multiprocessing
-import time
-import traceback
 from collections import Counter
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
-
 from fuzzyh_batch import __version__
 from fuzzyh_batch.errors import FuzzyhError
-from fuzzyh_batch.pipeline.model import Pipeline, StageConfig
+from fuzzyh_batch.pipeline.model import Pipeline
 from fuzzyh_batch.readers.common import is_glob, recording_id
+from fuzzyh_batch.runner.executors import Executor, make_executor
 from fuzzyh_batch.runner.manifest import (
     STATUS_FAILED,
     STATUS_OK,
@@ -33,16 +31,8 @@ from fuzzyh_batch.runner.manifest import (
     read_manifest,
     write_manifest,
 )
-from fuzzyh_batch.runner.outputs import AtomicOutputs
-from fuzzyh_batch.runner.progress import batch_bar, progress_enabled, recording_bar
-from fuzzyh_batch.types import DistanceEstimates, FrameResult, RecordingInfo
-
-
-@dataclass(frozen=True)
-class RecordingRef:
-    id: str
-    path: Path | None
-    error: str | None = None  # set when discovery itself failed for this input
+from fuzzyh_batch.runner.progress import BatchProgress, progress_enabled
+from fuzzyh_batch.runner.recording import RecordingRef
 
 
 @dataclass
@@ -113,151 +103,18 @@ def _unique_ids(refs: list[RecordingRef]) -> list[RecordingRef]:
     return out
 
 
-def process_recording(pipeline: Pipeline, ref: RecordingRef, *, show_progress: bool = False) -> dict[str, Any]:
-    """Run one recording through fresh stages; never raises for a problem with the recording
-    or a stage: the returned manifest entry says what happened."""
-    started = time.perf_counter()
-    entry = _new_entry(pipeline, ref)
-    entry["error"] = ref.error
-    if ref.error is not None:
-        entry["finished"] = now_iso()
-        return entry
-
-    outputs = AtomicOutputs(pipeline.output)
-    info = RecordingInfo(ref.id, ref.path, pipeline.name, pipeline.estimator_names)
-    stage: StageConfig = pipeline.reader
-    writers: list[tuple[StageConfig, Any]] = []
-    source = None
-    frames = detections = 0
-    bar = None
-    try:
-        reader = stage.build()
-        detector_cfg, rails_cfg = pipeline.detector, pipeline.rails
-        stage = detector_cfg
-        detector = detector_cfg.build()
-        finder = None
-        if rails_cfg is not None:
-            stage = rails_cfg
-            finder = rails_cfg.build()
-        estimators = []
-        for cfg in pipeline.estimators:
-            stage = cfg
-            estimators.append((cfg.name, cfg.build()))
-        for cfg in pipeline.writers:
-            stage = cfg
-            writers.append((cfg, cfg.build()))
-
-        stage = pipeline.reader
-        source = reader.open(ref.path)
-        for cfg, writer in writers:
-            stage = cfg
-            writer.open(info, outputs)
-
-        bar = recording_bar(ref.id, getattr(source, "frame_count", None), show_progress)
-        detect, find = detector.detect, (finder.find if finder is not None else None)
-        writer_calls = [(cfg, w.write) for cfg, w in writers]
-        last_rails = None
-        stage = pipeline.reader
-        for frame in source:
-            stage = detector_cfg
-            dets = detect(frame, last_rails)
-            rails = None
-            if find is not None:
-                stage = rails_cfg
-                rails = find(frame)
-                if rails is not None:
-                    last_rails = rails
-            estimates: dict[str, DistanceEstimates] = {}
-            for cfg, (name, est) in zip(pipeline.estimators, estimators):
-                stage = cfg
-                result = est.estimate(frame, dets, rails)
-                if len(result) != len(dets):
-                    raise FuzzyhError(f"gave {len(result)} distances for {len(dets)} detections")
-                result.estimator = name
-                estimates[name] = result.sanitised()
-            on_track = None
-            if rails is not None and len(dets):
-                foot = dets.foot_points
-                on_track = rails.contains(foot[:, 0], foot[:, 1])
-            elif rails is not None:
-                on_track = np.zeros(0, dtype=bool)
-            frame_result = FrameResult(frame, dets, rails, estimates, on_track)
-            for cfg, write in writer_calls:
-                stage = cfg
-                write(frame_result)
-            frames += 1
-            detections += len(dets)
-            bar.update(1)
-            stage = pipeline.reader
-
-        stage = pipeline.reader
-        source.close()
-        for cfg, writer in writers:
-            stage = cfg
-            writer.close()
-        entry["outputs"] = [str(p) for p in outputs.commit()]
-        entry["partial_reason"] = source.partial
-        entry["status"] = STATUS_PARTIAL if source.partial else STATUS_OK
-    except Exception as exc:  # a broken recording or stage fails this recording, not the batch
-        entry["error"] = _one_line(stage, exc)
-        entry["traceback"] = traceback.format_exc(limit=8) if not isinstance(exc, FuzzyhError) else None
-        for _cfg, writer in writers:
-            abort = getattr(writer, "abort", None) or getattr(writer, "close", None)
-            try:
-                abort()
-            except Exception:  # the recording already failed; keep its first error
-                pass
-        outputs.discard()
-        entry["incomplete_outputs"] = [str(p) for p in outputs.leftovers()]
-        if source is not None:
-            try:
-                source.close()
-            except Exception:
-                pass
-    finally:
-        if bar is not None:
-            bar.close()
-    if source is not None:
-        skipped = Counter(getattr(source, "skipped", {}) or {})
-        entry["frames_skipped"] = int(sum(skipped.values()))
-        entry["skipped_reasons"] = {str(k): int(v) for k, v in skipped.items()}
-    entry["frames_read"] = frames
-    entry["detections"] = detections
-    entry["seconds"] = round(time.perf_counter() - started, 3)
-    entry["finished"] = now_iso()
-    return entry
-
-
-def _one_line(stage: StageConfig, exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-    kind = "" if isinstance(exc, FuzzyhError) else f"{type(exc).__name__}: "
-    return f"{stage.where}: {kind}{text}".rstrip(": ")
-
-
-# --- the batch ---------------------------------------------------------------------------------
-
-_worker_pipeline: Pipeline | None = None
-
-
-def _init_worker(pipeline: Pipeline) -> None:
-    global _worker_pipeline
-    _worker_pipeline = pipeline
-
-
-def _run_in_worker(ref: RecordingRef) -> dict[str, Any]:
-    assert _worker_pipeline is not None
-    return process_recording(_worker_pipeline, ref)
-
-
 def run_batch(
     pipeline: Pipeline,
     *,
     jobs: int = 1,
+    executor: Executor | None = None,
     resume: bool = False,
     quiet: bool = True,
     on_recording_done: Callable[[dict[str, Any]], None] | None = None,
 ) -> BatchResult:
-    """Process every recording of the pipeline; the manifest is updated after each one."""
+    """Process every recording of the pipeline on ``executor`` (default: this machine, ``jobs``
+    processes); the manifest is updated after each one."""
+    executor = executor or make_executor("local", jobs=jobs)
     output = Path(pipeline.output)
     output.mkdir(parents=True, exist_ok=True)
     refs = discover_recordings(pipeline)
@@ -301,54 +158,11 @@ def run_batch(
         if on_recording_done is not None:
             on_recording_done(entry)
 
-    with batch_bar(len(todo), show) as bar:
-        if jobs <= 1 or len(todo) <= 1:
-            for ref in todo:
-                record(process_recording(pipeline, ref, show_progress=show))
-                bar.update(1)
-        else:
-            # fork: the workers inherit the validated pipeline (and any plugins registered in
-            # this process) instead of loading it again.
-            context = multiprocessing.get_context("fork")
-            with ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_init_worker, initargs=(pipeline,)) as pool:
-                futures = {pool.submit(_run_in_worker, ref): ref for ref in todo}
-                for future in as_completed(futures):
-                    ref = futures[future]
-                    try:
-                        entry = future.result()
-                    except Exception as exc:  # the worker process itself died
-                        entry = process_failure_entry(pipeline, ref, f"worker process failed: {type(exc).__name__}: {exc}")
-                    record(entry)
-                    bar.update(1)
+    with BatchProgress(len(todo), show) as progress:
+        executor.run(pipeline, todo, record, progress)
 
     manifest["finished"] = now_iso()
     write_manifest(output, manifest)
     order = {r.id: i for i, r in enumerate(refs)}
     result.entries.sort(key=lambda e: order.get(e["recording"], len(order)))
     return result
-
-
-def _new_entry(pipeline: Pipeline, ref: RecordingRef) -> dict[str, Any]:
-    return {
-        "recording": ref.id,
-        "path": None if ref.path is None else str(ref.path),
-        "status": STATUS_FAILED,
-        "frames_read": 0,
-        "frames_skipped": 0,
-        "skipped_reasons": {},
-        "detections": 0,
-        "partial_reason": None,
-        "error": None,
-        "outputs": [],
-        "pipeline_hash": pipeline.hash(),
-        "version": __version__,
-        "seconds": 0.0,
-        "finished": None,
-    }
-
-
-def process_failure_entry(pipeline: Pipeline, ref: RecordingRef, error: str) -> dict[str, Any]:
-    entry = _new_entry(pipeline, ref)
-    entry["error"] = error
-    entry["finished"] = now_iso()
-    return entry

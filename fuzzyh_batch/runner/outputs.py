@@ -11,18 +11,24 @@ PARTIAL_SUFFIX = ".partial"
 
 
 class AtomicOutputs:
-    """Implements :class:`fuzzyh_batch.stages.OutputFiles` for one recording."""
+    """Implements :class:`fuzzyh_batch.stages.OutputFiles` for one recording.
 
-    def __init__(self, directory: Path):
+    The temporary name is ``<name>.partial``, or ``<name>.<tag>.partial`` with a ``tag``: an
+    executor whose abandoned attempts may still be running somewhere (a Dask worker finishing a
+    task of a client that was killed) tags each attempt, so that two attempts never write into
+    one temporary file; each renames a complete file of its own."""
+
+    def __init__(self, directory: Path, tag: str | None = None):
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
+        self._suffix = PARTIAL_SUFFIX if tag is None else f".{tag}{PARTIAL_SUFFIX}"
         self._pending: dict[Path, Path] = {}  # temporary -> final
 
     def path(self, name: str) -> Path:
         final = self.directory / name
         if final.parent != self.directory:
             final.parent.mkdir(parents=True, exist_ok=True)
-        temporary = final.with_name(final.name + PARTIAL_SUFFIX)
+        temporary = final.with_name(final.name + self._suffix)
         self._pending[temporary] = final
         return temporary
 

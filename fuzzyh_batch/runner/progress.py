@@ -1,9 +1,12 @@
-"""Progress bars: one per recording (frames, fps) and one for the batch; silent when the
-output is not a terminal or with ``-q``."""
+"""Progress bars: one per recording (frames, fps) and one for the batch (recordings done of
+the total, and frames per second over all workers); silent when the output is not a terminal
+or with ``-q``."""
 
 from __future__ import annotations
 
 import sys
+import threading
+import time
 
 from tqdm import tqdm
 
@@ -18,3 +21,44 @@ def batch_bar(total: int, enabled: bool):
 
 def recording_bar(name: str, total: int | None, enabled: bool):
     return tqdm(total=total, desc=name[:30], unit="frame", disable=not enabled, position=1, leave=False, file=sys.stderr)
+
+
+class BatchProgress:
+    """Recordings done of the total, and frames per second over every worker since the start.
+
+    ``frames(n)`` may be called from any thread (workers report through their executor);
+    ``show_recordings`` says whether an executor should draw a bar per recording (only when
+    recordings run one at a time in this process)."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.show_recordings = enabled
+        self.frames_done = 0
+        self._bar = batch_bar(total, enabled)
+        self._lock = threading.Lock()
+        self._started = time.perf_counter()
+        self._shown = 0.0
+
+    def frames(self, n: int) -> None:
+        with self._lock:
+            self.frames_done += n
+            now = time.perf_counter()
+            if now - self._shown >= 0.5:
+                self._shown = now
+                self._bar.set_postfix_str(self._rate(now), refresh=True)
+
+    def recording_done(self) -> None:
+        with self._lock:
+            self._bar.set_postfix_str(self._rate(time.perf_counter()), refresh=False)
+            self._bar.update(1)
+
+    def _rate(self, now: float) -> str:
+        return f"{self.frames_done / max(now - self._started, 1e-9):.0f} frames/s"
+
+    def close(self) -> None:
+        self._bar.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,14 +1,18 @@
-"""Stages the core tests use: a pinhole estimator whose value is easy to check by hand, and a
-detector that fails on a chosen frame (to test that a broken recording fails alone)."""
+"""Stages the core tests use: a pinhole estimator whose value is easy to check by hand, a
+detector that fails on a chosen frame (to test that a broken recording fails alone), one that
+kills its process (a worker dying), and a rails/detector pair that checks frame order."""
 
 from __future__ import annotations
+
+import os
+import signal
 
 import numpy as np
 from pydantic import Field
 
 from fuzzyh_batch import hookimpl
 from fuzzyh_batch.params import StageParams
-from fuzzyh_batch.types import Detections, DistanceEstimates
+from fuzzyh_batch.types import Detections, DistanceEstimates, Rails
 
 
 class FocalParams(StageParams):
@@ -52,3 +56,71 @@ def register_estimators(register):
 @hookimpl
 def register_detectors(register):
     register("failing", FailingDetector, description="Test detector that raises at a chosen frame", params=FailingParams)
+    register("crashing", CrashingDetector, description="Test detector that kills its process at a chosen frame", params=CrashParams)
+    register("hint-echo", HintEchoDetector, description="Test detector whose score tells the frame of its rails hint")
+
+
+class CrashParams(StageParams):
+    at: int = Field(2, ge=0, description="frame index at which the process kills itself")
+    once_marker: str | None = Field(None, description="if given: crash only while this file does not exist (created before crashing)")
+
+
+class CrashingDetector:
+    """Kills its own process with SIGKILL, as the kernel's out-of-memory killer would: the
+    worker process dies mid-recording without a Python exception."""
+
+    def __init__(self, params: CrashParams):
+        self.params = params
+
+    def detect(self, frame, rails_hint):
+        if frame.index == self.params.at:
+            marker = self.params.once_marker
+            if marker is None or not os.path.exists(marker):
+                if marker is not None:
+                    open(marker, "w").close()
+                os.kill(os.getpid(), signal.SIGKILL)
+        return Detections([[1, 2, 3, 4]], [0.5], ["person"])
+
+
+class FrameOrderParams(StageParams):
+    fail_at: int | None = Field(None, ge=0, description="frame index at which to raise")
+
+
+class FrameOrderRails:
+    """Rails that remember the last frame they saw and fail if frames come out of order; the
+    frame index is carried in ``clearance_m`` so that a detector can tell which frame its hint
+    came from."""
+
+    def __init__(self, params: FrameOrderParams):
+        self.params = params
+        self.last_index = -1
+
+    def find(self, frame):
+        if frame.index == self.params.fail_at:
+            raise RuntimeError(f"rails broke on frame {frame.index}")
+        if frame.index <= self.last_index:
+            raise RuntimeError(f"frame {frame.index} after frame {self.last_index}")
+        self.last_index = frame.index
+        if frame.index % 3 == 2:
+            return None  # a frame without rails: the hint stays the last rails found
+        return Rails([[40, 10], [20, 110]], [[80, 10], [140, 110]], clearance_m=float(frame.index))
+
+
+class HintEchoDetector:
+    """One box whose score is 1 / (2 + the frame index of its rails hint) (0.5 for no hint), and
+    which fails if frames come out of order: shows in the CSV which rails each frame was given."""
+
+    def __init__(self, params):
+        self.last_index = -1
+
+    def detect(self, frame, rails_hint):
+        if frame.index <= self.last_index:
+            raise RuntimeError(f"frame {frame.index} after frame {self.last_index}")
+        self.last_index = frame.index
+        hint = -1.0 if rails_hint is None else rails_hint.clearance_m
+        return Detections([[60, 40, 70, 100]], [1.0 / (3.0 + hint)], ["person"])
+
+
+@hookimpl
+def register_rail_finders(register):
+    register("frame-order", FrameOrderRails, description="Test rails that check frame order and carry the frame index", params=FrameOrderParams)

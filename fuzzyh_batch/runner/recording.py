@@ -1,0 +1,159 @@
+"""One recording through the pipeline: fresh stages, the frame loop, atomic outputs, and the
+manifest entry that says what happened. Every executor runs recordings through this."""
+
+from __future__ import annotations
+
+import time
+import traceback
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from fuzzyh_batch import __version__
+from fuzzyh_batch.errors import FuzzyhError
+from fuzzyh_batch.pipeline.model import Pipeline, StageConfig
+from fuzzyh_batch.runner.frame_loop import DEFAULT_LOOP, FrameCounter, RecordingStages, StageFailure, run_frames
+from fuzzyh_batch.runner.manifest import STATUS_FAILED, STATUS_OK, STATUS_PARTIAL, now_iso
+from fuzzyh_batch.runner.outputs import AtomicOutputs
+from fuzzyh_batch.runner.progress import recording_bar
+from fuzzyh_batch.types import RecordingInfo
+
+
+@dataclass(frozen=True)
+class RecordingRef:
+    id: str
+    path: Path | None
+    error: str | None = None  # set when discovery itself failed for this input
+
+
+def process_recording(
+    pipeline: Pipeline,
+    ref: RecordingRef,
+    *,
+    loop: str = DEFAULT_LOOP,
+    on_frames: Callable[[int], None] | None = None,
+    show_progress: bool = False,
+    attempt_tag: str | None = None,
+) -> dict[str, Any]:
+    """Run one recording through fresh stages; never raises for a problem with the recording
+    or a stage: the returned manifest entry says what happened.
+
+    ``on_frames(n)`` is told every half second how many more frames are done; ``attempt_tag``
+    goes into the names of the temporary output files (see :class:`AtomicOutputs`)."""
+    started = time.perf_counter()
+    entry = new_entry(pipeline, ref)
+    entry["error"] = ref.error
+    if ref.error is not None:
+        entry["finished"] = now_iso()
+        return entry
+
+    outputs = AtomicOutputs(pipeline.output, tag=attempt_tag)
+    info = RecordingInfo(ref.id, ref.path, pipeline.name, pipeline.estimator_names)
+    stage: StageConfig = pipeline.reader
+    writers: list[tuple[StageConfig, Any]] = []
+    source = None
+    bar = None
+
+    def report(n: int) -> None:
+        if bar is not None:
+            bar.update(n)
+        if on_frames is not None:
+            on_frames(n)
+
+    counter = FrameCounter(report if on_frames or show_progress else None, interval_s=0.1 if show_progress else 0.5)
+    try:
+        reader = stage.build()
+        stage = pipeline.detector
+        detector = (stage, stage.build())
+        rails = None
+        if pipeline.rails is not None:
+            stage = pipeline.rails
+            rails = (stage, stage.build())
+        estimators = []
+        for stage in pipeline.estimators:
+            estimators.append((stage, stage.build()))
+        for stage in pipeline.writers:
+            writers.append((stage, stage.build()))
+
+        stage = pipeline.reader
+        source = reader.open(ref.path)
+        for stage, writer in writers:
+            writer.open(info, outputs)
+
+        bar = recording_bar(ref.id, getattr(source, "frame_count", None), show_progress)
+        stages = RecordingStages(pipeline.reader, detector, rails, estimators, writers)
+        run_frames(stages, source, counter, loop)
+
+        stage = pipeline.reader
+        source.close()
+        for stage, writer in writers:
+            writer.close()
+        entry["outputs"] = [str(p) for p in outputs.commit()]
+        entry["partial_reason"] = source.partial
+        entry["status"] = STATUS_PARTIAL if source.partial else STATUS_OK
+    except Exception as exc:  # a broken recording or stage fails this recording, not the batch
+        if isinstance(exc, StageFailure):
+            stage, exc = exc.stage, exc.error
+        entry["error"] = _one_line(stage, exc)
+        entry["traceback"] = None if isinstance(exc, FuzzyhError) else "".join(traceback.format_exception(exc, limit=8))
+        for _cfg, writer in writers:
+            abort = getattr(writer, "abort", None) or getattr(writer, "close", None)
+            try:
+                abort()
+            except Exception:  # the recording already failed; keep its first error
+                pass
+        outputs.discard()
+        entry["incomplete_outputs"] = [str(p) for p in outputs.leftovers()]
+        if source is not None:
+            try:
+                source.close()
+            except Exception:
+                pass
+    finally:
+        counter.flush()
+        if bar is not None:
+            bar.close()
+    if source is not None:
+        skipped = Counter(getattr(source, "skipped", {}) or {})
+        entry["frames_skipped"] = int(sum(skipped.values()))
+        entry["skipped_reasons"] = {str(k): int(v) for k, v in skipped.items()}
+    entry["frames_read"] = counter.frames
+    entry["detections"] = counter.detections
+    entry["seconds"] = round(time.perf_counter() - started, 3)
+    entry["finished"] = now_iso()
+    return entry
+
+
+def _one_line(stage: StageConfig, exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    kind = "" if isinstance(exc, FuzzyhError) else f"{type(exc).__name__}: "
+    return f"{stage.where}: {kind}{text}".rstrip(": ")
+
+
+def new_entry(pipeline: Pipeline, ref: RecordingRef) -> dict[str, Any]:
+    """A manifest entry of a recording not (yet) done."""
+    return {
+        "recording": ref.id,
+        "path": None if ref.path is None else str(ref.path),
+        "status": STATUS_FAILED,
+        "frames_read": 0,
+        "frames_skipped": 0,
+        "skipped_reasons": {},
+        "detections": 0,
+        "partial_reason": None,
+        "error": None,
+        "outputs": [],
+        "pipeline_hash": pipeline.hash(),
+        "version": __version__,
+        "seconds": 0.0,
+        "finished": None,
+    }
+
+
+def failure_entry(pipeline: Pipeline, ref: RecordingRef, error: str) -> dict[str, Any]:
+    """The entry of a recording that failed outside :func:`process_recording` (its worker died)."""
+    entry = new_entry(pipeline, ref)
+    entry["error"] = error
+    entry["finished"] = now_iso()
+    return entry

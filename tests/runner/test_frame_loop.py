@@ -1,0 +1,162 @@
+"""The threaded frame loop against the plain one: the same results byte for byte, stateful
+stages see frames in order, failures leave the same partial outputs, memory stays bounded."""
+
+from __future__ import annotations
+
+import csv
+import gc
+import weakref
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from support_video import write_video
+from fuzzyh_batch.calibration import calibrate
+from fuzzyh_batch.pipeline import build_pipeline, load_pipeline
+from fuzzyh_batch.runner import make_executor, run_batch
+from fuzzyh_batch.runner.frame_loop import FrameCounter, RecordingStages, StageFailure, run_frames
+from fuzzyh_batch.synth import Renderer, load_scenario
+from fuzzyh_batch.types import Detections, DistanceEstimates, Frame
+
+ORDER_PIPELINE = """
+inputs: ["videos"]
+reader: {use: video}
+rails: {use: frame-order}
+detector: {use: hint-echo}
+estimators:
+  - {use: focal, name: f1000, focal_px: 1000}
+writers:
+  - {use: csv}
+output: out
+"""
+
+
+def run_with(loop: str, path: Path, output: Path, **kwargs):
+    return run_batch(load_pipeline(path, output=output, **kwargs), executor=make_executor("local", loop=loop))
+
+
+def test_threaded_loop_gives_the_plain_loops_csv_and_stages_see_frames_in_order(tmp_path, test_plugins):
+    (tmp_path / "videos").mkdir()
+    write_video(tmp_path / "videos" / "a.mkv", frames=20)
+    (tmp_path / "p.yaml").write_text(ORDER_PIPELINE)
+    plain = run_with("plain", tmp_path / "p.yaml", tmp_path / "plain")
+    threaded = run_with("threaded", tmp_path / "p.yaml", tmp_path / "threaded")
+    assert plain.exit_code == threaded.exit_code == 0  # the stages raise on a frame out of order
+    assert (tmp_path / "plain" / "a.csv").read_bytes() == (tmp_path / "threaded" / "a.csv").read_bytes()
+    rows = list(csv.DictReader((tmp_path / "threaded" / "a.csv").open()))
+    assert [int(r["frame"]) for r in rows] == list(range(20))
+    for row in rows:
+        i = int(row["frame"])
+        # the hint is the last rails found before this frame (frames 2, 5, 8, ... have none)
+        hint = max((j for j in range(i) if j % 3 != 2), default=-1)
+        assert float(row["score"]) == round(1.0 / (3.0 + hint), 4)
+        assert row["on_track"] == ("" if i % 3 == 2 else "1")
+
+
+@pytest.mark.parametrize(
+    "detector, rails, error",
+    [
+        ("{use: failing, fail_at: 7}", "{use: frame-order}", "detector (failing): RuntimeError: detector broke on frame 7"),
+        ("{use: hint-echo}", "{use: frame-order, fail_at: 7}", "rails (frame-order): RuntimeError: rails broke on frame 7"),
+    ],
+)
+def test_a_stage_failing_mid_recording_leaves_the_same_partial_output_in_both_loops(tmp_path, test_plugins, detector, rails, error):
+    (tmp_path / "videos").mkdir()
+    write_video(tmp_path / "videos" / "a.mkv", frames=12)
+    text = ORDER_PIPELINE.replace("{use: hint-echo}", detector).replace("{use: frame-order}", rails)
+    (tmp_path / "p.yaml").write_text(text)
+    entries = [run_with(loop, tmp_path / "p.yaml", tmp_path / loop).entries[0] for loop in ("plain", "threaded")]
+    for entry in entries:
+        assert entry["status"] == "failed" and entry["error"] == error and entry["frames_read"] == 7
+        assert not (tmp_path / "out" / "a.csv").exists()
+    plain, threaded = (Path(e["incomplete_outputs"][0]).read_bytes() for e in entries)
+    assert threaded == plain and plain.count(b"\n") == 1 + 7
+
+
+def _frames(n: int, alive: list[int], peak: list[int]):
+    """Frames made on demand, counting how many are alive at once."""
+
+    def gone():
+        alive[0] -= 1
+
+    for i in range(n):
+        frame = Frame("r", i, i * 1000, np.zeros((48, 64), np.uint8))
+        alive[0] += 1
+        peak[0] = max(peak[0], alive[0])
+        weakref.finalize(frame.image, gone)
+        yield frame
+
+
+class _OneBox:
+    def detect(self, frame, hint):
+        return Detections([[1, 2, 3, 10]], [0.9], ["person"])
+
+
+class _Constant:
+    def estimate(self, frame, dets, rails):
+        return DistanceEstimates("c", np.full(len(dets), 100.0))
+
+
+class _Count:
+    def __init__(self):
+        self.frames = []
+
+    def write(self, result):
+        self.frames.append(result.frame.index)  # an int, not the frame
+
+
+def _stages(writer):
+    pipeline = build_pipeline(
+        {"reader": {"use": "video"}, "detector": {"use": "failing"}, "estimators": [{"use": "focal"}]},
+        source="test",
+        base_dir=Path("."),
+    )
+    return RecordingStages(pipeline.reader, (pipeline.detector, _OneBox()), None, [(pipeline.estimators[0], _Constant())], [(pipeline.writers[0], writer)])
+
+
+@pytest.mark.parametrize("loop", ["plain", "threaded"])
+def test_frames_in_flight_are_bounded_whatever_the_recordings_length(loop, test_plugins):
+    alive, peak = [0], [0]
+    writer = _Count()
+    counter = FrameCounter()
+    run_frames(_stages(writer), _frames(400, alive, peak), counter, loop)
+    gc.collect()
+    assert writer.frames == list(range(400)) and counter.frames == 400 and counter.detections == 400
+    assert peak[0] <= 30 and alive[0] == 0
+
+
+def test_a_reader_breaking_mid_recording_is_raised_after_the_frames_before_it(test_plugins):
+    def broken():
+        for i in range(5):
+            yield Frame("r", i, i, np.zeros((8, 8), np.uint8))
+        raise OSError("disk gone")
+
+    writer = _Count()
+    with pytest.raises(StageFailure) as info:
+        run_frames(_stages(writer), broken(), FrameCounter(), "threaded")
+    assert info.value.stage.kind == "reader" and isinstance(info.value.error, OSError)
+    assert writer.frames == [0, 1, 2, 3, 4]
+
+
+@pytest.mark.e2e
+def test_paper_site_with_its_real_stages_is_byte_identical_in_both_loops(tmp_path):
+    """Hot-spot with its rails hint, region-growing following the rails of the last frame,
+    the five estimators of pipelines/paper-site.yaml, on rendered paper-site footage."""
+    calibrate(Renderer(load_scenario("paper-site")).marks()).save(tmp_path / "cal.yaml")
+    data = yaml.safe_load((Path(__file__).resolve().parents[2] / "pipelines" / "paper-site.yaml").read_text())
+    data.pop("x-calibration")
+    data.pop("inputs")
+    data["reader"] = {"use": "synthetic", "scenario": "paper-site", "duration_s": 0.3}
+    data["detector"] = {"use": "hotspot", "calibration": "cal.yaml", "long_range": {"mode": "rails"}}
+    data["rails"]["calibration"] = "cal.yaml"
+    for est in data["estimators"]:
+        est["calibration"] = "cal.yaml"
+    data["writers"] = [{"use": "csv"}]
+    (tmp_path / "p.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    for loop in ("plain", "threaded"):
+        assert run_with(loop, tmp_path / "p.yaml", tmp_path / loop).exit_code == 0
+    plain = (tmp_path / "plain" / "paper-site.csv").read_bytes()
+    assert plain.count(b"\n") > 18 * 5  # five people a frame or so: rows to compare
+    assert (tmp_path / "threaded" / "paper-site.csv").read_bytes() == plain
