@@ -10,14 +10,18 @@ from __future__ import annotations
 
 import functools
 import operator
-
-from skfuzzy import control as ctrl
+from typing import TYPE_CHECKING
 
 from fuzzyh_batch.fuzzy.system import MamdaniSystem
+
+if TYPE_CHECKING:
+    from skfuzzy import control as ctrl
 
 
 def skfuzzy_control_system(system: MamdaniSystem) -> ctrl.ControlSystem:
     """A ``skfuzzy.control.ControlSystem`` with the same universes, sets and rules."""
+    from skfuzzy import control as ctrl  # on use: it imports matplotlib, seconds a process
+
     antecedents = []
     for var in system.inputs:
         a = ctrl.Antecedent(var.universe.copy(), var.name)
@@ -44,4 +48,6 @@ def skfuzzy_control_system(system: MamdaniSystem) -> ctrl.ControlSystem:
 def skfuzzy_simulation(system: MamdaniSystem) -> ctrl.ControlSystemSimulation:
     """A simulation of :func:`skfuzzy_control_system` (inputs clipped to the universes, as
     the fast engine does). Set inputs by variable name, scalars or arrays, then ``compute()``."""
+    from skfuzzy import control as ctrl
+
     return ctrl.ControlSystemSimulation(skfuzzy_control_system(system), clip_to_bounds=True)

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-import skfuzzy
 
 from fuzzyh_batch.errors import FuzzyhError
 
@@ -50,6 +49,8 @@ class FuzzySet:
 
     def membership(self, universe: np.ndarray) -> np.ndarray:
         """The set sampled on a universe, by scikit-fuzzy's own function."""
+        import skfuzzy  # on use: importing it (scipy and more) costs every process start a second
+
         fn = skfuzzy.trimf if self.shape == "trimf" else skfuzzy.trapmf
         return np.asarray(fn(universe, list(self.points)), dtype=np.float64)
 
