@@ -143,6 +143,7 @@ def run_batch(
         "pipeline_hash": pipeline_hash,
         "effective_pipeline": pipeline.to_dict(),
         "version": __version__,
+        "executor": executor.describe(),
         "started": now_iso(),
         "finished": None,
         "recordings": list(by_id.values()),

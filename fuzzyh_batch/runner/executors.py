@@ -39,9 +39,16 @@ class Executor(ABC):
     @abstractmethod
     def run(self, pipeline: Pipeline, refs: list[RecordingRef], record: Record, progress: BatchProgress) -> None: ...
 
+    @abstractmethod
+    def describe(self) -> str:
+        """Where recordings run, for the manifest."""
+
 
 class InProcess(Executor):
     """One recording after the other in this process."""
+
+    def describe(self) -> str:
+        return f"local, in process ({self.loop} frame loop)"
 
     def run(self, pipeline, refs, record, progress):
         for ref in refs:
@@ -65,6 +72,9 @@ class LocalProcesses(Executor):
     def __init__(self, jobs: int, loop: str = DEFAULT_LOOP):
         super().__init__(loop)
         self.jobs = jobs
+
+    def describe(self) -> str:
+        return f"local, {self.jobs} worker processes ({self.loop} frame loop)"
 
     def run(self, pipeline, refs, record, progress):
         if self.jobs <= 1 or len(refs) <= 1:
@@ -108,6 +118,8 @@ class LocalProcesses(Executor):
     @staticmethod
     def _finished(pipeline: Pipeline, child: _Child, waiting: deque) -> dict[str, Any] | None:
         if child.entry is not None:
+            if child.deaths:
+                child.entry["retried_after"] = [f"worker process {d}" for d in child.deaths]
             return child.entry
         deaths = child.deaths + [process_death(child.process.exitcode)]
         if child.attempt < ATTEMPTS:

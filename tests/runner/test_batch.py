@@ -13,34 +13,11 @@ from pathlib import Path
 
 import pytest
 
-from support_video import TEST_PLUGIN_PATHS, box_at, write_video
+from support_runs import PIPELINE, make_run
+from support_video import TEST_PLUGIN_PATHS, box_at
 from fuzzyh_batch.pipeline import load_pipeline
 from fuzzyh_batch.runner import run_batch
 from fuzzyh_batch.writers.csv_writer import csv_columns
-
-PIPELINE = """
-name: e2e
-inputs: ["videos"]
-reader: {use: video}
-detector: {use: threshold, level: 128}
-estimators:
-  - {use: focal, name: f1000, focal_px: 1000}
-  - {use: focal, name: f2000, focal_px: 2000, height_m: 1.8}
-writers:
-  - {use: csv}
-output: out
-"""
-
-
-def make_run(tmp_path: Path, names=("a.mkv",), frames=8, text=PIPELINE) -> Path:
-    videos = tmp_path / "videos"
-    videos.mkdir(exist_ok=True)
-    for name in names:
-        write_video(videos / name, frames=frames, fps=25.0)
-    path = tmp_path / "pipeline.yaml"
-    path.write_text(text)
-    return path
-
 
 def read_rows(path: Path) -> list[dict[str, str]]:
     with open(path, newline="") as f:
@@ -76,8 +53,7 @@ def test_csv_values_match_the_drawn_objects(tmp_path, test_plugins):
 
 @pytest.mark.e2e
 def test_corrupt_recording_in_the_middle_fails_alone(tmp_path, test_plugins):
-    path = make_run(tmp_path, names=("a.mkv", "c.mkv"))
-    (tmp_path / "videos" / "b.mkv").write_bytes(b"\x1aE\xdf\xa3 this is not a video" * 50)
+    path = make_run(tmp_path, names=("a.mkv", "c.mkv"), corrupt=("b.mkv",))
     result = run_batch(load_pipeline(path))
     assert result.exit_code == 1
     status = {e["recording"]: e for e in result.entries}

@@ -62,22 +62,24 @@ def register_detectors(register):
 
 class CrashParams(StageParams):
     at: int = Field(2, ge=0, description="frame index at which the process kills itself")
-    once_marker: str | None = Field(None, description="if given: crash only while this file does not exist (created before crashing)")
+    always: list[str] = Field([], description="recordings whose every attempt kills its process")
+    once: list[str] = Field([], description="recordings whose first attempt kills its process")
+    marker_dir: str = Field("", description="folder where a crash once is remembered")
 
 
 class CrashingDetector:
-    """Kills its own process with SIGKILL, as the kernel's out-of-memory killer would: the
-    worker process dies mid-recording without a Python exception."""
+    """Kills its own process with SIGKILL at a chosen frame of chosen recordings, as the
+    kernel's out-of-memory killer would: the worker dies without a Python exception."""
 
     def __init__(self, params: CrashParams):
         self.params = params
 
     def detect(self, frame, rails_hint):
-        if frame.index == self.params.at:
-            marker = self.params.once_marker
-            if marker is None or not os.path.exists(marker):
-                if marker is not None:
-                    open(marker, "w").close()
+        p = self.params
+        if frame.index == p.at:
+            marker = os.path.join(p.marker_dir, f"{frame.recording}.crashed")
+            if frame.recording in p.always or (frame.recording in p.once and not os.path.exists(marker)):
+                open(marker, "w").close()
                 os.kill(os.getpid(), signal.SIGKILL)
         return Detections([[1, 2, 3, 4]], [0.5], ["person"])
 
