@@ -162,8 +162,10 @@ def run_batch(
     with BatchProgress(len(todo), show) as progress:
         executor.run(pipeline, todo, record, progress)
 
+    # in the order of the inputs, whatever order they finished in
+    order = {r.id: i for i, r in enumerate(refs)}
+    manifest["recordings"] = sorted(by_id.values(), key=lambda e: order.get(e.get("recording"), len(order)))
     manifest["finished"] = now_iso()
     write_manifest(output, manifest)
-    order = {r.id: i for i, r in enumerate(refs)}
     result.entries.sort(key=lambda e: order.get(e["recording"], len(order)))
     return result

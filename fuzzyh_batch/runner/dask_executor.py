@@ -24,13 +24,14 @@ import os
 import shutil
 import uuid
 from pathlib import Path
+from urllib.parse import urlsplit
 from typing import Any
 
 from fuzzyh_batch import __version__
 from fuzzyh_batch.errors import ExecutorError, FuzzyhError
 from fuzzyh_batch.pipeline.model import Pipeline
 from fuzzyh_batch.runner.executors import ATTEMPTS, Executor
-from fuzzyh_batch.runner.frame_loop import DEFAULT_LOOP
+from fuzzyh_batch.runner.frame_loop import DEFAULT_LOOP, choose_loop
 from fuzzyh_batch.runner.recording import RecordingRef, failure_entry, process_recording
 
 INSTALL_HINT = "pip install 'fuzzyh-batch[dask]'"
@@ -118,9 +119,11 @@ class DaskExecutor(Executor):
 
         def submit(ref: RecordingRef, resubmitted: int = 0):
             key = f"fuzzyh-{batch}-{ref.id}-{resubmitted}"
-            return client.submit(run_on_worker, doc, ref, batch, str(work), self.loop, key=key, pure=False)
+            loop = (self.loop, threads_per_host(workers))
+            return client.submit(run_on_worker, doc, ref, batch, str(work), loop, key=key, pure=False)
 
         waiting = list(reversed(refs))  # popped from the end: in order
+        workers: dict[str, Any] = {}  # address -> the scheduler's information on the worker
         futures: dict[Any, tuple[RecordingRef, int]] = {}
         pending = distributed.as_completed()
 
@@ -128,7 +131,9 @@ class DaskExecutor(Executor):
             """One recording in flight per worker thread: none waits in a busy worker's queue
             (where it would wait while another worker is idle, and be counted as suspect if
             that worker dies)."""
-            free = worker_threads(client) - len(futures)
+            workers.clear()
+            workers.update(client.scheduler_info(n_workers=-1).get("workers", {}))
+            free = max(1, sum(int(w.get("nthreads", 1)) for w in workers.values())) - len(futures)
             while waiting and free > 0:
                 ref = waiting.pop()
                 future = submit(ref)
@@ -197,13 +202,14 @@ def pipeline_document(pipeline: Pipeline) -> dict[str, Any]:
     return {"data": data, "source": pipeline.source, "base_dir": str(pipeline.base_dir), "hash": pipeline.hash(), "version": __version__}
 
 
-_worker_pipelines: dict[str, Pipeline] = {}  # per worker process, by pipeline hash
+_worker_pipelines: dict[str, Pipeline] = {}  # per worker process, by pipeline document
 
 
 def worker_pipeline(doc: dict[str, Any], here: str) -> Pipeline:
     """The pipeline of ``doc`` validated against this worker's fuzzyh-batch and plugins;
     ``here`` names the worker in errors."""
-    cached = _worker_pipelines.get(doc["hash"])
+    key = json.dumps(doc, sort_keys=True)  # the hash leaves out the output folder: not enough
+    cached = _worker_pipelines.get(key)
     if cached is not None:
         return cached
     if doc["version"] != __version__:
@@ -221,7 +227,9 @@ def worker_pipeline(doc: dict[str, Any], here: str) -> Pipeline:
             f"{here}: the pipeline validates to other parameters than on the client (hash {pipeline.hash()}, client {doc['hash']}): "
             "a plugin differs in version; install the same plugins on every worker"
         )
-    _worker_pipelines[doc["hash"]] = pipeline
+    if len(_worker_pipelines) >= 8:  # a long-lived worker serves batch after batch
+        _worker_pipelines.pop(next(iter(_worker_pipelines)))
+    _worker_pipelines[key] = pipeline
     return pipeline
 
 
@@ -242,10 +250,14 @@ def check_worker(doc: dict[str, Any], work: str, paths: list[str], dask_worker=N
     return None
 
 
-def worker_threads(client) -> int:
-    """Worker threads in the cluster now (at least one: tasks wait for a worker to join)."""
-    workers = client.scheduler_info(n_workers=-1).get("workers", {})
-    return max(1, sum(int(w.get("nthreads", 1)) for w in workers.values()))
+def threads_per_host(workers: dict[str, Any]) -> dict[str, int]:
+    """How many worker threads each host runs (recordings that run there at once), from the
+    scheduler's information on the workers."""
+    hosts: dict[str, int] = {}
+    for address, info in workers.items():
+        host = urlsplit(address).hostname or address
+        hosts[host] = hosts.get(host, 0) + int(info.get("nthreads", 1))
+    return hosts
 
 
 def check_workers(client, doc: dict[str, Any], work: Path, refs: list[RecordingRef]) -> None:
@@ -266,12 +278,15 @@ def check_workers(client, doc: dict[str, Any], work: Path, refs: list[RecordingR
             raise ExecutorError(answer)
 
 
-def run_on_worker(doc: dict[str, Any], ref: RecordingRef, batch: str, work: str, loop: str) -> dict[str, Any]:
+def run_on_worker(doc: dict[str, Any], ref: RecordingRef, batch: str, work: str, loop: tuple[str, dict[str, int]]) -> dict[str, Any]:
     """The task of one recording: its manifest entry (or, if this recording has already killed
-    ``ATTEMPTS`` workers, ``{"worker_died": attempts}``)."""
+    ``ATTEMPTS`` workers, ``{"worker_died": attempts}``). ``loop`` is the frame loop asked for
+    and how many recordings run at once on each host (for ``auto``)."""
     from distributed import get_worker
 
     worker = get_worker()
+    asked, hosts = loop
+    loop = choose_loop(asked, hosts.get(urlsplit(worker.address).hostname or worker.address, 1))
     pipeline = worker_pipeline(doc, f"Dask worker {worker.address}")
     log = _Attempts(Path(work), ref.id)
     if log.finished is not None:  # done before, but the result was lost with its worker: Dask asks again

@@ -20,7 +20,7 @@ from typing import Any, Callable
 
 from fuzzyh_batch.errors import ExecutorError
 from fuzzyh_batch.pipeline.model import Pipeline
-from fuzzyh_batch.runner.frame_loop import DEFAULT_LOOP
+from fuzzyh_batch.runner.frame_loop import DEFAULT_LOOP, choose_loop
 from fuzzyh_batch.runner.progress import BatchProgress
 from fuzzyh_batch.runner.recording import RecordingRef, failure_entry, process_recording
 
@@ -81,6 +81,7 @@ class LocalProcesses(Executor):
             InProcess(self.loop).run(pipeline, refs, record, progress)
             return
         context = multiprocessing.get_context("fork")
+        loop = choose_loop(self.loop, min(self.jobs, len(refs)))
         waiting: deque[tuple[RecordingRef, int, list[str]]] = deque((ref, 1, []) for ref in refs)
         running: dict[Connection, _Child] = {}
         try:
@@ -88,7 +89,7 @@ class LocalProcesses(Executor):
                 while waiting and len(running) < self.jobs:
                     ref, attempt, deaths = waiting.popleft()
                     receive, send = context.Pipe(duplex=False)
-                    process = context.Process(target=_run_child, args=(pipeline, ref, self.loop, send), name=f"fuzzyh-{ref.id}")
+                    process = context.Process(target=_run_child, args=(pipeline, ref, loop, send), name=f"fuzzyh-{ref.id}")
                     process.start()
                     send.close()
                     running[receive] = _Child(ref, attempt, process, deaths)

@@ -6,11 +6,14 @@ one frame's :class:`_Work`. Two loops run the same steps and give the same resul
 byte:
 
 - ``plain``: one thread, one frame through all steps, then the next;
-- ``threaded`` (the default): decoding and each step on its own thread, joined by small
-  bounded queues, so that the work that releases the GIL (OpenCV decoding and image
-  operations, onnxruntime inference, compression and file writes) overlaps the rest. Each
-  stage still sees every frame in order and from one thread, and the detector the rails of the
-  previous frame, as in the plain loop. Memory stays bounded by the queues' depth.
+- ``threaded``: decoding and each step on its own thread, joined by small bounded queues, so
+  that the work that releases the GIL (OpenCV decoding and image operations, onnxruntime
+  inference, compression and file writes) overlaps the rest. Each stage still sees every frame
+  in order and from one thread, and the detector the rails of the previous frame, as in the
+  plain loop. Memory stays bounded by the queues' depth.
+- ``auto`` (the default): threaded, unless the recordings running at once on this machine
+  leave fewer than two cores each (``--jobs 2`` on two cores): then processes already fill the
+  cores and threads would only add hand-overs.
 
 A failing stage is raised as :class:`StageFailure` (which stage, what it raised) after every
 earlier frame has been written, so that both loops leave the same partial outputs.
@@ -18,6 +21,7 @@ earlier frame has been written, so that both loops leave the same partial output
 
 from __future__ import annotations
 
+import os
 import queue
 import sys
 import threading
@@ -31,8 +35,8 @@ from fuzzyh_batch.errors import FuzzyhError
 from fuzzyh_batch.pipeline.model import StageConfig
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult, Rails
 
-LOOPS = ("threaded", "plain")
-DEFAULT_LOOP = "threaded"
+LOOPS = ("auto", "threaded", "plain")
+DEFAULT_LOOP = "auto"
 QUEUE_DEPTH = 4  # frames in flight between two steps: enough to ride out jitter, little memory
 # While several threads run Python, one that comes back from a GIL-free call (a decode, an
 # OpenCV filter) waits up to this long for the GIL: CPython's 5 ms default would stall the
@@ -163,9 +167,18 @@ def _steps(stages: RecordingStages) -> list[Callable[[_Work], None]]:
     return steps
 
 
+def choose_loop(loop: str, recordings_at_once: int = 1) -> str:
+    """The loop that ``loop`` means with this many recordings running at once on this machine."""
+    if loop != "auto":
+        return loop
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return "threaded" if cores >= 2 * max(1, recordings_at_once) else "plain"
+
+
 def run_frames(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCounter, loop: str = DEFAULT_LOOP) -> None:
     """Run every frame through the stages; raises :class:`StageFailure` on the first failure,
     after every earlier frame has been written."""
+    loop = choose_loop(loop)
     if loop == "plain":
         _plain(stages, frames, counter)
     elif loop == "threaded":

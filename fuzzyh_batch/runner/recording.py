@@ -13,7 +13,7 @@ from typing import Any, Callable
 from fuzzyh_batch import __version__
 from fuzzyh_batch.errors import FuzzyhError
 from fuzzyh_batch.pipeline.model import Pipeline, StageConfig
-from fuzzyh_batch.runner.frame_loop import DEFAULT_LOOP, FrameCounter, RecordingStages, StageFailure, run_frames
+from fuzzyh_batch.runner.frame_loop import DEFAULT_LOOP, FrameCounter, RecordingStages, StageFailure, choose_loop, run_frames
 from fuzzyh_batch.runner.manifest import STATUS_FAILED, STATUS_OK, STATUS_PARTIAL, now_iso
 from fuzzyh_batch.runner.outputs import AtomicOutputs
 from fuzzyh_batch.runner.progress import recording_bar
@@ -39,9 +39,11 @@ def process_recording(
     """Run one recording through fresh stages; never raises for a problem with the recording
     or a stage: the returned manifest entry says what happened.
 
-    ``on_frames(n)`` is told every half second how many more frames are done; ``attempt_tag``
-    goes into the names of the temporary output files (see :class:`AtomicOutputs`)."""
+    ``loop`` is a frame loop (see :mod:`fuzzyh_batch.runner.frame_loop`); ``on_frames(n)`` is
+    told every half second how many more frames are done; ``attempt_tag`` goes into the names of
+    the temporary output files (see :class:`AtomicOutputs`)."""
     started = time.perf_counter()
+    loop = choose_loop(loop)
     entry = new_entry(pipeline, ref)
     entry["error"] = ref.error
     if ref.error is not None:
@@ -120,6 +122,7 @@ def process_recording(
         entry["skipped_reasons"] = {str(k): int(v) for k, v in skipped.items()}
     entry["frames_read"] = counter.frames
     entry["detections"] = counter.detections
+    entry["frame_loop"] = loop
     entry["seconds"] = round(time.perf_counter() - started, 3)
     entry["finished"] = now_iso()
     return entry

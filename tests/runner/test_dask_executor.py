@@ -57,7 +57,7 @@ def scheduler():
 
 def comparable(entry: dict) -> dict:
     """What a manifest entry says about the recording, not about when or where it ran."""
-    return {k: (Path(v[0]).name if k == "outputs" and v else v) for k, v in entry.items() if k not in ("seconds", "finished", "worker", "traceback")}
+    return {k: (Path(v[0]).name if k == "outputs" and v else v) for k, v in entry.items() if k not in ("seconds", "finished", "worker", "traceback", "frame_loop")}
 
 
 @pytest.mark.e2e
@@ -132,6 +132,14 @@ def test_a_recording_that_kills_its_worker_is_retried_once_on_another_then_faile
     assert {e["recording"]: e["status"] for e in manifest["recordings"]} == {"a": "ok", "b": "ok", "c": "failed"}
     with distributed.Client(scheduler) as client:  # leave the cluster whole for the other tests
         client.wait_for_workers(2, timeout=60)
+
+
+def test_batches_of_one_pipeline_into_two_output_folders_each_land_in_their_own(tmp_path, test_plugins, scheduler):
+    path = make_run(tmp_path, names=("a.mkv",), frames=3)
+    for out in ("one", "two"):
+        result = run_batch(load_pipeline(path, output=tmp_path / out), executor=make_executor("dask", scheduler=scheduler))
+        assert result.exit_code == 0 and (tmp_path / out / "a.csv").exists()
+    assert (tmp_path / "one" / "a.csv").read_bytes() == (tmp_path / "two" / "a.csv").read_bytes()
 
 
 class OnlyOnTheClient:
