@@ -1,16 +1,17 @@
 """The frame loop of one recording: every frame through the rail finder, the detector, the
 estimators and the writers, in frame order.
 
-The per-frame work is four steps (rails, detect, estimate, write), each a small function of
-one frame's :class:`_Work`. Two loops run the same steps and give the same results byte for
-byte:
+The per-frame work is four steps of :class:`_FrameSteps` (rails, detect, estimate, write).
+Two loops run the same steps and give the same results byte for byte:
 
 - ``plain``: one thread, one frame through all steps, then the next;
-- ``threaded``: decoding and each step on its own thread, joined by small bounded queues, so
-  that the work that releases the GIL (OpenCV decoding and image operations, onnxruntime
-  inference, compression and file writes) overlaps the rest. Each stage still sees every frame
-  in order and from one thread, and the detector the rails of the previous frame, as in the
-  plain loop. Memory stays bounded by the queues' depth.
+- ``threaded``: the reader decodes ahead on a thread of its own, and the detector runs on
+  another, each handing frames on through a small bounded queue, while this thread finds the
+  rails, runs the estimators and writes. The detector of frame i+1 (OpenCV filters,
+  onnxruntime inference: work that releases the GIL) thus overlaps the estimators and writers
+  of frame i and the rail finder of frame i+1, and decoding overlaps everything. Each stage
+  sees every frame in order and from one thread; the detector gets the rails of the previous
+  frame, as in the plain loop. Memory stays bounded by the queues' depth.
 - ``auto`` (the default): threaded, unless the recordings running at once on this machine
   leave fewer than two cores each (``--jobs 2`` on two cores): then processes already fill the
   cores and threads would only add hand-overs.
@@ -37,11 +38,11 @@ from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult
 
 LOOPS = ("auto", "threaded", "plain")
 DEFAULT_LOOP = "auto"
-QUEUE_DEPTH = 4  # frames in flight between two steps: enough to ride out jitter, little memory
-# While several threads run Python, one that comes back from a GIL-free call (a decode, an
+QUEUE_DEPTH = 4  # frames decoded ahead: enough to ride out jitter, little memory
+# While one thread runs Python, another that comes back from a GIL-free call (a decode, an
 # OpenCV filter) waits up to this long for the GIL: CPython's 5 ms default would stall the
-# image lanes behind the Python-heavy ones.
-THREADED_SWITCH_INTERVAL_S = 0.0005
+# detector's lane behind the rail finder's Python at every OpenCV call.
+THREADED_SWITCH_INTERVAL_S = 0.0002
 
 
 class StageFailure(Exception):
@@ -62,16 +63,6 @@ class RecordingStages:
     rails: tuple[StageConfig, Any] | None
     estimators: list[tuple[StageConfig, Any]]
     writers: list[tuple[StageConfig, Any]] = field(default_factory=list)
-
-
-@dataclass(slots=True)
-class _Work:
-    """One frame on its way through the steps."""
-
-    frame: Frame
-    rails: Rails | None = None
-    detections: Detections | None = None
-    result: FrameResult | None = None
 
 
 class FrameCounter:
@@ -99,43 +90,43 @@ class FrameCounter:
             self._next = time.monotonic() + self._interval
 
 
-def _steps(stages: RecordingStages) -> list[Callable[[_Work], None]]:
-    """The per-frame steps, in the order they run on a frame."""
-    steps: list[Callable[[_Work], None]] = []
-    if stages.rails is not None:
-        rails_cfg, finder = stages.rails
-        find = finder.find
+class _FrameSteps:
+    """The per-frame work of one recording's stages; each method raises :class:`StageFailure`
+    naming the stage that failed."""
 
-        def find_rails(work: _Work) -> None:
-            try:
-                work.rails = find(work.frame)
-            except Exception as exc:
-                raise StageFailure(rails_cfg, exc) from exc
+    def __init__(self, stages: RecordingStages):
+        self.reader = stages.reader
+        self._rails = stages.rails
+        self._find = stages.rails[1].find if stages.rails is not None else None
+        self._detector_cfg, detector = stages.detector
+        self._detect = detector.detect
+        self._last_rails: Rails | None = None  # the latest rails found before this frame
+        self._estimators = [(cfg, cfg.name, est.estimate) for cfg, est in stages.estimators]
+        self._writers = [(cfg, w.write) for cfg, w in stages.writers]
 
-        steps.append(find_rails)
-
-    detector_cfg, detector = stages.detector
-    detect = detector.detect
-    last_rails: list[Rails | None] = [None]  # the latest rails found before this frame
-
-    def detect_objects(work: _Work) -> None:
+    def rails(self, frame: Frame) -> Rails | None:
+        if self._find is None:
+            return None
         try:
-            work.detections = detect(work.frame, last_rails[0])
+            return self._find(frame)
         except Exception as exc:
-            raise StageFailure(detector_cfg, exc) from exc
-        if work.rails is not None:
-            last_rails[0] = work.rails
+            raise StageFailure(self._rails[0], exc) from exc
 
-    steps.append(detect_objects)
+    def detect(self, frame: Frame, previous_rails: Rails | None) -> Detections:
+        """The detector on ``frame``, hinted with the rails of the last frame that had any
+        (``previous_rails``: those of the frame before this one)."""
+        if previous_rails is not None:
+            self._last_rails = previous_rails
+        try:
+            return self._detect(frame, self._last_rails)
+        except Exception as exc:
+            raise StageFailure(self._detector_cfg, exc) from exc
 
-    estimators = [(cfg, cfg.name, est.estimate) for cfg, est in stages.estimators]
-
-    def estimate(work: _Work) -> None:
-        dets, rails = work.detections, work.rails
+    def estimate(self, frame: Frame, dets: Detections, rails: Rails | None) -> FrameResult:
         estimates: dict[str, DistanceEstimates] = {}
-        for cfg, name, run in estimators:
+        for cfg, name, run in self._estimators:
             try:
-                result = run(work.frame, dets, rails)
+                result = run(frame, dets, rails)
                 if len(result) != len(dets):
                     raise FuzzyhError(f"gave {len(result)} distances for {len(dets)} detections")
             except Exception as exc:
@@ -149,22 +140,14 @@ def _steps(stages: RecordingStages) -> list[Callable[[_Work], None]]:
                 on_track = rails.contains(foot[:, 0], foot[:, 1])
             else:
                 on_track = np.zeros(0, dtype=bool)
-        work.result = FrameResult(work.frame, dets, rails, estimates, on_track)
+        return FrameResult(frame, dets, rails, estimates, on_track)
 
-    steps.append(estimate)
-
-    writers = [(cfg, w.write) for cfg, w in stages.writers]
-
-    def write(work: _Work) -> None:
-        result = work.result
-        for cfg, run in writers:
+    def write(self, result: FrameResult) -> None:
+        for cfg, run in self._writers:
             try:
                 run(result)
             except Exception as exc:
                 raise StageFailure(cfg, exc) from exc
-
-    steps.append(write)
-    return steps
 
 
 def choose_loop(loop: str, recordings_at_once: int = 1) -> str:
@@ -188,8 +171,9 @@ def run_frames(stages: RecordingStages, frames: Iterable[Frame], counter: FrameC
 
 
 def _plain(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCounter) -> None:
-    steps = _steps(stages)
+    steps = _FrameSteps(stages)
     iterator = iter(frames)
+    previous: Rails | None = None
     while True:
         try:
             frame = next(iterator)
@@ -197,10 +181,11 @@ def _plain(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCount
             return
         except Exception as exc:
             raise StageFailure(stages.reader, exc) from exc
-        work = _Work(frame)
-        for step in steps:
-            step(work)
-        counter.add(len(work.detections))
+        rails = steps.rails(frame)
+        dets = steps.detect(frame, previous)
+        previous = rails
+        steps.write(steps.estimate(frame, dets, rails))
+        counter.add(len(dets))
 
 
 # --- the threaded loop ---------------------------------------------------------------------
@@ -209,7 +194,7 @@ _END = object()  # no more frames
 
 
 class _Failed:
-    """Travels down the queues in place of a frame whose step failed."""
+    """Travels down a queue in place of the frame whose step failed."""
 
     __slots__ = ("error",)
 
@@ -220,8 +205,7 @@ class _Failed:
 class _Lanes:
     """Threads joined by bounded queues, with a stop flag that unblocks them all."""
 
-    def __init__(self, depth: int):
-        self.depth = depth
+    def __init__(self):
         self.stop = threading.Event()
         self.threads: list[threading.Thread] = []
 
@@ -254,53 +238,59 @@ class _Lanes:
 
 
 def _threaded(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCounter, depth: int = QUEUE_DEPTH) -> None:
-    *upstream, write = _steps(stages)
-    lanes = _Lanes(depth)
-    queues = [queue.Queue(depth) for _ in range(len(upstream) + 1)]
+    steps = _FrameSteps(stages)
+    lanes = _Lanes()
+    to_main, to_detector = queue.Queue(depth), queue.Queue(depth)  # decoded frames
+    hints = queue.Queue(depth)  # each frame's rails, from this thread to the detector's
+    detections = queue.Queue(depth)
 
     def read() -> None:
-        out = queues[0]
+        item: Any = _END
         try:
             for frame in frames:
-                if not lanes.put(out, _Work(frame)):
+                if not (lanes.put(to_detector, frame) and lanes.put(to_main, frame)):
                     return
         except Exception as exc:
-            lanes.put(out, _Failed(StageFailure(stages.reader, exc)))
-            return
-        lanes.put(out, _END)
+            item = _Failed(StageFailure(stages.reader, exc))
+        lanes.put(to_detector, item)
+        lanes.put(to_main, item)
 
-    def lane(step: Callable[[_Work], None], source: queue.Queue, out: queue.Queue) -> Callable[[], None]:
-        def run() -> None:
-            while True:
-                work = lanes.get(source)
-                if work is _END or isinstance(work, _Failed):
-                    lanes.put(out, work)
-                    return
-                try:
-                    step(work)
-                except StageFailure as exc:
-                    lanes.put(out, _Failed(exc))
-                    return
-                if not lanes.put(out, work):
-                    return
-
-        return run
+    def detect() -> None:
+        first = True
+        while True:
+            frame = lanes.get(to_detector)
+            if frame is _END or isinstance(frame, _Failed):
+                return
+            previous = None if first else lanes.get(hints)  # the rails of the frame before
+            if previous is _END:
+                return
+            first = False
+            try:
+                dets: Any = steps.detect(frame, previous)
+            except StageFailure as exc:
+                lanes.put(detections, _Failed(exc))
+                return
+            if not lanes.put(detections, dets):
+                return
 
     previous_interval = sys.getswitchinterval()
     sys.setswitchinterval(min(previous_interval, THREADED_SWITCH_INTERVAL_S))
     try:
         lanes.start("reader", read)
-        for i, step in enumerate(upstream):
-            lanes.start(step.__name__, lane(step, queues[i], queues[i + 1]))
-        last = queues[-1]
+        lanes.start("detector", detect)
         while True:
-            work = lanes.get(last)
-            if work is _END:
+            frame = lanes.get(to_main)
+            if frame is _END:
                 return
-            if isinstance(work, _Failed):
-                raise work.error
-            write(work)
-            counter.add(len(work.detections))
+            if isinstance(frame, _Failed):
+                raise frame.error
+            rails = steps.rails(frame)
+            lanes.put(hints, rails)
+            dets = lanes.get(detections)
+            if isinstance(dets, _Failed):
+                raise dets.error
+            steps.write(steps.estimate(frame, dets, rails))
+            counter.add(len(dets))
     finally:
         lanes.close()
         sys.setswitchinterval(previous_interval)
