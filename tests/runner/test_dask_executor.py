@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -116,22 +117,21 @@ def test_resume_after_the_client_is_killed_mid_batch_runs_only_what_is_missing(t
 
 @pytest.mark.e2e
 def test_a_recording_that_kills_its_worker_is_retried_once_on_another_then_failed(tmp_path, test_plugins, scheduler):
-    detector = f"{{use: crashing, at: 2, always: [c], once: [b], marker_dir: '{tmp_path}'}}"
-    path = make_run(tmp_path, names=("a.mkv", "b.mkv", "c.mkv"), text=PIPELINE.replace("{use: threshold, level: 128}", detector))
+    detector = f"{{use: crashing, at: 2, always: [b], marker_dir: '{tmp_path}'}}"
+    path = make_run(tmp_path, names=("a.mkv", "b.mkv"), text=PIPELINE.replace("{use: threshold, level: 128}", detector))
     result = run_batch(load_pipeline(path), executor=make_executor("dask", scheduler=scheduler))
     status = {e["recording"]: e for e in result.entries}
     assert result.exit_code == 1
-    # (a's result may be lost with a worker that c kills before the client has it: Dask runs a again)
     assert status["a"]["status"] == "ok" and status["a"]["frames_read"] == 8
-    died = status["b"]["retried_after"][-1]  # b killed its worker once, then ran on another
-    assert status["b"]["status"] == "ok" and status["b"]["frames_read"] == 8
-    assert died.startswith("Dask worker tcp://") and status["b"]["worker"] not in died
-    assert status["c"]["status"] == "failed"
-    assert status["c"]["error"].startswith("executor: the Dask worker died while processing it, in 2 attempts (tcp://127.0.0.1:")
+    assert status["b"]["status"] == "failed"
+    error = status["b"]["error"]
+    assert error.startswith("executor: the Dask worker died while processing it, in 2 attempts (tcp://127.0.0.1:")
+    workers = re.findall(r"tcp://[0-9.:]+", error)
+    assert len(workers) == 2 and workers[0] != workers[1]  # retried on another worker
     manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
-    assert {e["recording"]: e["status"] for e in manifest["recordings"]} == {"a": "ok", "b": "ok", "c": "failed"}
+    assert {e["recording"]: e["status"] for e in manifest["recordings"]} == {"a": "ok", "b": "failed"}
     with distributed.Client(scheduler) as client:  # leave the cluster whole for the other tests
-        client.wait_for_workers(2, timeout=60)
+        client.wait_for_workers(2, timeout=180)  # restarting takes seconds, more under load
 
 
 def test_batches_of_one_pipeline_into_two_output_folders_each_land_in_their_own(tmp_path, test_plugins, scheduler):

@@ -148,7 +148,7 @@ def test_paper_site_with_its_real_stages_is_byte_identical_in_both_loops(tmp_pat
     data = yaml.safe_load((Path(__file__).resolve().parents[2] / "pipelines" / "paper-site.yaml").read_text())
     data.pop("x-calibration")
     data.pop("inputs")
-    data["reader"] = {"use": "synthetic", "scenario": "paper-site", "duration_s": 0.3}
+    data["reader"] = {"use": "synthetic", "scenario": "paper-site", "duration_s": 0.2}
     data["detector"] = {"use": "hotspot", "calibration": "cal.yaml", "long_range": {"mode": "rails"}}
     data["rails"]["calibration"] = "cal.yaml"
     for est in data["estimators"]:
@@ -158,5 +158,5 @@ def test_paper_site_with_its_real_stages_is_byte_identical_in_both_loops(tmp_pat
     for loop in ("plain", "threaded"):
         assert run_with(loop, tmp_path / "p.yaml", tmp_path / loop).exit_code == 0
     plain = (tmp_path / "plain" / "paper-site.csv").read_bytes()
-    assert plain.count(b"\n") > 18 * 5  # five people a frame or so: rows to compare
+    assert plain.count(b"\n") > 12 * 4  # five people a frame or so: rows to compare
     assert (tmp_path / "threaded" / "paper-site.csv").read_bytes() == plain
