@@ -59,9 +59,8 @@ class InProcess(Executor):
 @dataclass
 class _Child:
     ref: RecordingRef
-    attempt: int
     process: Any
-    deaths: list[str] = field(default_factory=list)
+    deaths: list[str] = field(default_factory=list)  # how the earlier attempts' processes ended
     entry: dict[str, Any] | None = None
 
 
@@ -82,17 +81,17 @@ class LocalProcesses(Executor):
             return
         context = multiprocessing.get_context("fork")
         loop = choose_loop(self.loop, min(self.jobs, len(refs)))
-        waiting: deque[tuple[RecordingRef, int, list[str]]] = deque((ref, 1, []) for ref in refs)
+        waiting: deque[tuple[RecordingRef, list[str]]] = deque((ref, []) for ref in refs)
         running: dict[Connection, _Child] = {}
         try:
             while waiting or running:
                 while waiting and len(running) < self.jobs:
-                    ref, attempt, deaths = waiting.popleft()
+                    ref, deaths = waiting.popleft()
                     receive, send = context.Pipe(duplex=False)
                     process = context.Process(target=_run_child, args=(pipeline, ref, loop, send), name=f"fuzzyh-{ref.id}")
                     process.start()
                     send.close()
-                    running[receive] = _Child(ref, attempt, process, deaths)
+                    running[receive] = _Child(ref, process, deaths)
                 for conn in wait(list(running)):
                     child = running[conn]
                     try:
@@ -123,8 +122,8 @@ class LocalProcesses(Executor):
                 child.entry["retried_after"] = [f"worker process {d}" for d in child.deaths]
             return child.entry
         deaths = child.deaths + [process_death(child.process.exitcode)]
-        if child.attempt < ATTEMPTS:
-            waiting.appendleft((child.ref, child.attempt + 1, deaths))
+        if len(deaths) < ATTEMPTS:
+            waiting.appendleft((child.ref, deaths))
             return None
         return failure_entry(pipeline, child.ref, worker_died_message(deaths))
 

@@ -115,25 +115,6 @@ def test_resume_after_the_client_is_killed_mid_batch_runs_only_what_is_missing(t
     assert not list(out.glob("*.partial"))
 
 
-@pytest.mark.e2e
-def test_a_recording_that_kills_its_worker_is_retried_once_on_another_then_failed(tmp_path, test_plugins, scheduler):
-    detector = f"{{use: crashing, at: 2, always: [b], marker_dir: '{tmp_path}'}}"
-    path = make_run(tmp_path, names=("a.mkv", "b.mkv"), text=PIPELINE.replace("{use: threshold, level: 128}", detector))
-    result = run_batch(load_pipeline(path), executor=make_executor("dask", scheduler=scheduler))
-    status = {e["recording"]: e for e in result.entries}
-    assert result.exit_code == 1
-    assert status["a"]["status"] == "ok" and status["a"]["frames_read"] == 8
-    assert status["b"]["status"] == "failed"
-    error = status["b"]["error"]
-    assert error.startswith("executor: the Dask worker died while processing it, in 2 attempts (tcp://127.0.0.1:")
-    workers = re.findall(r"tcp://[0-9.:]+", error)
-    assert len(workers) == 2 and workers[0] != workers[1]  # retried on another worker
-    manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
-    assert {e["recording"]: e["status"] for e in manifest["recordings"]} == {"a": "ok", "b": "failed"}
-    with distributed.Client(scheduler) as client:  # leave the cluster whole for the other tests
-        client.wait_for_workers(2, timeout=180)  # restarting takes seconds, more under load
-
-
 def test_batches_of_one_pipeline_into_two_output_folders_each_land_in_their_own(tmp_path, test_plugins, scheduler):
     path = make_run(tmp_path, names=("a.mkv",), frames=3)
     for out in ("one", "two"):
@@ -168,3 +149,21 @@ def test_a_scheduler_out_of_reach_is_one_clear_error(tmp_path, test_plugins):
     path = make_run(tmp_path)
     with pytest.raises(ExecutorError, match=r"^--scheduler tcp://127.0.0.1:9: cannot reach a Dask scheduler there"):
         run_batch(load_pipeline(path), executor=DaskExecutor("tcp://127.0.0.1:9", connect_timeout_s=0.5))
+
+
+@pytest.mark.e2e
+def test_a_recording_that_kills_its_worker_is_retried_once_on_another_then_failed(tmp_path, test_plugins, scheduler):
+    """(Last in the module: the workers it kills restart while the cluster closes.)"""
+    detector = f"{{use: crashing, at: 2, always: [b], marker_dir: '{tmp_path}'}}"
+    path = make_run(tmp_path, names=("a.mkv", "b.mkv"), text=PIPELINE.replace("{use: threshold, level: 128}", detector))
+    result = run_batch(load_pipeline(path), executor=make_executor("dask", scheduler=scheduler))
+    status = {e["recording"]: e for e in result.entries}
+    assert result.exit_code == 1
+    assert status["a"]["status"] == "ok" and status["a"]["frames_read"] == 8
+    assert status["b"]["status"] == "failed"
+    error = status["b"]["error"]
+    assert error.startswith("executor: the Dask worker died while processing it, in 2 attempts (tcp://127.0.0.1:")
+    workers = re.findall(r"tcp://[0-9.:]+", error)
+    assert len(workers) == 2 and workers[0] != workers[1]  # retried on another worker
+    manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert {e["recording"]: e["status"] for e in manifest["recordings"]} == {"a": "ok", "b": "failed"}
