@@ -4,7 +4,8 @@ recording's length.
 
 Footage and calibration are made as ``fuzzyh-batch demo`` makes them (the paper-site scenario
 rendered to an mp4, calibrated from its rail marks); the stages are those of
-``pipelines/paper-site.yaml`` (hot-spot, region-growing, five estimators) with the CSV writer.
+``pipelines/paper-site.yaml`` (hot-spot, region-growing, five estimators) with the CSV writer
+and without its tracker, as the issue's figure is defined.
 
 - ``pipeline_fps`` / ``plain_fps``: frames per second of one recording of ``--frames`` frames
   in this process with the threaded and with the plain frame loop, interleaved ``--repeat``
@@ -79,7 +80,7 @@ def repeat_video(source: Path, target: Path, times: int, frames: int | None = No
 def pipeline_file(folder: Path, calibration: Path, inputs: list[Path], output: Path) -> Path:
     """pipelines/paper-site.yaml's stages, every calibration pointed at ours, CSV out."""
     data = yaml.safe_load((REPO / "pipelines" / "paper-site.yaml").read_text())
-    data = {k: v for k, v in data.items() if not k.startswith("x-")}
+    data = {k: v for k, v in data.items() if not k.startswith("x-") and k != "tracker"}
     for stage in [data["detector"], data["rails"], *data["estimators"]]:
         if "calibration" in stage:
             stage["calibration"] = str(calibration)

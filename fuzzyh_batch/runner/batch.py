@@ -3,8 +3,9 @@ runs them.
 
 Per recording (:func:`fuzzyh_batch.runner.recording.process_recording`): fresh stage
 instances; frames stream from the reader (memory does not grow with the recording) through
-the frame loop; outputs are written under temporary names and renamed when the recording is
-done. The batch (here) decides what to run (``--resume``), records each recording's entry in
+the frame loop (rails, detector, estimators, the tracker if any, writers); with a tracker, its
+smoothed tracks go to every writer's ``finish`` after the last frame; outputs are written under
+temporary names and renamed when the recording is done. The batch (here) decides what to run (``--resume``), records each recording's entry in
 the manifest as it finishes, and gives the exit code; the executor
 (:mod:`fuzzyh_batch.runner.executors`) decides where recordings run. A recording that cannot be
 opened or breaks mid-way is recorded as failed and the batch goes on.

@@ -1,7 +1,8 @@
 """The frame loop of one recording: every frame through the rail finder, the detector, the
 estimators and the writers, in frame order.
 
-The per-frame work is four steps of :class:`_FrameSteps` (rails, detect, estimate, write).
+The per-frame work is four steps of :class:`_FrameSteps` (rails, detect, estimate, write;
+the tracker, when the pipeline has one, runs with the estimators, in frame order).
 Two loops run the same steps and give the same results byte for byte:
 
 - ``plain``: one thread, one frame through all steps, then the next;
@@ -11,7 +12,8 @@ Two loops run the same steps and give the same results byte for byte:
   onnxruntime inference: work that releases the GIL) thus overlaps the estimators and writers
   of frame i and the rail finder of frame i+1, and decoding overlaps everything. Each stage
   sees every frame in order and from one thread; the detector gets the rails of the previous
-  frame, as in the plain loop. Memory stays bounded by the queues' depth.
+  frame, as in the plain loop; the tracker runs on this thread, in frame order. Memory stays
+  bounded by the queues' depth.
 - ``auto`` (the default): threaded, unless the recordings running at once on this machine
   leave fewer than two cores each (``--jobs 2`` on two cores): then processes already fill the
   cores and threads would only add hand-overs.
@@ -63,6 +65,7 @@ class RecordingStages:
     rails: tuple[StageConfig, Any] | None
     estimators: list[tuple[StageConfig, Any]]
     writers: list[tuple[StageConfig, Any]] = field(default_factory=list)
+    tracker: tuple[StageConfig, Any] | None = None
 
 
 class FrameCounter:
@@ -102,6 +105,7 @@ class _FrameSteps:
         self._detect = detector.detect
         self._last_rails: Rails | None = None  # the latest rails found before this frame
         self._estimators = [(cfg, cfg.name, est.estimate) for cfg, est in stages.estimators]
+        self._tracker = stages.tracker
         self._writers = [(cfg, w.write) for cfg, w in stages.writers]
 
     def rails(self, frame: Frame) -> Rails | None:
@@ -123,6 +127,7 @@ class _FrameSteps:
             raise StageFailure(self._detector_cfg, exc) from exc
 
     def estimate(self, frame: Frame, dets: Detections, rails: Rails | None) -> FrameResult:
+        """Every estimator's distances, on-track flags, and the tracker's ids of the detections."""
         estimates: dict[str, DistanceEstimates] = {}
         for cfg, name, run in self._estimators:
             try:
@@ -140,7 +145,17 @@ class _FrameSteps:
                 on_track = rails.contains(foot[:, 0], foot[:, 1])
             else:
                 on_track = np.zeros(0, dtype=bool)
-        return FrameResult(frame, dets, rails, estimates, on_track)
+        result = FrameResult(frame, dets, rails, estimates, on_track)
+        if self._tracker is not None:
+            cfg, tracker = self._tracker
+            try:
+                ids = np.asarray(tracker.update(result), dtype=np.int64)
+                if ids.shape != (len(dets),):
+                    raise FuzzyhError(f"gave {ids.size} track ids for {len(dets)} detections")
+            except Exception as exc:
+                raise StageFailure(cfg, exc) from exc
+            dets.track_id = ids
+        return result
 
     def write(self, result: FrameResult) -> None:
         for cfg, run in self._writers:

@@ -51,7 +51,10 @@ def process_recording(
         return entry
 
     outputs = AtomicOutputs(pipeline.output, tag=attempt_tag)
-    info = RecordingInfo(ref.id, ref.path, pipeline.name, pipeline.estimator_names)
+    tracker_cfg = pipeline.tracker
+    info = RecordingInfo(
+        ref.id, ref.path, pipeline.name, pipeline.estimator_names, None if tracker_cfg is None else tracker_cfg.name
+    )
     stage: StageConfig = pipeline.reader
     writers: list[tuple[StageConfig, Any]] = []
     source = None
@@ -75,6 +78,11 @@ def process_recording(
         estimators = []
         for stage in pipeline.estimators:
             estimators.append((stage, stage.build()))
+        tracker = None
+        if tracker_cfg is not None:
+            stage = tracker_cfg
+            tracker = (stage, stage.build())
+            tracker[1].open(info)
         for stage in pipeline.writers:
             writers.append((stage, stage.build()))
 
@@ -84,11 +92,19 @@ def process_recording(
             writer.open(info, outputs)
 
         bar = recording_bar(ref.id, getattr(source, "frame_count", None), show_progress)
-        stages = RecordingStages(pipeline.reader, detector, rails, estimators, writers)
+        stages = RecordingStages(pipeline.reader, detector, rails, estimators, writers, tracker)
         run_frames(stages, source, counter, loop)
 
         stage = pipeline.reader
         source.close()
+        if tracker is not None:  # the smoothed tracks, known once the whole recording is seen
+            stage = tracker_cfg
+            tracks = tracker[1].finish()
+            entry["tracks"] = len(tracks)
+            for stage, writer in writers:
+                finish = getattr(writer, "finish", None)
+                if finish is not None:
+                    finish(tracks)
         for stage, writer in writers:
             writer.close()
         entry["outputs"] = [str(p) for p in outputs.commit()]

@@ -19,6 +19,7 @@ from fuzzyh_batch.pipeline import load_pipeline
 from fuzzyh_batch.runner import run_batch
 from fuzzyh_batch.writers.csv_writer import csv_columns
 
+
 def read_rows(path: Path) -> list[dict[str, str]]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))

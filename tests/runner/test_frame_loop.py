@@ -142,18 +142,19 @@ def test_a_reader_breaking_mid_recording_is_raised_after_the_frames_before_it(te
 
 @pytest.mark.e2e
 def test_paper_site_with_its_real_stages_is_byte_identical_in_both_loops(tmp_path):
-    """Hot-spot with its rails hint, region-growing following the rails of the last frame,
-    the five estimators of pipelines/paper-site.yaml, on rendered paper-site footage."""
+    """pipelines/paper-site.yaml's stages on rendered paper-site footage: hot-spot with its
+    rails hint, region-growing following the rails of the last frame, the five estimators and
+    the ground tracker (stateful all)."""
     calibrate(Renderer(load_scenario("paper-site")).marks()).save(tmp_path / "cal.yaml")
     data = yaml.safe_load((Path(__file__).resolve().parents[2] / "pipelines" / "paper-site.yaml").read_text())
     data.pop("x-calibration")
     data.pop("inputs")
     data["reader"] = {"use": "synthetic", "scenario": "paper-site", "duration_s": 0.2}
-    data["detector"] = {"use": "hotspot", "calibration": "cal.yaml", "long_range": {"mode": "rails"}}
-    data["rails"]["calibration"] = "cal.yaml"
-    for est in data["estimators"]:
-        est["calibration"] = "cal.yaml"
+    data["detector"]["long_range"] = {"mode": "rails"}  # the detector uses its rails hint
     data["writers"] = [{"use": "csv"}]
+    for stage in [data[k] for k in ("detector", "rails", "tracker") if data.get(k)] + data["estimators"]:
+        if "calibration" in stage:
+            stage["calibration"] = "cal.yaml"
     (tmp_path / "p.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
     for loop in ("plain", "threaded"):
         assert run_with(loop, tmp_path / "p.yaml", tmp_path / loop).exit_code == 0

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from support_video import write_video
+from support_video import make_video_run
 
 PIPELINE = """
 name: e2e
@@ -24,12 +24,7 @@ CORRUPT_VIDEO = b"\x1aE\xdf\xa3 this is not a video" * 50
 def make_run(tmp_path: Path, names=("a.mkv",), frames=8, text=PIPELINE, corrupt=()) -> Path:
     """Videos ``names`` (and files ``corrupt`` that only look like videos) in tmp_path/videos,
     and the pipeline file ``text`` over them; returns the pipeline file."""
-    videos = tmp_path / "videos"
-    videos.mkdir(exist_ok=True)
-    for name in names:
-        write_video(videos / name, frames=frames, fps=25.0)
+    path = make_video_run(tmp_path, text, names, frames)
     for name in corrupt:
-        (videos / name).write_bytes(CORRUPT_VIDEO)
-    path = tmp_path / "pipeline.yaml"
-    path.write_text(text)
+        (tmp_path / "videos" / name).write_bytes(CORRUPT_VIDEO)
     return path
