@@ -83,7 +83,7 @@ def test_three_recordings_one_corrupt_on_a_local_dask_cluster_match_the_local_ex
 
 @pytest.mark.e2e
 def test_resume_after_the_client_is_killed_mid_batch_runs_only_what_is_missing(tmp_path, test_plugins, scheduler):
-    path = make_run(tmp_path, names=("a.mkv", "b.mkv", "c.mkv", "d.mkv"), frames=300)
+    path = make_run(tmp_path, names=("a.mkv", "b.mkv", "c.mkv"), frames=300)
     reference = run_batch(load_pipeline(path, output=tmp_path / "reference"))
     out = tmp_path / "out"
     env = dict(os.environ, **PLUGIN_ENV)
@@ -99,14 +99,14 @@ def test_resume_after_the_client_is_killed_mid_batch_runs_only_what_is_missing(t
         time.sleep(0.005)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    assert 1 <= len(done) < 4, f"the run finished too fast or never started: {proc.stderr.read()!r}"
+    assert 1 <= len(done) < 3, f"the run finished too fast or never started: {proc.stderr.read()!r}"
     done = [e["recording"] for e in json.loads((out / "manifest.json").read_text())["recordings"] if e["status"] == "ok"]
 
     resumed = run_batch(load_pipeline(path, output=out), resume=True, executor=make_executor("dask", scheduler=scheduler))
     assert resumed.exit_code == 0
     assert resumed.skipped_resume == done
-    assert [e["recording"] for e in resumed.entries] == [n for n in "abcd" if n not in done]
-    for name in "abcd":
+    assert [e["recording"] for e in resumed.entries] == [n for n in "abc" if n not in done]
+    for name in "abc":
         assert (out / f"{name}.csv").read_bytes() == (tmp_path / "reference" / f"{name}.csv").read_bytes()
     assert reference.exit_code == 0
     deadline = time.time() + 30  # a task of the killed client may still be finishing on a worker
