@@ -48,6 +48,23 @@ def visible_fraction(truth) -> np.ndarray:
     return 1.0 - np.minimum(1.0, hidden / area)
 
 
+def match_boxes(truth: np.ndarray, found: np.ndarray, iou: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """The IoU matrix (truth x found) and the (truth, found) index pairs of a greedy
+    one-to-one matching at IoU >= ``iou``, best pairs first."""
+    m = iou_matrix(truth, found) if len(truth) and len(found) else np.zeros((len(truth), len(found)))
+    pairs: list[tuple[int, int]] = []
+    used_t = np.zeros(len(truth), bool)
+    used_f = np.zeros(len(found), bool)
+    for k in np.argsort(-m, axis=None):
+        a, b = np.unravel_index(k, m.shape)
+        if m[a, b] < iou:
+            break
+        if not used_t[a] and not used_f[b]:
+            used_t[a] = used_f[b] = True
+            pairs.append((int(a), int(b)))
+    return m, np.array(pairs, dtype=np.int64).reshape(-1, 2)
+
+
 def score_frames(renderer, detector, frames, *, min_height=8.0, rails_hint=False, iou=0.5) -> Score:
     """Greedy one-to-one matching at IoU >= ``iou`` of the detector's boxes with the truth."""
     score = Score()
@@ -57,15 +74,11 @@ def score_frames(renderer, detector, frames, *, min_height=8.0, rails_hint=False
         tb = np.array([t.box for t in truth], dtype=np.float64).reshape(-1, 4)
         heights = np.array([t.height_px for t in truth])
         scored = visible_fraction(truth) >= MIN_VISIBLE if len(truth) else np.zeros(0, bool)
-        m = iou_matrix(tb, dets.xyxy) if len(tb) and len(dets) else np.zeros((len(tb), len(dets)))
+        m, pairs = match_boxes(tb, dets.xyxy, iou)
         hit_t = np.zeros(len(tb), bool)
         hit_d = np.zeros(len(dets), bool)
-        for k in np.argsort(-m, axis=None):
-            a, b = np.unravel_index(k, m.shape)
-            if m[a, b] < iou:
-                break
-            if not hit_t[a] and not hit_d[b]:
-                hit_t[a] = hit_d[b] = True
+        hit_t[pairs[:, 0]] = True
+        hit_d[pairs[:, 1]] = True
         near_hidden = (m[~scored] > 0).any(axis=0) if (~scored).any() else np.zeros(len(dets), bool)
         big = scored & (heights >= min_height)
         small = scored & (heights < min_height)
@@ -75,3 +88,54 @@ def score_frames(renderer, detector, frames, *, min_height=8.0, rails_hint=False
         score.small_total += int(small.sum())
         score.false += int((~hit_d & ~near_hidden).sum())
     return score
+
+
+@dataclass
+class FootRowErrors:
+    """Foot-row errors (detected box bottom - true box bottom, pixels; + = found lower in the
+    image) of the matched people, with the true heights."""
+
+    error_px: np.ndarray
+    height_px: np.ndarray
+
+    @property
+    def mean(self) -> float:
+        return float(self.error_px.mean()) if len(self.error_px) else float("nan")
+
+    @property
+    def rms(self) -> float:
+        return float(np.sqrt(np.mean(self.error_px**2))) if len(self.error_px) else float("nan")
+
+    @property
+    def count(self) -> int:
+        return len(self.error_px)
+
+    @staticmethod
+    def concatenate(parts) -> "FootRowErrors":
+        parts = list(parts)
+        return FootRowErrors(
+            np.concatenate([p.error_px for p in parts]) if parts else np.zeros(0),
+            np.concatenate([p.height_px for p in parts]) if parts else np.zeros(0),
+        )
+
+
+def foot_row_errors(renderer, detector, frames, *, min_height=8.0, rails_hint=False, iou=0.5) -> FootRowErrors:
+    """The foot-row error of each person at least ``min_height`` pixels tall whose feet are in
+    view (not cut by the image border, not behind a crest, no nearer person's box over its
+    own) and whom the detector finds (IoU >= ``iou``). The truth's bottom edge is the feet's
+    projection with pixel centres at integers, the convention of the detectors' boxes."""
+    errors, heights = [], []
+    for i in frames:
+        truth = renderer.truth(i)
+        if not truth:
+            continue
+        dets = detector.detect(renderer.frame(i), renderer.rails(i) if rails_hint else None)
+        tb = np.array([t.box for t in truth], dtype=np.float64).reshape(-1, 4)
+        clear = visible_fraction(truth) >= 1.0 - 1e-9
+        clear &= np.array([not (t.truncated or t.occluded) and t.height_px >= min_height for t in truth])
+        _, pairs = match_boxes(tb, dets.xyxy, iou)
+        for a, b in pairs:
+            if clear[a]:
+                errors.append(dets.xyxy[b, 3] - tb[a, 3])
+                heights.append(truth[a].height_px)
+    return FootRowErrors(np.array(errors, dtype=np.float64), np.array(heights, dtype=np.float64))

@@ -85,7 +85,7 @@ def test_hotspot_long_range_finds_a_person_too_small_for_the_full_frame():
     plain = HotspotDetector(HotspotParams(**params)).detect(frame, RAILS)
     closer = HotspotDetector(HotspotParams(**params, long_range={"mode": "rails", "scale": 3})).detect(frame, RAILS)
     assert len(plain) == 1
-    np.testing.assert_allclose(plain.xyxy[0], [99.5, 199.5, 104.5, 213.5], atol=0.05)
+    np.testing.assert_allclose(plain.xyxy[0], [99.5, 199.5, 104.5, 213.5], atol=0.1)  # the foot row to a tenth of a pixel in noise
     assert len(closer) == 2
     tiny = closer[int(np.argmax(closer.xyxy[:, 0]))]
     np.testing.assert_allclose([tiny.x1, tiny.y1, tiny.x2, tiny.y2], [317.5, 109.5, 319.5, 114.5], atol=0.35)

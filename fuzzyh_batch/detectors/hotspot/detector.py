@@ -27,6 +27,7 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from fuzzyh_batch.detectors.boxes import to_frame
+from fuzzyh_batch.detectors.hotspot.foot import FootContext, refine_bottoms
 from fuzzyh_batch.detectors.longrange import LongRange, LongRangeParams
 from fuzzyh_batch.detectors.track import MarksFile, TrackProfile, load_track_marks
 from fuzzyh_batch.errors import StageError
@@ -209,13 +210,13 @@ class HotspotDetector:
         # floor scaled alike (a faint textured background then stays out of every blob).
         seed_level = max(offset + p.threshold_sigma * sigma, floor * unit)
         grow_level = max(offset + p.grow_sigma * sigma, floor * unit * p.grow_sigma / p.threshold_sigma)
-        grow = cv2.compare(contrast, _below(grow_level, contrast), cv2.CMP_GT)
+        warm = cv2.compare(contrast, _below(grow_level, contrast), cv2.CMP_GT)
         # Keep only pixels near their local peak (in the unsmoothed contrast, which keeps the
         # valleys): a person must not melt into a warm (but much less warm) ballast bed
         # under their feet, nor into a neighbour a pixel or two away.
         local_peak = cv2.dilate(tophat, kernels.local)
         near_peak = cv2.compare(tophat.astype(np.float32), local_peak.astype(np.float32) * np.float32(p.local_level), cv2.CMP_GE)
-        grow = cv2.bitwise_and(grow, near_peak)
+        grow = cv2.bitwise_and(warm, near_peak)
         if kernels.close is not None:
             grow = cv2.morphologyEx(grow, cv2.MORPH_CLOSE, kernels.close)
         count, labels = cv2.connectedComponentsWithAlgorithm(grow, 8, cv2.CV_32S, cv2.CCL_GRANA)
@@ -233,7 +234,8 @@ class HotspotDetector:
         if found is None:
             return Detections()
         box, area, peak = found
-        return self._select(box, area, (peak - offset) / sigma, origin, scale)
+        feet = FootContext(grey, tophat, warm, labels, candidate, sigma / unit * kernels.smooth)
+        return self._select(box, area, (peak - offset) / sigma, origin, scale, feet)
 
     def _blobs(self, tophat, contrast, grow, labels, candidate, origin, scale):
         """Box, area and peak smoothed contrast of each candidate blob. The box spans the
@@ -278,7 +280,6 @@ class HotspotDetector:
             axis=1,
         ).astype(np.float64)
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
-        box[:, 3] = _subpixel_bottom(tophat, box)
         return box, (ends - starts).astype(np.float64), peak
 
     def _split_side_by_side(self, xs, ys, lab, value):
@@ -376,8 +377,9 @@ class HotspotDetector:
 
         return height
 
-    def _select(self, box, area, peak_sigma, origin, scale) -> Detections:
-        """Shape filters, calibration bound and score; boxes mapped to frame pixels."""
+    def _select(self, box, area, peak_sigma, origin, scale, feet: FootContext) -> Detections:
+        """Shape filters, the foot row to a fraction of a pixel, calibration bound and score;
+        boxes mapped to frame pixels."""
         p = self.params
         w = box[:, 2] - box[:, 0]  # boxes span whole pixels: w, h >= 1
         h = box[:, 3] - box[:, 1]
@@ -385,7 +387,9 @@ class HotspotDetector:
         fill = area / (w * h)
         keep = (h >= p.min_height_px) & (h <= p.max_height_px) & (area >= p.min_area_px)
         keep &= (aspect >= p.min_aspect) & (aspect <= p.max_aspect) & (fill >= p.min_fill)
-        xyxy = to_frame(box[keep], origin, scale)
+        box = box[keep]
+        box[:, 3] = refine_bottoms(feet, box)
+        xyxy = to_frame(box, origin, scale)
         aspect, fill, peak_sigma = aspect[keep], fill[keep], peak_sigma[keep]
         s_contrast = peak_sigma / (peak_sigma + p.threshold_sigma)
         shape_terms = [
@@ -450,37 +454,6 @@ class _Kernels:
 def _odd(n: float) -> int:
     n = max(1, int(round(n)))
     return n if n % 2 else n + 1
-
-
-def _subpixel_bottom(tophat: np.ndarray, box: np.ndarray) -> np.ndarray:
-    """The bottom edge of each box to a fraction of a pixel, where the feet are.
-
-    Per image row, the contrast summed across the box's columns ("mass") is constant over the
-    legs and falls to zero below the feet; a row the feet cover in part holds that part of the
-    mass, and optical blur only moves mass across the edge. So the edge lies below the last
-    fully covered row by the summed mass of the rows under it, in units of a full row:
-    ``bottom = (r_full + 0.5) + sum_{r > r_full} mass(r) / mass_full``, with the background
-    taken two and three rows below the box. Boxes with no falling edge under them (a nearer
-    person goes on below) keep their pixel edge."""
-    h, w = tophat.shape[:2]
-    out = box[:, 3].copy()
-    for i, (x1, y1, x2, y2) in enumerate(box):
-        c0, c1 = int(x1 + 0.5), int(x2 + 0.5)  # columns of the box
-        last = int(y2 - 0.5)  # the box's bottom pixel row
-        top = int(y1 + 0.5)
-        if last - top < 3 or last + 3 >= h:
-            continue
-        rows = tophat[last - 2 : last + 4, c0:c1].astype(np.float64).sum(axis=1)
-        background = min(rows[4], rows[5])  # two and three rows below the box
-        if rows[3] > 0.9 * rows[2] or background > 0.5 * max(rows[1], rows[2]):
-            continue  # no edge under the box: something else (a nearer person) goes on below
-        rows -= background
-        full = max(rows[1], rows[2])  # a row over the legs (the hips above are wider)
-        if full <= 0:
-            continue
-        tail = np.clip(rows[2:5] / full, 0.0, 1.0)  # the box's bottom row and the two below
-        out[i] = (last - 1) + 0.5 + float(tail.sum())
-    return out
 
 
 def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:
