@@ -37,6 +37,17 @@ def warm_scene(seed: int, dtype=np.uint8, count: int = 10):
     return np.clip(img * gain, 0, np.iinfo(dtype).max).astype(dtype), np.array(boxes)
 
 
+def add_person(img, x1, y1, x2, y2, contrast):
+    """A warm person-like blob on pixels [y1:y2, x1:x2]: a body the full width and, over the
+    top sixth, a head 40 % as wide (blobs 16 px and taller must look like a person; a
+    rectangle is a window)."""
+    head = max(1, round((y2 - y1) / 6))
+    half = max(1, round(0.2 * (x2 - x1)))
+    centre = (x1 + x2) // 2
+    img[y1 + head : y2, x1:x2] += contrast
+    img[y1 : y1 + head, centre - half : centre + half] += contrast
+
+
 def assert_all_found(dets, boxes, min_iou=0.5):
     assert len(dets) == len(boxes), (dets.xyxy.round(1), boxes.round(1))
     m = iou_matrix(boxes, dets.xyxy)
@@ -99,7 +110,7 @@ def _blob_image(boxes):
     rng = np.random.default_rng(1)
     img = rng.normal(60, 2, (480, 640))
     for x1, y1, x2, y2 in boxes:
-        img[y1:y2, x1:x2] += 40
+        add_person(img, x1, y1, x2, y2, 40)
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
@@ -107,11 +118,11 @@ def test_people_side_by_side_and_one_behind_the_other_are_split():
     rng = np.random.default_rng(2)
     img = rng.normal(60, 1.5, (480, 640))
     # side by side, one cooler column between them (contrast 40 -> 15)
-    img[100:130, 200:209] += 40
-    img[100:130, 210:219] += 40
-    img[100:130, 209] += 15
+    add_person(img, 200, 100, 209, 130, 40)
+    add_person(img, 210, 100, 219, 130, 40)
+    img[105:130, 209] += 15
     # one behind the other: the far one's feet on the near one's head (which goes with the near one)
-    img[250:270, 300:306] += 40  # far person's body
+    add_person(img, 300, 250, 306, 270, 40)  # far person
     img[270:273, 302:304] += 40  # near person's head
     img[273:274, 302:304] += 40  # neck
     img[274:300, 298:308] += 40  # near person's body
@@ -129,8 +140,8 @@ def test_calibration_cuts_a_blob_too_tall_for_one_person(tmp_path):
     # are as wide as the near one's head and shoulders. Feet at row 300: 35 px per person.
     img = np.random.default_rng(4).normal(60, 1.5, (480, 640))
     img[:150] -= 30  # a cold sky gives the frame its grey range
-    img[248:266, 300:306] += 40  # far person (feet at row 265, 17.5 px expected there)
-    img[266:301, 299:307] += 40  # near person, 35 px tall
+    add_person(img, 300, 248, 306, 266, 40)  # far person (feet at row 265, 17.5 px expected there)
+    img[266:301, 299:307] += 40  # near person, 35 px tall (the far one's legs are as wide as its head)
     image = np.clip(img, 0, 255).astype(np.uint8)
     plain = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, image), None)
     bounded = HotspotDetector(HotspotParams(calibration=_marks_file(tmp_path))).detect(Frame("t", 0, 0, image), None)
@@ -144,7 +155,7 @@ def test_the_foot_row_is_found_to_a_fraction_of_a_pixel():
     # covered, as the feet of a far person cover a row in part.
     img = np.random.default_rng(6).normal(60, 0.5, (480, 640))
     img[:150] -= 30
-    img[220:240, 300:305] += 50
+    add_person(img, 300, 220, 305, 240, 50)
     img[240, 300:305] += 0.8 * 50
     dets = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, img.astype(np.float32)), None)
     assert len(dets) == 1

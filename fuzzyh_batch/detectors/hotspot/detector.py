@@ -28,10 +28,12 @@ from pydantic import Field, model_validator
 
 from fuzzyh_batch.detectors.boxes import to_frame
 from fuzzyh_batch.detectors.hotspot.foot import FootContext, refine_bottoms
+from fuzzyh_batch.detectors.hotspot.levels import COARSE_SMALLEST_PX, LEVEL_FILL, halve, level_count, merge_levels
 from fuzzyh_batch.detectors.longrange import LongRange, LongRangeParams
 from fuzzyh_batch.detectors.track import MarksFile, TrackProfile, load_track_marks
 from fuzzyh_batch.errors import StageError
 from fuzzyh_batch.params import StageParams
+from fuzzyh_batch.readers.palette import OVERLAY_DISTANCE, PALETTE_NAMES, decode_colour
 from fuzzyh_batch.types import Detections, Frame, Rails
 
 CORE_FRACTION = 0.15  # a core holds at least this fraction of the blob's largest core (a head or an arm less)
@@ -48,6 +50,20 @@ HEIGHT_SPREAD = 0.35  # log-normal spread of the height prior (calibration)
 class HotspotParams(StageParams):
     polarity: Literal["white-hot", "black-hot"] = Field(
         "white-hot", description="how warm shows in the image: bright (white-hot) or dark (black-hot), as the readers' normalize.polarity"
+    )
+    palette: Literal["auto", *PALETTE_NAMES] = Field(  # type: ignore[valid-type]
+        "auto",
+        description="colour frames: the false-colour palette they were saved with, decoded back to temperatures "
+        "(auto = the closest known palette, or grey for grey frames)",
+    )
+    palette_stops: list[tuple[int, int, int]] | None = Field(
+        None, min_length=2, description="colour frames: a palette of your own, RGB colours from cold to hot (overrides palette)"
+    )
+    overlay_distance: float = Field(
+        OVERLAY_DISTANCE,
+        ge=0,
+        description="false-colour frames: pixels this far (RGB levels) from every palette colour are text or logos "
+        "drawn over the scene and are filled in from around them (0 = off)",
     )
     use_raw: bool = Field(
         False, description="detect on Frame.raw (e.g. 16-bit counts) when the reader kept it, instead of the normalised image"
@@ -67,6 +83,12 @@ class HotspotParams(StageParams):
         description="a blob's pixels have at least this fraction of the highest contrast within local_px: "
         "keeps a person standing on a warm ballast bed apart from it",
     )
+    coarse_local_level: float = Field(
+        0.2,
+        ge=0,
+        lt=1,
+        description="local_level on the halved images that find large people (their legs may be a third as warm as the face)",
+    )
     threshold_sigma: float = Field(5.0, gt=0, description="seed threshold on the contrast, robust noise sigmas")
     grow_sigma: float = Field(
         2.5,
@@ -79,6 +101,12 @@ class HotspotParams(StageParams):
         ge=0,
         description="least peak contrast of a blob, fraction of the frame's robust grey range (1st to 99th percentile); "
         "rejects faint clutter such as ballast edges (0 = off)",
+    )
+    coarse_min_contrast: float = Field(
+        0.5,
+        ge=0,
+        description="min_contrast on the halved images that find large people: a person near enough to be that "
+        "large is far warmer than the ground, clutter of that size (a ballast bed between near rails) is not",
     )
     min_noise: float = Field(
         0.5, gt=0, description="least noise sigma assumed, grey levels of the image; guards noise-free frames"
@@ -102,11 +130,30 @@ class HotspotParams(StageParams):
         0.5, gt=0, lt=1, description="a blob's box spans its pixels with at least this fraction of its peak contrast"
     )
     min_height_px: float = Field(3.0, ge=1, description="least box height, pixels")
-    max_height_px: float = Field(240.0, gt=0, description="greatest box height, pixels")
+    max_height_px: float = Field(
+        480.0, gt=0, description="greatest box height, frame pixels; people up to this tall are searched for on halved images"
+    )
     min_area_px: int = Field(3, ge=1, description="least blob area, pixels")
-    min_aspect: float = Field(0.7, gt=0, description="least box height / width (people stand upright)")
+    min_aspect: float = Field(1.2, gt=0, description="least box height / width (people stand upright; a lamp is round)")
     max_aspect: float = Field(8.0, gt=0, description="greatest box height / width")
     min_fill: float = Field(0.45, ge=0, le=1, description="least blob area / box area (fraction)")
+    shape_min_px: float = Field(
+        16.0,
+        gt=0,
+        description="blobs at least this tall (pixels of the image searched) are large enough to show a person's "
+        "shape and must also pass large_min_aspect, max_head_width and max_fill",
+    )
+    large_min_aspect: float = Field(
+        1.5, gt=0, description="least height / width of a large blob: lamps, windows and engines are squat, people upright"
+    )
+    max_head_width: float = Field(
+        0.85,
+        gt=0,
+        le=1,
+        description="a large blob's top sixth (a head) is on average at most this fraction as wide as its widest row: "
+        "rejects windows, panels and colour scales, as wide at the top as anywhere",
+    )
+    max_fill: float = Field(0.95, gt=0, le=1, description="greatest blob area / box area of a large blob: a person is no rectangle")
     min_score: float = Field(0.0, ge=0, le=1, description="detections scoring below this are dropped (score in [0, 1])")
     calibration: MarksFile | None = Field(
         None,
@@ -180,15 +227,40 @@ class HotspotDetector:
         def detect_array(array: np.ndarray, origin: tuple[float, float], scale: float) -> Detections:
             return self.detect_array(array, origin, scale, floor)
 
-        full = detect_array(grey, (0.0, 0.0), 1.0)
+        full = self._levels(grey, floor)
         return self.long_range.detect(grey, rails_hint, full, detect_array)
 
+    def _levels(self, grey: np.ndarray, floor: float) -> Detections:
+        """Detections on the frame and its halvings (see levels.py), one per person."""
+        p = self.params
+        coarse_floor = floor * p.coarse_min_contrast / p.min_contrast if p.min_contrast > 0 else 0.0
+        largest = LEVEL_FILL * p.background_height_px
+        count = level_count(p.max_height_px, largest, grey.shape[0], COARSE_SMALLEST_PX)
+        found, image = [], grey
+        for k in range(count):
+            scale = 0.5**k
+            band = (p.min_height_px if k == 0 else COARSE_SMALLEST_PX, min(largest, p.max_height_px * scale))
+            local = p.local_level if k == 0 else p.coarse_local_level
+            found.append(
+                self.detect_array(
+                    image, (0.0, 0.0), scale, floor if k == 0 else coarse_floor, kernel_scale=1.0, band=band, local_level=local, whole_legs=k > 0
+                )
+            )
+            if k + 1 < count:
+                image = halve(image)
+        return merge_levels(found)
+
     def _grey(self, image: np.ndarray, frame: Frame) -> np.ndarray:
+        p = self.params
         if image.ndim == 3:
             if image.shape[2] == 1:
                 image = image[:, :, 0]
             elif image.shape[2] in (3, 4):
-                image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY if image.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
+                if image.shape[2] == 4:
+                    image = cv2.cvtColor(image, cv2.COLOR_BGRA2BGR)
+                if image.dtype == np.uint8:
+                    return decode_colour(image, p.palette, p.palette_stops, p.overlay_distance)  # white-hot by construction
+                image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
             else:
                 raise StageError(f"hotspot: frame {frame.index} of {frame.recording}: unsupported image shape {image.shape}")
         if image.dtype not in (np.uint8, np.uint16, np.float32):
@@ -197,12 +269,28 @@ class HotspotDetector:
             image = cv2.bitwise_not(image) if image.dtype != np.float32 else -image
         return image
 
-    def detect_array(self, grey: np.ndarray, origin: tuple[float, float], scale: float, floor: float = 0.0) -> Detections:
+    def detect_array(
+        self,
+        grey: np.ndarray,
+        origin: tuple[float, float],
+        scale: float,
+        floor: float = 0.0,
+        *,
+        kernel_scale: float | None = None,
+        band: tuple[float, float] | None = None,
+        extent: float | None = None,
+        local_level: float | None = None,
+        whole_legs: bool = False,
+    ) -> Detections:
         """Detections in a grey image that is the crop of the frame at ``origin`` enlarged
         ``scale`` times (see boxes.to_frame), in frame pixels. ``floor`` is the least peak
-        contrast of a blob, grey levels."""
+        contrast of a blob, grey levels. ``kernel_scale`` scales the smoothing and background
+        lines (default ``scale``: an enlarged crop sees the scene as the frame does; 1 on a
+        halved image, whose lines then span twice as much of the scene); ``band`` bounds the
+        box height in pixels of this image (default min_height_px..max_height_px); ``extent``
+        replaces extent_level."""
         p = self.params
-        kernels = self._kernels(scale)
+        kernels = self._kernels(scale if kernel_scale is None else kernel_scale)
         tophat = self._tophat(grey, kernels)
         contrast, unit = self._smoothed(tophat, kernels.smooth)
         sigma, offset = self._noise(contrast, unit)
@@ -215,7 +303,7 @@ class HotspotDetector:
         # valleys): a person must not melt into a warm (but much less warm) ballast bed
         # under their feet, nor into a neighbour a pixel or two away.
         local_peak = cv2.dilate(tophat, kernels.local)
-        near_peak = cv2.compare(tophat.astype(np.float32), local_peak.astype(np.float32) * np.float32(p.local_level), cv2.CMP_GE)
+        near_peak = cv2.compare(tophat.astype(np.float32), local_peak.astype(np.float32) * np.float32(p.local_level if local_level is None else local_level), cv2.CMP_GE)
         grow = cv2.bitwise_and(warm, near_peak)
         if kernels.close is not None:
             grow = cv2.morphologyEx(grow, cv2.MORPH_CLOSE, kernels.close)
@@ -230,14 +318,17 @@ class HotspotDetector:
         seeds = seeds.reshape(-1, 2)
         candidate[labels[seeds[:, 1], seeds[:, 0]]] = True
         candidate[0] = False  # label 0 is the background
-        found = self._blobs(tophat, contrast, grow, labels, candidate, origin, scale)
+        found = self._blobs(
+            tophat, contrast, grow, labels, candidate, origin, scale, p.extent_level if extent is None else extent, whole_legs
+        )
         if found is None:
             return Detections()
-        box, area, peak = found
-        feet = FootContext(grey, tophat, warm, labels, candidate, sigma / unit * kernels.smooth)
-        return self._select(box, area, (peak - offset) / sigma, origin, scale, feet)
+        box, area, peak, head = found
+        feet = FootContext(grey, tophat, labels, candidate, sigma / unit * kernels.smooth)
+        band = (p.min_height_px, p.max_height_px) if band is None else band
+        return self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band)
 
-    def _blobs(self, tophat, contrast, grow, labels, candidate, origin, scale):
+    def _blobs(self, tophat, contrast, grow, labels, candidate, origin, scale, extent, whole_legs=False):
         """Box, area and peak smoothed contrast of each candidate blob. The box spans the
         blob's pixels whose contrast in the unsmoothed image reaches ``extent_level`` of the
         blob's peak: the smoothing and the low grow threshold would otherwise widen small
@@ -259,7 +350,7 @@ class HotspotDetector:
         np.maximum.at(peak, lab, smoothed)
         raw_peak = np.full(count, -np.inf, dtype=np.float32)
         np.maximum.at(raw_peak, lab, raw)
-        inside = raw >= self.params.extent_level * raw_peak[lab]
+        inside = raw >= extent * raw_peak[lab]
         xs, ys, lab = xs[inside], ys[inside], lab[inside]
         # Per-blob min/max of x and y at once: sort by label, reduce over each run (every
         # candidate keeps at least its raw peak pixel, so there is one run per candidate).
@@ -279,8 +370,10 @@ class HotspotDetector:
             ],
             axis=1,
         ).astype(np.float64)
+        if whole_legs:
+            box[:, 3] = _down_the_legs(box, labels, labels[ys[starts], xs[starts]])
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
-        return box, (ends - starts).astype(np.float64), peak
+        return box, (ends - starts).astype(np.float64), peak, _head_width(xs, ys, starts, ends)
 
     def _split_side_by_side(self, xs, ys, lab, value):
         """Labels that split blobs holding several people side by side. The cores of a blob
@@ -377,16 +470,18 @@ class HotspotDetector:
 
         return height
 
-    def _select(self, box, area, peak_sigma, origin, scale, feet: FootContext) -> Detections:
-        """Shape filters, the foot row to a fraction of a pixel, calibration bound and score;
-        boxes mapped to frame pixels."""
+    def _select(self, box, area, peak_sigma, head, origin, scale, feet: FootContext, band) -> Detections:
+        """Shape filters (heights within ``band``, pixels of the image searched), the foot row
+        to a fraction of a pixel, calibration bound and score; boxes mapped to frame pixels."""
         p = self.params
         w = box[:, 2] - box[:, 0]  # boxes span whole pixels: w, h >= 1
         h = box[:, 3] - box[:, 1]
         aspect = h / w
         fill = area / (w * h)
-        keep = (h >= p.min_height_px) & (h <= p.max_height_px) & (area >= p.min_area_px)
+        keep = (h >= band[0]) & (h <= band[1]) & (area >= p.min_area_px)
         keep &= (aspect >= p.min_aspect) & (aspect <= p.max_aspect) & (fill >= p.min_fill)
+        large = h >= p.shape_min_px
+        keep &= ~large | ((aspect >= p.large_min_aspect) & (head <= p.max_head_width) & (fill <= p.max_fill))
         box = box[keep]
         box[:, 3] = refine_bottoms(feet, box)
         xyxy = to_frame(box, origin, scale)
@@ -456,6 +551,34 @@ def _odd(n: float) -> int:
     return n if n % 2 else n + 1
 
 
+def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Per blob (pixel runs ``starts:ends``), the mean pixels per row of its top sixth over
+    the most in any row: about a third for a person's head, 1 for a rectangle."""
+    run = np.repeat(np.arange(len(starts)), ends - starts)
+    top = np.minimum.reduceat(ys, starts)
+    height = np.maximum.reduceat(ys, starts) - top + 1
+    row = ys - top[run]
+    tall = int(height.max())
+    counts = np.bincount(run * tall + row, minlength=len(starts) * tall).reshape(len(starts), tall)
+    in_top = np.arange(tall)[None, :] < np.maximum(1, np.round(height / 6.0))[:, None]
+    return (counts * in_top).sum(axis=1) / in_top.sum(axis=1) / np.maximum(counts.max(axis=1), 1)
+
+
+def _down_the_legs(box: np.ndarray, labels: np.ndarray, component: np.ndarray) -> np.ndarray:
+    """The bottom pixel row of each box taken down through the rows below it that hold pixels
+    of the same blob within the box's columns: a near person's legs and feet are far cooler
+    than the face and fall below the extent level, but they are where the distance is
+    measured."""
+    bottom = box[:, 3].copy()
+    h = labels.shape[0]
+    for i, (x1, _, x2, y2) in enumerate(box.astype(int)):
+        row = y2 + 1
+        while row < h and (labels[row, x1 : x2 + 1] == component[i]).any():
+            row += 1
+        bottom[i] = row - 1
+    return bottom
+
+
 def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:
     """Group index (0, 1, ...) of each core; cores whose column spans overlap by more than
     half of the narrower one share a group (transitively)."""
@@ -497,7 +620,7 @@ def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person
             return [(xs, ys)]
         r = h - int(round(expected))
         near = ys >= y0 + r
-        if r < 2 or expected < UPRIGHT * (int(xs[near].max()) - int(xs[near].min()) + 1):
+        if r < 2 or not near.any() or expected < UPRIGHT * (int(xs[near].max()) - int(xs[near].min()) + 1):
             return [(xs, ys)]  # what would be the near person is not upright: not two people
     upper = ys < y0 + r  # the narrow row (the near person's neck) goes with the near person
     return _split_rows(xs[upper], ys[upper], ratio, depth - 1, person_height, too_tall) + _split_rows(

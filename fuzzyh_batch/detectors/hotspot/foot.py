@@ -34,7 +34,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 ROWS_ABOVE = 1  # r0 = last - ROWS_ABOVE: the last row taken as fully covered
@@ -44,7 +43,7 @@ BACKGROUND_ROWS = 4  # rows below the window the background is fitted on
 SIDE_COLUMNS = 4  # columns either side of the box the row terms come from
 SIDE_GAP = 1  # columns between the box and those (blur of the body)
 RISE_SIGMAS = 3.0  # a background row this many noise sigmas above the rows before it is another object
-POLISH_ROUNDS = 3
+POLISH_ROUNDS = 2
 
 
 @dataclass(frozen=True)
@@ -53,7 +52,6 @@ class FootContext:
 
     grey: np.ndarray  # the image searched
     contrast: np.ndarray  # unsmoothed contrast above the background (the detector's top-hat)
-    warm: np.ndarray  # uint8 mask of the pixels above the grow threshold (before the local-peak test)
     labels: np.ndarray  # the detector's blob labels
     candidate: np.ndarray  # per label: the blob holds a seed (a warm object, not background clutter)
     noise_px: float  # noise sigma of one pixel of ``contrast``, grey levels
@@ -62,83 +60,96 @@ class FootContext:
 def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     """The bottom edge of each box (pixel-edge coordinates, pixel centres at integers) to a
     fraction of a pixel; boxes whose feet cannot be measured (too short, at the image border,
-    something as warm right under them) keep their edge."""
+    something as warm right under them) keep their edge. All boxes at once: one patch of
+    rows x columns around each box's feet, padded to the widest."""
     out = box[:, 3].astype(np.float64).copy()
-    for i, (x1, y1, x2, y2) in enumerate(box):
-        bottom = _refine(ctx, int(x1 + 0.5), int(x2 + 0.5), int(y1 + 0.5), int(y2 - 0.5))
-        if bottom is not None:
-            out[i] = bottom
+    if len(box) == 0:
+        return out
+    h, w = ctx.grey.shape[:2]
+    c0 = (box[:, 0] + 0.5).astype(int)
+    c1 = (box[:, 2] + 0.5).astype(int)  # box columns c0 .. c1 - 1
+    top = (box[:, 1] + 0.5).astype(int)
+    last = (box[:, 3] - 0.5).astype(int)
+    r0 = last - ROWS_ABOVE
+    full_rows = np.clip(np.floor(0.4 * (last - top + 1)).astype(int) - 2, 1, FULL_ROWS)  # legs: the lower 0.44 of a person
+    fits = (r0 - full_rows + 1 > top) & (last + ROWS_BELOW + BACKGROUND_ROWS < h) & (c1 > c0)
+    if not fits.any():
+        return out
+    idx = np.flatnonzero(fits)
+    c0, c1, r0, full_rows = c0[idx], c1[idx], r0[idx], full_rows[idx]
+    n = len(idx)
+
+    # Patch rows j = 0 .. R-1 are image rows r0 - FULL_ROWS + 1 + j: the full rows end at
+    # j = FULL_ROWS - 1 (r0), the window follows, then the background rows.
+    first_bg = FULL_ROWS + ROWS_ABOVE + ROWS_BELOW
+    rows_n = first_bg + BACKGROUND_ROWS
+    j = np.arange(rows_n)
+    rows = r0[:, None] - FULL_ROWS + 1 + j[None, :]
+    row_ok = j[None, :] >= FULL_ROWS - full_rows[:, None]
+    width = c1 - c0 + 2 * (SIDE_GAP + SIDE_COLUMNS)
+    k = np.arange(int(width.max()))
+    cols = c0[:, None] - SIDE_GAP - SIDE_COLUMNS + k[None, :]
+    col_ok = (k[None, :] < width[:, None]) & (cols >= 0) & (cols < w)
+    in_box = (k[None, :] >= SIDE_GAP + SIDE_COLUMNS) & (k[None, :] < SIDE_GAP + SIDE_COLUMNS + (c1 - c0)[:, None])
+    side = col_ok & ((k[None, :] < SIDE_COLUMNS) | (k[None, :] >= SIDE_COLUMNS + 2 * SIDE_GAP + (c1 - c0)[:, None]))
+    rr = np.clip(rows, 0, h - 1)[:, :, None]
+    cc = np.clip(cols, 0, w - 1)[:, None, :]
+    grey = ctx.grey[rr, cc].astype(np.float64)  # n x R x W
+    contrast = np.where(in_box[:, None, :], ctx.contrast[rr, cc].astype(np.float64), 0.0)
+    labels = ctx.labels[rr, cc]
+
+    # The legs: the box's columns at least half as warm as the warmest in row r0.
+    reference = contrast[:, FULL_ROWS - 1, :]
+    legs = in_box & (reference >= 0.5 * reference.max(axis=1, keepdims=True)) & (reference > 0)
+    # Rows below the window are background down to where a nearer warm object begins.
+    below = (contrast[:, first_bg:, :] * legs[:, None, :]).sum(axis=2)
+    rise = RISE_SIGMAS * ctx.noise_px * np.sqrt(legs.sum(axis=1))
+    running_min = np.minimum.accumulate(below, axis=1)
+    rising = np.zeros(below.shape, dtype=bool)
+    rising[:, 1:] = below[:, 1:] > running_min[:, :-1] + rise[:, None]
+    background_row = np.zeros((n, rows_n), dtype=bool)
+    background_row[:, first_bg:] = ~np.logical_or.accumulate(rising, axis=1)
+    # Pixels of another detected blob (a nearer person just below) are neither background nor feet.
+    own = labels[np.arange(n), FULL_ROWS - 1, np.argmax(reference, axis=1)]
+    other = _dilated(ctx.candidate[labels] & (labels != own[:, None, None]))  # and its blurred rim
+
+    valid = row_ok[:, :, None] & col_ok[:, None, :]
+    known = valid & (background_row[:, :, None] | side[:, None, :]) & ~other
+    leg_known = (known[:, first_bg:, :].any(axis=1) | ~legs).all(axis=1)
+    row_term, col_term = _median_polish(grey, known)
+    foreground = np.where(other | ~valid, 0.0, grey - row_term[:, :, None] - col_term[:, None, :])
+    full_row = row_ok & (j[None, :] < FULL_ROWS)
+    weights = np.clip((foreground * full_row[:, :, None]).sum(axis=1) / full_row.sum(axis=1)[:, None], 0.0, None) * legs
+    total = weights.sum(axis=1)
+    mass = (foreground * weights[:, None, :]).sum(axis=2) / np.maximum(total, 1e-12)[:, None]
+    full = (mass * full_row).sum(axis=1) / full_row.sum(axis=1)
+    tail = mass[:, FULL_ROWS:first_bg].sum(axis=1)
+    # No falling edge under the box: something else goes on below (a nearer person).
+    ok = leg_known & (total > 0) & (full > 0) & (mass[:, first_bg - 1] <= 0.5 * full)
+    out[idx[ok]] = r0[ok] + 0.5 + tail[ok] / full[ok]
     return out
 
 
-def _refine(ctx: FootContext, c0: int, c1: int, top: int, last: int) -> float | None:
-    h, w = ctx.grey.shape[:2]
-    r0 = last - ROWS_ABOVE
-    full_rows = int(max(1, min(FULL_ROWS, np.floor(0.4 * (last - top + 1)) - 2)))  # legs: the lower 0.44 of a person
-    ra, rb = r0 - full_rows + 1, last + ROWS_BELOW + BACKGROUND_ROWS + 1
-    ca, cb = max(0, c0 - SIDE_GAP - SIDE_COLUMNS), min(w, c1 + SIDE_GAP + SIDE_COLUMNS)
-    if ra <= top or rb > h or c1 <= c0:
-        return None
-    first_bg = full_rows + ROWS_ABOVE + ROWS_BELOW  # patch row of the first background row
-    contrast = ctx.contrast[ra:rb, c0:c1].astype(np.float64)
-    reference = contrast[full_rows - 1]
-    legs = reference >= 0.5 * reference.max()
-    # Rows below the window are background down to where a nearer warm object begins.
-    below = contrast[first_bg:, legs].sum(axis=1)
-    rise = RISE_SIGMAS * ctx.noise_px * np.sqrt(legs.sum())
-    running_min = np.minimum.accumulate(below)
-    starts = np.flatnonzero(below[1:] > running_min[:-1] + rise)
-    background_rows = int(starts[0]) + 1 if len(starts) else len(below)
-
-    patch = ctx.grey[ra:rb, ca:cb].astype(np.float64)
-    objects = ctx.candidate[ctx.labels[ra:rb, ca:cb]]
-    other = _other_objects(ctx.warm[ra:rb, ca:cb], objects, full_rows + ROWS_ABOVE, c0 - ca, c1 - ca)
-    cols = np.arange(ca, cb)
-    side = (cols < c0 - SIDE_GAP) | (cols >= c1 + SIDE_GAP)
-    known = np.zeros(patch.shape, dtype=bool)
-    known[first_bg : first_bg + background_rows] = True
-    known[:, side] = True
-    known &= ~other
-    leg_cols = np.zeros(len(cols), dtype=bool)
-    leg_cols[c0 - ca : c1 - ca] = legs
-    if not known[first_bg:, leg_cols].any(axis=0).all():
-        return None  # a leg column without any background below it
-    row_term, col_term = _median_polish(patch, known)
-    foreground = patch - row_term[:, None] - col_term[None, :]
-    foreground[other] = 0.0  # another object's pixels are not these feet
-    legs_fg = foreground[:, leg_cols]
-    weights = np.clip(legs_fg[:full_rows].mean(axis=0), 0.0, None)
-    if weights.sum() <= 0:
-        return None
-    mass = legs_fg @ (weights / weights.sum())
-    full = mass[:full_rows].mean()
-    if full <= 0 or mass[first_bg - 1] > 0.5 * full:
-        return None  # no falling edge under the box: something else goes on below
-    return r0 + 0.5 + float(mass[full_rows:first_bg].sum() / full)
-
-
-def _other_objects(warm: np.ndarray, objects: np.ndarray, own_rows: int, c0: int, c1: int) -> np.ndarray:
-    """Warm pixels of the patch that belong to another object: connected parts of the warm
-    mask that touch a detected blob (``objects``) but not the person's own legs (the first
-    ``own_rows`` rows of the box's columns). Warm background (a ballast bed) is no object."""
-    if not objects.any():
-        return np.zeros(warm.shape, dtype=bool)
-    count, parts = cv2.connectedComponents(warm, connectivity=8)
-    is_object = np.zeros(count, dtype=bool)
-    is_object[parts[objects]] = True
-    is_object[parts[:own_rows, c0:c1]] = False
-    is_object[0] = False
-    return is_object[parts]
+def _dilated(mask: np.ndarray) -> np.ndarray:
+    """Each patch's mask (patches x rows x columns) grown by one pixel in the 8 directions."""
+    padded = np.pad(mask, ((0, 0), (1, 1), (1, 1)))
+    out = np.zeros_like(mask)
+    rows, cols = mask.shape[1:]
+    for dy in range(3):
+        for dx in range(3):
+            out |= padded[:, dy : dy + rows, dx : dx + cols]
+    return out
 
 
 def _median_polish(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Row and column terms a_r + b_c fitted to the known entries by Tukey's median polish
-    (robust to a rail or a stray warm pixel among them)."""
-    rows = np.zeros(values.shape[0])
-    cols = np.zeros(values.shape[1])
+    """Row and column terms a_r + b_c of each patch (values: patches x rows x columns) fitted
+    to its known entries by Tukey's median polish (robust to a rail or a stray warm pixel
+    among them)."""
+    rows = np.zeros(values.shape[:2])
+    cols = np.zeros((values.shape[0], values.shape[2]))
     for _ in range(POLISH_ROUNDS):
-        cols += _masked_median(values - rows[:, None] - cols[None, :], known, axis=0)
-        rows += _masked_median(values - rows[:, None] - cols[None, :], known, axis=1)
+        cols += _masked_median(values - rows[:, :, None] - cols[:, None, :], known, axis=1)
+        rows += _masked_median(values - rows[:, :, None] - cols[:, None, :], known, axis=2)
     return rows, cols
 
 
@@ -146,9 +157,8 @@ def _masked_median(values: np.ndarray, mask: np.ndarray, axis: int) -> np.ndarra
     """Median along ``axis`` of the entries where ``mask`` is set; 0 where none is."""
     data = np.where(mask, values, np.inf)
     data.sort(axis=axis)
-    n = mask.sum(axis=axis)
-    lo = np.maximum(n - 1, 0) // 2
-    hi = n // 2
-    take = lambda k: np.take_along_axis(data, np.expand_dims(k, axis), axis=axis).squeeze(axis)  # noqa: E731
-    med = 0.5 * (take(lo) + take(np.minimum(hi, data.shape[axis] - 1)))
-    return np.where(n > 0, med, 0.0)
+    n = np.count_nonzero(mask, axis=axis)
+    lo = np.expand_dims(np.maximum(n - 1, 0) // 2, axis)
+    hi = np.expand_dims(np.minimum(n // 2, data.shape[axis] - 1), axis)
+    med = 0.5 * (np.take_along_axis(data, lo, axis) + np.take_along_axis(data, hi, axis))
+    return np.where(n > 0, np.squeeze(med, axis), 0.0)
