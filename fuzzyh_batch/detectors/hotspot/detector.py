@@ -40,6 +40,7 @@ CORE_FRACTION = 0.15  # a core holds at least this fraction of the blob's larges
 UPRIGHT = 1.5  # least height / width of a person cut from a blob by the calibration
 MIN_SPLIT_AREA = 16  # blobs smaller than this (pixels) hold one person at most
 MAX_PARTS = 16  # most people one blob is split into
+PAIR_WIDTH = 0.45  # least width / height of a blob holding people side by side (one person is about 0.3)
 NOISE_SAMPLE_STEP = 4  # estimate the noise on every 4th row and column: 16x fewer pixels
 RANGE_SAMPLE_STEP = 8  # the grey range from every 8th row and column (4800 pixels of 640x480)
 TYPICAL_ASPECT = 2.5  # height / width of a standing person
@@ -241,13 +242,16 @@ class HotspotDetector:
             scale = 0.5**k
             band = (p.min_height_px if k == 0 else COARSE_SMALLEST_PX, min(largest, p.max_height_px * scale))
             local = p.local_level if k == 0 else p.coarse_local_level
-            found.append(
-                self.detect_array(
-                    image, (0.0, 0.0), scale, floor if k == 0 else coarse_floor, kernel_scale=1.0, band=band, local_level=local, whole_legs=k > 0
-                )
+            dets, tallest = self._search(
+                image, (0.0, 0.0), scale, floor if k == 0 else coarse_floor, 1.0, band, None, local, k > 0
             )
-            if k + 1 < count:
-                image = halve(image)
+            found.append(dets)
+            # The next level takes people from COARSE_SMALLEST_PX of its pixels, twice as many
+            # of this one's; such a person leaves a blob at least that tall here (its torso and
+            # legs if not the whole of it). Without one, there is nothing to look for there.
+            if k + 1 == count or tallest < 2 * COARSE_SMALLEST_PX:
+                break
+            image = halve(image)
         return merge_levels(found)
 
     def _grey(self, image: np.ndarray, frame: Frame) -> np.ndarray:
@@ -289,6 +293,10 @@ class HotspotDetector:
         halved image, whose lines then span twice as much of the scene); ``band`` bounds the
         box height in pixels of this image (default min_height_px..max_height_px); ``extent``
         replaces extent_level."""
+        return self._search(grey, origin, scale, floor, kernel_scale, band, extent, local_level, whole_legs)[0]
+
+    def _search(self, grey, origin, scale, floor, kernel_scale, band, extent, local_level, whole_legs) -> tuple[Detections, float]:
+        """detect_array's work; also the height of the tallest candidate blob (pixels of ``grey``)."""
         p = self.params
         kernels = self._kernels(scale if kernel_scale is None else kernel_scale)
         tophat = self._tophat(grey, kernels)
@@ -309,11 +317,11 @@ class HotspotDetector:
             grow = cv2.morphologyEx(grow, cv2.MORPH_CLOSE, kernels.close)
         count, labels = cv2.connectedComponentsWithAlgorithm(grow, 8, cv2.CV_32S, cv2.CCL_GRANA)
         if count <= 1:
-            return Detections()
+            return Detections(), 0.0
         # A blob is a candidate when it holds a seed pixel (few of them: cheap to look up).
         seeds = cv2.findNonZero(cv2.compare(contrast, _below(seed_level, contrast), cv2.CMP_GT))
         if seeds is None:
-            return Detections()
+            return Detections(), 0.0
         candidate = np.zeros(count, dtype=bool)
         seeds = seeds.reshape(-1, 2)
         candidate[labels[seeds[:, 1], seeds[:, 0]]] = True
@@ -322,11 +330,12 @@ class HotspotDetector:
             tophat, contrast, grow, labels, candidate, origin, scale, p.extent_level if extent is None else extent, whole_legs
         )
         if found is None:
-            return Detections()
+            return Detections(), 0.0
         box, area, peak, head = found
         feet = FootContext(grey, tophat, labels, candidate, sigma / unit * kernels.smooth)
         band = (p.min_height_px, p.max_height_px) if band is None else band
-        return self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band)
+        tallest = float((box[:, 3] - box[:, 1]).max()) if len(box) else 0.0
+        return self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band), tallest
 
     def _blobs(self, tophat, contrast, grow, labels, candidate, origin, scale, extent, whole_legs=False):
         """Box, area and peak smoothed contrast of each candidate blob. The box spans the
@@ -388,7 +397,11 @@ class HotspotDetector:
         starts = np.flatnonzero(np.r_[True, sorted_lab[1:] != sorted_lab[:-1]])
         ends = np.r_[starts[1:], len(lab)]
         new = lab.astype(np.int64) * MAX_PARTS
-        for i in np.flatnonzero(ends - starts >= MIN_SPLIT_AREA):
+        sx, sy = xs[order], ys[order]
+        width = np.maximum.reduceat(sx, starts) - np.minimum.reduceat(sx, starts) + 1
+        height = np.maximum.reduceat(sy, starts) - np.minimum.reduceat(sy, starts) + 1
+        # Two upright people side by side make a blob at least about half as wide as tall.
+        for i in np.flatnonzero((ends - starts >= MIN_SPLIT_AREA) & (width >= PAIR_WIDTH * height)):
             idx = order[starts[i] : ends[i]]
             px, py, val = xs[idx], ys[idx], value[idx]
             x0, y0 = int(px.min()), int(py.min())

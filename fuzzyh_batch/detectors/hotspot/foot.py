@@ -43,7 +43,7 @@ BACKGROUND_ROWS = 4  # rows below the window the background is fitted on
 SIDE_COLUMNS = 4  # columns either side of the box the row terms come from
 SIDE_GAP = 1  # columns between the box and those (blur of the body)
 RISE_SIGMAS = 3.0  # a background row this many noise sigmas above the rows before it is another object
-POLISH_ROUNDS = 2
+POLISH_ROUNDS = 1
 
 
 @dataclass(frozen=True)
@@ -111,7 +111,9 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     background_row[:, first_bg:] = ~np.logical_or.accumulate(rising, axis=1)
     # Pixels of another detected blob (a nearer person just below) are neither background nor feet.
     own = labels[np.arange(n), FULL_ROWS - 1, np.argmax(reference, axis=1)]
-    other = _dilated(ctx.candidate[labels] & (labels != own[:, None, None]))  # and its blurred rim
+    other = ctx.candidate[labels] & (labels != own[:, None, None])
+    if other.any():
+        other = _dilated(other)  # and its blurred rim
 
     valid = row_ok[:, :, None] & col_ok[:, None, :]
     known = valid & (background_row[:, :, None] | side[:, None, :]) & ~other
