@@ -139,3 +139,34 @@ def foot_row_errors(renderer, detector, frames, *, min_height=8.0, rails_hint=Fa
                 errors.append(dets.xyxy[b, 3] - tb[a, 3])
                 heights.append(truth[a].height_px)
     return FootRowErrors(np.array(errors, dtype=np.float64), np.array(heights, dtype=np.float64))
+
+
+@dataclass
+class PhotoScore:
+    """Detections against hand-labelled people in one image (see score_labelled)."""
+
+    found: int  # required people matched at IoU >= 0.5
+    required: int  # people labelled at least half visible
+    false: int  # detections on no person (fragments of a required person count as false)
+
+
+def score_labelled(truth: np.ndarray, required: np.ndarray, found: np.ndarray, iou: float = 0.5) -> PhotoScore:
+    """Score boxes against labelled people. ``truth`` (N x 4) are the people's visible boxes,
+    ``required`` which of them must be found (at least half visible). One-to-one greedy
+    matching at IoU >= ``iou``; a detection that matches no one is false unless at least half
+    of it lies on a person who need not be found (a partly hidden person is an ignore region,
+    as in CityPersons); a second box on a required person (a fragment) is false."""
+    _, pairs = match_boxes(truth, found, iou)
+    matched = np.zeros(len(found), dtype=bool)
+    matched[pairs[:, 1]] = True
+    hit = np.zeros(len(truth), dtype=bool)
+    hit[pairs[:, 0]] = True
+    optional = ~np.asarray(required, dtype=bool)
+    if len(found) and optional.any():
+        iw = np.clip(np.minimum(found[:, None, 2], truth[None, optional, 2]) - np.maximum(found[:, None, 0], truth[None, optional, 0]), 0, None)
+        ih = np.clip(np.minimum(found[:, None, 3], truth[None, optional, 3]) - np.maximum(found[:, None, 1], truth[None, optional, 1]), 0, None)
+        area = np.maximum((found[:, 2] - found[:, 0]) * (found[:, 3] - found[:, 1]), 1e-9)
+        ignored = (iw * ih / area[:, None] >= 0.5).any(axis=1)
+    else:
+        ignored = np.zeros(len(found), dtype=bool)
+    return PhotoScore(int((hit & ~optional).sum()), int((~optional).sum()), int((~matched & ~ignored).sum()))

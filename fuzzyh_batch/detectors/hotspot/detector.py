@@ -40,7 +40,6 @@ CORE_FRACTION = 0.15  # a core holds at least this fraction of the blob's larges
 UPRIGHT = 1.5  # least height / width of a person cut from a blob by the calibration
 MIN_SPLIT_AREA = 16  # blobs smaller than this (pixels) hold one person at most
 MAX_PARTS = 16  # most people one blob is split into
-PAIR_WIDTH = 0.45  # least width / height of a blob holding people side by side (one person is about 0.3)
 NOISE_SAMPLE_STEP = 4  # estimate the noise on every 4th row and column: 16x fewer pixels
 RANGE_SAMPLE_STEP = 8  # the grey range from every 8th row and column (4800 pixels of 640x480)
 TYPICAL_ASPECT = 2.5  # height / width of a standing person
@@ -141,11 +140,15 @@ class HotspotParams(StageParams):
     shape_min_px: float = Field(
         16.0,
         gt=0,
-        description="blobs at least this tall (pixels of the image searched) are large enough to show a person's "
-        "shape and must also pass large_min_aspect, max_head_width and max_fill",
+        description="blobs at least this tall (pixels of the image searched; on the halved images every blob) are "
+        "large enough to show a person's shape and must also pass large_min_aspect, large_max_aspect, "
+        "max_head_width and max_fill",
     )
     large_min_aspect: float = Field(
         1.5, gt=0, description="least height / width of a large blob: lamps, windows and engines are squat, people upright"
+    )
+    large_max_aspect: float = Field(
+        6.0, gt=0, description="greatest height / width of a large blob: posts, pipes and colour scales are thinner than people"
     )
     max_head_width: float = Field(
         0.85,
@@ -243,7 +246,7 @@ class HotspotDetector:
             band = (p.min_height_px if k == 0 else COARSE_SMALLEST_PX, min(largest, p.max_height_px * scale))
             local = p.local_level if k == 0 else p.coarse_local_level
             dets, tallest = self._search(
-                image, (0.0, 0.0), scale, floor if k == 0 else coarse_floor, 1.0, band, None, local, k > 0
+                image, (0.0, 0.0), scale, floor, 1.0, band, None, local, k > 0, None if k == 0 else coarse_floor
             )
             found.append(dets)
             # The next level takes people from COARSE_SMALLEST_PX of its pixels, twice as many
@@ -284,7 +287,7 @@ class HotspotDetector:
         band: tuple[float, float] | None = None,
         extent: float | None = None,
         local_level: float | None = None,
-        whole_legs: bool = False,
+        coarse: bool = False,
     ) -> Detections:
         """Detections in a grey image that is the crop of the frame at ``origin`` enlarged
         ``scale`` times (see boxes.to_frame), in frame pixels. ``floor`` is the least peak
@@ -293,10 +296,14 @@ class HotspotDetector:
         halved image, whose lines then span twice as much of the scene); ``band`` bounds the
         box height in pixels of this image (default min_height_px..max_height_px); ``extent``
         replaces extent_level."""
-        return self._search(grey, origin, scale, floor, kernel_scale, band, extent, local_level, whole_legs)[0]
+        return self._search(grey, origin, scale, floor, kernel_scale, band, extent, local_level, coarse)[0]
 
-    def _search(self, grey, origin, scale, floor, kernel_scale, band, extent, local_level, whole_legs) -> tuple[Detections, float]:
-        """detect_array's work; also the height of the tallest candidate blob (pixels of ``grey``)."""
+    def _search(
+        self, grey, origin, scale, floor, kernel_scale, band, extent, local_level, coarse, seed_floor=None
+    ) -> tuple[Detections, float]:
+        """detect_array's work; also the height of the tallest candidate blob (pixels of
+        ``grey``). ``seed_floor`` (default ``floor``) raises only the peak a blob needs, not
+        the level it grows down to (a large person's legs are cooler than the face)."""
         p = self.params
         kernels = self._kernels(scale if kernel_scale is None else kernel_scale)
         tophat = self._tophat(grey, kernels)
@@ -304,7 +311,7 @@ class HotspotDetector:
         sigma, offset = self._noise(contrast, unit)
         # Seeds need threshold_sigma and the contrast floor; growing needs grow_sigma and the
         # floor scaled alike (a faint textured background then stays out of every blob).
-        seed_level = max(offset + p.threshold_sigma * sigma, floor * unit)
+        seed_level = max(offset + p.threshold_sigma * sigma, (floor if seed_floor is None else seed_floor) * unit)
         grow_level = max(offset + p.grow_sigma * sigma, floor * unit * p.grow_sigma / p.threshold_sigma)
         warm = cv2.compare(contrast, _below(grow_level, contrast), cv2.CMP_GT)
         # Keep only pixels near their local peak (in the unsmoothed contrast, which keeps the
@@ -327,7 +334,7 @@ class HotspotDetector:
         candidate[labels[seeds[:, 1], seeds[:, 0]]] = True
         candidate[0] = False  # label 0 is the background
         found = self._blobs(
-            tophat, contrast, grow, labels, candidate, origin, scale, p.extent_level if extent is None else extent, whole_legs
+            tophat, contrast, grow, labels, candidate, origin, scale, p.extent_level if extent is None else extent, coarse
         )
         if found is None:
             return Detections(), 0.0
@@ -335,9 +342,9 @@ class HotspotDetector:
         feet = FootContext(grey, tophat, labels, candidate, sigma / unit * kernels.smooth)
         band = (p.min_height_px, p.max_height_px) if band is None else band
         tallest = float((box[:, 3] - box[:, 1]).max()) if len(box) else 0.0
-        return self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band), tallest
+        return self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band, coarse), tallest
 
-    def _blobs(self, tophat, contrast, grow, labels, candidate, origin, scale, extent, whole_legs=False):
+    def _blobs(self, tophat, contrast, grow, labels, candidate, origin, scale, extent, coarse=False):
         """Box, area and peak smoothed contrast of each candidate blob. The box spans the
         blob's pixels whose contrast in the unsmoothed image reaches ``extent_level`` of the
         blob's peak: the smoothing and the low grow threshold would otherwise widen small
@@ -379,10 +386,12 @@ class HotspotDetector:
             ],
             axis=1,
         ).astype(np.float64)
-        if whole_legs:
-            box[:, 3] = _down_the_legs(box, labels, labels[ys[starts], xs[starts]])
+        area = (ends - starts).astype(np.float64)
+        if coarse:  # large people only: far ones are blurred to one temperature, and noise would lead a fringe on
+            box[:, 3], legs = _down_the_legs(box, labels, labels[ys[starts], xs[starts]])
+            area = area + legs
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
-        return box, (ends - starts).astype(np.float64), peak, _head_width(xs, ys, starts, ends)
+        return box, area, peak, _head_width(xs, ys, starts, ends)
 
     def _split_side_by_side(self, xs, ys, lab, value):
         """Labels that split blobs holding several people side by side. The cores of a blob
@@ -397,11 +406,7 @@ class HotspotDetector:
         starts = np.flatnonzero(np.r_[True, sorted_lab[1:] != sorted_lab[:-1]])
         ends = np.r_[starts[1:], len(lab)]
         new = lab.astype(np.int64) * MAX_PARTS
-        sx, sy = xs[order], ys[order]
-        width = np.maximum.reduceat(sx, starts) - np.minimum.reduceat(sx, starts) + 1
-        height = np.maximum.reduceat(sy, starts) - np.minimum.reduceat(sy, starts) + 1
-        # Two upright people side by side make a blob at least about half as wide as tall.
-        for i in np.flatnonzero((ends - starts >= MIN_SPLIT_AREA) & (width >= PAIR_WIDTH * height)):
+        for i in np.flatnonzero(ends - starts >= MIN_SPLIT_AREA):
             idx = order[starts[i] : ends[i]]
             px, py, val = xs[idx], ys[idx], value[idx]
             x0, y0 = int(px.min()), int(py.min())
@@ -483,7 +488,7 @@ class HotspotDetector:
 
         return height
 
-    def _select(self, box, area, peak_sigma, head, origin, scale, feet: FootContext, band) -> Detections:
+    def _select(self, box, area, peak_sigma, head, origin, scale, feet: FootContext, band, coarse=False) -> Detections:
         """Shape filters (heights within ``band``, pixels of the image searched), the foot row
         to a fraction of a pixel, calibration bound and score; boxes mapped to frame pixels."""
         p = self.params
@@ -493,8 +498,10 @@ class HotspotDetector:
         fill = area / (w * h)
         keep = (h >= band[0]) & (h <= band[1]) & (area >= p.min_area_px)
         keep &= (aspect >= p.min_aspect) & (aspect <= p.max_aspect) & (fill >= p.min_fill)
-        large = h >= p.shape_min_px
-        keep &= ~large | ((aspect >= p.large_min_aspect) & (head <= p.max_head_width) & (fill <= p.max_fill))
+        large = h >= (COARSE_SMALLEST_PX if coarse else p.shape_min_px)  # a halved image holds large people only
+        keep &= ~large | (
+            (aspect >= p.large_min_aspect) & (aspect <= p.large_max_aspect) & (head <= p.max_head_width) & (fill <= p.max_fill)
+        )
         box = box[keep]
         box[:, 3] = refine_bottoms(feet, box)
         xyxy = to_frame(box, origin, scale)
@@ -577,19 +584,25 @@ def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.nda
     return (counts * in_top).sum(axis=1) / in_top.sum(axis=1) / np.maximum(counts.max(axis=1), 1)
 
 
-def _down_the_legs(box: np.ndarray, labels: np.ndarray, component: np.ndarray) -> np.ndarray:
+def _down_the_legs(box: np.ndarray, labels: np.ndarray, component: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The bottom pixel row of each box taken down through the rows below it that hold pixels
-    of the same blob within the box's columns: a near person's legs and feet are far cooler
-    than the face and fall below the extent level, but they are where the distance is
-    measured."""
+    of the same blob within the box's columns (down to a part cut from the same blob below
+    it), and how many such pixels that adds: a near
+    person's legs and feet are often much cooler than the face and fall below the extent
+    level, but they are where the distance is measured."""
     bottom = box[:, 3].copy()
-    h = labels.shape[0]
-    for i, (x1, _, x2, y2) in enumerate(box.astype(int)):
-        row = y2 + 1
-        while row < h and (labels[row, x1 : x2 + 1] == component[i]).any():
-            row += 1
-        bottom[i] = row - 1
-    return bottom
+    added = np.zeros(len(box))
+    for i, (x1, y1, x2, y2) in enumerate(box.astype(int)):
+        depth = y2 - y1 + 1  # the legs are about as long as the rest of a person
+        below = (component == component[i]) & (box[:, 1] > y2)  # a nearer person cut from the same blob
+        if below.any():
+            depth = min(depth, int(box[below, 1].min()) - y2 - 1)
+        strip = labels[y2 + 1 : y2 + 1 + depth, x1 : x2 + 1] == component[i]
+        rows = strip.any(axis=1)
+        n = len(rows) if rows.all() else int(np.argmin(rows))
+        bottom[i] = y2 + n
+        added[i] = strip[:n].sum()
+    return bottom, added
 
 
 def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:

@@ -44,6 +44,7 @@ SIDE_COLUMNS = 4  # columns either side of the box the row terms come from
 SIDE_GAP = 1  # columns between the box and those (blur of the body)
 RISE_SIGMAS = 3.0  # a background row this many noise sigmas above the rows before it is another object
 POLISH_ROUNDS = 1
+MAX_SHIFT = 2.0  # pixels: the most a sub-pixel correction moves the box edge (the window reaches 2 rows below)
 
 
 @dataclass(frozen=True)
@@ -94,15 +95,18 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     side = col_ok & ((k[None, :] < SIDE_COLUMNS) | (k[None, :] >= SIDE_COLUMNS + 2 * SIDE_GAP + (c1 - c0)[:, None]))
     rr = np.clip(rows, 0, h - 1)[:, :, None]
     cc = np.clip(cols, 0, w - 1)[:, None, :]
-    grey = ctx.grey[rr, cc].astype(np.float64)  # n x R x W
-    contrast = np.where(in_box[:, None, :], ctx.contrast[rr, cc].astype(np.float64), 0.0)
+    grey = ctx.grey[rr, cc].astype(np.float32)  # n x R x W
     labels = ctx.labels[rr, cc]
+    # The contrast of the row r0 and of the rows below the window, within the box.
+    contrast = ctx.contrast[rr[:, FULL_ROWS - 1 :: first_bg - FULL_ROWS + 1], cc].astype(np.float32)
+    contrast = np.concatenate([contrast[:, :1], ctx.contrast[rr[:, first_bg:], cc].astype(np.float32)], axis=1)
+    contrast *= in_box[:, None, :]
 
     # The legs: the box's columns at least half as warm as the warmest in row r0.
-    reference = contrast[:, FULL_ROWS - 1, :]
+    reference = contrast[:, 0, :]
     legs = in_box & (reference >= 0.5 * reference.max(axis=1, keepdims=True)) & (reference > 0)
     # Rows below the window are background down to where a nearer warm object begins.
-    below = (contrast[:, first_bg:, :] * legs[:, None, :]).sum(axis=2)
+    below = (contrast[:, 1:, :] * legs[:, None, :]).sum(axis=2)
     rise = RISE_SIGMAS * ctx.noise_px * np.sqrt(legs.sum(axis=1))
     running_min = np.minimum.accumulate(below, axis=1)
     rising = np.zeros(below.shape, dtype=bool)
@@ -126,9 +130,12 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     mass = (foreground * weights[:, None, :]).sum(axis=2) / np.maximum(total, 1e-12)[:, None]
     full = (mass * full_row).sum(axis=1) / full_row.sum(axis=1)
     tail = mass[:, FULL_ROWS:first_bg].sum(axis=1)
-    # No falling edge under the box: something else goes on below (a nearer person).
+    bottom = r0 + 0.5 + tail / np.where(full > 0, full, 1.0)
+    # No falling edge under the box (something else goes on below: a nearer person), or one
+    # more than a pixel from the box's edge (the legs do not end in one edge: not this model).
     ok = leg_known & (total > 0) & (full > 0) & (mass[:, first_bg - 1] <= 0.5 * full)
-    out[idx[ok]] = r0[ok] + 0.5 + tail[ok] / full[ok]
+    ok &= np.abs(bottom - out[idx]) <= MAX_SHIFT
+    out[idx[ok]] = bottom[ok]
     return out
 
 

@@ -25,6 +25,7 @@ COARSE_SMALLEST_PX = 12.0  # a halved image takes people from this tall (its pix
 INSIDE = 0.6  # a finer box with this fraction of its area inside a coarser one belongs to it
 FULL_HEIGHT = 0.7  # ... and is a person (not a head or a torso) when at least this fraction as tall
 COVERED = 0.5  # ... or when several finer ones together cover this fraction of it (people one behind the other)
+SPAN = 0.85  # ... and reach from top to bottom over this fraction of its height
 
 
 def level_count(max_height_px: float, largest_px: float, image_height: int, smallest_px: float) -> int:
@@ -49,8 +50,9 @@ def merge_levels(per_level: list[Detections]) -> Detections:
     """One set from the detections of each level (finest first), coarse to fine. The finer
     detections lying mostly inside a coarser one replace it when they are people: one nearly
     as tall (the same person seen sharper, or one of several side by side that the coarser
-    level saw as one), or several that together cover most of it (people one behind the
-    other). Otherwise they are its fragments (a head, a torso) and are dropped."""
+    level saw as one), or several that together cover most of it from its top to its bottom
+    (people one behind the other). Otherwise they are its fragments (a head, a torso) and are
+    dropped."""
     kept = per_level[-1]
     for finer in reversed(per_level[:-1]):
         if len(kept) == 0 or len(finer) == 0:
@@ -66,8 +68,15 @@ def merge_levels(per_level: list[Detections]) -> Detections:
         tall = belongs & (fine_h >= FULL_HEIGHT * coarse_h[owner])
         parts = np.bincount(owner[belongs], minlength=len(kept))
         covered = np.bincount(owner[belongs], weights=fine_area[belongs], minlength=len(kept)) / np.maximum(coarse_area, 1e-9)
-        replaced = (np.bincount(owner[tall], minlength=len(kept)) > 0) | ((parts >= 2) & (covered >= COVERED))
-        take = ~belongs | tall | (belongs & replaced[owner] & (parts[owner] >= 2) & (covered[owner] >= COVERED))
+        top = np.full(len(kept), np.inf)
+        np.minimum.at(top, owner[belongs], finer.xyxy[belongs, 1])
+        bottom = np.full(len(kept), -np.inf)
+        np.maximum.at(bottom, owner[belongs], finer.xyxy[belongs, 3])
+        # Several people one behind the other reach from the coarse box's top to its bottom
+        # (the near one's feet); a head and a torso stop short of the (cooler) legs.
+        stacked = (parts >= 2) & (covered >= COVERED) & (bottom - top >= SPAN * coarse_h)
+        replaced = (np.bincount(owner[tall], minlength=len(kept)) > 0) | stacked
+        take = ~belongs | tall | (belongs & stacked[owner])
         kept = Detections.concatenate([kept[np.flatnonzero(~replaced)], finer[np.flatnonzero(take)]])
     return kept
 
