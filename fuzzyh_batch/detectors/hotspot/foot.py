@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 ROWS_ABOVE = 1  # r0 = last - ROWS_ABOVE: the last row taken as fully covered
@@ -93,14 +94,12 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     col_ok = (k[None, :] < width[:, None]) & (cols >= 0) & (cols < w)
     in_box = (k[None, :] >= SIDE_GAP + SIDE_COLUMNS) & (k[None, :] < SIDE_GAP + SIDE_COLUMNS + (c1 - c0)[:, None])
     side = col_ok & ((k[None, :] < SIDE_COLUMNS) | (k[None, :] >= SIDE_COLUMNS + 2 * SIDE_GAP + (c1 - c0)[:, None]))
-    rr = np.clip(rows, 0, h - 1)[:, :, None]
-    cc = np.clip(cols, 0, w - 1)[:, None, :]
-    grey = ctx.grey[rr, cc].astype(np.float32)  # n x R x W
-    labels = ctx.labels[rr, cc]
+    flat = np.clip(rows, 0, h - 1)[:, :, None] * w + np.clip(cols, 0, w - 1)[:, None, :]  # n x R x W
+    grey = ctx.grey.reshape(-1)[flat].astype(np.float32)
+    labels = ctx.labels.reshape(-1)[flat]
     # The contrast of the row r0 and of the rows below the window, within the box.
-    contrast = ctx.contrast[rr[:, FULL_ROWS - 1 :: first_bg - FULL_ROWS + 1], cc].astype(np.float32)
-    contrast = np.concatenate([contrast[:, :1], ctx.contrast[rr[:, first_bg:], cc].astype(np.float32)], axis=1)
-    contrast *= in_box[:, None, :]
+    contrast = ctx.contrast.reshape(-1)[flat[:, FULL_ROWS - 1 :: 1]].astype(np.float32)
+    contrast = contrast[:, np.r_[0, first_bg - FULL_ROWS + 1 : rows_n - FULL_ROWS + 1]] * in_box[:, None, :]
 
     # The legs: the box's columns at least half as warm as the warmest in row r0.
     reference = contrast[:, 0, :]
@@ -140,14 +139,13 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
 
 
 def _dilated(mask: np.ndarray) -> np.ndarray:
-    """Each patch's mask (patches x rows x columns) grown by one pixel in the 8 directions."""
-    padded = np.pad(mask, ((0, 0), (1, 1), (1, 1)))
-    out = np.zeros_like(mask)
-    rows, cols = mask.shape[1:]
-    for dy in range(3):
-        for dx in range(3):
-            out |= padded[:, dy : dy + rows, dx : dx + cols]
-    return out
+    """Each patch's mask (patches x rows x columns) grown by one pixel in the 8 directions
+    (the patches stacked into one image, a blank row between neighbours)."""
+    n, rows, cols = mask.shape
+    stacked = np.zeros((n, rows + 1, cols), dtype=np.uint8)
+    stacked[:, :rows] = mask
+    grown = cv2.dilate(stacked.reshape(n * (rows + 1), cols), np.ones((3, 3), np.uint8))
+    return grown.reshape(n, rows + 1, cols)[:, :rows] > 0
 
 
 def _median_polish(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
