@@ -140,7 +140,7 @@ class HotspotParams(StageParams):
     shape_min_px: float = Field(
         16.0,
         gt=0,
-        description="blobs at least this tall (pixels of the image searched; on the halved images every blob) are "
+        description="blobs at least this tall (frame pixels; on the halved images every blob) are "
         "large enough to show a person's shape and must also pass large_min_aspect, large_max_aspect, "
         "max_head_width and max_fill",
     )
@@ -498,7 +498,9 @@ class HotspotDetector:
         fill = area / (w * h)
         keep = (h >= band[0]) & (h <= band[1]) & (area >= p.min_area_px)
         keep &= (aspect >= p.min_aspect) & (aspect <= p.max_aspect) & (fill >= p.min_fill)
-        large = h >= (COARSE_SMALLEST_PX if coarse else p.shape_min_px)  # a halved image holds large people only
+        # Shape needs resolution in the scene: frame pixels (an enlarged crop adds none); a
+        # halved image holds large people only.
+        large = h >= COARSE_SMALLEST_PX if coarse else h / max(scale, 1.0) >= p.shape_min_px
         keep &= ~large | (
             (aspect >= p.large_min_aspect) & (aspect <= p.large_max_aspect) & (head <= p.max_head_width) & (fill <= p.max_fill)
         )
