@@ -1,0 +1,171 @@
+"""The foot row of a detection to a fraction of a pixel.
+
+The distance estimators measure at the box's bottom edge, so a bias of a tenth of a pixel is
+1-2 % of the distance at 900 m. Per image row, the foreground summed across the legs ("mass")
+is constant over the legs and zero below the feet; a row the feet cover in part holds that part
+of the mass, and optical blur only moves mass across the edge. So the edge lies below the last
+fully covered row by the summed mass of the rows under it, in units of a full row::
+
+    bottom = (r0 + 0.5) + sum_{r0 < r <= last + 2} mass(r) / mass_full
+
+with ``r0`` the row above the box's bottom pixel row ``last`` and ``mass_full`` the mean mass
+of up to four leg rows ending at ``r0``. Three rows past ``r0`` hold what a blur of up to about
+a pixel spreads below the feet.
+
+What makes or breaks this is the background subtracted from each pixel, which the feet hide.
+The first build took it from the contrast image of the detector (the frame minus its line
+openings), as the smallest of two row sums just below the box, and clipped each row's share to
+[0, 1]. Measured against the synthetic truth that was biased by up to +0.3 px for some people
+(0.05-0.08 px on average per scenario): the min of two noisy rows and the clipping both push
+the edge down; a row of the window also served as background; and the openings' background
+itself changes right at the feet, because a person inside the opening windows raises it (the
+contrast under the legs is lower than just below them) and because the windows reach out to
+stripes and rails some pixels away. So here the background is modelled on the grey image
+itself, locally: ``background(r, c) = a_r + b_c`` fitted by median polish to the pixels around
+the feet that the person cannot cover (the rows below the window, and a few columns either side
+of the box), leaving out pixels of other warm objects (a nearer person whose head is just below
+these feet in the image) and rows below where such an object begins. Row terms take up
+horizontal stripes of the ground (sleepers, field edges), column terms rails, ballast edges and
+the camera's column noise. The legs' columns are weighted by their contrast (a matched filter
+across the legs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+ROWS_ABOVE = 1  # r0 = last - ROWS_ABOVE: the last row taken as fully covered
+ROWS_BELOW = 2  # the window ends at last + ROWS_BELOW (blur of up to about a pixel)
+FULL_ROWS = 4  # at most this many leg rows, ending at r0, give the full row's mass
+BACKGROUND_ROWS = 4  # rows below the window the background is fitted on
+SIDE_COLUMNS = 4  # columns either side of the box the row terms come from
+SIDE_GAP = 1  # columns between the box and those (blur of the body)
+RISE_SIGMAS = 3.0  # a background row this many noise sigmas above the rows before it is another object
+POLISH_ROUNDS = 1
+MAX_SHIFT = 2.0  # pixels: the most a sub-pixel correction moves the box edge (the window reaches 2 rows below)
+
+
+@dataclass(frozen=True)
+class FootContext:
+    """What the refinement needs of one image searched by the detector."""
+
+    grey: np.ndarray  # the image searched
+    contrast: np.ndarray  # unsmoothed contrast above the background (the detector's top-hat)
+    labels: np.ndarray  # the detector's blob labels
+    candidate: np.ndarray  # per label: the blob holds a seed (a warm object, not background clutter)
+    noise_px: float  # noise sigma of one pixel of ``contrast``, grey levels
+
+
+def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
+    """The bottom edge of each box (pixel-edge coordinates, pixel centres at integers) to a
+    fraction of a pixel; boxes whose feet cannot be measured (too short, at the image border,
+    something as warm right under them) keep their edge. All boxes at once: one patch of
+    rows x columns around each box's feet, padded to the widest."""
+    out = box[:, 3].astype(np.float64).copy()
+    if len(box) == 0:
+        return out
+    h, w = ctx.grey.shape[:2]
+    c0 = (box[:, 0] + 0.5).astype(int)
+    c1 = (box[:, 2] + 0.5).astype(int)  # box columns c0 .. c1 - 1
+    top = (box[:, 1] + 0.5).astype(int)
+    last = (box[:, 3] - 0.5).astype(int)
+    r0 = last - ROWS_ABOVE
+    full_rows = np.clip(np.floor(0.4 * (last - top + 1)).astype(int) - 2, 1, FULL_ROWS)  # legs: the lower 0.44 of a person
+    fits = (r0 - full_rows + 1 > top) & (last + ROWS_BELOW + BACKGROUND_ROWS < h) & (c1 > c0)
+    if not fits.any():
+        return out
+    idx = np.flatnonzero(fits)
+    c0, c1, r0, full_rows = c0[idx], c1[idx], r0[idx], full_rows[idx]
+    n = len(idx)
+
+    # Patch rows j = 0 .. R-1 are image rows r0 - FULL_ROWS + 1 + j: the full rows end at
+    # j = FULL_ROWS - 1 (r0), the window follows, then the background rows.
+    first_bg = FULL_ROWS + ROWS_ABOVE + ROWS_BELOW
+    rows_n = first_bg + BACKGROUND_ROWS
+    j = np.arange(rows_n)
+    rows = r0[:, None] - FULL_ROWS + 1 + j[None, :]
+    row_ok = j[None, :] >= FULL_ROWS - full_rows[:, None]
+    width = c1 - c0 + 2 * (SIDE_GAP + SIDE_COLUMNS)
+    k = np.arange(int(width.max()))
+    cols = c0[:, None] - SIDE_GAP - SIDE_COLUMNS + k[None, :]
+    col_ok = (k[None, :] < width[:, None]) & (cols >= 0) & (cols < w)
+    in_box = (k[None, :] >= SIDE_GAP + SIDE_COLUMNS) & (k[None, :] < SIDE_GAP + SIDE_COLUMNS + (c1 - c0)[:, None])
+    side = col_ok & ((k[None, :] < SIDE_COLUMNS) | (k[None, :] >= SIDE_COLUMNS + 2 * SIDE_GAP + (c1 - c0)[:, None]))
+    flat = np.clip(rows, 0, h - 1)[:, :, None] * w + np.clip(cols, 0, w - 1)[:, None, :]  # n x R x W
+    grey = ctx.grey.reshape(-1)[flat].astype(np.float32)
+    labels = ctx.labels.reshape(-1)[flat]
+    # The contrast of the row r0 and of the rows below the window, within the box.
+    contrast = ctx.contrast.reshape(-1)[flat[:, FULL_ROWS - 1 :: 1]].astype(np.float32)
+    contrast = contrast[:, np.r_[0, first_bg - FULL_ROWS + 1 : rows_n - FULL_ROWS + 1]] * in_box[:, None, :]
+
+    # The legs: the box's columns at least half as warm as the warmest in row r0.
+    reference = contrast[:, 0, :]
+    legs = in_box & (reference >= 0.5 * reference.max(axis=1, keepdims=True)) & (reference > 0)
+    # Rows below the window are background down to where a nearer warm object begins.
+    below = (contrast[:, 1:, :] * legs[:, None, :]).sum(axis=2)
+    rise = RISE_SIGMAS * ctx.noise_px * np.sqrt(legs.sum(axis=1))
+    running_min = np.minimum.accumulate(below, axis=1)
+    rising = np.zeros(below.shape, dtype=bool)
+    rising[:, 1:] = below[:, 1:] > running_min[:, :-1] + rise[:, None]
+    background_row = np.zeros((n, rows_n), dtype=bool)
+    background_row[:, first_bg:] = ~np.logical_or.accumulate(rising, axis=1)
+    # Pixels of another detected blob (a nearer person just below) are neither background nor feet.
+    own = labels[np.arange(n), FULL_ROWS - 1, np.argmax(reference, axis=1)]
+    other = ctx.candidate[labels] & (labels != own[:, None, None])
+    if other.any():
+        other = _dilated(other)  # and its blurred rim
+
+    valid = row_ok[:, :, None] & col_ok[:, None, :]
+    known = valid & (background_row[:, :, None] | side[:, None, :]) & ~other
+    leg_known = (known[:, first_bg:, :].any(axis=1) | ~legs).all(axis=1)
+    row_term, col_term = _median_polish(grey, known)
+    foreground = np.where(other | ~valid, 0.0, grey - row_term[:, :, None] - col_term[:, None, :])
+    full_row = row_ok & (j[None, :] < FULL_ROWS)
+    weights = np.clip((foreground * full_row[:, :, None]).sum(axis=1) / full_row.sum(axis=1)[:, None], 0.0, None) * legs
+    total = weights.sum(axis=1)
+    mass = (foreground * weights[:, None, :]).sum(axis=2) / np.maximum(total, 1e-12)[:, None]
+    full = (mass * full_row).sum(axis=1) / full_row.sum(axis=1)
+    tail = mass[:, FULL_ROWS:first_bg].sum(axis=1)
+    bottom = r0 + 0.5 + tail / np.where(full > 0, full, 1.0)
+    # No falling edge under the box (something else goes on below: a nearer person), or one
+    # more than a pixel from the box's edge (the legs do not end in one edge: not this model).
+    ok = leg_known & (total > 0) & (full > 0) & (mass[:, first_bg - 1] <= 0.5 * full)
+    ok &= np.abs(bottom - out[idx]) <= MAX_SHIFT
+    out[idx[ok]] = bottom[ok]
+    return out
+
+
+def _dilated(mask: np.ndarray) -> np.ndarray:
+    """Each patch's mask (patches x rows x columns) grown by one pixel in the 8 directions
+    (the patches stacked into one image, a blank row between neighbours)."""
+    n, rows, cols = mask.shape
+    stacked = np.zeros((n, rows + 1, cols), dtype=np.uint8)
+    stacked[:, :rows] = mask
+    grown = cv2.dilate(stacked.reshape(n * (rows + 1), cols), np.ones((3, 3), np.uint8))
+    return grown.reshape(n, rows + 1, cols)[:, :rows] > 0
+
+
+def _median_polish(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Row and column terms a_r + b_c of each patch (values: patches x rows x columns) fitted
+    to its known entries by Tukey's median polish (robust to a rail or a stray warm pixel
+    among them)."""
+    rows = np.zeros(values.shape[:2])
+    cols = np.zeros((values.shape[0], values.shape[2]))
+    for _ in range(POLISH_ROUNDS):
+        cols += _masked_median(values - rows[:, :, None] - cols[:, None, :], known, axis=1)
+        rows += _masked_median(values - rows[:, :, None] - cols[:, None, :], known, axis=2)
+    return rows, cols
+
+
+def _masked_median(values: np.ndarray, mask: np.ndarray, axis: int) -> np.ndarray:
+    """Median along ``axis`` of the entries where ``mask`` is set; 0 where none is."""
+    data = np.where(mask, values, np.inf)
+    data.sort(axis=axis)
+    n = np.count_nonzero(mask, axis=axis)
+    lo = np.expand_dims(np.maximum(n - 1, 0) // 2, axis)
+    hi = np.expand_dims(np.minimum(n // 2, data.shape[axis] - 1), axis)
+    med = 0.5 * (np.take_along_axis(data, lo, axis) + np.take_along_axis(data, hi, axis))
+    return np.where(n > 0, np.squeeze(med, axis), 0.0)
