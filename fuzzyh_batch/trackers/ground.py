@@ -27,6 +27,7 @@ estimator's distance): no image, no per-frame object. At the end of the recordin
 from __future__ import annotations
 
 import math
+import statistics
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -86,6 +87,7 @@ class GroundTracker:
         self._next_id = 1
         self._confirmed: dict[int, int] = {}  # uid -> public id
         self._labels: dict[int, str] = {}  # uid -> label (association keeps labels apart)
+        self._kinds: set = set()  # every label seen
         self._buffer: ColumnBuffer | None = None
 
     # -- the stage protocol ------------------------------------------------------------------
@@ -118,7 +120,7 @@ class GroundTracker:
         shift = None
         if self.params.pitch_shift_px > 0 and live:
             shift, row_sigma = self._frame_shift(feet)
-        z, r00, r01, r11, ok, scale = self._measure(feet.copy(), dets, self._pixel_var[1])
+        z, r00, r01, r11, ok, scale, row_jacobian = self._measure(feet.copy(), dets, self._pixel_var[1])
         track_of = np.full(n, -1, dtype=np.int64)  # row of the live track each detection joined
         uid_of = np.full(n, -1, dtype=np.int64)
         if live:
@@ -128,7 +130,12 @@ class GroundTracker:
                 # the frame's common shift removed for association only: the tracks are updated
                 # with the foot points as measured, so nothing lets them drift with the shifts
                 feet[:, 1] -= shift
-                zc, c00, c01, c11, okc, _ = self._measure(feet, dets, row_sigma * row_sigma)
+                zc, okc = self._to_ground(feet)
+                # the covariance with the frame's remaining row uncertainty instead of the
+                # pixel's, through the Jacobian at the measured point (the shift is a few px)
+                jxv, jyv = row_jacobian if row_jacobian is not None else (0.0, 1.0)  # pixels: v itself
+                extra = row_sigma * row_sigma - self._pixel_var[1]
+                c00, c01, c11 = r00 + jxv * jxv * extra, r01 + jxv * jyv * extra, r11 + jyv * jyv * extra
                 cost = self._cost(zc, c00, c01, c11, okc & ok, dets.label)
             public = self._public
             tentative = public < 0
@@ -256,36 +263,51 @@ class GroundTracker:
         dv = feet[None, :, 1] - pv[:, None]
         su, sv = self.params.foot_sigma_px
         near = (np.abs(du) <= max(2.0, 3.0 * su)) & (np.abs(dv) <= self.params.pitch_shift_px)
-        voter, which = np.nonzero(near)
-        if len(np.unique(voter)) < 2:
+        voter, which = np.nonzero(near)  # voter ascending (np.nonzero is row-major)
+        if len(voter) < 2:
             return None, 0.0
+        first = np.empty(len(voter), dtype=bool)
+        first[0] = True
+        np.not_equal(voter[1:], voter[:-1], out=first[1:])
+        tracks_voting = int(first.sum())
+        if tracks_voting < 2:
+            return None, 0.0
+        track = np.cumsum(first) - 1  # each vote's voter as 0..tracks_voting-1
         votes = dv[voter, which]
         close = np.abs(votes[:, None] - votes[None, :]) <= SHIFT_AGREEMENT_PX
-        onehot = voter[None, :] == np.unique(voter)[:, None]  # (voters, votes)
-        support = (close[:, None, :] & onehot[None, :, :]).any(axis=2).sum(axis=1)
+        # support of a vote: how many tracks have a vote close to it
+        voted = np.zeros((len(votes), tracks_voting), dtype=bool)
+        a, b = np.nonzero(close)
+        voted[a, track[b]] = True
+        support = voted.sum(axis=1)
         best = int(np.lexsort((np.abs(votes), -support))[0])
-        tracks_voting = onehot.shape[0]
         if support[best] < max(2, (tracks_voting + 1) // 2):
             return None, 0.0
-        agree = close[best]
         # one vote per agreeing track: its closest to the mode
-        per_track = [votes[agree & (voter == k)] for k in np.unique(voter[agree])]
-        chosen = np.array([v[np.argmin(np.abs(v - votes[best]))] for v in per_track])
-        shift = float(np.median(chosen))
-        spread = MAD_TO_SIGMA * float(np.median(np.abs(chosen - shift))) if len(chosen) >= 3 else su
+        agree = np.flatnonzero(close[best])
+        off = np.abs(votes[agree] - votes[best])
+        order = agree[np.lexsort((off, track[agree]))]
+        voter_of = track[order]
+        keep = np.empty(len(order), dtype=bool)
+        keep[0] = True
+        np.not_equal(voter_of[1:], voter_of[:-1], out=keep[1:])
+        chosen = votes[order[keep]].tolist()  # a handful of numbers: Python's median is faster than numpy's
+        shift = statistics.median(chosen)
+        spread = MAD_TO_SIGMA * statistics.median([abs(c - shift) for c in chosen]) if len(chosen) >= 3 else su
         return shift, min(sv, max(su, spread))
 
     def _measure(self, feet: np.ndarray, dets, row_var: float):
-        """Ground-plane positions (N, 2) of foot points, their covariances (three (N,)
-        entries), whether each is usable, and the pixels-per-metre scale of each (1 on the
-        ground plane)."""
+        """Ground-plane positions (N, 2) of foot points (``feet`` is overwritten with them),
+        their covariances (three (N,) entries), whether each is usable, the pixels-per-metre
+        scale of each (1 on the ground plane), and the Jacobian's row terms (d(x, y)/dv,
+        None without a calibration)."""
         su2, sv2 = self._pixel_var[0], row_var
         n = len(feet)
         widths = dets.widths
         if self.matrix is None:
             scale = np.maximum(dets.heights, 1.0) / self.params.object_height_m
             su2 = self._column_var(widths, self.params.object_width_m * scale)
-            return feet, su2, np.zeros(n), np.full(n, sv2), np.isfinite(feet).all(axis=1), scale
+            return feet, su2, np.zeros(n), np.full(n, sv2), np.isfinite(feet).all(axis=1), scale, None
         (a, b, c), (d, e, f), (g, h, i) = self._h_inv
         u, v = feet[:, 0], feet[:, 1]
         w = g * u + h * v + i
@@ -301,7 +323,20 @@ class GroundTracker:
         r01 = jxu * jyu * su2 + jxv * jyv * sv2
         r11 = jyu * jyu * su2 + jyv * jyv * sv2
         feet[:, 0], feet[:, 1] = x, y
-        return feet, r00, r01, r11, ok, self._unit_scale(n)
+        return feet, r00, r01, r11, ok, self._unit_scale(n), (jxv, jyv)
+
+    def _to_ground(self, feet: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Ground-plane positions of foot points (``feet`` is overwritten) and which are usable."""
+        if self.matrix is None:
+            return feet, np.isfinite(feet).all(axis=1)
+        (a, b, c), (d, e, f), (g, h, i) = self._h_inv
+        u, v = feet[:, 0], feet[:, 1]
+        w = g * u + h * v + i
+        x = (a * u + b * v + c) / w
+        y = (d * u + e * v + f) / w
+        ok = (self._front * w > self._horizon_margin) & (y > 0)
+        feet[:, 0], feet[:, 1] = x, y
+        return feet, ok
 
     def _column_var(self, widths: np.ndarray, single_px: np.ndarray) -> np.ndarray:
         """Variance of each foot point's column: the pixel uncertainty, and for a box wider than
@@ -357,7 +392,11 @@ class GroundTracker:
         d2 = (dx * dx * s11 - 2.0 * dx * dy * s01 + dy * dy * s00) / det
         gate = self.params.gate
         cost = d2 + np.log(det / (r00 * r11 - r01 * r01)[None, :]) - gate
-        allowed = (d2 <= gate) & ok[None, :] & (det > 0) & (cost < 0) & (self._label[:, None] == labels[None, :])
+        allowed = (d2 <= gate) & ok[None, :] & (det > 0) & (cost < 0)
+        kinds = set(labels.tolist())
+        if len(kinds) > 1 or kinds != self._kinds:  # (with one label ever seen, every pair has it)
+            allowed &= self._label[:, None] == labels[None, :]
+        self._kinds |= kinds
         return np.where(allowed, cost, 0.0)
 
     def _correct(self, rows, z, r00, r01, r11) -> None:
