@@ -48,6 +48,7 @@ from fuzzyh_batch.types import Frame
 GROUND = ("homography", "multi-homography", "fuzzyh", "rail-gauge")
 STILL = {"vibration": {"amplitude_deg": 0.0, "random_deg": 0.0, "sway_deg": 0.0, "roll_deg": 0.0}}
 BAND_M = (400.0, 950.0)
+AHEAD_M = 100.0  # --pitch-only: the second truth, against the track this far ahead (among the near rails)
 # Footage the method was not tuned on: other seeds, another lens, other vibration.
 HELD_OUT = {
     "approach-seed7": ("approach", {"seed": 7}),
@@ -179,18 +180,31 @@ def pitch_only(name: str, scenario) -> tuple[float, dict]:
         path = Path(tmp) / "marks.yaml"
         marks.save(path)
         finder = spec.build(spec.params.model_validate({"calibration": str(path)}))
-        errors, off = [], []
+        errors, ahead_errors, off = [], [], []
         for i in range(renderer.frame_count):
             frame = renderer.frame(i)
             estimate = pitch.frame(frame, finder.find(frame))
             if estimate.offset_px is not None:
                 errors.append(estimate.offset_px - renderer.pitch_offset_px(i))
+                ahead_errors.append(estimate.offset_px - offset_of_track_ahead(renderer, i, AHEAD_M))
                 if abs(errors[-1]) > 0.3:
                     off.append((i, round(renderer.chainage(i), 1), round(errors[-1], 2), estimate.reason))
     rms = float(np.sqrt(np.mean(np.square(errors)))) if errors else float("nan")
-    print(f"{name}: pitch RMS error {rms:.4f} px over {len(errors)} of {renderer.frame_count} frames; "
+    rms_ahead = float(np.sqrt(np.mean(np.square(ahead_errors)))) if errors else float("nan")
+    print(f"{name}: pitch RMS error {rms:.4f} px over {len(errors)} of {renderer.frame_count} frames "
+          f"(against the track {AHEAD_M:g} m ahead: {rms_ahead:.4f} px); "
           f"outcomes {dict(sorted(pitch.counts.items()))}; more than 0.3 px off: {len(off)} frames {off[:6]}{' ...' if len(off) > 6 else ''}", flush=True)
     return rms, dict(pitch.counts)
+
+
+def offset_of_track_ahead(renderer: Renderer, index: int, ahead_m: float) -> float:
+    """The truth's pitch offset (as ``Renderer.pitch_offset_px``) taken against the track
+    ``ahead_m`` ahead of the camera instead of the track under it: what the near rails show
+    while a gradient change lies between the camera and them."""
+    tangent = renderer.track.tangent(renderer.chainage(index) + ahead_m)
+    cam, mounted = renderer.camera_at(index), renderer.mounted
+    v = cam.project(cam.position + 1e7 * tangent)[0, 1]
+    return float(v - mounted.project(mounted.position + 1e7 * np.array([0.0, 1.0, 0.0]))[0, 1])
 
 
 def main() -> None:
