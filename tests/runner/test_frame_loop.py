@@ -161,3 +161,30 @@ def test_paper_site_with_its_real_stages_is_byte_identical_in_both_loops(tmp_pat
     plain = (tmp_path / "plain" / "paper-site.csv").read_bytes()
     assert plain.count(b"\n") > 12 * 4  # five people a frame or so: rows to compare
     assert (tmp_path / "threaded" / "paper-site.csv").read_bytes() == plain
+
+
+class _FixedRails:
+    def find(self, frame):
+        from fuzzyh_batch.types import Rails
+
+        return Rails(np.array([[2.0, 0.0], [1.0, 7.0]]), np.array([[5.0, 0.0], [6.0, 7.0]]))
+
+
+@pytest.mark.parametrize("loop", ["plain", "threaded"])
+def test_the_pitch_meter_runs_with_the_rails_and_a_failure_names_the_motion_section(loop, test_plugins):
+    """The runner's pitch meter sees each frame's rails before the estimators; a calibration
+    for other frames fails the recording as ``motion: ...`` after the frames before it."""
+    from dataclasses import replace
+
+    from fuzzyh_batch.motion import GaugeLaw, MotionParams, RailPitch
+
+    marks = Renderer(load_scenario("approach")).marks()
+    pitch = RailPitch(GaugeLaw.from_marks(marks, 15.0), MotionParams(), (8, 8))
+    rails_cfg = build_pipeline({"reader": {"use": "video"}, "detector": {"use": "failing"}, "rails": {"use": "hough"}}, source="t", base_dir=Path(".")).rails
+    writer = _Count()
+    stages = replace(_stages(writer), rails=(rails_cfg, _FixedRails()), pitch=pitch)
+    frames = [Frame("r", i, i, np.zeros((8, 8) if i < 3 else (9, 9), np.uint8)) for i in range(5)]
+    with pytest.raises(StageFailure) as info:
+        run_frames(stages, frames, FrameCounter(), loop)
+    assert info.value.stage.where == "motion" and "image_size [8, 8]" in str(info.value.error)
+    assert writer.frames == [0, 1, 2] and sum(pitch.counts.values()) == 3  # each frame measured (a few_near_rows here)
