@@ -12,8 +12,17 @@ from typing import Any, Callable
 
 from fuzzyh_batch import __version__
 from fuzzyh_batch.errors import FuzzyhError
+from fuzzyh_batch.motion.pitch import RailPitch
 from fuzzyh_batch.pipeline.model import Pipeline, StageConfig
-from fuzzyh_batch.runner.frame_loop import DEFAULT_LOOP, FrameCounter, RecordingStages, StageFailure, choose_loop, run_frames
+from fuzzyh_batch.runner.frame_loop import (
+    DEFAULT_LOOP,
+    MOTION_STAGE,
+    FrameCounter,
+    RecordingStages,
+    StageFailure,
+    choose_loop,
+    run_frames,
+)
 from fuzzyh_batch.runner.manifest import STATUS_FAILED, STATUS_OK, STATUS_PARTIAL, now_iso
 from fuzzyh_batch.runner.outputs import AtomicOutputs
 from fuzzyh_batch.runner.progress import recording_bar
@@ -59,6 +68,7 @@ def process_recording(
     writers: list[tuple[StageConfig, Any]] = []
     source = None
     bar = None
+    pitch = None
 
     def report(n: int) -> None:
         if bar is not None:
@@ -85,6 +95,8 @@ def process_recording(
             tracker[1].open(info)
         for stage in pipeline.writers:
             writers.append((stage, stage.build()))
+        stage = MOTION_STAGE
+        pitch = _pitch_meter(pipeline)  # measures on the rail finder's rails, whichever finder it is
 
         stage = pipeline.reader
         source = reader.open(ref.path)
@@ -92,7 +104,7 @@ def process_recording(
             writer.open(info, outputs)
 
         bar = recording_bar(ref.id, getattr(source, "frame_count", None), show_progress)
-        stages = RecordingStages(pipeline.reader, detector, rails, estimators, writers, tracker)
+        stages = RecordingStages(pipeline.reader, detector, rails, estimators, writers, tracker, pitch)
         run_frames(stages, source, counter, loop)
 
         stage = pipeline.reader
@@ -138,10 +150,22 @@ def process_recording(
         entry["skipped_reasons"] = {str(k): int(v) for k, v in skipped.items()}
     entry["frames_read"] = counter.frames
     entry["detections"] = counter.detections
+    if pitch is not None:
+        entry["pitch"] = {str(k): int(v) for k, v in sorted(pitch.counts.items())}
     entry["frame_loop"] = loop
     entry["seconds"] = round(time.perf_counter() - started, 3)
     entry["finished"] = now_iso()
     return entry
+
+
+def _pitch_meter(pipeline: Pipeline) -> RailPitch | None:
+    """A fresh pitch meter for a recording, when the pipeline measures the pitch: a rail
+    finder, ``motion.pitch: rails`` and a calibration (the motion section's, or by default the
+    rail finder's or a compensating estimator's)."""
+    motion = pipeline.motion
+    if pipeline.rails is None or motion.pitch != "rails" or motion.calibration is None:
+        return None
+    return RailPitch.from_params(motion)
 
 
 def _one_line(stage: StageConfig, exc: BaseException) -> str:
