@@ -67,6 +67,12 @@ class MotionParams(StageParams):
         15.0, gt=2, description="rows where the rails are at least this far apart count as near the camera, pixels"
     )
     min_rows: int = Field(40, ge=5, description="near rows the rails must be known on for a measurement, rows")
+    row_step: int = Field(
+        2,
+        ge=1,
+        description="measure the rails' centres on every row_step-th near row (the straight gauge law is fitted over "
+        "hundreds of rows: every second one costs half and loses almost nothing), rows",
+    )
     max_residual_px: float = Field(
         0.6,
         gt=0,
@@ -227,6 +233,8 @@ def near_gauges(rails: Rails, params: MotionParams, image: np.ndarray | None = N
     polylines (``rail_centres``) when there is an image and ``params.rail_centres`` is
     ``image``, else the polylines' own."""
     v = near_rows(rails, params.min_gauge_px)
+    if params.row_step > 1:  # the nearest row kept: the lever of the fit is the whole span
+        v = v[::-1][:: params.row_step][::-1]
     if image is not None and params.rail_centres == "image" and len(v):
         centres = rail_centres(image, rails, v, params.rail_width_m)
         return v, centres[:, 1] - centres[:, 0]
@@ -305,7 +313,7 @@ class RailPitch:
 
     def _estimate(self, rails: Rails, image: np.ndarray | None) -> PitchEstimate:
         p = self.params
-        fit = fit_gauge_law(*near_gauges(rails, p, image), p.min_rows)
+        fit = fit_gauge_law(*near_gauges(rails, p, image), max(5, math.ceil(p.min_rows / p.row_step)))
         if fit is None:
             return PitchEstimate(None, PITCH_FEW_ROWS)
         if fit.residual_px > p.max_residual_px or abs(fit.slope / self.law.slope - 1.0) > p.max_slope_change:
