@@ -171,30 +171,56 @@ class Rails:
     is known between its first and last row. ``gauge_m`` is the real distance between the rails,
     which converts metres to pixels at a given row. ``clearance_m`` is how far beyond each rail
     an object still counts as on the track (set by the rail finder from its parameters).
-    ``reach_rows`` (optional, default 0) is how many rows above the rails' top the on-track test
-    may continue them along the straight lines of their farthest part (and never past where
-    those lines meet): a finder sets it where its rails end short of the track's real end
-    (e.g. at people standing on it), so that objects just beyond are still judged.
+
+    ``found_top_row`` is the farthest row on which the finder found the rails in the image;
+    rows above it, up to ``top_row``, are **extrapolated**: the finder continued the track
+    there from a model fitted to what it found (where the rails are too far, too faint or
+    hidden to be seen). Left at None it is set to ``top_row``: every row found. ``u_at``,
+    ``gauge_px`` and ``contains`` use the whole polylines, found and extrapolated; whoever
+    measures on the rails (a gauge, a mark) takes ``found()``.
     """
 
     left: np.ndarray
     right: np.ndarray
     gauge_m: float = 1.435
     clearance_m: float = 0.0
-    reach_rows: float = 0.0
+    found_top_row: float | None = None
 
     def __post_init__(self):
         self.left = _sorted_polyline(self.left)
         self.right = _sorted_polyline(self.right)
+        top = self.top_row
+        found = top if self.found_top_row is None else float(self.found_top_row)
+        self.found_top_row = float(min(max(found, top), self.bottom_row))
 
     @property
     def top_row(self) -> float:
-        """The farthest (smallest) image row where both rails are known."""
+        """The farthest (smallest) image row where both rails are known (found or extrapolated)."""
         return float(max(self.left[0, 1], self.right[0, 1]))
 
     @property
     def bottom_row(self) -> float:
         return float(min(self.left[-1, 1], self.right[-1, 1]))
+
+    @property
+    def extrapolated(self) -> bool:
+        """Whether some rows (above ``found_top_row``) were extrapolated rather than found."""
+        return self.found_top_row > self.top_row
+
+    def found(self) -> "Rails":
+        """The rails on the rows the finder found them on only (self when nothing was
+        extrapolated)."""
+        if not self.extrapolated:
+            return self
+        left, right = (_clip_above(p, self.found_top_row) for p in (self.left, self.right))
+        return Rails(left, right, gauge_m=self.gauge_m, clearance_m=self.clearance_m)
+
+    def extrapolated_part(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The left and right polylines from ``top_row`` down to ``found_top_row`` (the part
+        of the track the finder extrapolated), or None when there is none."""
+        if not self.extrapolated:
+            return None
+        return tuple(_clip_below(p, self.found_top_row) for p in (self.left, self.right))
 
     def u_at(self, v) -> tuple[np.ndarray, np.ndarray]:
         """u of the left and right rail at row(s) v; NaN outside the rows where the rail is known."""
@@ -209,33 +235,26 @@ class Rails:
     def contains(self, u, v, clearance_m: float | None = None) -> np.ndarray:
         """Whether point(s) (u, v) lie between the rails, widened on each side by the clearance
         (metres, converted to pixels at that row through the gauge). False where the rails are
-        not known at that row."""
+        not known at that row (found or extrapolated)."""
         clearance = self.clearance_m if clearance_m is None else clearance_m
         u = np.asarray(u, dtype=np.float64)
         v = np.asarray(v, dtype=np.float64)
         ul, ur = self.u_at(v)
-        if self.reach_rows > 0:
-            ul, ur = self._reach_above(v, ul, ur)
         margin = (ur - ul) * (clearance / self.gauge_m)
         with np.errstate(invalid="ignore"):
             return (u >= ul - margin) & (u <= ur + margin) & (ur > ul)
 
-    def _reach_above(self, v: np.ndarray, ul: np.ndarray, ur: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """u of both rails continued above the top row (within ``reach_rows``, before the
-        continued lines meet) along lines fitted to each rail's farthest part."""
-        top = self.top_row
-        above = (v < top) & (v >= top - self.reach_rows)
-        if not np.any(above):
-            return ul, ur
-        lines = []
-        for poly in (self.left, self.right):
-            part = poly[poly[:, 1] <= poly[0, 1] + max(10.0, self.reach_rows)]
-            part = part if len(part) >= 2 else poly[:2]
-            if np.ptp(part[:, 1]) <= 0:
-                return ul, ur
-            lines.append(np.polyfit(part[:, 1], part[:, 0], 1))
-        el, er = np.polyval(lines[0], v), np.polyval(lines[1], v)
-        return np.where(above & np.isnan(ul), el, ul), np.where(above & np.isnan(ur), er, ur)
+
+def _clip_above(polyline: np.ndarray, v: float) -> np.ndarray:
+    """The part of a polyline on rows v and below (its point at row v included)."""
+    keep = polyline[polyline[:, 1] > v]
+    return np.vstack([[float(np.interp(v, polyline[:, 1], polyline[:, 0])), v], keep])
+
+
+def _clip_below(polyline: np.ndarray, v: float) -> np.ndarray:
+    """The part of a polyline on rows v and above (its point at row v included)."""
+    keep = polyline[polyline[:, 1] < v]
+    return np.vstack([keep, [float(np.interp(v, polyline[:, 1], polyline[:, 0])), v]])
 
 
 def _sorted_polyline(points) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fuzzyh_batch.rails.curve import RailCurve
+from fuzzyh_batch.rails.fit import robust_smooth
 
 
 def reaches_towards_vanishing_point(left: RailCurve, right: RailCurve, fraction: float = 0.25) -> bool:
@@ -40,19 +41,76 @@ def obstacle_above(image: np.ndarray, rail: RailCurve, rows: int = 8, half_width
 
 
 def gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: float = 12.0) -> int | None:
-    """The row below which the far rails stop agreeing with the near ones, or None.
+    """The row below which the far rails stop agreeing with each other, or None.
 
-    Across the track (on the rails' normal) the gauge in pixels shrinks smoothly with
-    distance: a parabola in v fitted where it is wide continues it. Far away, where a faint
-    rail may have been pulled onto a neighbouring edge, a gauge more than 20 % (and 1.5 px)
-    off that trend means the rails are no longer both right: they end below it."""
+    Across the track (on the rails' normal) the gauge in pixels goes as 1 / distance, and
+    distance grows up the image on any visible track: going up, the gauge keeps shrinking,
+    and smoothly (a gradient or a curve changes how fast, never in a step). Far away, where
+    the gauge is under ``reliable_px``, a faint rail pulled onto a neighbouring edge breaks
+    that: the gauge grows going up (by more than 0.3 px or 5 %), or steps away from its
+    own smooth course (a local fit over a gauge's worth of rows) by more than 20 % (and
+    1.5 px). Both rails end below the lowest such row."""
     slope = 0.5 * (np.gradient(ul) + np.gradient(ur)) if len(v) > 1 else np.zeros(len(v))
     gauge = (ur - ul) / np.sqrt(1.0 + slope * slope)
     reliable = gauge >= reliable_px
     if reliable.sum() < 20 or reliable.all():
         return None
-    trend = np.polyval(np.polyfit(v[reliable] - v[0], gauge[reliable], 2), v - v[0])
-    bad = ~reliable & (np.abs(gauge - trend) > np.maximum(1.5, 0.2 * trend))
+    # Going up (towards index 0): the least gauge seen below each row.
+    below = np.minimum.accumulate(gauge[::-1])[::-1]
+    below = np.concatenate([below[1:], [gauge[-1]]])
+    grows = gauge > below + np.maximum(0.3, 0.05 * below)
+    fit, _ = robust_smooth(v, gauge, np.ones(len(v), dtype=bool), np.clip(gauge, 3.0, 50.0), np.maximum(1.5, 0.2 * gauge))
+    steps = np.abs(gauge - fit) > np.maximum(1.5, 0.2 * fit)
+    bad = ~reliable & (grows | steps)
     if not bad.any():
         return None
     return int(v[np.flatnonzero(bad)[-1]] + 1)
+
+
+def continue_hidden_rail(
+    seen: RailCurve, hidden: RailCurve, min_gauge_px: float, fit_rows: int = 12
+) -> tuple[RailCurve, RailCurve] | None:
+    """Where one rail is seen beyond the other's end (the other hidden behind a person or a
+    post, or too faint), the hidden one on those rows, and how far the seen one is believed.
+
+    On straight track the rails of each side, seen from the camera, lie in vertical planes:
+    in the image they run towards one vanishing point whatever the gradient, each at a fixed
+    ratio of distances from it, ``(u_r - u_vp) = rho (u_l - u_vp)``. The point and the ratio
+    come from the lines of both rails over their ``fit_rows`` farthest common rows; the
+    hidden rail follows the seen one by that ratio (on curves, approximately: the point
+    drifts as the track turns). The seen rail is believed up to where the gauge this gives
+    stops shrinking upwards (visible track always narrows with distance) or falls below
+    ``min_gauge_px``. Returns (seen, hidden), both up to that row, or None when the rails do
+    not converge to a point above (then the caller keeps its own rule)."""
+    top = hidden.top
+    v = np.arange(top, min(top + fit_rows, seen.bottom, hidden.bottom) + 1, dtype=np.float64)
+    if len(v) < 4 or seen.top >= top:
+        return None
+    bs, as_ = np.polyfit(v, seen.at(v), 1)
+    bh, ah = np.polyfit(v, hidden.at(v), 1)
+    if abs(bs - bh) < 1e-6:
+        return None
+    v_vp = (ah - as_) / (bs - bh)
+    if not v_vp < top:  # the lines must meet above (on a rising gradient the rails go on above that point)
+        return None
+    u_vp = as_ + bs * v_vp
+    us, uh = float(seen.at(np.array([top]))[0]), float(hidden.u[0])
+    if abs(us - u_vp) < 1e-6:
+        return None
+    rho = (uh - u_vp) / (us - u_vp)
+    rows = np.arange(seen.top, top, dtype=np.float64)  # the rows the seen rail has alone
+    u_seen = seen.at(rows)
+    u_hidden = u_vp + rho * (u_seen - u_vp)
+    gauge = np.abs(u_hidden - u_seen)
+    # Going up from the hidden rail's end: the gauge must keep shrinking (a little noise
+    # aside) and stay wide enough to tell the rails apart.
+    below = np.minimum.accumulate(np.concatenate([[abs(uh - us)], gauge[::-1]]))[:-1][::-1]
+    bad = (gauge < min_gauge_px) | (gauge > below + np.maximum(0.3, 0.05 * below))
+    bad_rows = np.flatnonzero(bad)
+    first_ok = int(bad_rows[-1]) + 1 if bad_rows.size else 0
+    if first_ok >= len(rows):
+        return seen.below(top), hidden
+    new_top = int(rows[first_ok])
+    derived = top - new_top + hidden.derived_rows
+    extended = RailCurve(new_top, np.concatenate([u_hidden[first_ok:], hidden.u]), hidden.end_margin, derived)
+    return seen.below(new_top), extended

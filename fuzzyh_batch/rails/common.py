@@ -1,5 +1,5 @@
-"""What every rail finder shares: the on-track clearance and reach, polarity, the ridge
-threshold."""
+"""What every rail finder shares: the on-track clearance, polarity, the ridge threshold, the
+extrapolation of the track beyond the found rails."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import numpy as np
 from pydantic import Field
 
 from fuzzyh_batch.params import InputPath, StageParams
+from fuzzyh_batch.rails.model import GroundMap, extrapolate, fit_far_model
 from fuzzyh_batch.types import Rails
 
 # How the rails look against the ballast, whatever the palette: at night rails are usually
@@ -47,6 +48,14 @@ class RidgeFinderParams(RailFinderParams):
         3.0, gt=0, description="the rails are followed up to the row where they are this close together, pixels"
     )
     min_rows: int = Field(20, ge=2, description="a rail found on fewer image rows than this is not reported, rows")
+    extrapolate: bool = Field(
+        True,
+        description="continue the track beyond the farthest found rows from a model fitted to the found rails "
+        "(reported as extrapolated rows; the on-track test uses them, measurements do not)",
+    )
+    extrapolate_to_gauge_px: float = Field(
+        1.0, gt=0, description="the extrapolated track goes on up to where its rails are this close together, pixels"
+    )
 
 
 def sign_options(polarity: Polarity) -> tuple[float, ...]:
@@ -54,10 +63,30 @@ def sign_options(polarity: Polarity) -> tuple[float, ...]:
     return {"bright": (1.0,), "dark": (-1.0,), "auto": (1.0, -1.0)}[polarity]
 
 
-def on_track_reach(rails: Rails, margin_rows: float = 0.0) -> float:
-    """Rows above the rails' top over which the on-track test continues them (see
-    ``Rails.reach_rows``): the rows not reported as unsure, and two gauges more. Far rails are
-    straight over that stretch, and the far end of the found rails is often just where people
-    on the track hide them."""
-    gauge = float(rails.gauge_px(rails.top_row))
-    return float(margin_rows + 2.0 * gauge) if np.isfinite(gauge) else float(margin_rows)
+def rails_with_extrapolation(
+    v: np.ndarray,
+    ul: np.ndarray,
+    ur: np.ndarray,
+    params: "RidgeFinderParams",
+    gauge_m: float,
+    ground: GroundMap | None = None,
+) -> Rails:
+    """The Rails of found rails, both known on rows v (ascending), continued beyond their top
+    from the track model fitted to their far part (when ``params.extrapolate``), with
+    ``found_top_row`` where the found rails end."""
+    left, right = np.stack([ul, v], axis=1), np.stack([ur, v], axis=1)
+    found_top = float(v[0])
+    if params.extrapolate:
+        model = fit_far_model(v, ul, ur, gauge_m, ground)
+        beyond = None
+        if model is not None:
+            beyond = extrapolate(model, found_top, (float(ul[0]), float(ur[0])), params.extrapolate_to_gauge_px)
+        if beyond is not None:
+            left, right = np.vstack([beyond[0][:-1], left]), np.vstack([beyond[1][:-1], right])
+    return Rails(left, right, gauge_m=gauge_m, clearance_m=params.clearance_m, found_top_row=found_top)
+
+
+def ground_reach(gauge_px: np.ndarray) -> np.ndarray:
+    """How far either side of a rail its ground (the ballast) is sampled, pixels: three
+    quarters of a gauge, about as far as the ballast bed reaches beyond the rail."""
+    return 0.75 * np.nan_to_num(np.asarray(gauge_px, dtype=np.float64), nan=0.0)

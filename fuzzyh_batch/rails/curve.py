@@ -7,7 +7,6 @@ from dataclasses import dataclass
 import numpy as np
 
 
-
 @dataclass(slots=True)
 class RailCurve:
     """u of a rail on rows v0, v0+1, ... (no gaps, finite)."""
@@ -15,6 +14,7 @@ class RailCurve:
     v0: int
     u: np.ndarray
     end_margin: int = 0  # rows at the top not to report (the measurement there is unsure)
+    derived_rows: int = 0  # rows at the top where this rail is hidden and follows the other one
 
     @property
     def v(self) -> np.ndarray:
@@ -67,7 +67,7 @@ class RailCurve:
         start = max(v_top - self.v0, 0)
         if start >= len(self.u):
             return None
-        return RailCurve(self.v0 + start, self.u[start:], self.end_margin)
+        return RailCurve(self.v0 + start, self.u[start:], self.end_margin, max(self.derived_rows - start, 0))
 
     def polyline(self, step: int = 1) -> np.ndarray:
         """(K, 2) points (u, v), every ``step`` rows plus the last row."""

@@ -20,9 +20,10 @@ import numpy as np
 from pydantic import Field
 
 from fuzzyh_batch.params import InputPath
-from fuzzyh_batch.rails.common import RidgeFinderParams, on_track_reach, sign_options
+from fuzzyh_batch.rails.common import RidgeFinderParams, ground_reach, rails_with_extrapolation, sign_options
 from fuzzyh_batch.rails.fit import extent_from_bottom, robust_line, trim_sparse_top
 from fuzzyh_batch.rails.marks_rails import load_rail_marks
+from fuzzyh_batch.rails.model import GroundMap
 from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, SCALES, ridge_filter, robust_sigma, search_band, working_image
 from fuzzyh_batch.types import Frame, Rails
 
@@ -32,7 +33,9 @@ SCALE = 1  # index into SCALES: rails one to a few pixels wide
 
 class HoughParams(RidgeFinderParams):
     calibration: InputPath | None = Field(
-        None, description="rail marks file or calibration file: only its gauge_m is used here; optional"
+        None,
+        description="rail marks file or calibration file: its gauge_m, and its plane for the track beyond the found "
+        "rails; optional",
     )
     min_segment_px: int = Field(20, ge=4, description="shortest line segment used, pixels")
     max_segment_gap_px: int = Field(4, ge=0, description="gap along a segment bridged by the Hough transform, pixels")
@@ -46,6 +49,7 @@ class HoughFinder:
         self.params = params
         marks = load_rail_marks(params.calibration) if params.calibration is not None else None
         self.gauge_m = marks.gauge_m if marks is not None else params.gauge_m
+        self._ground = GroundMap.from_marks(marks) if marks is not None else None
         self.previous: Rails | None = None
 
     def find(self, frame: Frame) -> Rails | None:
@@ -164,7 +168,7 @@ class HoughFinder:
         for pred in preds:
             hits = search_band(
                 image, v, pred, np.clip(0.25 * gauge, 1.0, 3.0), gauge * (p.rail_width_m / self.gauge_m), sign,
-                p.threshold_sigma, noise=noise,
+                p.threshold_sigma, noise=noise, ground_px=ground_reach(gauge),
             )
             fit = robust_line(v[hits.found], hits.u[hits.found], min_points=p.min_rows // 2)
             if fit is None:
@@ -179,11 +183,12 @@ class HoughFinder:
             bottom_i = int(hit_rows[-1])
             if bottom_i - top + 1 < p.min_rows:
                 return None
-            vt, vb = v[top], v[bottom_i]
-            out.append(np.array([[a + b * vt, vt], [a + b * vb, vb]]))
-        rails = Rails(out[0], out[1], gauge_m=self.gauge_m, clearance_m=p.clearance_m)
-        rails.reach_rows = on_track_reach(rails)
-        return rails
+            out.append((a, b, v[top], v[bottom_i]))
+        rows = np.arange(max(out[0][2], out[1][2]), min(out[0][3], out[1][3]) + 1)
+        if len(rows) < p.min_rows:
+            return None
+        ul, ur = (a + b * rows for a, b, _, _ in out)
+        return rails_with_extrapolation(rows, ul, ur, p, self.gauge_m, self._ground)
 
 
 def _distance_to_point(segs: np.ndarray, u: float | np.ndarray, v: float | np.ndarray) -> np.ndarray:

@@ -25,11 +25,17 @@ from dataclasses import dataclass
 import numpy as np
 from pydantic import Field
 
-from fuzzyh_batch.rails.checks import gauge_break, obstacle_above, reaches_towards_vanishing_point
-from fuzzyh_batch.rails.common import RidgeFinderParams, on_track_reach, sign_options
+from fuzzyh_batch.rails.checks import (
+    continue_hidden_rail,
+    gauge_break,
+    obstacle_above,
+    reaches_towards_vanishing_point,
+)
+from fuzzyh_batch.rails.common import RidgeFinderParams, ground_reach, rails_with_extrapolation, sign_options
 from fuzzyh_batch.rails.curve import RailCurve
 from fuzzyh_batch.rails.fit import extent_from_bottom, robust_line, robust_smooth, sharpen_end, trim_sparse_top
 from fuzzyh_batch.rails.marks_rails import check_image_size, load_rail_marks, rails_from_marks
+from fuzzyh_batch.rails.model import GroundMap
 from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, RidgeHits, search_band, working_image
 from fuzzyh_batch.rails.seeds import find_seed_pairs
 from fuzzyh_batch.types import Frame, Rails
@@ -39,6 +45,8 @@ MAX_SLOPE = 4.0  # |du/dv| beyond which a rail is not followed further up
 END_MARGIN_ROWS = int(np.ceil(1.5 * ALONG_SIGMAS[0]))
 LOOK_ABOVE_ROWS = END_MARGIN_ROWS + 6  # searched above the last frame's top
 REFINE_ROWS = 40  # rows below a rail's top searched again around the fit
+CONFIRM_PX = 0.35  # an unsure end row is confirmed by a hit this close to the curve, measured on its own
+CONFIRM_GAUGE_PX = 16.0  # ... where the rails are at most this far apart (far away, where a row is many metres)
 GROW_RETRY_FRAMES = 5
 NOISE_EVERY_FRAMES = 10
 MAX_ACQUIRE_WAIT = 7
@@ -135,13 +143,65 @@ class RailTracker:
         self.previous = result
         if result is None:
             return None
-        # What is left of the smoothing's smear where a rail is faint: a margin of 1.5
-        # smoothing sigmas keeps the reported end below the real one. (The state keeps the
-        # whole rails: trimming them again every frame would shorten them frame by frame.)
-        reported = tuple(c.below(c.top + c.end_margin) for c in result)
+        # The state keeps the whole rails: trimming them again every frame would shorten them
+        # frame by frame.
+        reported = self._reported(result)
         if any(c is None or len(c.u) < self.p.min_rows for c in reported):
             return None
         return reported
+
+    def _reported(self, rails: tuple[RailCurve, RailCurve]) -> tuple[RailCurve | None, RailCurve | None]:
+        """The rails as reported: each without the unsure rows at its end (``end_margin``)
+        but for those confirmed on their own (:meth:`_confirmed_top`); a rail hidden at its
+        end (``derived_rows``) ends where the one it follows does."""
+        tops = [None if c.derived_rows > 0 else self._confirmed_top(c, rails[1 - k]) for k, c in enumerate(rails)]
+        if tops[0] is None and tops[1] is None:
+            return None, None
+        tops = [t if t is not None else tops[1 - k] for k, t in enumerate(tops)]
+        out = [rails[0].below(tops[0]), rails[1].below(tops[1])]
+        if out[0] is None or out[1] is None:
+            return out[0], out[1]
+        # One rail confirmed farther than the other: the other follows it there, or it is
+        # reported only half a gauge beyond the other (as in _finish).
+        for k in range(2):
+            seen, hidden = out[k], out[1 - k]
+            limit = hidden.top - int(max(3.0, 0.5 * abs(float(seen.at(np.array([hidden.top]))[0]) - hidden.u[0])))
+            if seen.top >= limit:
+                continue
+            pair = continue_hidden_rail(seen, hidden, self.p.min_gauge_px)
+            if pair is not None and pair[0] is not None:
+                out[k], out[1 - k] = pair
+            else:
+                out[k] = seen.below(limit)
+            break
+        return out[0], out[1]
+
+    def _confirmed_top(self, rail: RailCurve, other: RailCurve) -> int:
+        """The top of a rail less its unsure end rows, except the run of them, from below,
+        that a search without smoothing along the rail confirms (a hit within CONFIRM_PX of
+        the curve on three rows in four), far away (gauge at most CONFIRM_GAUGE_PX) where a row is
+        many metres of track, and where the rail runs steeper than 45 degrees (on a flatter
+        rail a small error across it is a large one along the row). Smoothing along the rail is what
+        finds faint far rails, but it also smears the rail's end a few rows further and
+        mixes a person just beyond it into its last rows; a row measured on its own is free
+        of both."""
+        margin = min(rail.end_margin, len(rail.u) - 1)
+        if margin <= 0 or self._image is None or self.sign is None:
+            return rail.top
+        v = rail.v[:margin]
+        u = rail.u[:margin]
+        gauge = np.abs(other.at(v) - u)
+        hits = search_band(
+            self._image, v, u, np.ones(margin), self._rail_width(gauge), self.sign, self.p.threshold_sigma,
+            noise=self._noise, ground_px=ground_reach(gauge), along=False,
+        )  # fmt: skip
+        slope = np.abs(np.gradient(u)) if margin > 1 else np.zeros(margin)
+        ok = hits.found & (np.abs(hits.u - u) <= CONFIRM_PX) & (gauge <= CONFIRM_GAUGE_PX) & (slope <= 1.0)
+        # From the bottom of the unsure rows up: the farthest confirmed row such that at
+        # least three in four rows from it down are confirmed.
+        below = np.cumsum(ok[::-1])[::-1] / np.arange(margin, 0, -1)
+        good = np.flatnonzero(ok & (below >= 0.75))
+        return rail.top + (int(good[0]) if good.size else margin)
 
     def _acquire(self, image: np.ndarray) -> tuple[tuple[RailCurve, RailCurve] | None, float | None]:
         """Start afresh: from the calibration hint if there is one, else from seeds."""
@@ -189,8 +249,9 @@ class RailTracker:
 
     def _measure(self, image, v, u_pred, gauge, sign, search) -> RidgeHits:
         return search_band(
-            image, v, u_pred, search, self._rail_width(gauge), sign, self.p.threshold_sigma, noise=self._noise
-        )
+            image, v, u_pred, search, self._rail_width(gauge), sign, self.p.threshold_sigma, noise=self._noise,
+            ground_px=ground_reach(gauge),
+        )  # fmt: skip
 
     def _measure_rows(self, image, v, rows, u_pred, gauge, sign, search) -> RidgeHits:
         """``_measure`` on the selected rows, as hits on all rows v (nothing on the others)."""
@@ -433,7 +494,7 @@ class RailTracker:
         if not np.isfinite(gauge).any():
             return None
         gauge = np.where(np.isfinite(gauge), gauge, 0.0)
-        out = []
+        out, strong = [], []
         for rail, u, f, strength, measured in ((left, ul, fl, sl, ml), (right, ur, fr, sr, mr)):
             if rail.fitted and len(rail.v) == len(v):
                 m = rail  # nothing grown or searched again since the fit
@@ -463,19 +524,29 @@ class RailTracker:
             faint = end.size == 0 or float(np.median(end)) < 2.0 * self.p.threshold_sigma
             curve.end_margin = END_MARGIN_ROWS * (2 if faint else 1)
             out.append(curve)
+            strong.append(m.found & (strength >= 2.0 * self.p.threshold_sigma))
         left_c, right_c = out
-        # One rail alone is believed only half a gauge beyond the other's end: with nothing
-        # to check its gauge against, a faint far rail may have wandered onto another edge.
-        # (Where one rail is hidden behind an obstacle and seen again above it, the gap rule
-        # has already bridged it.)
+        # One rail seen beyond the other's end (the other hidden behind a person or a post,
+        # or too faint): the hidden one follows it towards their common vanishing point, as
+        # far as the gauge this gives keeps shrinking. Where that does not hold, one rail
+        # alone is believed only half a gauge beyond the other's end: with nothing to check
+        # its gauge against, a faint far rail may have wandered onto another edge.
         for k in range(2):
             mine, other = out[k], out[1 - k]
             g_top = float(gauge[int(other.top - v0)])
             limit = other.top - int(max(3.0, 0.5 * g_top))
-            if mine.top < limit:
-                out[k] = mine.below(limit)
-                if out[k] is None or len(out[k].u) < self.p.min_rows:
-                    return None
+            if mine.top >= limit:
+                continue
+            pair = continue_hidden_rail(mine, other, self.p.min_gauge_px)
+            if pair is not None:
+                pair = _while_strong(pair, strong[k], v0, other.top)
+            if pair is not None:
+                out[k], out[1 - k] = pair
+                out[1 - k].end_margin = out[k].end_margin
+                continue
+            out[k] = mine.below(limit)
+            if out[k] is None or len(out[k].u) < self.p.min_rows:
+                return None
         for k in range(2):
             # A rail that ends at something far brighter or darker than itself (a person on
             # it) was smoothed together with it over its last rows: report less of them.
@@ -498,6 +569,30 @@ class RailTracker:
         if not reaches_towards_vanishing_point(left_c, right_c):
             return None
         return left_c, right_c
+
+
+def _while_strong(pair, strong: np.ndarray, v0: int, alone_below: int, window: int = 6):
+    """(seen, hidden) of ``continue_hidden_rail`` cut to the rows where the seen rail, alone
+    above row ``alone_below``, is strong (``strong``: per row from ``v0``, a hit at least
+    twice the threshold) on at least half of every ``window`` rows: a faint rail alone may
+    have wandered onto another edge. None when nothing is left."""
+    seen, hidden = pair
+    if seen is None:
+        return None
+    lo, hi = seen.top - v0, alone_below - v0
+    if hi <= lo:
+        return pair
+    c = np.zeros(len(strong) + 1)
+    np.cumsum(strong, out=c[1:])
+    idx = np.arange(lo, hi)
+    dense = (c[np.minimum(idx + window, len(strong))] - c[idx]) >= 0.5 * window
+    weak = np.flatnonzero(~dense)
+    if not weak.size:
+        return pair
+    top = v0 + int(idx[weak[-1]]) + 1
+    if top >= alone_below:
+        return None
+    return seen.below(top), hidden.below(top)
 
 
 def _shift_matrix(v0: float) -> np.ndarray:
@@ -537,6 +632,7 @@ class RegionGrowingFinder:
         self.params = params
         self._marks = load_rail_marks(params.calibration) if params.calibration is not None else None
         self.gauge_m = self._marks.gauge_m if self._marks is not None else params.gauge_m
+        self._ground = GroundMap.from_marks(self._marks) if self._marks is not None else None
         self._tracker: RailTracker | None = None
 
     def find(self, frame: Frame) -> Rails | None:
@@ -551,7 +647,6 @@ class RegionGrowingFinder:
         if found is None:
             return None
         left, right = found
-        rails = Rails(left.polyline(), right.polyline(), gauge_m=self.gauge_m, clearance_m=self.params.clearance_m)
-        rails.reach_rows = on_track_reach(rails, max(left.end_margin, right.end_margin))
-        return rails
-
+        top = max(left.top, right.top)
+        v = np.arange(top, min(left.bottom, right.bottom) + 1, dtype=np.float64)
+        return rails_with_extrapolation(v, left.at(v), right.at(v), self.params, self.gauge_m, self._ground)

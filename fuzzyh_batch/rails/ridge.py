@@ -29,6 +29,7 @@ ALONG_SIGMAS = np.array([2.5, 2.0, 1.5, 1.5], dtype=np.float64)
 MAD_TO_SIGMA = 1.4826
 _SCALE_EDGES = np.sqrt(SCALES[:-1] * SCALES[1:])  # nearest scale in log terms
 _LEVEL = 100  # noise-dict key offset: noise of the smoothed band itself, per scale
+_UNSMOOTHED = 10  # noise-dict key offset: the same without smoothing along the rail
 
 
 def working_image(frame_or_image) -> np.ndarray:
@@ -132,6 +133,8 @@ def search_band(
     threshold: float,
     half: int | None = None,
     noise: dict[int, float] | None = None,
+    ground_px: np.ndarray | None = None,
+    along: bool = True,
 ) -> RidgeHits:
     """Find the rail's ridge on consecutive rows ``v`` within ``search_px`` (horizontally)
     of ``u_pred``; ``rail_width_px`` is the rail's horizontal width.
@@ -141,6 +144,12 @@ def search_band(
     Fully vectorised: one remap, one small filter per scale, masked argmax per row.
     ``noise`` (scale index -> response sigma) is measured on this band where missing and
     filled in, so that a caller can reuse it for the other searches of a frame.
+    ``ground_px`` (per row, default the whole band) is how far either side of the predicted
+    rail the ground level is taken from: far away the band is wider than the ballast bed,
+    and the terrain beside the bed is not the rail's ground.
+    ``along=False`` measures every row on its own (no smoothing along the rail): less
+    sensitive, but nothing from the rows around (the end of a rail, a person just beyond it)
+    reaches a row.
     """
     v = np.asarray(v, dtype=np.float64)
     u_pred = np.asarray(u_pred, dtype=np.float64)
@@ -163,28 +172,30 @@ def search_band(
         # Filter only the rows of this scale (one block: the rail widens down the image),
         # with the along-rail kernel's reach of context.
         idx = np.flatnonzero(scales == s)
-        reach = len(_ALONG[s]) // 2
+        reach = len(_ALONG[s]) // 2 if along else 0
         lo, hi = max(idx[0] - reach, 0), min(idx[-1] + reach + 1, n)
         block = band[lo:hi]
-        r = ridge_filter(block, s)
+        r = ridge_filter(block, s, along)
         # Noise of this scale, measured on the band away from the rail (a wide near rail's
         # response fills much of the band): thresholds hold for any bit depth and gain.
-        sm = cv2.sepFilter2D(block, cv2.CV_32F, _NONE, _ALONG[s], borderType=cv2.BORDER_REFLECT)
-        if s not in noise:
+        sm = cv2.sepFilter2D(block, cv2.CV_32F, _NONE, _ALONG[s], borderType=cv2.BORDER_REFLECT) if along else block
+        key = s if along else _UNSMOOTHED + s
+        if key not in noise:
             outer = np.abs(np.arange(2 * half + 1) - half) > int(search.max()) + int(np.ceil(2.0 * SCALES[s]))
             if outer.sum() * len(r) < 60:
                 outer[:] = True
-            noise[s] = robust_sigma(r[:, outer])
+            noise[key] = robust_sigma(r[:, outer])
             # ... and of the smoothed image itself (from neighbouring pixels' differences).
-            noise[_LEVEL + s] = robust_sigma(np.diff(sm[:, outer], axis=1)) / np.sqrt(2.0)
-        response[idx] = sign * r[idx - lo] / noise[s]
+            noise[_LEVEL + key] = robust_sigma(np.diff(sm[:, outer], axis=1)) / np.sqrt(2.0)
+        response[idx] = sign * r[idx - lo] / noise[key]
         smooth[idx] = sm[idx - lo]
-        level_noise[idx] = noise[_LEVEL + s]
+        level_noise[idx] = noise[_LEVEL + key]
     k = np.arange(2 * half + 1)
     window = (np.abs(k[None, :] - half) <= search[:, None]) & inside
     # The strongest rail-like ridge of each row's window (beside a warm person the
     # strongest ridge is the person's flank, the rail a weaker one next to it).
-    masked = np.where(window & _rail_like(smooth, scales, sign, level_noise), response, -np.inf)
+    ground = _ground_level(smooth, half, ground_px)
+    masked = np.where(window & _rail_like(smooth, scales, sign, level_noise, ground), response, -np.inf)
     best = masked.argmax(axis=1)
     rows = np.arange(n)
     centre = response[rows, best]
@@ -200,11 +211,29 @@ def search_band(
     return RidgeHits(v=v, u=np.where(found, u, np.nan), strength=np.where(np.isfinite(centre), centre, 0.0), found=found)
 
 
-def _rail_like(smooth: np.ndarray, scales: np.ndarray, sign: float, level_noise: np.ndarray) -> np.ndarray:
+def _ground_level(smooth: np.ndarray, half: int, ground_px: np.ndarray | None) -> np.ndarray:
+    """Per band row, the level of the ground around the rail: the median of the smoothed
+    band within ``ground_px`` of its centre (every 3rd column of the whole band when None:
+    a level, cheaply). All rows in one median: the columns outside a row's window are set
+    to -inf on the left and +inf on the right, as many of each, which leaves the median of
+    the whole row that of its window."""
+    if ground_px is None:
+        return np.median(smooth[:, ::3], axis=1)
+    reach = np.clip(np.rint(np.asarray(ground_px, dtype=np.float64)), 3, half)
+    k = np.abs(np.arange(2 * half + 1) - half)[None, :]
+    outside = k > np.broadcast_to(reach, (len(smooth),))[:, None]
+    left = np.arange(2 * half + 1)[None, :] < half
+    padded = np.where(outside, np.where(left, -np.inf, np.inf), smooth)
+    return np.median(padded, axis=1)
+
+
+def _rail_like(
+    smooth: np.ndarray, scales: np.ndarray, sign: float, level_noise: np.ndarray, ground: np.ndarray
+) -> np.ndarray:
     """Per band pixel: whether a ridge centred there would be a rail lying on ballast:
     darker (brighter) than the ground on BOTH sides, 2 scales + 1 px away, by at least 3
-    noise deviations, the less different side being at the level of the band's ground
-    (its row median).
+    noise deviations, the less different side being at the level of the ground
+    (``ground``, per row).
 
     Beside a warm person (any bright blob) the second derivative also peaks, on its dark
     flank: there one side is no darker than the centre. In the dark gap between two people
@@ -218,6 +247,6 @@ def _rail_like(smooth: np.ndarray, scales: np.ndarray, sign: float, level_noise:
     dip_left, dip_right = sign * (smooth - left), sign * (smooth - right)
     dip = np.minimum(dip_left, dip_right)
     near_side = np.where(dip_left <= dip_right, left, right)
-    ground = np.median(smooth[:, ::3], axis=1)[:, None]  # every 3rd column: a level, cheaply
+    ground = ground[:, None]
     noise = level_noise[:, None]
     return (dip >= 3.0 * noise) & (np.abs(near_side - ground) <= np.maximum(0.5 * dip, 2.0 * noise))

@@ -131,6 +131,7 @@ def score_scenario(finder, renderer, indices, frame_of=None) -> ScenarioScore:
         if frame_of is not None:
             frame = frame_of(frame)
         got = finder.find(frame)
+        got = got.found() if got is not None else None  # measured on the found rows only
         truth = renderer.rails(i)
         v = np.arange(np.ceil(truth.top_row), np.floor(truth.bottom_row) + 1)
         tl, tr = truth.u_at(v)

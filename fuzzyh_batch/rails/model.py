@@ -1,0 +1,241 @@
+"""A model of the track ahead, fitted to the rails found so far: to search for them where they
+go on, across stretches where they are hidden (people on the track, posts), and to continue
+the track beyond where they are found (marked as extrapolated).
+
+On the track plane a rail pair is two parallel curves ``gauge_m`` apart. The model is
+
+    x_c(y) = c0 + c1 y + c2 y^2            centre line (straight, turning, or on a curve)
+    w(y)   = w0 + w1 y                      apparent distance between the rails
+
+with ``y`` the distance along the plane (scaled by the farthest fitted distance). On the
+plane itself ``w = gauge_m``; a track that climbs or falls away from the plane, or a camera
+that pitched since the plane was set up, makes the rails look wider or narrower apart
+farther out, and that is what ``w1`` takes up. The rails are ``x_c -+ w / 2``, mapped to the
+image through the plane's homography.
+
+The plane (:class:`GroundMap`) is the calibration's where one is given and the found rails
+lie on it; otherwise it is the plane the found rails themselves span near their far end:
+there the gauge in pixels is a straight line in the image row, ``g(v) = a + b v`` (it goes
+as 1 / distance, as the row does), which fixes a plane up to scale:
+``x = G (u - u0) / g(v)``, ``y = G / g(v)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fuzzyh_batch.calibration import RailMarks
+from fuzzyh_batch.calibration.homography import fit_least_squares
+from fuzzyh_batch.errors import CalibrationError
+from fuzzyh_batch.rails.fit import robust_line
+
+MIN_FIT_ROWS = 10  # rows of found rails a model needs
+CENTRE_DEGREE = 2
+WIDTH_DEGREE = 1
+
+
+class GroundMap:
+    """A homography between the track plane (x across, y along) and the image."""
+
+    def __init__(self, to_image: np.ndarray):
+        self.H = np.asarray(to_image, dtype=np.float64)
+        self.H_inv = np.linalg.inv(self.H)
+        # The homogeneous scale of an image point is 1 / (that of its plane point): its sign
+        # is the same for every point in front of the camera, e.g. the plane's (0, 1).
+        self._front = float(np.sign((self.H @ np.array([0.0, 1.0, 1.0]))[2])) or 1.0
+
+    @classmethod
+    def from_marks(cls, marks: RailMarks) -> "GroundMap | None":
+        """The plane through the calibration marks (least squares over all of them)."""
+        if len(marks.marks) < 2:
+            return None
+        try:
+            return cls(fit_least_squares(marks.world_points(), marks.image_points()))
+        except CalibrationError:
+            return None
+
+    @classmethod
+    def from_rails(cls, v: np.ndarray, ul: np.ndarray, ur: np.ndarray, gauge_m: float) -> "GroundMap | None":
+        """The plane the rails span on rows v (both rails known there): the gauge in pixels
+        as a line in the row, and the centre line's u where that line reaches zero."""
+        ok = np.isfinite(ul) & np.isfinite(ur)
+        if ok.sum() < MIN_FIT_ROWS:
+            return None
+        v, g, uc = v[ok], (ur - ul)[ok], 0.5 * (ul + ur)[ok]
+        line = robust_line(v, g, min_points=MIN_FIT_ROWS)
+        if line is None or line[1] <= 1e-6:  # the gauge must grow down the image
+            return None
+        a, b = line
+        centre = robust_line(g, uc, min_points=MIN_FIT_ROWS)
+        u0 = centre[0] if centre is not None else float(np.median(uc))
+        # (x, y, 1) ~ (G (u - u0), G, a + b v)
+        to_plane = np.array([[gauge_m, 0.0, -gauge_m * u0], [0.0, 0.0, gauge_m], [0.0, b, a]])
+        return cls(np.linalg.inv(to_plane))
+
+    def to_plane(self, u, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x, y, w): plane coordinates of image points, and the homogeneous scale (> 0 for
+        points in front of the camera, on the plane's side of its horizon)."""
+        q = np.stack([np.asarray(u, np.float64), np.asarray(v, np.float64), np.ones(np.shape(u))], axis=-1) @ self.H_inv.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return q[..., 0] / q[..., 2], q[..., 1] / q[..., 2], q[..., 2] * self._front
+
+    def to_image(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        q = np.stack([np.asarray(x, np.float64), np.asarray(y, np.float64), np.ones(np.shape(x))], axis=-1) @ self.H.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return q[..., 0] / q[..., 2], q[..., 1] / q[..., 2]
+
+@dataclass(slots=True)
+class TrackModel:
+    """Centre line and width of the track on a plane (see the module docstring)."""
+
+    ground: GroundMap
+    centre: np.ndarray  # polynomial in y / y_ref (np.polyval order)
+    width: np.ndarray
+    y_ref: float
+    gauge_m: float
+
+    @classmethod
+    def fit(
+        cls,
+        ground: GroundMap,
+        v: np.ndarray,
+        ul: np.ndarray,
+        ur: np.ndarray,
+        gauge_px: np.ndarray,
+        gauge_m: float,
+        reject_px: float = 0.6,
+    ) -> "TrackModel | None":
+        """Least squares fit to rail points on rows v (NaN where a rail was not found there),
+        each weighted by its precision on the plane (a pixel is ``gauge_m / gauge_px`` metres
+        across); points farther than ``reject_px`` (or 3 robust deviations) from a first fit
+        are dropped and the fit repeated. None with too few points or where the rails are not
+        in front of the plane's camera."""
+        side, u, vv, g = [], [], [], []
+        for s, us in ((-1.0, ul), (1.0, ur)):
+            ok = np.isfinite(us) & np.isfinite(gauge_px) & (gauge_px > 0)
+            side.append(np.full(int(ok.sum()), s))
+            u.append(us[ok])
+            vv.append(v[ok])
+            g.append(gauge_px[ok])
+        side, u, vv, g = (np.concatenate(a) for a in (side, u, vv, g))
+        if len(u) < MIN_FIT_ROWS:
+            return None
+        x, y, front = ground.to_plane(u, vv)
+        ok = np.isfinite(x) & np.isfinite(y) & (front > 0) & (y > 0)
+        if ok.sum() < MIN_FIT_ROWS:
+            return None
+        side, u, vv, g, x, y = side[ok], u[ok], vv[ok], g[ok], x[ok], y[ok]
+        y_ref = float(y.max())
+        t = y / y_ref
+        span = float(t.max() / max(t.min(), 1e-9))
+        dc = CENTRE_DEGREE if span >= 1.5 else 1
+        dw = WIDTH_DEGREE if span >= 1.3 else 0
+        # Columns: centre terms, then width terms (times -+1/2 by side).
+        design = np.concatenate(
+            [np.stack([t**k for k in range(dc, -1, -1)], axis=1), 0.5 * side[:, None] * np.stack([t**k for k in range(dw, -1, -1)], axis=1)],
+            axis=1,
+        )
+        px_per_m = g / gauge_m  # pixels per metre across the track at each point
+        keep = np.ones(len(x), dtype=bool)
+        coef = None
+        for _ in range(3):
+            if keep.sum() < MIN_FIT_ROWS:
+                return None
+            wts = px_per_m[keep]
+            coef, *_ = np.linalg.lstsq(design[keep] * wts[:, None], x[keep] * wts, rcond=None)
+            resid = np.abs(design @ coef - x) * px_per_m  # pixels
+            limit = max(reject_px, 3.0 * 1.4826 * float(np.median(resid[keep])))
+            new = resid <= limit
+            if np.array_equal(new, keep):
+                break
+            keep = new
+        centre, width = coef[: dc + 1], coef[dc + 1 :]
+        if np.polyval(width, 1.0) <= 0:
+            return None
+        return cls(ground, centre, width, y_ref, gauge_m)
+
+    def plane_rails(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Plane x of the left and right rail at y = t * y_ref, and the width there."""
+        c = np.polyval(self.centre, t)
+        w = np.polyval(self.width, t)
+        return c - 0.5 * w, c + 0.5 * w, w
+
+    def rails_on_rows(self, v: np.ndarray, t_max: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+        """u of the left and right model rail on image rows v, for distances up to
+        ``t_max`` times the farthest fitted one (NaN on rows the model does not reach, e.g.
+        above its vanishing point, or where the width would fall to nothing)."""
+        v = np.asarray(v, dtype=np.float64)
+        t = np.geomspace(1e-3, t_max, 2000)
+        xl, xr, w = self.plane_rails(t)
+        ok = w > 0
+        out = []
+        for x in (xl, xr):
+            u, vv = self.ground.to_image(x[ok], t[ok] * self.y_ref)
+            good = np.isfinite(u) & np.isfinite(vv)
+            u, vv = u[good], vv[good]
+            # The part of the curve where the row keeps rising (decreasing v) with distance,
+            # from the near end: beyond a turn of the row the curve is behind the camera.
+            if len(vv) < 2:
+                out.append(np.full(len(v), np.nan))
+                continue
+            falling = np.flatnonzero(np.diff(vv) >= 0)
+            stop = int(falling[0]) + 1 if falling.size else len(vv)
+            u, vv = u[:stop], vv[:stop]
+            order = np.argsort(vv)
+            res = np.interp(v, vv[order], u[order])
+            res[(v < vv.min()) | (v > vv.max())] = np.nan
+            out.append(res)
+        return out[0], out[1]
+
+
+FAR_PART = 3.0  # the far part of found rails: where the gauge is at most this times its top value
+WIDTH_RANGE = (0.7, 1.4)  # a plane whose fitted width strays beyond this (x gauge) is not the rails' plane
+
+
+def fit_far_model(
+    v: np.ndarray, ul: np.ndarray, ur: np.ndarray, gauge_m: float, ground: GroundMap | None = None
+) -> TrackModel | None:
+    """The track model fitted to the far part of found rails: rows v (ascending), u of each
+    rail there (NaN where that rail was not found). On the calibration's plane (``ground``)
+    where the rails lie on it, else on the plane they span there themselves."""
+    both = np.isfinite(ul) & np.isfinite(ur) & (ur > ul)
+    if both.sum() < MIN_FIT_ROWS:
+        return None
+    gauge = np.interp(v, v[both], (ur - ul)[both])  # across a hidden rail: from the rows around
+    top_gauge = float(gauge[np.flatnonzero(both)[0]])
+    far = (gauge <= max(FAR_PART * top_gauge, top_gauge + 12.0)) & (np.isfinite(ul) | np.isfinite(ur))
+    if (far & both).sum() < MIN_FIT_ROWS:  # a short far part: the top rows where both are known
+        far = np.zeros(len(v), dtype=bool)
+        far[np.flatnonzero(both)[: 2 * MIN_FIT_ROWS]] = True
+        far[: np.flatnonzero(far)[-1]] = True
+    fv, fl, fr, fg = v[far], ul[far], ur[far], gauge[far]
+    if ground is not None:
+        model = TrackModel.fit(ground, fv, fl, fr, fg, gauge_m)
+        if model is not None and WIDTH_RANGE[0] <= np.polyval(model.width, 1.0) / gauge_m <= WIDTH_RANGE[1]:
+            return model
+    fb = np.isfinite(fl) & np.isfinite(fr)
+    own = GroundMap.from_rails(fv[fb], fl[fb], fr[fb], gauge_m)
+    return TrackModel.fit(own, fv, fl, fr, fg, gauge_m) if own is not None else None
+
+
+def extrapolate(
+    model: TrackModel, v_top: float, u_top: tuple[float, float], to_gauge_px: float, reach: float = 3.0, step: float = 0.5
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Polylines (K, 2) of both rails above row ``v_top`` (the found top, where the rails are
+    at ``u_top``): the model's rails, shifted to meet the found ones there, on rows ``step``
+    apart up to where they are ``to_gauge_px`` apart, at most ``reach`` times as far as the
+    farthest distance the model was fitted on. None when the model gives no rows above."""
+    rows = np.arange(v_top, -1.0, -step)
+    ml, mr = model.rails_on_rows(rows, t_max=reach)
+    if not (np.isfinite(ml[0]) and np.isfinite(mr[0])):
+        return None
+    ml, mr = ml + (u_top[0] - ml[0]), mr + (u_top[1] - mr[0])
+    ok = np.isfinite(ml) & np.isfinite(mr) & (mr - ml >= to_gauge_px)
+    stop = np.flatnonzero(~ok)
+    n = int(stop[0]) if stop.size else len(rows)
+    if n < 2:
+        return None
+    rows, ml, mr = rows[:n][::-1], ml[:n][::-1], mr[:n][::-1]
+    return np.stack([ml, rows], axis=1), np.stack([mr, rows], axis=1)
