@@ -6,11 +6,13 @@ otherwise a and b are fitted (least squares) to the calibration's rail marks, wh
 up the camera's pitch and height (on a flat straight track d is exactly a / g + b).
 
 The gauge at the foot row comes from the frame's rails when the rail finder found them at that
-row, else from the calibration's marks: g is linear in the image row on a flat track, so it is
+row (rows it only extrapolated do not count: their gauge is the finder's model, not a
+measurement), else from the calibration's marks: g is linear in the image row on a flat track, so it is
 interpolated linearly between the marks (and extrapolated from the two end marks beyond them).
 A gauge of zero or less is at or above the vanishing point: NaN, ``above_horizon``. Distances
 outside the marked distances are ``extrapolated``; with neither rails at that row nor a
-calibration, NaN with ``no_rails``.
+calibration, NaN with ``no_rails``. How often each happened goes to the run's manifest
+(``counts()``).
 """
 
 from __future__ import annotations
@@ -78,6 +80,7 @@ class RailGaugeEstimator:
             raise CalibrationError(f"{cal.source}: rail-gauge needs rail marks at two or more distances, or focal_px")
         self.gauge_m = params.gauge_m or (cal.gauge_m if cal else 1.435)
         self.use_frame_rails = params.use_frame_rails
+        self._counts = {"gauge_from_rails": 0, "gauge_from_marks": 0, "no_gauge": 0}
         self.mark_gauge = MarkGauge(cal.marks) if marked else None
         self.range_m = (float(cal.marks.distances.min()), float(cal.marks.distances.max())) if marked else None
         if params.focal_px is not None:
@@ -89,17 +92,32 @@ class RailGaugeEstimator:
             (self.a, self.b), *_ = np.linalg.lstsq(design, self.mark_gauge.distances, rcond=None)
 
     def gauge_px(self, v: np.ndarray, rails: Rails | None) -> np.ndarray:
-        """Gauge at each row: the frame's rails where known there, else the marks' (NaN if neither)."""
-        g = np.full(len(v), np.nan)
-        if rails is not None and self.use_frame_rails:
-            g = rails.gauge_px(v)
+        """Gauge at each row: the frame's rails where the finder found them at that row (not
+        where it extrapolated them), else the marks' (NaN if neither)."""
+        g = self.found_gauge_px(v, rails)
         if self.mark_gauge is not None:
             g = np.where(np.isnan(g), self.mark_gauge(v), g)
         return g
 
+    def found_gauge_px(self, v: np.ndarray, rails: Rails | None) -> np.ndarray:
+        """Gauge measured on the frame's found rails at each row (NaN where they were not found)."""
+        if rails is None or not self.use_frame_rails:
+            return np.full(len(v), np.nan)
+        return rails.found().gauge_px(v)
+
+    def counts(self) -> dict[str, int]:
+        """For the manifest: detections whose gauge came from the frame's found rails, from
+        the calibration's marks (the rails were not found at their foot row), or from neither."""
+        return dict(self._counts)
+
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
         v = detections.foot_points[:, 1]
         g = self.gauge_px(v, rails)
+        measured = int(np.isfinite(self.found_gauge_px(v, rails)).sum()) if len(v) else 0
+        known = int(np.isfinite(g).sum())
+        self._counts["gauge_from_rails"] += measured
+        self._counts["gauge_from_marks"] += known - measured
+        self._counts["no_gauge"] += len(v) - known
         with np.errstate(divide="ignore", invalid="ignore"):
             d = np.where(g > 0, self.a / g + self.b, np.nan)
         reasons = np.full(len(d), None, dtype=object)

@@ -68,7 +68,7 @@ def gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: floa
 
 
 def continue_hidden_rail(
-    seen: RailCurve, hidden: RailCurve, min_gauge_px: float, fit_rows: int = 12
+    seen: RailCurve, hidden: RailCurve, min_gauge_px: float, fit_rows: int = 12, max_slope: float = 1.5
 ) -> tuple[RailCurve, RailCurve] | None:
     """Where one rail is seen beyond the other's end (the other hidden behind a person or a
     post, or too faint), the hidden one on those rows, and how far the seen one is believed.
@@ -79,8 +79,9 @@ def continue_hidden_rail(
     come from the lines of both rails over their ``fit_rows`` farthest common rows; the
     hidden rail follows the seen one by that ratio (on curves, approximately: the point
     drifts as the track turns). The seen rail is believed up to where the gauge this gives
-    stops shrinking upwards (visible track always narrows with distance) or falls below
-    ``min_gauge_px``. Returns (seen, hidden), both up to that row, or None when the rails do
+    stops shrinking upwards (visible track always narrows with distance), falls below
+    ``min_gauge_px``, or the seen rail turns flatter than ``max_slope`` px per row (a curve
+    seen from low down: there the point drifts fast). Returns (seen, hidden), both up to that row, or None when the rails do
     not converge to a point above (then the caller keeps its own rule)."""
     top = hidden.top
     v = np.arange(top, min(top + fit_rows, seen.bottom, hidden.bottom) + 1, dtype=np.float64)
@@ -105,7 +106,8 @@ def continue_hidden_rail(
     # Going up from the hidden rail's end: the gauge must keep shrinking (a little noise
     # aside) and stay wide enough to tell the rails apart.
     below = np.minimum.accumulate(np.concatenate([[abs(uh - us)], gauge[::-1]]))[:-1][::-1]
-    bad = (gauge < min_gauge_px) | (gauge > below + np.maximum(0.3, 0.05 * below))
+    steep = np.abs(np.gradient(u_seen)) > max_slope if len(rows) > 1 else np.zeros(len(rows), dtype=bool)
+    bad = (gauge < min_gauge_px) | (gauge > below + np.maximum(0.3, 0.05 * below)) | steep
     bad_rows = np.flatnonzero(bad)
     first_ok = int(bad_rows[-1]) + 1 if bad_rows.size else 0
     if first_ok >= len(rows):

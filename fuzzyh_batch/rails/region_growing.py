@@ -47,6 +47,7 @@ LOOK_ABOVE_ROWS = END_MARGIN_ROWS + 6  # searched above the last frame's top
 REFINE_ROWS = 40  # rows below a rail's top searched again around the fit
 CONFIRM_PX = 0.35  # an unsure end row is confirmed by a hit this close to the curve, measured on its own
 CONFIRM_GAUGE_PX = 16.0  # ... where the rails are at most this far apart (far away, where a row is many metres)
+CHECK_ROWS = 12  # a rail's farthest rows checked that way
 GROW_RETRY_FRAMES = 5
 NOISE_EVERY_FRAMES = 10
 MAX_ACQUIRE_WAIT = 7
@@ -165,38 +166,51 @@ class RailTracker:
         # reported only half a gauge beyond the other (as in _finish).
         for k in range(2):
             seen, hidden = out[k], out[1 - k]
-            limit = hidden.top - int(max(3.0, 0.5 * abs(float(seen.at(np.array([hidden.top]))[0]) - hidden.u[0])))
-            if seen.top >= limit:
+            if seen.top >= hidden.top:
                 continue
             pair = continue_hidden_rail(seen, hidden, self.p.min_gauge_px)
             if pair is not None and pair[0] is not None:
                 out[k], out[1 - k] = pair
             else:
-                out[k] = seen.below(limit)
+                gauge = abs(float(seen.at(np.array([hidden.top]))[0]) - hidden.u[0])
+                out[k] = seen.below(max(seen.top, hidden.top - int(max(3.0, 0.5 * gauge))))
             break
         return out[0], out[1]
 
     def _confirmed_top(self, rail: RailCurve, other: RailCurve) -> int:
-        """The top of a rail less its unsure end rows, except the run of them, from below,
-        that a search without smoothing along the rail confirms (a hit within CONFIRM_PX of
-        the curve on three rows in four), far away (gauge at most CONFIRM_GAUGE_PX) where a row is
-        many metres of track, and where the rail runs steeper than 45 degrees (on a flatter
-        rail a small error across it is a large one along the row). Smoothing along the rail is what
-        finds faint far rails, but it also smears the rail's end a few rows further and
-        mixes a person just beyond it into its last rows; a row measured on its own is free
-        of both."""
+        """Where a rail is reported to end, from a search without smoothing along the rail
+        over its farthest rows. Smoothing along the rail is what finds faint far rails, but
+        it smears the rail's end a few rows further and mixes a person just beyond or beside
+        it into its last rows; a row measured on its own is free of both. Far away (gauge at
+        most CONFIRM_GAUGE_PX, where a row is many metres of track) and where the rail runs
+        steeper than 45 degrees (on a flatter rail a small error across it is a large one
+        along the row):
+
+        * among the rows below the unsure ones (``end_margin``), one where the row on its own
+          puts the rail well off the curve (more than 2 CONFIRM_PX, on a strong ridge) shows
+          the curve pulled aside there: the rail is reported from below it;
+        * of the unsure rows, those confirmed from below (a hit within CONFIRM_PX of the
+          curve on three rows in four) are reported after all."""
         margin = min(rail.end_margin, len(rail.u) - 1)
-        if margin <= 0 or self._image is None or self.sign is None:
-            return rail.top
-        v = rail.v[:margin]
-        u = rail.u[:margin]
+        n = min(max(margin, CHECK_ROWS), len(rail.u) - 1)
+        if n <= 0 or self._image is None or self.sign is None:
+            return rail.top + max(margin, 0)
+        v, u = rail.v[:n], rail.u[:n]
         gauge = np.abs(other.at(v) - u)
         hits = search_band(
-            self._image, v, u, np.ones(margin), self._rail_width(gauge), self.sign, self.p.threshold_sigma,
+            self._image, v, u, np.ones(n), self._rail_width(gauge), self.sign, self.p.threshold_sigma,
             noise=self._noise, ground_px=ground_reach(gauge), along=False,
         )  # fmt: skip
-        slope = np.abs(np.gradient(u)) if margin > 1 else np.zeros(margin)
-        ok = hits.found & (np.abs(hits.u - u) <= CONFIRM_PX) & (gauge <= CONFIRM_GAUGE_PX) & (slope <= 1.0)
+        slope = np.abs(np.gradient(u)) if n > 1 else np.zeros(n)
+        usable = (gauge <= CONFIRM_GAUGE_PX) & (slope <= 1.0)
+        off = np.abs(hits.u - u)
+        pulled = hits.found & usable & (off > 2.0 * CONFIRM_PX) & (hits.strength >= 2.0 * self.p.threshold_sigma)
+        pulled[:margin] = False
+        if pulled.any():
+            return rail.top + int(np.flatnonzero(pulled)[-1]) + 1
+        if margin <= 0:
+            return rail.top
+        ok = (hits.found & usable & (off <= CONFIRM_PX))[:margin]
         # From the bottom of the unsure rows up: the farthest confirmed row such that at
         # least three in four rows from it down are confirmed.
         below = np.cumsum(ok[::-1])[::-1] / np.arange(margin, 0, -1)
@@ -283,11 +297,12 @@ class RailTracker:
         growing above the top. None if the rails are not there."""
         h, w = image.shape
         v_top = min(pred_l.top, pred_r.top)
-        if look_above and grow:
-            # The rails may reach farther now than in the last frame: search a few rows
-            # above their top (the end margin and then some); if the ridge goes on to the
-            # top of those, growing follows it. (Seeds are grown from their own top: a
-            # straight line continued far up would leave a curve.)
+        if look_above:
+            # The rails may reach farther now than in the last frame (the camera shakes, the
+            # train moves, a person steps aside): search a few rows above their top (the end
+            # margin and then some), in every frame; if the ridge goes on to the top of
+            # those, growing follows it. (Seeds are grown from their own top: a straight
+            # line continued far up would leave a curve.)
             v_top = max(v_top - LOOK_ABOVE_ROWS, 0)
         v = np.arange(v_top, h, dtype=np.float64)
         ul, ur = pred_l.at(v), pred_r.at(v)
@@ -318,8 +333,10 @@ class RailTracker:
             return None
         if grow:
             left, right = self._grow(image, left, right, sign, None if not look_above else LOOK_ABOVE_ROWS // 2)
-            # Grown rows followed an extrapolation: search them again around the fit. (While
-            # only following, the band follows the last frame's fit, which was refined.)
+        if grow or look_above:
+            # Grown rows, and those above the last frame's top, followed an extrapolation:
+            # search them again around the fit. (Below, the band follows the last frame's
+            # fit, which was refined.)
             left, right = self._refine_top(image, left, right, sign)
         return self._finish(left, right)
 
