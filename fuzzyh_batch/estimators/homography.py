@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from pydantic import Field, ValidationInfo, field_validator
+from pydantic import Field, field_validator
 
-from fuzzyh_batch.estimators.ground import CalibratedParams, cached_calibration, check_calibration, plane_estimates
+from fuzzyh_batch.estimators.ground import CalibratedParams, cached_calibration, known_matrix, plane_estimates
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, Rails
 
 
@@ -13,13 +13,7 @@ class HomographyParams(CalibratedParams):
         None, description="name of the calibration matrix to use, e.g. H400-600 (default: the full-range one)"
     )
 
-    @field_validator("matrix")
-    @classmethod
-    def _known(cls, value, info: ValidationInfo):
-        cal = check_calibration(info.data.get("calibration"), info)
-        if cal is not None and value is not None and value not in cal.matrices:
-            raise ValueError(f"no matrix {value!r} in {cal.source}; it has: {', '.join(cal.matrices)}")
-        return value
+    _known = field_validator("matrix")(known_matrix)
 
 
 class HomographyEstimator:
@@ -30,5 +24,5 @@ class HomographyEstimator:
         self.matrix = self.calibration.matrix(params.matrix)
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
-        d = self.matrix.distance(detections.foot_points)
+        d = self.matrix.distance(self.calibration.to_ideal(detections.foot_points))
         return plane_estimates("homography", d, self.matrix.in_range(d))

@@ -55,10 +55,18 @@ class Overlay:
     rails: list[np.ndarray] = field(default_factory=list)  # polylines (K, 2) of (u, v)
 
 
-def object_ids(result: FrameResult) -> list[int]:
-    """The number of each detection, as every output (csv too) gives it: its track id when it
-    has one, else its index in the frame."""
+def object_ids(result: FrameResult, tracked: bool = False) -> list[int]:
+    """The number of each detection, as every output (csv too) gives it in ``object``: with a
+    tracker in the pipeline (``tracked``) its index in the frame (the track id is apart);
+    otherwise its track id when the detector gave one, else its index in the frame."""
+    if tracked:
+        return list(range(len(result.detections)))
     return [int(t) if t >= 0 else i for i, t in enumerate(result.detections.track_id.tolist())]
+
+
+def track_ids(result: FrameResult) -> list[int | None]:
+    """The track id of each detection, None for none."""
+    return [int(t) if t >= 0 else None for t in result.detections.track_id.tolist()]
 
 
 def check_label_estimators(stage: str, chosen: Sequence[str] | None, known: Sequence[str]) -> None:
@@ -78,16 +86,20 @@ def format_distance(metres: float) -> str:
     return "-" if not math.isfinite(metres) else f"{metres:.0f} m"
 
 
-def overlay_for(result: FrameResult, estimators: Sequence[str] | None = None) -> Overlay:
+def overlay_for(result: FrameResult, estimators: Sequence[str] | None = None, tracked: bool = False) -> Overlay:
     """The overlay of one frame. ``estimators`` picks whose distances the labels show, in that
-    order (None = every estimator of the frame; names missing from the frame are left out)."""
+    order (None = every estimator of the frame; names missing from the frame are left out).
+    With a tracker (``tracked``) a label names the detection's track, ``T7``, or its index in
+    the frame, ``#2``, while it has no (confirmed) track."""
     dets = result.detections
     names = list(result.estimates) if estimators is None else [e for e in estimators if e in result.estimates]
-    ids = object_ids(result)
+    ids = object_ids(result, tracked)
+    tracks = track_ids(result) if tracked else [None] * len(dets)
     on_track = result.on_track
     boxes = []
     for i in range(len(dets)):
-        head = f"{dets.label[i]} #{ids[i]} {dets.score[i]:.2f}"
+        name = f"T{tracks[i]}" if tracks[i] is not None else f"#{ids[i]}"
+        head = f"{dets.label[i]} {name} {dets.score[i]:.2f}"
         lines = [head] + [f"{n}: {format_distance(result.estimates[n].metres[i])}" for n in names]
         flag = None if on_track is None else bool(on_track[i])
         boxes.append(Box(tuple(float(v) for v in dets.xyxy[i]), flag, lines))
@@ -170,7 +182,7 @@ def to_display(image: np.ndarray) -> np.ndarray:
     return image.copy()
 
 
-def _bgr(rgb: tuple[float, float, float]) -> tuple[int, int, int]:
+def bgr(rgb: tuple[float, float, float]) -> tuple[int, int, int]:
     return (int(rgb[2] * 255), int(rgb[1] * 255), int(rgb[0] * 255))
 
 
@@ -190,7 +202,7 @@ def draw(image: np.ndarray, overlay: Overlay, font_scale: float = 0.4, scale: fl
         h, w = canvas.shape[:2]
         canvas = cv2.resize(canvas, (round(w * scale), round(h * scale)), interpolation=cv2.INTER_LINEAR)
         overlay = scaled(overlay, scale)
-    rail_colour = _bgr(COLOUR_RAILS)
+    rail_colour = bgr(COLOUR_RAILS)
     for rail in overlay.rails:
         pts = np.round(rail).astype(np.int32).reshape(-1, 1, 2)
         cv2.polylines(canvas, [pts], False, rail_colour, int(RAIL_THICKNESS_PX), cv2.LINE_AA)
@@ -200,7 +212,7 @@ def draw(image: np.ndarray, overlay: Overlay, font_scale: float = 0.4, scale: fl
     size = (canvas.shape[1], canvas.shape[0])
     places = layout_labels(overlay.boxes, line_h, lambda t: cv2.getTextSize(t, font, font_scale, 1)[0][0], size)
     for box, place in zip(overlay.boxes, places):
-        colour = _bgr(box.colour)
+        colour = bgr(box.colour)
         x1, y1, x2, y2 = (int(round(v)) for v in box.xyxy)
         cv2.rectangle(canvas, (x1, y1), (x2, y2), colour, int(BOX_THICKNESS_PX), cv2.LINE_AA)
         if place.moved:
