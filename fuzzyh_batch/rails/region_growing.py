@@ -230,6 +230,11 @@ class RailTracker:
             for sign in signs:
                 got = self._follow(image, left, right, sign, 2.0 * self.p.max_shift_px)
                 if got is not None:
+                    # Where the track leaves the hint (a curve the marks do not follow, a
+                    # grade), its band loses the rails: grown on from where they were found.
+                    grown = self._follow(image, got[0], got[1], sign, 3.0, look_above=False)
+                    if grown is not None and self._quality(grown) > self._quality(got):
+                        got = grown
                     candidates.append((self._quality(got), got, sign))
         h = image.shape[0]
         # Seeds in the bottom strip; if none grows into rails, in the strips above it (a

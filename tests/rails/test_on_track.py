@@ -18,32 +18,51 @@ def test_clearance_is_converted_through_the_gauge_at_the_row():
     assert rails.contains(u, v, clearance_m=0.0).tolist() == [True, False, False, False, False, False, False]
 
 
-def test_unknown_rows_are_off_track_unless_within_reach():
+def test_unknown_rows_are_off_track():
     rails = Rails(LEFT, RIGHT, clearance_m=0.0)
     assert not rails.contains(320.0, 90.0) and not rails.contains(320.0, 401.0)
-    reaching = Rails(LEFT, RIGHT, clearance_m=0.0, reach_rows=30.0)
-    # Continued along the rails' lines: at row 80 they are at 306.7 and 333.3.
-    assert reaching.contains([320.0, 307.0, 306.0, 333.0, 334.0], [80.0] * 5).tolist() == [True, True, False, True, False]
-    assert not reaching.contains(320.0, 69.0)  # beyond the reach
-    assert not reaching.contains(320.0, 401.0)  # only above the top, not below the bottom
-    # Never past where the continued lines meet.
-    assert Rails(LEFT, RIGHT, reach_rows=80.0).contains(320.0, 45.0)
-    assert not Rails(LEFT, RIGHT, reach_rows=80.0).contains(320.0, 35.0)
-    assert reaching.u_at(80.0)[0] != reaching.u_at(80.0)[0]  # u_at itself stays NaN there
+    assert rails.found_top_row == rails.top_row == 100.0 and not rails.extrapolated
+    assert rails.found() is rails and rails.extrapolated_part() is None
+
+
+def test_extrapolated_rows_count_for_on_track_but_not_as_found():
+    # Found from row 200 down, extrapolated up to row 100 (the same lines).
+    rails = Rails(LEFT, RIGHT, clearance_m=0.0, found_top_row=200.0)
+    assert rails.extrapolated and rails.top_row == 100.0
+    # At row 150 the rails are at 283.3 and 356.7: on the track there, though extrapolated.
+    assert rails.contains([320.0, 284.0, 282.0], [150.0] * 3).tolist() == [True, True, False]
+    assert not rails.contains(320.0, 95.0)  # beyond the extrapolation: unknown
+    found = rails.found()
+    assert (found.top_row, found.found_top_row, found.bottom_row) == (200.0, 200.0, 400.0)
+    assert np.allclose(found.u_at(200.0), (266.6666667, 373.3333333))
+    assert not found.contains(320.0, 150.0)  # measuring code sees only the found rows
+    left, right = rails.extrapolated_part()
+    assert left[0, 1] == 100.0 and left[-1, 1] == 200.0 and np.allclose(right[:, 0], [340.0, 373.3333333])
+    # found_top_row is kept between the top and the bottom row.
+    assert Rails(LEFT, RIGHT, found_top_row=50.0).found_top_row == 100.0
+    assert Rails(LEFT, RIGHT, found_top_row=900.0).found_top_row == 400.0
 
 
 def test_positional_construction_is_unchanged():
     rails = Rails(LEFT, RIGHT, 1.5, 0.25)
-    assert (rails.gauge_m, rails.clearance_m, rails.reach_rows) == (1.5, 0.25, 0.0)
+    assert (rails.gauge_m, rails.clearance_m, rails.found_top_row) == (1.5, 0.25, 100.0)
 
 
-def test_finders_set_a_reach(scene_factory):
+def test_finders_extrapolate_beyond_the_found_rails(scene_factory):
+    """Beyond where the rails are found (too faint and too close together far away), the
+    finders continue the track from a model of it, close to where it really is."""
     from fuzzyh_batch.plugins import get_registry
-    from fuzzyh_batch.rails.region_growing import RegionGrowingParams
 
-    scene = scene_factory(max_distance_m=600.0)
-    rails = get_registry().get("rails", "region-growing").build(RegionGrowingParams()).find(scene.frame())
-    gauge_top = float(rails.gauge_px(rails.top_row))
-    assert rails.reach_rows >= 2 * gauge_top
-    mid = 0.5 * sum(rails.u_at(rails.top_row))
-    assert rails.contains(mid, rails.top_row - gauge_top)
+    scene = scene_factory()
+    truth = scene.truth()
+    for name in ("region-growing", "hough"):
+        spec = get_registry().get("rails", name)
+        rails = spec.build(spec.params()).find(scene.frame())
+        assert rails.extrapolated, name
+        v = np.arange(np.ceil(rails.top_row), rails.found_top_row)
+        tl, tr = truth.u_at(v)
+        ul, ur = rails.u_at(v)
+        assert np.nanmax(np.abs(np.concatenate([ul - tl, ur - tr]))) < 2.0, name
+        # on to three times as far as found (or a gauge of 1 px)
+        assert float(rails.gauge_px(rails.top_row)) <= 0.4 * float(rails.gauge_px(rails.found_top_row))
+        assert not spec.build(spec.params(extrapolate=False)).find(scene.frame()).extrapolated

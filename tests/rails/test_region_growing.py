@@ -39,7 +39,7 @@ def test_finds_both_rails_to_sub_pixel(scene, scene_factory, errors_of):
 
 def test_stops_where_the_rails_end(scene_factory, errors_of):
     s = scene_factory(max_distance_m=600.0)  # rails end at 600 m, ground beyond
-    rails = finder().find(s.frame())
+    rails = finder().find(s.frame()).found()  # found rows only: beyond them the track is extrapolated
     mean_err, covered, above = errors_of(rails, s.truth())
     assert above <= 0.5 and covered > 0.9 and mean_err < 0.2
 
@@ -107,7 +107,12 @@ def test_calibration_hint_and_gauge(tmp_path, scene_factory, errors_of):
     path = _marks_file(tmp_path, s)
     rails = finder(calibration=path, clearance_m=0.3).find(s.frame())
     assert rails is not None and rails.clearance_m == 0.3
-    assert errors_of(rails, s.truth())[0] < 0.25
+    # The marks were taken on this curve: their plane is not the track's beyond the found
+    # rails, and the track is extrapolated only as far as the rails' own plane agrees.
+    mean_err, covered, _ = errors_of(rails, s.truth())
+    assert mean_err < 0.25 and covered > 0.85
+    found_err, found_covered, _ = errors_of(rails.found(), s.truth())
+    assert found_err < 0.1 and found_covered > 0.85  # the hint's band lost the curve; grown on from there
 
 
 def test_calibration_of_another_image_size_is_a_stage_error(tmp_path, scene_factory):
@@ -135,9 +140,10 @@ def test_on_track_test_through_the_gauge(scene_factory):
     u = np.array([(ul + ur) / 2, ul - 0.4 * px_per_m, ul - 0.6 * px_per_m, ur + 0.4 * px_per_m, ur + 0.6 * px_per_m])
     assert rails.contains(u, v).tolist() == [True, True, False, True, False]
     assert rails.contains(u, v, clearance_m=0.0).tolist() == [True, False, False, False, False]
-    # Above the rails: continued a little (reach_rows), then unknown, not on track.
-    mid = 0.5 * sum(rails.u_at(rails.top_row))
-    assert rails.contains(mid, rails.top_row - 5) and not rails.contains(mid, rails.top_row - rails.reach_rows - 1)
+    # Above the found rails: on the extrapolated track, then unknown, not on track.
+    assert rails.extrapolated
+    mid = 0.5 * sum(rails.u_at(rails.found_top_row - 5))
+    assert rails.contains(mid, rails.found_top_row - 5) and not rails.contains(mid, rails.top_row - 1)
 
 
 def test_finder_output_is_a_valid_rails(scene_factory):

@@ -90,9 +90,11 @@ def test_hough_on_straight_track(scene_factory, errors_of):
         s = scene_factory(**kw)
         rails = finder.find(s.frame())
         assert rails is not None and rails.clearance_m == 0.6
-        mean_err, covered, above = errors_of(rails, s.truth())
+        found = rails.found()
+        mean_err, covered, above = errors_of(found, s.truth())
         assert mean_err < 0.2 and covered > 0.75 and above <= 0.5
-        assert len(rails.left) == 2  # a straight line per rail
+        slope = np.diff(found.left[:, 0]) / np.diff(found.left[:, 1])
+        assert np.ptp(slope) < 1e-9  # a straight line per rail
 
 
 def test_hough_finds_nothing_on_noise():
