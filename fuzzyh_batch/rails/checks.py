@@ -67,8 +67,16 @@ def gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: floa
     return int(v[np.flatnonzero(bad)[-1]] + 1)
 
 
+END_ROWS = 3  # a rail's farthest rows left out where its course is measured
+
+
 def continue_hidden_rail(
-    seen: RailCurve, hidden: RailCurve, min_gauge_px: float, fit_rows: int = 12, max_slope: float = 1.5
+    seen: RailCurve,
+    hidden: RailCurve,
+    min_gauge_px: float,
+    fit_rows: int = 12,
+    max_slope: float = 1.5,
+    max_ratio_error_px: float = 0.25,
 ) -> tuple[RailCurve, RailCurve] | None:
     """Where one rail is seen beyond the other's end (the other hidden behind a person or a
     post, or too faint), the hidden one on those rows, and how far the seen one is believed.
@@ -76,16 +84,23 @@ def continue_hidden_rail(
     On straight track the rails of each side, seen from the camera, lie in vertical planes:
     in the image they run towards one vanishing point whatever the gradient, each at a fixed
     ratio of distances from it, ``(u_r - u_vp) = rho (u_l - u_vp)``. The point and the ratio
-    come from the lines of both rails over their ``fit_rows`` farthest common rows; the
+    come from the lines of both rails over ``fit_rows`` common rows near the hidden one's end; the
     hidden rail follows the seen one by that ratio (on curves, approximately: the point
     drifts as the track turns). The seen rail is believed up to where the gauge this gives
     stops shrinking upwards (visible track always narrows with distance), falls below
     ``min_gauge_px``, or the seen rail turns flatter than ``max_slope`` px per row (a curve
-    seen from low down: there the point drifts fast). Returns (seen, hidden), both up to that row, or None when the rails do
-    not converge to a point above (then the caller keeps its own rule)."""
+    seen from low down: there the point drifts fast); and not at all where the ratio misses
+    the hidden rail by more than ``max_ratio_error_px`` on the rows below its end. Returns
+    (seen, hidden), both up to that row, or None when the rails do not converge to a point
+    above or the ratio does not hold (then the caller keeps its own rule)."""
     top = hidden.top
-    v = np.arange(top, min(top + fit_rows, seen.bottom, hidden.bottom) + 1, dtype=np.float64)
-    if len(v) < 4 or seen.top >= top:
+    if seen.top >= top:
+        return None
+    # The hidden rail's last few rows are its least sure (a person stands there): the lines
+    # are fitted below them.
+    first = top + END_ROWS
+    v = np.arange(first, min(first + fit_rows, seen.bottom, hidden.bottom) + 1, dtype=np.float64)
+    if len(v) < 4:
         return None
     bs, as_ = np.polyfit(v, seen.at(v), 1)
     bh, ah = np.polyfit(v, hidden.at(v), 1)
@@ -95,10 +110,15 @@ def continue_hidden_rail(
     if not v_vp < top:  # the lines must meet above (on a rising gradient the rails go on above that point)
         return None
     u_vp = as_ + bs * v_vp
-    us, uh = float(seen.at(np.array([top]))[0]), float(hidden.u[0])
+    us, uh = as_ + bs * top, ah + bh * top
     if abs(us - u_vp) < 1e-6:
         return None
     rho = (uh - u_vp) / (us - u_vp)
+    # The ratio must hold where both rails are known (three times the fitted rows): lens
+    # distortion or a curve bends it, and then it does not carry the hidden rail either.
+    check = np.arange(first, min(first + 3 * fit_rows, seen.bottom, hidden.bottom) + 1, dtype=np.float64)
+    if np.max(np.abs(u_vp + rho * (seen.at(check) - u_vp) - hidden.at(check))) > max_ratio_error_px:
+        return None
     rows = np.arange(seen.top, top, dtype=np.float64)  # the rows the seen rail has alone
     u_seen = seen.at(rows)
     u_hidden = u_vp + rho * (u_seen - u_vp)
