@@ -124,6 +124,7 @@ def find_foot_marks(
     if rails is None:
         raise CalibrationError(f"frame {frame.index}: the rail finder found no rails")
     dets = detector.detect(frame, rails)
+    rails = rails.found()  # marks are measured on the rails, not on the finder's extrapolation
     if extend:
         rails = extend_rails(rails)
     feet = dets.foot_points
