@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections import Counter
 from pathlib import Path
-from typing import Iterator, Protocol, runtime_checkable
+from typing import Iterator, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -102,3 +102,13 @@ class Writer(Protocol):
     def close(self) -> None:
         """Finish the files (flush, write footers). Called only when the recording succeeded
         or is partial; on failure the runner calls ``abort`` if the writer has it."""
+
+
+@runtime_checkable
+class Counting(Protocol):
+    """Optional, for a stage of any kind: what it counted over the recording so far, by event
+    name (e.g. ``{"gauge_from_marks": 12}``). The runner calls it once when the recording is
+    done (or has failed) and writes the result to the recording's manifest entry, under
+    ``counts.<kind>.<stage name>``."""
+
+    def counts(self) -> Mapping[str, int]: ...

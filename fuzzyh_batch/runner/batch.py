@@ -131,30 +131,31 @@ def process_recording(pipeline: Pipeline, ref: RecordingRef, *, show_progress: b
     )
     stage: StageConfig = pipeline.reader
     writers: list[tuple[StageConfig, Any]] = []
+    built: list[tuple[StageConfig, Any]] = []  # every stage instance, for their counts
     source = None
     frames = detections = 0
     bar = None
     try:
-        reader = stage.build()
+        reader = _build(stage, built)
         detector_cfg, rails_cfg = pipeline.detector, pipeline.rails
         stage = detector_cfg
-        detector = detector_cfg.build()
+        detector = _build(detector_cfg, built)
         finder = None
         if rails_cfg is not None:
             stage = rails_cfg
-            finder = rails_cfg.build()
+            finder = _build(rails_cfg, built)
         estimators = []
         for cfg in pipeline.estimators:
             stage = cfg
-            estimators.append((cfg.name, cfg.build()))
+            estimators.append((cfg.name, _build(cfg, built)))
         tracker = None
         if tracker_cfg is not None:
             stage = tracker_cfg
-            tracker = tracker_cfg.build()
+            tracker = _build(tracker_cfg, built)
             tracker.open(info)
         for cfg in pipeline.writers:
             stage = cfg
-            writers.append((cfg, cfg.build()))
+            writers.append((cfg, _build(cfg, built)))
 
         stage = pipeline.reader
         source = reader.open(ref.path)
@@ -247,9 +248,34 @@ def process_recording(pipeline: Pipeline, ref: RecordingRef, *, show_progress: b
         entry["skipped_reasons"] = {str(k): int(v) for k, v in skipped.items()}
     entry["frames_read"] = frames
     entry["detections"] = detections
+    entry["counts"] = stage_counts(built)
     entry["seconds"] = round(time.perf_counter() - started, 3)
     entry["finished"] = now_iso()
     return entry
+
+
+def _build(cfg: StageConfig, built: list[tuple[StageConfig, Any]]) -> Any:
+    stage = cfg.build()
+    built.append((cfg, stage))
+    return stage
+
+
+def stage_counts(stages: list[tuple[StageConfig, Any]]) -> dict[str, dict[str, dict[str, int]]]:
+    """What the stages of a recording counted, for its manifest entry: ``{kind: {name:
+    {event: count}}}`` of every stage with a ``counts()`` method (see docs/plugins.md). A
+    ``counts()`` that fails or gives no mapping of names to numbers is left out: counting is
+    a report on the recording, never a reason to fail it."""
+    out: dict[str, dict[str, dict[str, int]]] = {}
+    for cfg, stage in stages:
+        counts = getattr(stage, "counts", None)
+        if not callable(counts):
+            continue
+        try:
+            got = {str(k): int(v) for k, v in dict(counts()).items()}
+        except Exception:  # a broken counter: see the docstring
+            continue
+        out.setdefault(cfg.kind, {})[cfg.name] = got
+    return out
 
 
 def _one_line(stage: StageConfig, exc: BaseException) -> str:
@@ -364,6 +390,7 @@ def _new_entry(pipeline: Pipeline, ref: RecordingRef) -> dict[str, Any]:
         "partial_reason": None,
         "error": None,
         "outputs": [],
+        "counts": {},
         "pipeline_hash": pipeline.hash(),
         "version": __version__,
         "seconds": 0.0,

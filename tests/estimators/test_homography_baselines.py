@@ -142,3 +142,22 @@ def test_rail_gauge_needs_a_law():
     spec = get_registry().get("estimator", "rail-gauge")
     with pytest.raises(ValidationError, match="set focal_px or calibration"):
         spec.params.model_validate({})
+
+
+def test_rail_gauge_counts_where_its_gauge_came_from(cal_path):
+    """Measured on the found rails only (an extrapolated track is a model, not a measurement);
+    the manifest gets how often the marks stood in."""
+    est = build("rail-gauge", calibration=cal_path)
+    rails = frame_rails(150, 1000)
+    found_to = float(CAM.ground([0.0], [500.0])[0, 1])  # found up to 500 m, extrapolated beyond
+    rails = Rails(rails.left, rails.right, found_top_row=found_to)
+    d = np.array([300.0, 450.0, 800.0])
+    wide = Rails(rails.left, rails.right + [[3.0, 0.0]], found_top_row=found_to)  # right rail 3 px off
+    r = est.estimate(FRAME, boxes_at(d), wide)
+    assert r.metres[0] < 0.97 * 300 and r.metres[1] < 0.97 * 450  # measured on the (wide) found rails
+    assert r.metres[2] == pytest.approx(800, rel=1e-3)  # the marks' gauge beyond the found rails
+    est.estimate(FRAME, boxes_at(d), None)  # no rails: the marks for all three
+    assert est.counts() == {"gauge_from_rails": 2, "gauge_from_marks": 4, "no_gauge": 0}
+    no_marks = build("rail-gauge", focal_px=4000.0)
+    no_marks.estimate(FRAME, boxes_at(d), rails)
+    assert no_marks.counts() == {"gauge_from_rails": 2, "gauge_from_marks": 0, "no_gauge": 1}

@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from support_video import TEST_PLUGIN_PATHS, box_at, make_video_run
@@ -66,6 +67,8 @@ def test_csv_values_match_the_drawn_objects(tmp_path, test_plugins):
     assert entry["status"] == "ok" and entry["frames_read"] == 8 and entry["detections"] == 8
     assert entry["pipeline_hash"] == pipeline.hash() and entry["version"]
     assert entry["outputs"] == [str(out)]
+    # what the stages counted, by kind and pipeline name (the estimators count here)
+    assert entry["counts"] == {"estimator": {"f1000": {"estimated": 8}, "f2000": {"estimated": 8}}}
 
 
 @pytest.mark.e2e
@@ -93,6 +96,7 @@ def test_stage_failure_mid_recording_names_the_stage_and_keeps_no_complete_file(
     assert entry["status"] == "failed"
     assert entry["error"] == "detector (failing): RuntimeError: detector broke on frame 3"
     assert entry["frames_read"] == 3
+    assert entry["counts"]["detector"] == {"failing": {"frames_seen": 3}}  # counted up to the failure
     assert not (tmp_path / "out" / "a.csv").exists()
     # what was done is kept, under a name that does not look complete
     (leftover,) = entry["incomplete_outputs"]
@@ -147,3 +151,28 @@ def test_resume_reruns_when_the_pipeline_changed(tmp_path, test_plugins):
     assert again.skipped_resume == [] and [e["recording"] for e in again.entries] == ["a"]
     same = run_batch(load_pipeline(path, overrides=["f1000.focal_px=1500"]), resume=True)
     assert same.skipped_resume == ["a"]
+
+
+def test_stage_counts_leave_out_broken_counters():
+    from types import SimpleNamespace
+
+    from fuzzyh_batch.runner.batch import stage_counts
+
+    class Counter:
+        def __init__(self, got):
+            self.got = got
+
+        def counts(self):
+            if isinstance(self.got, Exception):
+                raise self.got
+            return self.got
+
+    cfg = lambda kind, name: SimpleNamespace(kind=kind, name=name)  # noqa: E731
+    stages = [
+        (cfg("estimator", "a"), Counter({"x": 2, "y": np.int64(3)})),
+        (cfg("estimator", "b"), Counter(RuntimeError("broken"))),
+        (cfg("detector", "d"), Counter(["not", "a", "mapping"])),
+        (cfg("writer", "w"), Counter({"z": "many"})),
+        (cfg("rails", "r"), object()),  # no counts() at all
+    ]
+    assert stage_counts(stages) == {"estimator": {"a": {"x": 2, "y": 3}}}

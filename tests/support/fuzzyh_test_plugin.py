@@ -21,8 +21,13 @@ class FocalEstimator:
 
     def __init__(self, params: FocalParams):
         self.params = params
+        self.estimated = 0
+
+    def counts(self):  # for the manifest (the runner's Counting protocol)
+        return {"estimated": self.estimated}
 
     def estimate(self, frame, detections, rails):
+        self.estimated += len(detections)
         with np.errstate(divide="ignore"):
             metres = self.params.focal_px * self.params.height_m / detections.heights
         return DistanceEstimates("focal", metres)
@@ -42,6 +47,9 @@ class FailingDetector:
             raise RuntimeError(f"detector broke on frame {frame.index}")
         self.frames_seen += 1
         return Detections([[1, 2, 3, 4]], [0.5], ["person"])
+
+    def counts(self):
+        return {"frames_seen": self.frames_seen}
 
 
 @hookimpl
