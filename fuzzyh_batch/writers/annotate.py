@@ -23,13 +23,15 @@ from fuzzyh_batch.writers.images import stretch_to_8bit
 COLOUR_OFF_TRACK = (1.0, 0.85, 0.0)  # amber: near the track
 COLOUR_ON_TRACK = (1.0, 0.15, 0.15)  # red: between the rails (with clearance)
 COLOUR_UNKNOWN = (0.3, 0.8, 1.0)  # light blue: frame without rails
-COLOUR_RAILS = (0.1, 0.9, 0.3)  # green
+COLOUR_RAILS = (0.1, 0.9, 0.3)  # green: the rails the finder found
+COLOUR_EXTRAPOLATED = (0.6, 0.85, 0.85)  # pale cyan, dashed: the track it extrapolated beyond them
 COLOUR_TEXT_BACKGROUND = (0.0, 0.0, 0.0)
 
 BOX_THICKNESS_PX = 2.0
 RAIL_THICKNESS_PX = 2.0
 FONT_SIZE_PX = 12.0
 RAIL_TOLERANCE_PX = 0.5  # rails are drawn through fewer points, within this of the original
+DASH_PX = 3.0  # length of the dashes (and gaps) of the extrapolated track, frame pixels
 
 
 @dataclass(slots=True)
@@ -52,7 +54,8 @@ class Overlay:
     """Everything drawn over one frame."""
 
     boxes: list[Box] = field(default_factory=list)
-    rails: list[np.ndarray] = field(default_factory=list)  # polylines (K, 2) of (u, v)
+    rails: list[np.ndarray] = field(default_factory=list)  # polylines (K, 2) of (u, v): found
+    extrapolated: list[np.ndarray] = field(default_factory=list)  # ... and the track beyond, extrapolated
 
 
 def object_ids(result: FrameResult, tracked: bool = False) -> list[int]:
@@ -103,8 +106,13 @@ def overlay_for(result: FrameResult, estimators: Sequence[str] | None = None, tr
         lines = [head] + [f"{n}: {format_distance(result.estimates[n].metres[i])}" for n in names]
         flag = None if on_track is None else bool(on_track[i])
         boxes.append(Box(tuple(float(v) for v in dets.xyxy[i]), flag, lines))
-    rails = [] if result.rails is None else [simplify(result.rails.left), simplify(result.rails.right)]
-    return Overlay(boxes, rails)
+    rails, extrapolated = [], []
+    if result.rails is not None:
+        found = result.rails.found()
+        rails = [simplify(found.left), simplify(found.right)]
+        beyond = result.rails.extrapolated_part()
+        extrapolated = [] if beyond is None else [simplify(p) for p in beyond]
+    return Overlay(boxes, rails, extrapolated)
 
 
 def simplify(polyline: np.ndarray, tolerance_px: float = RAIL_TOLERANCE_PX) -> np.ndarray:
@@ -191,7 +199,20 @@ def scaled(overlay: Overlay, factor: float) -> Overlay:
     if factor == 1.0:
         return overlay
     boxes = [Box(tuple(v * factor for v in b.xyxy), b.on_track, b.lines) for b in overlay.boxes]
-    return Overlay(boxes, [r * factor for r in overlay.rails])
+    return Overlay(boxes, [r * factor for r in overlay.rails], [r * factor for r in overlay.extrapolated])
+
+
+def dashes(polyline: np.ndarray, dash_px: float = DASH_PX) -> np.ndarray:
+    """A polyline cut into dashes ``dash_px`` long with gaps as long between them:
+    (K, 2, 2) start and end points, along the polyline's length."""
+    pts = np.asarray(polyline, dtype=np.float64).reshape(-1, 2)
+    run = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))]) if len(pts) > 1 else np.zeros(1)
+    if run[-1] <= 0:
+        return np.zeros((0, 2, 2))
+    starts = np.arange(0.0, run[-1], 2.0 * dash_px)
+    ends = np.minimum(starts + dash_px, run[-1])
+    at = lambda d: np.stack([np.interp(d, run, pts[:, 0]), np.interp(d, run, pts[:, 1])], axis=1)  # noqa: E731
+    return np.stack([at(starts), at(ends)], axis=1)
 
 
 def draw(image: np.ndarray, overlay: Overlay, font_scale: float = 0.4, scale: float = 1.0) -> np.ndarray:
@@ -206,6 +227,10 @@ def draw(image: np.ndarray, overlay: Overlay, font_scale: float = 0.4, scale: fl
     for rail in overlay.rails:
         pts = np.round(rail).astype(np.int32).reshape(-1, 1, 2)
         cv2.polylines(canvas, [pts], False, rail_colour, int(RAIL_THICKNESS_PX), cv2.LINE_AA)
+    dash_colour = bgr(COLOUR_EXTRAPOLATED)
+    for rail in overlay.extrapolated:
+        segments = np.round(dashes(rail, DASH_PX * scale)).astype(np.int32)
+        cv2.polylines(canvas, list(segments), False, dash_colour, 1, cv2.LINE_AA)
     font = cv2.FONT_HERSHEY_SIMPLEX
     (_, text_h), baseline = cv2.getTextSize("Ag", font, font_scale, 1)
     line_h = text_h + baseline + 2
@@ -255,9 +280,14 @@ def viewer_text_width(text: str) -> float:
 
 
 def annotation_items(overlay: Overlay, image_size: tuple[int, int]) -> tuple[list[PointsItem], list[TextItem]]:
-    """The overlay as a viewer draws it: rails (line strips), boxes (line loops), leader lines
+    """The overlay as a viewer draws it: found rails (line strips), the extrapolated track beyond
+    them (dashed: a line list), boxes (line loops), leader lines
     to displaced labels (line lists) and one text per label line."""
     points = [PointsItem(LINE_STRIP, [(float(u), float(v)) for u, v in rail], COLOUR_RAILS, RAIL_THICKNESS_PX) for rail in overlay.rails]
+    for rail in overlay.extrapolated:  # dashed: pairs of points of a line list
+        segments = dashes(rail)
+        if len(segments):
+            points.append(PointsItem(LINE_LIST, [(float(u), float(v)) for u, v in segments.reshape(-1, 2)], COLOUR_EXTRAPOLATED, 1.0))
     texts = []
     line_height = FONT_SIZE_PX * 1.25
     places = layout_labels(overlay.boxes, line_height, viewer_text_width, image_size)

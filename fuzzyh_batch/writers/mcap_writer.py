@@ -7,7 +7,7 @@ records, both of which Foxglove decodes with no extension):
   (png, jpeg), one per frame;
 - ``/camera/annotations``: ``foxglove.ImageAnnotations``, one per frame: boxes as line loops
   (on-track objects red), a text label per box with the chosen estimators' distances, the
-  rails as line strips;
+  found rails as line strips, the track extrapolated beyond them dashed (a line list);
 - ``/distances``: JSON, one message per object per frame, with one number per estimator under
   ``distance_m`` (null where the estimator gave none) and the reason under ``reason``;
   plottable in the Plot panel as ``/distances{object==3}.distance_m.fuzzyh``;

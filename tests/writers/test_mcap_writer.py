@@ -25,6 +25,7 @@ from fuzzyh_batch.writers import annotate
 from fuzzyh_batch.writers.foxglove_layout import layout as foxglove_layout
 from fuzzyh_batch.writers.mcap_writer import McapParams, McapWriter, distance_schema
 from fuzzyh_batch.writers.viewer_common import field_names
+from fuzzyh_batch.types import Rails
 
 TOPICS = {"/camera/image", "/camera/annotations", "/distances"}
 
@@ -282,3 +283,28 @@ def test_a_foxglove_layout_beside_the_mcap_shows_its_topics(tmp_path):
     # without it, only the MCAP
     writer = McapWriter(McapParams(layout=False))
     assert [p.name for p in run_writer(writer, results, tmp_path / "bare")] == ["rec01.mcap"]
+
+
+def test_the_extrapolated_track_is_drawn_dashed_beyond_the_found_rails(tmp_path):
+    results = make_results(n=2)
+    h = results[0].frame.height
+    found_top = 0.6 * h
+    r = results[0]
+    r.rails = Rails(r.rails.left, r.rails.right, found_top_row=found_top)  # found from 0.6 h down
+    path, _ = write_mcap(tmp_path, results)
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        anns = [decode_protobuf(s, m.data) for s, _, m in reader.iter_messages(topics=["/camera/annotations"])]
+    extrapolated = lambda ann: [  # noqa: E731
+        p for p in ann.points
+        if p.type == p.LINE_LIST and round(p.outline_color.g, 2) == round(annotate.COLOUR_EXTRAPOLATED[1], 2)
+    ]  # fmt: skip
+    strips = [p for p in anns[0].points if p.type == p.LINE_STRIP]
+    assert len(strips) == 2 and all(min(q.y for q in s.points) == pytest.approx(found_top) for s in strips)
+    dashed = extrapolated(anns[0])
+    assert len(dashed) == 2  # one per rail
+    for rail in dashed:
+        ys = [q.y for q in rail.points]
+        assert len(ys) % 2 == 0 and len(ys) >= 8  # pairs of points: dashes with gaps between
+        assert min(ys) == pytest.approx(0.35 * h) and max(ys) <= found_top + 1e-6
+    assert extrapolated(anns[1]) == []  # every row found: nothing dashed

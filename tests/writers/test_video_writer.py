@@ -139,3 +139,34 @@ def test_scale_enlarges_frames_and_overlay(tmp_path):
     assert count == 2 and frames[0].shape == (240, 320, 3)
     overlay = annotate.scaled(annotate.overlay_for(results[0]), 2.0)
     np.testing.assert_allclose(overlay.boxes[0].xyxy, 2.0 * results[0].detections.xyxy[0])
+
+
+def test_dashes_cut_a_polyline_along_its_length():
+    line = np.array([[0.0, 0.0], [0.0, 10.0], [5.0, 10.0]])  # 15 px long, with a corner
+    d = annotate.dashes(line, 3.0)
+    np.testing.assert_allclose(d[:, 0], [[0, 0], [0, 6], [2, 10]])  # every 6 px along ...
+    np.testing.assert_allclose(d[:, 1], [[0, 3], [0, 9], [5, 10]])  # ... 3 px long
+    assert annotate.dashes(np.array([[2.0, 2.0], [2.0, 2.0]])).shape == (0, 2, 2)
+
+
+def test_video_draws_found_rails_solid_and_the_extrapolated_track_dashed():
+    from fuzzyh_batch.types import Rails
+
+    r = make_results(n=1, size=(640, 480))[0]
+    r.rails = Rails(r.rails.left, r.rails.right, found_top_row=300.0)
+    overlay = annotate.overlay_for(r)
+    assert [p[:, 1].min() for p in overlay.rails] == [300.0, 300.0]
+    assert [(p[:, 1].min(), p[:, 1].max()) for p in overlay.extrapolated] == [(168.0, 300.0)] * 2
+    canvas = annotate.draw(r.frame.image, overlay).astype(int)
+    green, cyan = np.array(annotate.bgr(annotate.COLOUR_RAILS)), np.array(annotate.bgr(annotate.COLOUR_EXTRAPOLATED))
+
+    def along(v0, v1):  # the drawn pixel nearest the left rail's colour on rows v0..v1
+        rows = np.arange(v0, v1)
+        u = np.round(r.rails.u_at(rows)[0]).astype(int)
+        return canvas[rows, u]
+
+    near = along(320, 460)
+    assert (np.abs(near - green).sum(axis=1) < 120).all()  # solid: on every row
+    far = along(175, 295)
+    dashed = np.abs(far - cyan).sum(axis=1) < 120
+    assert 0.3 < dashed.mean() < 0.8  # dashes with gaps between
