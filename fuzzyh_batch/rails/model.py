@@ -162,12 +162,15 @@ class TrackModel:
         w = np.polyval(self.width, t)
         return c - 0.5 * w, c + 0.5 * w, w
 
-    def rails_on_rows(self, v: np.ndarray, t_max: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
-        """u of the left and right model rail on image rows v, for distances up to
-        ``t_max`` times the farthest fitted one (NaN on rows the model does not reach, e.g.
-        above its vanishing point, or where the width would fall to nothing)."""
+    def rails_on_rows(
+        self, v: np.ndarray, t_max: float = 3.0, t_min: float = 1e-3, samples: int = 2000
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """u of the left and right model rail on image rows v, for distances from ``t_min``
+        up to ``t_max`` times the farthest fitted one (NaN on rows the model does not reach,
+        e.g. above its vanishing point, or where the width would fall to nothing), through
+        ``samples`` points spaced evenly in log distance."""
         v = np.asarray(v, dtype=np.float64)
-        t = np.geomspace(1e-3, t_max, 2000)
+        t = np.geomspace(t_min, t_max, samples)
         xl, xr, w = self.plane_rails(t)
         ok = w > 0
         out = []
@@ -228,7 +231,8 @@ def extrapolate(
     apart up to where they are ``to_gauge_px`` apart, at most ``reach`` times as far as the
     farthest distance the model was fitted on. None when the model gives no rows above."""
     rows = np.arange(v_top, -1.0, -step)
-    ml, mr = model.rails_on_rows(rows, t_max=reach)
+    # Only beyond the found top (about the farthest fitted distance, t = 1) is needed.
+    ml, mr = model.rails_on_rows(rows, t_max=reach, t_min=0.5, samples=400)
     if not (np.isfinite(ml[0]) and np.isfinite(mr[0])):
         return None
     ml, mr = ml + (u_top[0] - ml[0]), mr + (u_top[1] - mr[0])

@@ -153,9 +153,9 @@ class RailTracker:
 
     def _reported(self, rails: tuple[RailCurve, RailCurve]) -> tuple[RailCurve | None, RailCurve | None]:
         """The rails as reported: each without the unsure rows at its end (``end_margin``)
-        but for those confirmed on their own (:meth:`_confirmed_top`); a rail hidden at its
+        but for those confirmed on their own (:meth:`_confirmed_tops`); a rail hidden at its
         end (``derived_rows``) ends where the one it follows does."""
-        tops = [None if c.derived_rows > 0 else self._confirmed_top(c, rails[1 - k]) for k, c in enumerate(rails)]
+        tops = self._confirmed_tops(rails)
         if tops[0] is None and tops[1] is None:
             return None, None
         tops = [t if t is not None else tops[1 - k] for k, t in enumerate(tops)]
@@ -177,45 +177,68 @@ class RailTracker:
             break
         return out[0], out[1]
 
-    def _confirmed_top(self, rail: RailCurve, other: RailCurve) -> int:
-        """Where a rail is reported to end, from a search without smoothing along the rail
-        over its farthest rows. Smoothing along the rail is what finds faint far rails, but
-        it smears the rail's end a few rows further and mixes a person just beyond or beside
-        it into its last rows; a row measured on its own is free of both. Far away (gauge at
-        most CONFIRM_GAUGE_PX, where a row is many metres of track) and where the rail runs
-        steeper than 45 degrees (on a flatter rail a small error across it is a large one
-        along the row):
+    def _confirmed_tops(self, rails: tuple[RailCurve, RailCurve]) -> list[int | None]:
+        """Where each rail is reported to end (None for a rail hidden at its end), from a
+        search without smoothing along the rail over its farthest rows. Smoothing along the
+        rail is what finds faint far rails, but it smears the rail's end a few rows further
+        and mixes a person just beyond or beside it into its last rows; a row measured on its
+        own is free of both. Far away (gauge at most CONFIRM_GAUGE_PX, where a row is many
+        metres of track) and where the rail runs steeper than 45 degrees (on a flatter rail a
+        small error across it is a large one along the row):
 
         * among the rows below the unsure ones (``end_margin``), one where the row on its own
           puts the rail well off the curve (more than 2 CONFIRM_PX, on a strong ridge) shows
           the curve pulled aside there: the rail is reported from below it;
         * of the unsure rows, those confirmed from below (a hit within CONFIRM_PX of the
-          curve on three rows in four) are reported after all."""
-        margin = min(rail.end_margin, len(rail.u) - 1)
-        n = min(max(margin, CHECK_ROWS), len(rail.u) - 1)
-        if n <= 0 or self._image is None or self.sign is None:
-            return rail.top + max(margin, 0)
-        v, u = rail.v[:n], rail.u[:n]
-        gauge = np.abs(other.at(v) - u)
+          curve on three rows in four) are reported after all.
+
+        Both rails' rows are searched in one go (rows measured on their own do not mix)."""
+        tops: list[int | None] = [None, None]
+        checks = []
+        for k, rail in enumerate(rails):
+            if rail.derived_rows > 0:
+                continue
+            margin = min(rail.end_margin, len(rail.u) - 1)
+            n = min(max(margin, CHECK_ROWS), len(rail.u) - 1)
+            tops[k] = rail.top + max(margin, 0)
+            if n <= 0 or self._image is None or self.sign is None:
+                continue
+            v, u = rail.v[:n], rail.u[:n]
+            gauge = np.abs(rails[1 - k].at(v) - u)
+            slope = np.gradient(u) if n > 1 else np.zeros(n)
+            usable = (gauge <= CONFIRM_GAUGE_PX) & (np.abs(slope) <= 1.0)
+            if usable.any():  # else nothing to confirm: the unsure rows are left out
+                checks.append((k, margin, v, u, gauge, slope, usable))
+        if not checks:
+            return tops
+        cat = lambda i: np.concatenate([c[i] for c in checks])  # noqa: E731
+        v, u, gauge, slope = cat(2), cat(3), cat(4), cat(5)
         hits = search_band(
-            self._image, v, u, np.ones(n), self._rail_width(gauge), self.sign, self.p.threshold_sigma,
-            noise=self._noise, ground_px=ground_reach(gauge), along=False,
+            self._image, v, u, np.ones(len(v)), self._rail_width(gauge), self.sign, self.p.threshold_sigma,
+            noise=self._noise, ground_px=ground_reach(gauge), along=False, slope=slope,
         )  # fmt: skip
-        slope = np.abs(np.gradient(u)) if n > 1 else np.zeros(n)
-        usable = (gauge <= CONFIRM_GAUGE_PX) & (slope <= 1.0)
-        off = np.abs(hits.u - u)
-        pulled = hits.found & usable & (off > 2.0 * CONFIRM_PX) & (hits.strength >= 2.0 * self.p.threshold_sigma)
-        pulled[:margin] = False
-        if pulled.any():
-            return rail.top + int(np.flatnonzero(pulled)[-1]) + 1
-        if margin <= 0:
-            return rail.top
-        ok = (hits.found & usable & (off <= CONFIRM_PX))[:margin]
-        # From the bottom of the unsure rows up: the farthest confirmed row such that at
-        # least three in four rows from it down are confirmed.
-        below = np.cumsum(ok[::-1])[::-1] / np.arange(margin, 0, -1)
-        good = np.flatnonzero(ok & (below >= 0.75))
-        return rail.top + (int(good[0]) if good.size else margin)
+        start = 0
+        for k, margin, vk, uk, _, _, usable in checks:
+            part = slice(start, start + len(vk))
+            start += len(vk)
+            found, strength = hits.found[part], hits.strength[part]
+            off = np.abs(hits.u[part] - uk)
+            rail = rails[k]
+            pulled = found & usable & (off > 2.0 * CONFIRM_PX) & (strength >= 2.0 * self.p.threshold_sigma)
+            pulled[:margin] = False
+            if pulled.any():
+                tops[k] = rail.top + int(np.flatnonzero(pulled)[-1]) + 1
+                continue
+            if margin <= 0:
+                tops[k] = rail.top
+                continue
+            ok = (found & usable & (off <= CONFIRM_PX))[:margin]
+            # From the bottom of the unsure rows up: the farthest confirmed row such that at
+            # least three in four rows from it down are confirmed.
+            below = np.cumsum(ok[::-1])[::-1] / np.arange(margin, 0, -1)
+            good = np.flatnonzero(ok & (below >= 0.75))
+            tops[k] = rail.top + (int(good[0]) if good.size else margin)
+        return tops
 
     def _acquire(self, image: np.ndarray) -> tuple[tuple[RailCurve, RailCurve] | None, float | None]:
         """Start afresh: from the calibration hint if there is one, else from seeds."""
@@ -338,10 +361,10 @@ class RailTracker:
             return None
         if grow:
             left, right = self._grow(image, left, right, sign, None if not look_above else LOOK_ABOVE_ROWS // 2)
-        if grow or look_above:
-            # Grown rows, and those above the last frame's top, followed an extrapolation:
-            # search them again around the fit. (Below, the band follows the last frame's
-            # fit, which was refined.)
+        if grow or (look_above and (_found_above(left, pred_l.top) or _found_above(right, pred_r.top))):
+            # Grown rows, and those found above the last frame's top, followed an
+            # extrapolation: search them again around the fit. (Below, the band follows the
+            # last frame's fit, which was refined.)
             left, right = self._refine_top(image, left, right, sign)
         return self._finish(left, right)
 
@@ -615,6 +638,13 @@ def _while_strong(pair, strong: np.ndarray, v0: int, alone_below: int, window: i
     if top >= alone_below:
         return None
     return seen.below(top), hidden.below(top)
+
+
+def _found_above(m: _Measured, top: int) -> bool:
+    """Whether the search found the rail on more than END_MARGIN_ROWS rows above ``top``:
+    farther than the smear of the last frame's end (the rail reaches farther now)."""
+    above = m.v < top
+    return int(np.count_nonzero(m.found[above])) > END_MARGIN_ROWS
 
 
 def _shift_matrix(v0: float) -> np.ndarray:

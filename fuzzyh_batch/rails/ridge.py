@@ -135,6 +135,7 @@ def search_band(
     noise: dict[int, float] | None = None,
     ground_px: np.ndarray | None = None,
     along: bool = True,
+    slope: np.ndarray | None = None,
 ) -> RidgeHits:
     """Find the rail's ridge on consecutive rows ``v`` within ``search_px`` (horizontally)
     of ``u_pred``; ``rail_width_px`` is the rail's horizontal width.
@@ -149,12 +150,15 @@ def search_band(
     and the terrain beside the bed is not the rail's ground.
     ``along=False`` measures every row on its own (no smoothing along the rail): less
     sensitive, but nothing from the rows around (the end of a rail, a person just beyond it)
-    reaches a row.
+    reaches a row. ``slope`` (du/dv per row) is the predicted curve's, from ``u_pred``
+    when None; given, ``v`` need not be one run of rows (with ``along=False``, several
+    rails' rows searched at once).
     """
     v = np.asarray(v, dtype=np.float64)
     u_pred = np.asarray(u_pred, dtype=np.float64)
     n = len(v)
-    slope = np.gradient(u_pred, v) if n > 1 else np.zeros(n)
+    if slope is None:
+        slope = np.gradient(u_pred, v) if n > 1 else np.zeros(n)
     stretch = np.sqrt(1.0 + slope * slope)
     # Search and widths across the rail (on its normal), from horizontal ones.
     search = np.clip(np.rint(np.asarray(search_px, dtype=np.float64) / stretch), 1, None).astype(np.int64)
