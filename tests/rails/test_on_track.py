@@ -1,5 +1,5 @@
-"""The on-track test of Rails: between the rails widened by the clearance, and continued a
-little above the rails' top where the finder says so (``reach_rows``)."""
+"""The on-track test of Rails: between the rails widened by the clearance, on the rows the
+finder found or extrapolated (``found_top_row``, ``found()``, ``extrapolated_part()``)."""
 
 import numpy as np
 

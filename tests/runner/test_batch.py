@@ -14,27 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from support_video import TEST_PLUGIN_PATHS, box_at, make_video_run
+from support_runs import PIPELINE, make_run
+from support_video import TEST_PLUGIN_PATHS, box_at
 from fuzzyh_batch.pipeline import load_pipeline
 from fuzzyh_batch.runner import run_batch
 from fuzzyh_batch.writers.csv_writer import csv_columns
-
-PIPELINE = """
-name: e2e
-inputs: ["videos"]
-reader: {use: video}
-detector: {use: threshold, level: 128}
-estimators:
-  - {use: focal, name: f1000, focal_px: 1000}
-  - {use: focal, name: f2000, focal_px: 2000, height_m: 1.8}
-writers:
-  - {use: csv}
-output: out
-"""
-
-
-def make_run(tmp_path: Path, names=("a.mkv",), frames=8, text=PIPELINE) -> Path:
-    return make_video_run(tmp_path, text, names, frames)
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:
@@ -73,8 +57,7 @@ def test_csv_values_match_the_drawn_objects(tmp_path, test_plugins):
 
 @pytest.mark.e2e
 def test_corrupt_recording_in_the_middle_fails_alone(tmp_path, test_plugins):
-    path = make_run(tmp_path, names=("a.mkv", "c.mkv"))
-    (tmp_path / "videos" / "b.mkv").write_bytes(b"\x1aE\xdf\xa3 this is not a video" * 50)
+    path = make_run(tmp_path, names=("a.mkv", "c.mkv"), corrupt=("b.mkv",))
     result = run_batch(load_pipeline(path))
     assert result.exit_code == 1
     status = {e["recording"]: e for e in result.entries}
@@ -156,7 +139,7 @@ def test_resume_reruns_when_the_pipeline_changed(tmp_path, test_plugins):
 def test_stage_counts_leave_out_broken_counters():
     from types import SimpleNamespace
 
-    from fuzzyh_batch.runner.batch import stage_counts
+    from fuzzyh_batch.runner.recording import stage_counts
 
     class Counter:
         def __init__(self, got):
