@@ -32,6 +32,7 @@ from fuzzyh_batch.errors import CalibrationError
 from fuzzyh_batch.rails.fit import robust_line
 
 MIN_FIT_ROWS = 10  # rows of found rails a model needs
+MAX_SLOPE = 4.0  # |du/dv| of a model rail beyond which the track is not extrapolated (as region-growing follows)
 CENTRE_DEGREE = 2
 WIDTH_DEGREE = 1
 
@@ -237,6 +238,12 @@ def extrapolate(
         return None
     ml, mr = ml + (u_top[0] - ml[0]), mr + (u_top[1] - mr[0])
     ok = np.isfinite(ml) & np.isfinite(mr) & (mr - ml >= to_gauge_px)
+    if len(rows) > 1:
+        # Where a curve turns the rails flatter than MAX_SLOPE px per row, a small error in
+        # the model's distance is a large one across the row: no farther.
+        with np.errstate(invalid="ignore"):
+            flat = (np.abs(np.gradient(ml, step)) > MAX_SLOPE) | (np.abs(np.gradient(mr, step)) > MAX_SLOPE)
+        ok &= ~flat
     stop = np.flatnonzero(~ok)
     n = int(stop[0]) if stop.size else len(rows)
     if n < 2:

@@ -66,3 +66,17 @@ def test_finders_extrapolate_beyond_the_found_rails(scene_factory):
         # on to three times as far as found (or a gauge of 1 px)
         assert float(rails.gauge_px(rails.top_row)) <= 0.4 * float(rails.gauge_px(rails.found_top_row))
         assert not spec.build(spec.params(extrapolate=False)).find(scene.frame()).extrapolated
+
+
+def test_no_extrapolation_where_a_curve_turns_the_track_flat(scene_factory):
+    """On a sharp curve the model rails turn flat far away, where a small error in distance
+    is a large one across the row: the extrapolation stops before they run flatter than
+    4 px per row."""
+    from fuzzyh_batch.plugins import get_registry
+
+    spec = get_registry().get("rails", "region-growing")
+    rails = spec.build(spec.params()).find(scene_factory(curvature=1 / 8000).frame())
+    beyond = rails.extrapolated_part()
+    assert beyond is not None  # it does extrapolate, a little
+    for poly in beyond:
+        assert np.all(np.abs(np.diff(poly[:, 0]) / np.diff(poly[:, 1])) <= 4.0 + 1e-6)
