@@ -186,6 +186,12 @@ class Rails:
     hidden to be seen). Left at None it is set to ``top_row``: every row found. ``u_at``,
     ``gauge_px`` and ``contains`` use the whole polylines, found and extrapolated; whoever
     measures on the rails (a gauge, a mark) takes ``found()``.
+
+    ``pitch_offset_px`` is how far this frame's picture has moved vertically against the
+    calibration, in pixels: ``v_observed = v_calibrated + pitch_offset_px`` (+ = the scene
+    appears lower, the camera pitched up), so a foot row corrected for the camera's pitch is
+    ``v - pitch_offset_px``; None when unknown. ``pitch_reason`` says why it is None, or
+    ``held`` when it is the last frame's measurement kept (see fuzzyh_batch.motion).
     """
 
     left: np.ndarray
@@ -193,6 +199,8 @@ class Rails:
     gauge_m: float = 1.435
     clearance_m: float = 0.0
     found_top_row: float | None = None
+    pitch_offset_px: float | None = None
+    pitch_reason: str | None = None
 
     def __post_init__(self):
         self.left = _sorted_polyline(self.left)
@@ -221,7 +229,10 @@ class Rails:
         if not self.extrapolated:
             return self
         left, right = (_clip_above(p, self.found_top_row) for p in (self.left, self.right))
-        return Rails(left, right, gauge_m=self.gauge_m, clearance_m=self.clearance_m)
+        return Rails(
+            left, right, gauge_m=self.gauge_m, clearance_m=self.clearance_m,
+            pitch_offset_px=self.pitch_offset_px, pitch_reason=self.pitch_reason,
+        )  # fmt: skip
 
     def extrapolated_part(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The left and right polylines from ``top_row`` down to ``found_top_row`` (the part

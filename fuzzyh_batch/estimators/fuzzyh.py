@@ -25,6 +25,7 @@ from fuzzyh_batch.errors import CalibrationError, FuzzyhError, PipelineError
 from fuzzyh_batch.estimators.ground import CalibratedParams, check_calibration
 from fuzzyh_batch.fuzzy import FuzzyRule, FuzzySet, FuzzySystemError, FuzzyVariable, MamdaniEngine, MamdaniSystem
 from fuzzyh_batch.fuzzy.engine import row_offsets
+from fuzzyh_batch.motion.compensate import compensated_boxes, frame_offset
 from fuzzyh_batch.types import REASON_ABOVE_HORIZON, REASON_EXTRAPOLATED, Detections, DistanceEstimates, Frame, Rails
 
 NAME = "fuzzyh"
@@ -380,6 +381,7 @@ class FuzzyhEstimator:
         self.calibration = load_calibration(params.calibration)
         self.full, self.system, self.blend = components(params, self.calibration)
         self.engine = MamdaniEngine(self.system)
+        self.compensate = params.compensate
         blend = self.blend
         self.range_m = (float(blend.breaks[0]), float(blend.breaks[-1]))
         # Boxes (x1, y1, x2, y2) straight to the projected columns: the foot point is
@@ -422,9 +424,9 @@ class FuzzyhEstimator:
         return d, ok, seg, kd
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
-        xyxy = detections.xyxy
+        xyxy = compensated_boxes(detections.xyxy, frame_offset(rails, self.compensate))
         if self.calibration.corrects_distortion:  # the matrices map the undistorted image
-            uv = self.calibration.to_ideal(detections.foot_points)
+            uv = self.calibration.to_ideal(np.stack([(xyxy[:, 0] + xyxy[:, 2]) * 0.5, xyxy[:, 3]], axis=1))
             q, v = self.project(uv), uv[:, 1]
         else:
             q = xyxy @ self._box_project

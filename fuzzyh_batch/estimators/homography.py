@@ -5,6 +5,7 @@ from __future__ import annotations
 from pydantic import Field, field_validator
 
 from fuzzyh_batch.estimators.ground import CalibratedParams, cached_calibration, known_matrix, plane_estimates
+from fuzzyh_batch.motion.compensate import compensated_feet
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, Rails
 
 
@@ -22,7 +23,9 @@ class HomographyEstimator:
     def __init__(self, params: HomographyParams):
         self.calibration = cached_calibration(params.calibration)
         self.matrix = self.calibration.matrix(params.matrix)
+        self.compensate = params.compensate
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
-        d = self.matrix.distance(self.calibration.to_ideal(detections.foot_points))
+        feet = compensated_feet(detections, rails, self.compensate)
+        d = self.matrix.distance(self.calibration.to_ideal(feet))
         return plane_estimates("homography", d, self.matrix.in_range(d))

@@ -15,6 +15,7 @@ from pydantic import Field, ValidationInfo, field_validator
 from fuzzyh_batch.calibration import MatrixSet, NamedMatrix, consecutive_ranges, fit_range
 from fuzzyh_batch.errors import CalibrationError
 from fuzzyh_batch.estimators.ground import CalibratedParams, cached_calibration, check_calibration, plane_estimates
+from fuzzyh_batch.motion.compensate import compensated_feet
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, Rails
 
 
@@ -60,6 +61,7 @@ class MultiHomographyEstimator:
         self._bottom = rows.max(axis=1)
         self._centre = rows.mean(axis=1)
         self.range_m = (min(m.range_m[0] for m in found), max(m.range_m[1] for m in found))
+        self.compensate = params.compensate
 
     def choose(self, v: np.ndarray) -> np.ndarray:
         """Index of the matrix for each foot row v."""
@@ -71,7 +73,7 @@ class MultiHomographyEstimator:
         return np.argmin(key, axis=1)
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
-        uv = self.calibration.to_ideal(detections.foot_points)
+        uv = self.calibration.to_ideal(compensated_feet(detections, rails, self.compensate))
         which = self.choose(uv[:, 1]) if len(uv) else np.zeros(0, dtype=int)
         d = self._stack.world(which, uv)[:, 1]
         with np.errstate(invalid="ignore"):

@@ -2,7 +2,8 @@
 estimators and the writers, in frame order.
 
 The per-frame work is four steps of :class:`_FrameSteps` (rails, detect, estimate, write;
-the tracker, when the pipeline has one, runs with the estimators, in frame order).
+the camera's pitch, when measured, with the rails, before any other step sees them; the
+tracker, when the pipeline has one, runs with the estimators, in frame order).
 Two loops run the same steps and give the same results byte for byte:
 
 - ``plain``: one thread, one frame through all steps, then the next;
@@ -47,10 +48,20 @@ QUEUE_DEPTH = 4  # frames decoded ahead: enough to ride out jitter, little memor
 THREADED_SWITCH_INTERVAL_S = 0.0002
 
 
+@dataclass(frozen=True)
+class _Section:
+    """A part of the pipeline that is not a stage, as error messages name it."""
+
+    where: str
+
+
+MOTION_STAGE = _Section("motion")
+
+
 class StageFailure(Exception):
     """A stage raised while processing a frame."""
 
-    def __init__(self, stage: StageConfig, error: BaseException):
+    def __init__(self, stage: StageConfig | _Section, error: BaseException):
         super().__init__(f"{stage.where}: {error}")
         self.stage = stage
         self.error = error
@@ -66,6 +77,7 @@ class RecordingStages:
     estimators: list[tuple[StageConfig, Any]]
     writers: list[tuple[StageConfig, Any]] = field(default_factory=list)
     tracker: tuple[StageConfig, Any] | None = None
+    pitch: Any = None  # a fuzzyh_batch.motion.RailPitch: sets each frame's rails' pitch offset
 
 
 class FrameCounter:
@@ -101,6 +113,7 @@ class _FrameSteps:
         self.reader = stages.reader
         self._rails = stages.rails
         self._find = stages.rails[1].find if stages.rails is not None else None
+        self._pitch = stages.pitch
         self._detector_cfg, detector = stages.detector
         self._detect = detector.detect
         self._last_rails: Rails | None = None  # the latest rails found before this frame
@@ -112,9 +125,15 @@ class _FrameSteps:
         if self._find is None:
             return None
         try:
-            return self._find(frame)
+            rails = self._find(frame)
         except Exception as exc:
             raise StageFailure(self._rails[0], exc) from exc
+        if self._pitch is not None:  # on the rail finder's rails, whichever finder it is
+            try:
+                self._pitch.frame(frame, rails)
+            except Exception as exc:
+                raise StageFailure(MOTION_STAGE, exc) from exc
+        return rails
 
     def detect(self, frame: Frame, previous_rails: Rails | None) -> Detections:
         """The detector on ``frame``, hinted with the rails of the last frame that had any

@@ -1,5 +1,9 @@
 """The `csv` writer: one row per detected object per frame, every estimator side by side.
 
+``pitch_offset_px`` is the frame's pitch offset (the same on every row of a frame; empty when
+unknown): how far the picture had moved against the calibration, which the estimators with
+``compensate: rails`` took off the foot rows.
+
 With a tracker, each row also names its track, and each estimator gets a ``smoothed_<name>``
 column; both are known only at the end of the recording. The rows are written to the partial
 file as the frames come (nothing is held in memory) and, at ``finish``, read back once and
@@ -25,7 +29,7 @@ from fuzzyh_batch.types import FrameResult, RecordingInfo, Tracks
 
 BASE_COLUMNS = (
     "recording", "frame", "timestamp_s", "object", "label", "score",
-    "x1", "y1", "x2", "y2", "foot_u", "foot_v", "on_track",
+    "x1", "y1", "x2", "y2", "foot_u", "foot_v", "on_track", "pitch_offset_px",
 )  # fmt: skip
 TRACK_COLUMN = "track"
 DISTANCE_PREFIX = "distance_"
@@ -95,6 +99,8 @@ class CsvWriter:
         scores = dets.score.round(4).tolist()
         track = dets.track_id.tolist()
         on_track = None if result.on_track is None else result.on_track.tolist()
+        pitch = None if result.rails is None else result.rails.pitch_offset_px
+        pitch = "" if pitch is None else round(float(pitch), d)
         distances = [result.estimates[name].metres.round(d).tolist() for name in self._names]
         rows = []
         tracked = self._tracked
@@ -104,7 +110,7 @@ class CsvWriter:
             ident = [i, track[i] if track[i] >= 0 else ""] if tracked else [track[i] if track[i] >= 0 else i]
             row = [
                 self._recording, frame.index, ts, *ident, dets.label[i], scores[i],
-                *xyxy[i], *foot[i], "" if on_track is None else int(on_track[i]),
+                *xyxy[i], *foot[i], "" if on_track is None else int(on_track[i]), pitch,
             ]  # fmt: skip
             row.extend("" if math.isnan(col[i]) else col[i] for col in distances)
             if tracked:
