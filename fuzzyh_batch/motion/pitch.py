@@ -132,7 +132,9 @@ class PitchFit:
 
 
 def near_rows(rails: Rails, min_gauge_px: float) -> np.ndarray:
-    """The image rows where both rails are known and at least ``min_gauge_px`` apart."""
+    """The image rows where both rails were found (not extrapolated) and are at least
+    ``min_gauge_px`` apart."""
+    rails = rails.found()
     top, bottom = math.ceil(rails.top_row), math.floor(rails.bottom_row)
     if bottom < top:
         return np.zeros(0)

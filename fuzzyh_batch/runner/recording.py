@@ -66,6 +66,7 @@ def process_recording(
     )
     stage: StageConfig = pipeline.reader
     writers: list[tuple[StageConfig, Any]] = []
+    built: list[tuple[StageConfig, Any]] = []  # every stage instance, for their counts
     source = None
     bar = None
     pitch = None
@@ -78,23 +79,23 @@ def process_recording(
 
     counter = FrameCounter(report if on_frames or show_progress else None, interval_s=0.1 if show_progress else 0.5)
     try:
-        reader = stage.build()
+        reader = _build(stage, built)
         stage = pipeline.detector
-        detector = (stage, stage.build())
+        detector = (stage, _build(stage, built))
         rails = None
         if pipeline.rails is not None:
             stage = pipeline.rails
-            rails = (stage, stage.build())
+            rails = (stage, _build(stage, built))
         estimators = []
         for stage in pipeline.estimators:
-            estimators.append((stage, stage.build()))
+            estimators.append((stage, _build(stage, built)))
         tracker = None
         if tracker_cfg is not None:
             stage = tracker_cfg
-            tracker = (stage, stage.build())
+            tracker = (stage, _build(stage, built))
             tracker[1].open(info)
         for stage in pipeline.writers:
-            writers.append((stage, stage.build()))
+            writers.append((stage, _build(stage, built)))
         stage = MOTION_STAGE
         pitch = _pitch_meter(pipeline)  # measures on the rail finder's rails, whichever finder it is
 
@@ -153,9 +154,34 @@ def process_recording(
     if pitch is not None:
         entry["pitch"] = {str(k): int(v) for k, v in sorted(pitch.counts.items())}
     entry["frame_loop"] = loop
+    entry["counts"] = stage_counts(built)
     entry["seconds"] = round(time.perf_counter() - started, 3)
     entry["finished"] = now_iso()
     return entry
+
+
+def _build(cfg: StageConfig, built: list[tuple[StageConfig, Any]]) -> Any:
+    stage = cfg.build()
+    built.append((cfg, stage))
+    return stage
+
+
+def stage_counts(stages: list[tuple[StageConfig, Any]]) -> dict[str, dict[str, dict[str, int]]]:
+    """What the stages of a recording counted, for its manifest entry: ``{kind: {name:
+    {event: count}}}`` of every stage with a ``counts()`` method (see docs/plugins.md). A
+    ``counts()`` that fails or gives no mapping of names to numbers is left out: counting is
+    a report on the recording, never a reason to fail it."""
+    out: dict[str, dict[str, dict[str, int]]] = {}
+    for cfg, stage in stages:
+        counts = getattr(stage, "counts", None)
+        if not callable(counts):
+            continue
+        try:
+            got = {str(k): int(v) for k, v in dict(counts()).items()}
+        except Exception:  # a broken counter: see the docstring
+            continue
+        out.setdefault(cfg.kind, {})[cfg.name] = got
+    return out
 
 
 def _pitch_meter(pipeline: Pipeline) -> RailPitch | None:
@@ -187,6 +213,7 @@ def new_entry(pipeline: Pipeline, ref: RecordingRef) -> dict[str, Any]:
         "partial_reason": None,
         "error": None,
         "outputs": [],
+        "counts": {},
         "pipeline_hash": pipeline.hash(),
         "version": __version__,
         "seconds": 0.0,
