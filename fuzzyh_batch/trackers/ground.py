@@ -308,16 +308,11 @@ class GroundTracker:
             scale = np.maximum(dets.heights, 1.0) / self.params.object_height_m
             su2 = self._column_var(widths, self.params.object_width_m * scale)
             return feet, su2, np.zeros(n), np.full(n, sv2), np.isfinite(feet).all(axis=1), scale, None
-        (a, b, c), (d, e, f), (g, h, i) = self._h_inv
-        u, v = feet[:, 0], feet[:, 1]
-        w = g * u + h * v + i
-        x = (a * u + b * v + c) / w
-        y = (d * u + e * v + f) / w
+        x, y, w, ok = self._project(feet)
+        (a, b, _), (d, e, _), (g, h, _) = self._h_inv
         # Jacobian of (x, y) with respect to (u, v)
         jxu, jxv = (a - x * g) / w, (b - x * h) / w
         jyu, jyv = (d - y * g) / w, (e - y * h) / w
-        # in front of the camera: the homogeneous coordinate has the front side's sign
-        ok = (self._front * w > self._horizon_margin) & (y > 0)  # False for NaN too
         su2 = self._column_var(widths, self.params.object_width_m / np.abs(jxu))
         r00 = jxu * jxu * su2 + jxv * jxv * sv2
         r01 = jxu * jyu * su2 + jxv * jyv * sv2
@@ -329,14 +324,20 @@ class GroundTracker:
         """Ground-plane positions of foot points (``feet`` is overwritten) and which are usable."""
         if self.matrix is None:
             return feet, np.isfinite(feet).all(axis=1)
+        x, y, _, ok = self._project(feet)
+        feet[:, 0], feet[:, 1] = x, y
+        return feet, ok
+
+    def _project(self, feet: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(x, y) on the ground plane of foot points through H^-1, the homogeneous coordinate
+        w, and whether each is in front of the camera and ahead (the homogeneous coordinate
+        has the front side's sign, clear of the horizon; False for NaN too)."""
         (a, b, c), (d, e, f), (g, h, i) = self._h_inv
         u, v = feet[:, 0], feet[:, 1]
         w = g * u + h * v + i
         x = (a * u + b * v + c) / w
         y = (d * u + e * v + f) / w
-        ok = (self._front * w > self._horizon_margin) & (y > 0)
-        feet[:, 0], feet[:, 1] = x, y
-        return feet, ok
+        return x, y, w, (self._front * w > self._horizon_margin) & (y > 0)
 
     def _column_var(self, widths: np.ndarray, single_px: np.ndarray) -> np.ndarray:
         """Variance of each foot point's column: the pixel uncertainty, and for a box wider than
