@@ -50,7 +50,7 @@ DEFAULT_KD_SETS = {
     "high": ("trapmf", (0.7, 0.9, 1.0, 1.0)),
 }
 HORIZON_MARGIN_PX = 1e-6  # a foot point closer than this to the horizon counts as on it
-RANGE_TOLERANCE_M = 1e-6
+RANGE_TOLERANCE_M = 1e-6  # the calibrated range's ends, closed to within this (as NamedMatrix.in_range)
 
 
 def default_rules() -> list[tuple[str, str, str]]:
@@ -301,7 +301,13 @@ class RangeBlend:
         horizon = full.H_inv[2] * full.front_sign
         line = horizon / np.hypot(horizon[0], horizon[1])  # signed pixels from the horizon, + in front
         owner = [int(np.flatnonzero((near == b) | (far == b))[0]) for b in breaks]  # exact at b
-        beyond = [self.rows[j, 0] - b * self.rows[j, 1] for j, b in zip(owner, breaks)]
+        # The calibrated range is closed, to within the rounding of the projection (a point at
+        # exactly 400 m can come out 1e-13 short), as NamedMatrix.in_range has it; only the
+        # reason depends on that: the same range matrix covers both sides of either end.
+        edges = breaks.astype(np.float64).copy()
+        edges[0] -= RANGE_TOLERANCE_M
+        edges[-1] += RANGE_TOLERANCE_M
+        beyond = [self.rows[j, 0] - b * self.rows[j, 1] for j, b in zip(owner, edges)]
         self.project = np.concatenate(
             [self.rows[:, 0], self.rows[:, 1], full.H_inv[1:3], line[None], np.array(beyond)], axis=0
         ).T.copy()  # (3, C)
