@@ -19,6 +19,7 @@ Per frame (all vectorised OpenCV/numpy; docs/detectors.md has the details):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Literal
 
@@ -40,6 +41,7 @@ CORE_FRACTION = 0.15  # a core holds at least this fraction of the blob's larges
 UPRIGHT = 1.5  # least height / width of a person cut from a blob by the calibration
 MIN_SPLIT_AREA = 16  # blobs smaller than this (pixels) hold one person at most
 MAX_PARTS = 16  # most people one blob is split into
+ROI_MARGIN = 16  # pixels around the seeds in which blobs are first looked for (4x more while one reaches beyond)
 NOISE_SAMPLE_STEP = 4  # estimate the noise on every 4th row and column: 16x fewer pixels
 RANGE_SAMPLE_STEP = 8  # the grey range from every 8th row and column (4800 pixels of 640x480)
 TYPICAL_ASPECT = 2.5  # height / width of a standing person
@@ -314,27 +316,13 @@ class HotspotDetector:
         seed_level = max(offset + p.threshold_sigma * sigma, (floor if seed_floor is None else seed_floor) * unit)
         grow_level = max(offset + p.grow_sigma * sigma, floor * unit * p.grow_sigma / p.threshold_sigma)
         warm = cv2.compare(contrast, _below(grow_level, contrast), cv2.CMP_GT)
-        # Keep only pixels near their local peak (in the unsmoothed contrast, which keeps the
-        # valleys): a person must not melt into a warm (but much less warm) ballast bed
-        # under their feet, nor into a neighbour a pixel or two away.
-        local_peak = cv2.dilate(tophat, kernels.local)
-        near_peak = cv2.compare(tophat.astype(np.float32), local_peak.astype(np.float32) * np.float32(p.local_level if local_level is None else local_level), cv2.CMP_GE)
-        grow = cv2.bitwise_and(warm, near_peak)
-        if kernels.close is not None:
-            grow = cv2.morphologyEx(grow, cv2.MORPH_CLOSE, kernels.close)
-        count, labels = cv2.connectedComponentsWithAlgorithm(grow, 8, cv2.CV_32S, cv2.CCL_GRANA)
-        if count <= 1:
+        seeds = cv2.compare(contrast, _below(seed_level, contrast), cv2.CMP_GT)
+        grown = self._grow(tophat, warm, seeds, kernels, p.local_level if local_level is None else local_level)
+        if grown is None:
             return Detections(), 0.0
-        # A blob is a candidate when it holds a seed pixel (few of them: cheap to look up).
-        seeds = cv2.findNonZero(cv2.compare(contrast, _below(seed_level, contrast), cv2.CMP_GT))
-        if seeds is None:
-            return Detections(), 0.0
-        candidate = np.zeros(count, dtype=bool)
-        seeds = seeds.reshape(-1, 2)
-        candidate[labels[seeds[:, 1], seeds[:, 0]]] = True
-        candidate[0] = False  # label 0 is the background
+        labels, candidate, points = grown
         found = self._blobs(
-            tophat, contrast, grow, labels, candidate, origin, scale, p.extent_level if extent is None else extent, coarse
+            tophat, contrast, points, labels, candidate, origin, scale, p.extent_level if extent is None else extent, coarse
         )
         if found is None:
             return Detections(), 0.0
@@ -344,13 +332,62 @@ class HotspotDetector:
         tallest = float((box[:, 3] - box[:, 1]).max()) if len(box) else 0.0
         return self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band, coarse), tallest
 
-    def _blobs(self, tophat, contrast, grow, labels, candidate, origin, scale, extent, coarse=False):
+    def _grow(self, tophat, warm, seeds, kernels, local_level):
+        """The blobs: connected pixels that are ``warm`` and at least ``local_level`` of the
+        highest contrast within ``local_px`` (in the unsmoothed contrast, which keeps the
+        valleys: a person must not melt into a warm but much less warm ballast bed under the
+        feet, nor into a neighbour a pixel or two away), closed by ``close_px`` (head and body
+        joined). Returns the blob labels (image-sized, 0 outside blobs), which labels are
+        candidates (hold a ``seeds`` pixel) and the blob pixels (x, y, in raster order); None
+        without seeds.
+
+        Only candidates matter and they are found near the seeds, which are few: the work is
+        done in a window around the seeds, made larger until no candidate touches its inner
+        edges (a blob reaching beyond it). That gives the candidates the whole image would,
+        for a fraction of the cost; blobs without seeds elsewhere are not labelled."""
+        x, y, width, height = cv2.boundingRect(seeds)
+        if width == 0:
+            return None
+        rows, cols = warm.shape
+        close = 0 if kernels.close is None else kernels.close.shape[0] // 2
+        reach = kernels.local.shape[0] // 2
+        margin = ROI_MARGIN
+        while True:
+            # Even corners: the labelling's 2 x 2 blocks lie as on the whole image, and so
+            # the labels come in the same order.
+            x0, y0 = max(0, x - margin) & ~1, max(0, y - margin) & ~1
+            x1, y1 = min(cols, x + width + margin), min(rows, y + height + margin)
+            whole = x0 == 0 and y0 == 0 and x1 == cols and y1 == rows
+            # The closing reaches 2 * close pixels, the local peak `reach` more.
+            cx0, cy0, cx1, cy1 = max(0, x0 - 2 * close), max(0, y0 - 2 * close), min(cols, x1 + 2 * close), min(rows, y1 + 2 * close)
+            px0, py0, px1, py1 = max(0, cx0 - reach), max(0, cy0 - reach), min(cols, cx1 + reach), min(rows, cy1 + reach)
+            local_peak = cv2.dilate(tophat[py0:py1, px0:px1], kernels.local)[cy0 - py0 : cy1 - py0, cx0 - px0 : cx1 - px0]
+            grow = cv2.bitwise_and(warm[cy0:cy1, cx0:cx1], _near_local_peak(tophat[cy0:cy1, cx0:cx1], local_peak, local_level))
+            if kernels.close is not None:
+                grow = cv2.morphologyEx(grow, cv2.MORPH_CLOSE, kernels.close)
+            grow = grow[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0]
+            count, window = cv2.connectedComponentsWithAlgorithm(grow, 8, cv2.CV_32S, cv2.CCL_GRANA)
+            candidate = np.zeros(count, dtype=bool)
+            at = cv2.findNonZero(seeds[y : y + height, x : x + width]).reshape(-1, 2)
+            candidate[window[at[:, 1] + y - y0, at[:, 0] + x - x0]] = True
+            candidate[0] = False  # label 0 is the background
+            edges = [window[0] if y0 > 0 else (), window[-1] if y1 < rows else (), window[:, 0] if x0 > 0 else (), window[:, -1] if x1 < cols else ()]
+            if whole or not any(candidate[np.asarray(edge, dtype=np.int64)].any() for edge in edges):
+                break
+            margin *= 4
+        labels = np.zeros(warm.shape, dtype=np.int32)
+        labels[y0:y1, x0:x1] = window
+        points = cv2.findNonZero(grow)
+        if points is None:
+            return labels, candidate, np.zeros((0, 2), dtype=np.int32)
+        return labels, candidate, points.reshape(-1, 2) + np.array([x0, y0], dtype=np.int32)
+
+    def _blobs(self, tophat, contrast, points, labels, candidate, origin, scale, extent, coarse=False):
         """Box, area and peak smoothed contrast of each candidate blob. The box spans the
         blob's pixels whose contrast in the unsmoothed image reaches ``extent_level`` of the
         blob's peak: the smoothing and the low grow threshold would otherwise widen small
         blobs by a pixel or two each side."""
-        pts = cv2.findNonZero(grow).reshape(-1, 2)  # (x, y) rows
-        xs, ys = pts[:, 0], pts[:, 1]
+        xs, ys = points[:, 0], points[:, 1]
         lab = labels[ys, xs]
         sel = candidate[lab]
         xs, ys, lab = xs[sel], ys[sel], lab[sel]
@@ -531,11 +568,9 @@ class HotspotDetector:
         structures (a ballast bed, a horizon, ground texture streaks) stay in the background;
         a person does not. The image is extended by replication first so that the border
         rows and columns get a fair background too."""
-        rx, ry = kernels.wide.shape[1] // 2, kernels.tall.shape[0] // 2
-        h, w = grey.shape[:2]
-        wide = cv2.morphologyEx(cv2.copyMakeBorder(grey, 0, 0, rx, rx, cv2.BORDER_REPLICATE), cv2.MORPH_OPEN, kernels.wide)
-        tall = cv2.morphologyEx(cv2.copyMakeBorder(grey, ry, ry, 0, 0, cv2.BORDER_REPLICATE), cv2.MORPH_OPEN, kernels.tall)
-        return cv2.subtract(grey, cv2.max(wide[:, rx : rx + w], tall[ry : ry + h]))
+        wide = _line_opening(grey, kernels.wide.shape[1], axis=1)
+        tall = _line_opening(grey, kernels.tall.shape[0], axis=0)
+        return cv2.subtract(grey, cv2.max(wide, tall))
 
     def _smoothed(self, tophat: np.ndarray, k: int) -> tuple[np.ndarray, float]:
         """The contrast box-filtered over k x k pixels, and how many of its grey levels one
@@ -662,6 +697,58 @@ def _robust_range(grey: np.ndarray) -> float:
     n = len(sample)
     part = np.partition(sample, (n // 100, n - 1 - n // 100))
     return float(part[n - 1 - n // 100]) - float(part[n // 100])
+
+
+def _line_opening(grey: np.ndarray, length: int, axis: int) -> np.ndarray:
+    """Grey opening of ``grey`` by a line of odd ``length`` along ``axis`` (0: vertical), the
+    image extended by replication: what cv2.morphologyEx(MORPH_OPEN) gives on the replicated
+    image, the same values, in a third less time for lines of 31-81 px (logarithmic
+    decomposition: the min over 2s rows is the min of two shifted mins over s, so a line of L
+    costs about log2(L) passes of cv2.min instead of L / 2)."""
+    r = length // 2
+    pads = (r, r, 0, 0) if axis == 0 else (0, 0, r, r)
+    top = float("inf") if grey.dtype == np.float32 else int(np.iinfo(grey.dtype).max)
+    # Beyond the replicated border the erosion has nothing to take (morphologyEx's default).
+    padded = cv2.copyMakeBorder(cv2.copyMakeBorder(grey, *pads, cv2.BORDER_REPLICATE), *pads, cv2.BORDER_CONSTANT, value=top)
+    buffers = (np.empty_like(padded), np.empty_like(padded))
+    eroded = _sliding(padded, length, axis, cv2.min, buffers)
+    return _sliding(eroded, length, axis, cv2.max, (padded, buffers[0] if np.shares_memory(eroded, buffers[1]) else buffers[1]))
+
+
+def _sliding(image: np.ndarray, length: int, axis: int, op, buffers) -> np.ndarray:
+    """``op`` (cv2.min or cv2.max) over every window of ``length`` along ``axis`` that lies
+    inside ``image`` (length - 1 fewer rows or columns), ping-ponging between two buffers of
+    the image's shape."""
+
+    def part(a: np.ndarray, start: int, stop: int) -> np.ndarray:
+        return a[start:stop] if axis == 0 else a[:, start:stop]
+
+    current, span, k = image, 1, 0
+    while span < length:
+        step = min(span, length - span)  # windows of span + step from two of span, overlapping
+        m = current.shape[axis] - step
+        current = op(part(current, 0, m), part(current, step, m + step), dst=part(buffers[k], 0, m))
+        k ^= 1
+        span += step
+    return current
+
+
+def _near_local_peak(tophat: np.ndarray, local_peak: np.ndarray, level: float) -> np.ndarray:
+    """Mask of ``tophat >= level * local_peak`` (the product in float32). On integer images
+    through a table of the least passing contrast for each local peak value: a look-up and an
+    integer compare instead of two float conversions of the image (a tenth of the cost)."""
+    if tophat.dtype == np.float32:
+        return cv2.compare(tophat, local_peak * np.float32(level), cv2.CMP_GE)
+    least = _least_passing(np.dtype(tophat.dtype).str, float(level))
+    threshold = cv2.LUT(local_peak, least) if tophat.dtype == np.uint8 else least[local_peak]
+    return cv2.compare(tophat, threshold, cv2.CMP_GE)
+
+
+@functools.lru_cache(maxsize=8)
+def _least_passing(dtype: str, level: float) -> np.ndarray:
+    """Per value v of an integer type, the least integer t with t >= float32(v) * float32(level)."""
+    values = np.arange(np.iinfo(dtype).max + 1, dtype=np.float32)
+    return np.ceil(values * np.float32(level)).astype(dtype)  # level < 1: never above v itself
 
 
 def _below(threshold: float, image: np.ndarray) -> float:
