@@ -30,6 +30,7 @@ from pydantic import Field, model_validator
 from fuzzyh_batch.detectors.boxes import to_frame
 from fuzzyh_batch.detectors.hotspot.foot import FootContext, refine_bottoms
 from fuzzyh_batch.detectors.hotspot.levels import COARSE_SMALLEST_PX, LEVEL_FILL, halve, level_count, merge_levels
+from fuzzyh_batch.detectors.hotspot.workspace import Workspace
 from fuzzyh_batch.detectors.longrange import LongRange, LongRangeParams
 from fuzzyh_batch.detectors.track import MarksFile, TrackProfile, load_track_marks
 from fuzzyh_batch.errors import StageError
@@ -205,6 +206,7 @@ class HotspotDetector:
         lr_marks = None if p.long_range.calibration is not None else marks
         self.long_range = LongRange(p.long_range, lr_marks)
         self._kernel_sets: dict[float, _Kernels] = {}
+        self._work = Workspace()
 
     def _kernels(self, scale: float) -> "_Kernels":
         """The filter windows for an image enlarged ``scale`` times. The smoothing and the
@@ -315,8 +317,8 @@ class HotspotDetector:
         # floor scaled alike (a faint textured background then stays out of every blob).
         seed_level = max(offset + p.threshold_sigma * sigma, (floor if seed_floor is None else seed_floor) * unit)
         grow_level = max(offset + p.grow_sigma * sigma, floor * unit * p.grow_sigma / p.threshold_sigma)
-        warm = cv2.compare(contrast, _below(grow_level, contrast), cv2.CMP_GT)
-        seeds = cv2.compare(contrast, _below(seed_level, contrast), cv2.CMP_GT)
+        warm = cv2.compare(contrast, _below(grow_level, contrast), cv2.CMP_GT, dst=self._work.array("warm", contrast.shape, np.uint8))
+        seeds = cv2.compare(contrast, _below(seed_level, contrast), cv2.CMP_GT, dst=self._work.array("seeds", contrast.shape, np.uint8))
         grown = self._grow(tophat, warm, seeds, kernels, p.local_level if local_level is None else local_level)
         if grown is None:
             return Detections(), 0.0
@@ -375,7 +377,7 @@ class HotspotDetector:
             if whole or not any(candidate[np.asarray(edge, dtype=np.int64)].any() for edge in edges):
                 break
             margin *= 4
-        labels = np.zeros(warm.shape, dtype=np.int32)
+        labels = self._work.zeros("labels", warm.shape, np.int32)
         labels[y0:y1, x0:x1] = window
         points = cv2.findNonZero(grow)
         if points is None:
@@ -443,7 +445,7 @@ class HotspotDetector:
         starts = np.flatnonzero(np.r_[True, sorted_lab[1:] != sorted_lab[:-1]])
         ends = np.r_[starts[1:], len(lab)]
         new = lab.astype(np.int64) * MAX_PARTS
-        for i in np.flatnonzero(ends - starts >= MIN_SPLIT_AREA):
+        for i in self._several_cores(xs[order], ys[order], value[order], starts, ends):
             idx = order[starts[i] : ends[i]]
             px, py, val = xs[idx], ys[idx], value[idx]
             x0, y0 = int(px.min()), int(py.min())
@@ -471,6 +473,26 @@ class HotspotDetector:
                 new[idx] += part
         return new
 
+    def _several_cores(self, xs, ys, value, starts, ends) -> np.ndarray:
+        """The blobs (pixel runs ``starts:ends`` of pixels sorted by blob) of at least
+        MIN_SPLIT_AREA pixels with 2 to MAX_PARTS - 1 cores of at least CORE_FRACTION of their
+        largest: the only ones _split_side_by_side may split, found for all blobs at once (one
+        labelling of every blob's cores; the blobs do not touch, so neither do their cores)."""
+        run = np.repeat(np.arange(len(starts)), ends - starts)
+        strong = value >= self.params.core_level * np.maximum.reduceat(value, starts)[run]
+        x0, y0 = int(xs.min()), int(ys.min())
+        cores = np.zeros((int(ys.max()) - y0 + 1, int(xs.max()) - x0 + 1), dtype=np.uint8)
+        cores[ys[strong] - y0, xs[strong] - x0] = 1
+        _, core_labels, stats, _ = cv2.connectedComponentsWithStats(cores, connectivity=8)
+        blob_of_core = np.zeros(len(stats), dtype=np.int64)
+        blob_of_core[core_labels[ys[strong] - y0, xs[strong] - x0]] = run[strong]
+        area, blob_of_core = stats[1:, cv2.CC_STAT_AREA], blob_of_core[1:]
+        largest = np.zeros(len(starts), dtype=np.int64)
+        np.maximum.at(largest, blob_of_core, area)
+        big = area >= np.maximum(2, CORE_FRACTION * largest[blob_of_core])
+        count = np.bincount(blob_of_core[big], minlength=len(starts))
+        return np.flatnonzero((ends - starts >= MIN_SPLIT_AREA) & (count >= 2) & (count < MAX_PARTS))
+
     @staticmethod
     def _upright_parts(px, py, part, blob_height) -> bool:
         for k in np.unique(part):
@@ -488,8 +510,12 @@ class HotspotDetector:
         a third of the blob on each side (a single person's neck leaves only the head above).
         With calibration, a blob without such a row but ``stack_ratio`` times taller than a
         person at its bottom row is cut where the person standing there ends."""
-        heights = np.maximum.reduceat(ys, starts) - np.minimum.reduceat(ys, starts) + 1
-        tall = np.flatnonzero(heights >= 2 * max(self.params.min_height_px, 4))
+        top = np.minimum.reduceat(ys, starts)
+        heights = np.maximum.reduceat(ys, starts) - top + 1
+        tall = heights >= 2 * max(self.params.min_height_px, 4)
+        if self._person_height(origin, scale) is None:  # only a narrow row can split a blob
+            tall &= _narrowest_row(ys, starts, ends, top, heights) <= self.params.split_ratio
+        tall = np.flatnonzero(tall)
         if len(tall) == 0:
             return starts, ends, peak, xs, ys
         runs = [(int(a), int(b)) for a, b in zip(starts, ends)]
@@ -568,9 +594,11 @@ class HotspotDetector:
         structures (a ballast bed, a horizon, ground texture streaks) stay in the background;
         a person does not. The image is extended by replication first so that the border
         rows and columns get a fair background too."""
-        wide = _line_opening(grey, kernels.wide.shape[1], axis=1)
-        tall = _line_opening(grey, kernels.tall.shape[0], axis=0)
-        return cv2.subtract(grey, cv2.max(wide, tall))
+        work = self._work
+        wide = _line_opening(grey, kernels.wide.shape[1], 1, work, "wide")
+        tall = _line_opening(grey, kernels.tall.shape[0], 0, work, "tall")
+        background = cv2.max(wide, tall, dst=work.array("background", grey.shape, grey.dtype))
+        return cv2.subtract(grey, background, dst=work.array("tophat", grey.shape, grey.dtype))
 
     def _smoothed(self, tophat: np.ndarray, k: int) -> tuple[np.ndarray, float]:
         """The contrast box-filtered over k x k pixels, and how many of its grey levels one
@@ -579,8 +607,9 @@ class HotspotDetector:
             return tophat, 1.0
         if tophat.dtype == np.uint8 and k * k * 255 <= 65535:
             # Sum (not mean) over the window, in 16 bits: exact and fast.
-            return cv2.boxFilter(tophat, cv2.CV_16U, (k, k), normalize=False), float(k * k)
-        return cv2.boxFilter(tophat, -1, (k, k)), 1.0
+            sums = self._work.array("contrast", tophat.shape, np.uint16)
+            return cv2.boxFilter(tophat, cv2.CV_16U, (k, k), dst=sums, normalize=False), float(k * k)
+        return cv2.boxFilter(tophat, -1, (k, k), dst=self._work.array("contrast", tophat.shape, tophat.dtype)), 1.0
 
     def _noise(self, contrast: np.ndarray, unit: float) -> tuple[float, float]:
         """Robust noise sigma and offset of the contrast image: its median, and the distance
@@ -658,6 +687,25 @@ def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:
     return np.unique(group, return_inverse=True)[1]
 
 
+def _narrowest_row(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np.ndarray, heights: np.ndarray) -> np.ndarray:
+    """Per blob (pixel runs ``starts:ends``, top row ``top``, ``heights`` rows), the least
+    width of a row that _split_rows may cut at, relative to the widest rows above and below
+    it (inf where none): what its first cut is decided on, for all blobs at once."""
+    run = np.repeat(np.arange(len(starts)), ends - starts)
+    tall = int(heights.max())
+    widths = np.bincount(run * tall + (ys - top[run]), minlength=len(starts) * tall).reshape(len(starts), tall).astype(np.float64)
+    above = np.maximum.accumulate(widths, axis=1)
+    below = np.maximum.accumulate(widths[:, ::-1], axis=1)[:, ::-1]  # rows past a blob's bottom are empty
+    rows = np.arange(tall)[None, :]
+    h = heights[:, None]
+    ok = (rows >= h / 3) & (rows <= h - h / 3) & (rows >= 1)
+    rel = np.full(widths.shape, np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel[:, 1:] = widths[:, 1:] / np.minimum(above[:, :-1], below[:, 1:])
+    rel[~ok] = np.inf
+    return rel.min(axis=1)
+
+
 def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person_height=None, too_tall: float = 1.35):
     """The pixels of one blob, split at its narrowest qualifying row or, failing that, where a
     person standing at its bottom row ends (see _split_stacked)."""
@@ -699,18 +747,25 @@ def _robust_range(grey: np.ndarray) -> float:
     return float(part[n - 1 - n // 100]) - float(part[n // 100])
 
 
-def _line_opening(grey: np.ndarray, length: int, axis: int) -> np.ndarray:
+def _line_opening(grey: np.ndarray, length: int, axis: int, work: Workspace, name: str) -> np.ndarray:
     """Grey opening of ``grey`` by a line of odd ``length`` along ``axis`` (0: vertical), the
     image extended by replication: what cv2.morphologyEx(MORPH_OPEN) gives on the replicated
     image, the same values, in a third less time for lines of 31-81 px (logarithmic
     decomposition: the min over 2s rows is the min of two shifted mins over s, so a line of L
-    costs about log2(L) passes of cv2.min instead of L / 2)."""
+    costs about log2(L) passes of cv2.min instead of L / 2). The result is a view into
+    ``work``'s arrays of ``name``."""
     r = length // 2
-    pads = (r, r, 0, 0) if axis == 0 else (0, 0, r, r)
-    top = float("inf") if grey.dtype == np.float32 else int(np.iinfo(grey.dtype).max)
-    # Beyond the replicated border the erosion has nothing to take (morphologyEx's default).
-    padded = cv2.copyMakeBorder(cv2.copyMakeBorder(grey, *pads, cv2.BORDER_REPLICATE), *pads, cv2.BORDER_CONSTANT, value=top)
-    buffers = (np.empty_like(padded), np.empty_like(padded))
+    rows, cols = grey.shape
+    shape = (rows + 4 * r, cols) if axis == 0 else (rows, cols + 4 * r)
+    padded = work.array(f"{name}-padded", shape, grey.dtype)
+    pads = (2 * r, 2 * r, 0, 0) if axis == 0 else (0, 0, 2 * r, 2 * r)
+    cv2.copyMakeBorder(grey, *pads, cv2.BORDER_REPLICATE, dst=padded)
+    if r > 0:  # beyond the replicated border the erosion has nothing to take (morphologyEx's default)
+        top = np.inf if grey.dtype == np.float32 else np.iinfo(grey.dtype).max
+        outer = (padded[:r], padded[-r:]) if axis == 0 else (padded[:, :r], padded[:, -r:])
+        for part in outer:
+            part[...] = top
+    buffers = (work.array(f"{name}-a", shape, grey.dtype), work.array(f"{name}-b", shape, grey.dtype))
     eroded = _sliding(padded, length, axis, cv2.min, buffers)
     return _sliding(eroded, length, axis, cv2.max, (padded, buffers[0] if np.shares_memory(eroded, buffers[1]) else buffers[1]))
 

@@ -1,0 +1,43 @@
+"""Image-sized scratch arrays, reused from frame to frame.
+
+A frame's search makes a dozen arrays of the image's size (the padded images and buffers of
+the openings, the top-hat, the contrast, the masks, the labels). Each is 0.3-1.2 MB: more than
+the C library hands out from its heap, so every new one is fresh memory from the system whose
+pages fault in on first use, and that cost about as much as the image operations themselves
+(2 ms of a 6 ms frame on 640x480). Reusing the arrays of the previous frame, written through
+OpenCV's ``dst=``, avoids it.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+MAX_ARRAYS = 64  # kept at most (the least recently used go): a few names for each image size in use
+
+
+class Workspace:
+    """Named scratch arrays by shape and type; each thread has its own (a detector may serve
+    several recordings' threads). An array is valid until the same name, shape and type is
+    asked for again."""
+
+    def __init__(self) -> None:
+        self._local = threading.local()
+
+    def array(self, name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
+        arrays: dict = self._local.__dict__.setdefault("arrays", {})
+        key = (name, tuple(int(n) for n in shape), np.dtype(dtype).str)
+        found = arrays.pop(key, None)
+        if found is None:
+            found = np.empty(key[1], dtype=dtype)
+        arrays[key] = found  # the most recently used last
+        while len(arrays) > MAX_ARRAYS:
+            arrays.pop(next(iter(arrays)))
+        return found
+
+    def zeros(self, name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
+        """An array of zeros (cleared in place when reused)."""
+        found = self.array(name, shape, dtype)
+        found.fill(0)
+        return found
