@@ -377,7 +377,7 @@ class HotspotDetector:
             if whole or not any(candidate[np.asarray(edge, dtype=np.int64)].any() for edge in edges):
                 break
             margin *= 4
-        labels = self._work.zeros("labels", warm.shape, np.int32)
+        labels = self._work.zeros("labels", warm.shape, np.int32, (slice(y0, y1), slice(x0, x1)))
         labels[y0:y1, x0:x1] = window
         points = cv2.findNonZero(grow)
         if points is None:
@@ -411,8 +411,7 @@ class HotspotDetector:
         # candidate keeps at least its raw peak pixel, so there is one run per candidate).
         order = np.argsort(lab, kind="stable")
         lab, xs, ys = lab[order], xs[order], ys[order]
-        starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
-        ends = np.r_[starts[1:], len(lab)]
+        starts, ends = _runs(lab)
         peak = peak[lab[starts]].astype(np.float64)
         if self.params.split_ratio > 0:
             starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale)
@@ -442,8 +441,7 @@ class HotspotDetector:
         (height / width at least 1.2) and at least a quarter as tall as the blob."""
         order = np.argsort(lab, kind="stable")
         sorted_lab = lab[order]
-        starts = np.flatnonzero(np.r_[True, sorted_lab[1:] != sorted_lab[:-1]])
-        ends = np.r_[starts[1:], len(lab)]
+        starts, ends = _runs(sorted_lab)
         new = lab.astype(np.int64) * MAX_PARTS
         for i in self._several_cores(xs[order], ys[order], value[order], starts, ends):
             idx = order[starts[i] : ends[i]]
@@ -635,6 +633,12 @@ class _Kernels:
 def _odd(n: float) -> int:
     n = max(1, int(round(n)))
     return n if n % 2 else n + 1
+
+
+def _runs(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end (exclusive) of each run of equal ``values`` (sorted, not empty)."""
+    change = np.flatnonzero(values[1:] != values[:-1]) + 1
+    return np.concatenate(([0], change)), np.concatenate((change, [len(values)]))
 
 
 def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:

@@ -46,6 +46,8 @@ SIDE_GAP = 1  # columns between the box and those (blur of the body)
 RISE_SIGMAS = 3.0  # a background row this many noise sigmas above the rows before it is another object
 POLISH_ROUNDS = 1
 MAX_SHIFT = 2.0  # pixels: the most a sub-pixel correction moves the box edge (the window reaches 2 rows below)
+# Patch rows whose contrast is looked at: the row r0 and the background rows below the window.
+CONTRAST_ROWS = np.r_[FULL_ROWS - 1, FULL_ROWS + ROWS_ABOVE + ROWS_BELOW : FULL_ROWS + ROWS_ABOVE + ROWS_BELOW + BACKGROUND_ROWS]
 
 
 @dataclass(frozen=True)
@@ -73,7 +75,7 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     top = (box[:, 1] + 0.5).astype(int)
     last = (box[:, 3] - 0.5).astype(int)
     r0 = last - ROWS_ABOVE
-    full_rows = np.clip(np.floor(0.4 * (last - top + 1)).astype(int) - 2, 1, FULL_ROWS)  # legs: the lower 0.44 of a person
+    full_rows = np.minimum(np.maximum(np.floor(0.4 * (last - top + 1)).astype(int) - 2, 1), FULL_ROWS)  # legs: the lower 0.44 of a person
     fits = (r0 - full_rows + 1 > top) & (last + ROWS_BELOW + BACKGROUND_ROWS < h) & (c1 > c0)
     if not fits.any():
         return out
@@ -94,12 +96,11 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     col_ok = (k[None, :] < width[:, None]) & (cols >= 0) & (cols < w)
     in_box = (k[None, :] >= SIDE_GAP + SIDE_COLUMNS) & (k[None, :] < SIDE_GAP + SIDE_COLUMNS + (c1 - c0)[:, None])
     side = col_ok & ((k[None, :] < SIDE_COLUMNS) | (k[None, :] >= SIDE_COLUMNS + 2 * SIDE_GAP + (c1 - c0)[:, None]))
-    flat = np.clip(rows, 0, h - 1)[:, :, None] * w + np.clip(cols, 0, w - 1)[:, None, :]  # n x R x W
+    flat = np.minimum(np.maximum(rows, 0), h - 1)[:, :, None] * w + np.minimum(np.maximum(cols, 0), w - 1)[:, None, :]  # n x R x W
     grey = ctx.grey.reshape(-1)[flat].astype(np.float32)
     labels = ctx.labels.reshape(-1)[flat]
     # The contrast of the row r0 and of the rows below the window, within the box.
-    contrast = ctx.contrast.reshape(-1)[flat[:, FULL_ROWS - 1 :: 1]].astype(np.float32)
-    contrast = contrast[:, np.r_[0, first_bg - FULL_ROWS + 1 : rows_n - FULL_ROWS + 1]] * in_box[:, None, :]
+    contrast = ctx.contrast.reshape(-1)[flat[:, CONTRAST_ROWS]].astype(np.float32) * in_box[:, None, :]
 
     # The legs: the box's columns at least half as warm as the warmest in row r0.
     reference = contrast[:, 0, :]
@@ -124,7 +125,7 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     row_term, col_term = _median_polish(grey, known)
     foreground = np.where(other | ~valid, 0.0, grey - row_term[:, :, None] - col_term[:, None, :])
     full_row = row_ok & (j[None, :] < FULL_ROWS)
-    weights = np.clip((foreground * full_row[:, :, None]).sum(axis=1) / full_row.sum(axis=1)[:, None], 0.0, None) * legs
+    weights = np.maximum((foreground * full_row[:, :, None]).sum(axis=1) / full_row.sum(axis=1)[:, None], 0.0) * legs
     total = weights.sum(axis=1)
     mass = (foreground * weights[:, None, :]).sum(axis=2) / np.maximum(total, 1e-12)[:, None]
     full = (mass * full_row).sum(axis=1) / full_row.sum(axis=1)

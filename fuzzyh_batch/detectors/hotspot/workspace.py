@@ -26,18 +26,31 @@ class Workspace:
         self._local = threading.local()
 
     def array(self, name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
-        arrays: dict = self._local.__dict__.setdefault("arrays", {})
+        return self._get(name, shape, dtype)[0]
+
+    def zeros(self, name: str, shape: tuple[int, ...], dtype, window: tuple[slice, ...]) -> np.ndarray:
+        """An array of zeros outside ``window``, which the caller is about to write whole:
+        when reused, only the window written the time before is cleared."""
+        found, written = self._get(name, shape, dtype)
+        if written is None:
+            found.fill(0)
+        else:
+            found[written] = 0
+        self._local.written[(name, found.shape, found.dtype.str)] = window
+        return found
+
+    def _get(self, name: str, shape: tuple[int, ...], dtype) -> tuple[np.ndarray, tuple[slice, ...] | None]:
+        """The array and the window ``zeros`` last handed out in it (None: a new array)."""
+        state = self._local.__dict__
+        arrays: dict = state.setdefault("arrays", {})
+        written: dict = state.setdefault("written", {})
         key = (name, tuple(int(n) for n in shape), np.dtype(dtype).str)
         found = arrays.pop(key, None)
         if found is None:
             found = np.empty(key[1], dtype=dtype)
+            written.pop(key, None)
         arrays[key] = found  # the most recently used last
         while len(arrays) > MAX_ARRAYS:
+            written.pop(next(iter(arrays)), None)
             arrays.pop(next(iter(arrays)))
-        return found
-
-    def zeros(self, name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
-        """An array of zeros (cleared in place when reused)."""
-        found = self.array(name, shape, dtype)
-        found.fill(0)
-        return found
+        return found, written.get(key)
