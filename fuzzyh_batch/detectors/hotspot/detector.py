@@ -323,14 +323,17 @@ class HotspotDetector:
         if grown is None:
             return Detections(), 0.0
         labels, candidate, points = grown
+        band = (p.min_height_px, p.max_height_px) if band is None else band
+        # Blobs too short for a box that passes are not measured (no box, nor a part split
+        # off, is taller than its blob), up to the height that decides on the next level.
         found = self._blobs(
-            tophat, contrast, points, labels, candidate, origin, scale, p.extent_level if extent is None else extent, coarse
+            tophat, contrast, points, labels, candidate, origin, scale, p.extent_level if extent is None else extent, coarse,
+            min(band[0], 2 * COARSE_SMALLEST_PX),
         )
         if found is None:
             return Detections(), 0.0
         box, area, peak, head = found
         feet = FootContext(grey, tophat, labels, candidate, sigma / unit * kernels.smooth)
-        band = (p.min_height_px, p.max_height_px) if band is None else band
         tallest = float((box[:, 3] - box[:, 1]).max()) if len(box) else 0.0
         return self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band, coarse), tallest
 
@@ -380,11 +383,10 @@ class HotspotDetector:
         labels = self._work.zeros("labels", warm.shape, np.int32, (slice(y0, y1), slice(x0, x1)))
         labels[y0:y1, x0:x1] = window
         points = cv2.findNonZero(grow)
-        if points is None:
-            return labels, candidate, np.zeros((0, 2), dtype=np.int32)
-        return labels, candidate, points.reshape(-1, 2) + np.array([x0, y0], dtype=np.int32)
+        points = np.zeros((0, 2), dtype=np.int32) if points is None else points.reshape(-1, 2) + np.array([x0, y0], dtype=np.int32)
+        return labels, candidate, points
 
-    def _blobs(self, tophat, contrast, points, labels, candidate, origin, scale, extent, coarse=False):
+    def _blobs(self, tophat, contrast, points, labels, candidate, origin, scale, extent, coarse=False, min_rows=0):
         """Box, area and peak smoothed contrast of each candidate blob. The box spans the
         blob's pixels whose contrast in the unsmoothed image reaches ``extent_level`` of the
         blob's peak: the smoothing and the low grow threshold would otherwise widen small
@@ -393,6 +395,13 @@ class HotspotDetector:
         lab = labels[ys, xs]
         sel = candidate[lab]
         xs, ys, lab = xs[sel], ys[sel], lab[sel]
+        if min_rows > 1 and len(lab):  # blobs of fewer rows are left out (the foot row still sees them)
+            top = np.full(len(candidate), np.iinfo(np.int32).max, dtype=np.int64)
+            bottom = np.full(len(candidate), -1, dtype=np.int64)
+            np.minimum.at(top, lab, ys)
+            np.maximum.at(bottom, lab, ys)
+            sel = (bottom - top + 1 >= min_rows)[lab]
+            xs, ys, lab = xs[sel], ys[sel], lab[sel]
         if len(lab) == 0:
             return None
         smoothed = contrast[ys, xs].astype(np.float32)
@@ -481,10 +490,11 @@ class HotspotDetector:
         x0, y0 = int(xs.min()), int(ys.min())
         cores = np.zeros((int(ys.max()) - y0 + 1, int(xs.max()) - x0 + 1), dtype=np.uint8)
         cores[ys[strong] - y0, xs[strong] - x0] = 1
-        _, core_labels, stats, _ = cv2.connectedComponentsWithStats(cores, connectivity=8)
-        blob_of_core = np.zeros(len(stats), dtype=np.int64)
-        blob_of_core[core_labels[ys[strong] - y0, xs[strong] - x0]] = run[strong]
-        area, blob_of_core = stats[1:, cv2.CC_STAT_AREA], blob_of_core[1:]
+        count, core_labels = cv2.connectedComponentsWithAlgorithm(cores, 8, cv2.CV_32S, cv2.CCL_GRANA)
+        core = core_labels[ys[strong] - y0, xs[strong] - x0]
+        blob_of_core = np.zeros(count, dtype=np.int64)
+        blob_of_core[core] = run[strong]
+        area, blob_of_core = np.bincount(core, minlength=count)[1:], blob_of_core[1:]
         largest = np.zeros(len(starts), dtype=np.int64)
         np.maximum.at(largest, blob_of_core, area)
         big = area >= np.maximum(2, CORE_FRACTION * largest[blob_of_core])

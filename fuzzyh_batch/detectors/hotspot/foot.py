@@ -45,6 +45,7 @@ SIDE_COLUMNS = 4  # columns either side of the box the row terms come from
 SIDE_GAP = 1  # columns between the box and those (blur of the body)
 RISE_SIGMAS = 3.0  # a background row this many noise sigmas above the rows before it is another object
 POLISH_ROUNDS = 1
+LEG_LEVEL = 0.5  # leg columns: at least this fraction of the warmest column of the row above the feet
 MAX_SHIFT = 2.0  # pixels: the most a sub-pixel correction moves the box edge (the window reaches 2 rows below)
 # Patch rows whose contrast is looked at: the row r0 and the background rows below the window.
 CONTRAST_ROWS = np.r_[FULL_ROWS - 1, FULL_ROWS + ROWS_ABOVE + ROWS_BELOW : FULL_ROWS + ROWS_ABOVE + ROWS_BELOW + BACKGROUND_ROWS]
@@ -104,7 +105,7 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
 
     # The legs: the box's columns at least half as warm as the warmest in row r0.
     reference = contrast[:, 0, :]
-    legs = in_box & (reference >= 0.5 * reference.max(axis=1, keepdims=True)) & (reference > 0)
+    legs = in_box & (reference >= LEG_LEVEL * reference.max(axis=1, keepdims=True)) & (reference > 0)
     # Rows below the window are background down to where a nearer warm object begins.
     below = (contrast[:, 1:, :] * legs[:, None, :]).sum(axis=2)
     rise = RISE_SIGMAS * ctx.noise_px * np.sqrt(legs.sum(axis=1))
