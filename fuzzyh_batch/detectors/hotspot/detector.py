@@ -408,7 +408,9 @@ class HotspotDetector:
         raw = tophat[ys, xs].astype(np.float32)
         if self.params.core_level < 1:
             lab = self._split_side_by_side(xs, ys, lab, raw)
-        _, lab = np.unique(lab, return_inverse=True)
+        present = np.zeros(int(lab.max()) + 1, dtype=bool)
+        present[lab] = True
+        lab = (np.cumsum(present) - 1)[lab]  # 0, 1, ... in the labels' order
         count = int(lab.max()) + 1
         peak = np.zeros(count, dtype=np.float32)
         np.maximum.at(peak, lab, smoothed)

@@ -164,10 +164,11 @@ def _median_polish(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, n
 
 def _masked_median(values: np.ndarray, mask: np.ndarray, axis: int) -> np.ndarray:
     """Median along ``axis`` of the entries where ``mask`` is set; 0 where none is."""
-    data = np.where(mask, values, np.inf)
-    data.sort(axis=axis)
-    n = np.count_nonzero(mask, axis=axis)
-    lo = np.expand_dims(np.maximum(n - 1, 0) // 2, axis)
-    hi = np.expand_dims(np.minimum(n // 2, data.shape[axis] - 1), axis)
-    med = 0.5 * (np.take_along_axis(data, lo, axis) + np.take_along_axis(data, hi, axis))
-    return np.where(n > 0, np.squeeze(med, axis), 0.0)
+    data = np.sort(np.moveaxis(np.where(mask, values, np.inf), axis, -1), axis=-1)
+    length = data.shape[-1]
+    data = data.reshape(-1, length)
+    n = np.moveaxis(mask, axis, -1).sum(axis=-1).reshape(-1)
+    at = np.arange(len(data))
+    med = 0.5 * (data[at, np.maximum(n - 1, 0) // 2] + data[at, np.minimum(n // 2, length - 1)])
+    shape = values.shape[:axis] + values.shape[axis + 1 :]
+    return np.where(n > 0, med, 0.0).reshape(shape)
