@@ -625,12 +625,10 @@ class HotspotDetector:
         """Robust noise sigma and offset of the contrast image: its median, and the distance
         from the 15.87th percentile to the median (one sigma for normal noise; the lower half
         is untouched by warm objects)."""
-        sample = contrast[::NOISE_SAMPLE_STEP, ::NOISE_SAMPLE_STEP].ravel()
-        n = len(sample)
-        lo, mid = int(n * 0.1587), n // 2
-        part = np.partition(sample, (lo, mid))
-        offset = float(part[mid])
-        return max(offset - float(part[lo]), self.params.min_noise * unit), offset
+        sample = contrast[::NOISE_SAMPLE_STEP, ::NOISE_SAMPLE_STEP]
+        n = sample.size
+        low, offset = _order_statistics(sample, (int(n * 0.1587), n // 2))
+        return max(offset - low, self.params.min_noise * unit), offset
 
 
 @dataclass(frozen=True)
@@ -757,10 +755,20 @@ def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person
 
 def _robust_range(grey: np.ndarray) -> float:
     """1st to 99th percentile of the grey levels (sampled), the scene's dynamic range."""
-    sample = grey[::RANGE_SAMPLE_STEP, ::RANGE_SAMPLE_STEP].ravel()
-    n = len(sample)
-    part = np.partition(sample, (n // 100, n - 1 - n // 100))
-    return float(part[n - 1 - n // 100]) - float(part[n // 100])
+    sample = grey[::RANGE_SAMPLE_STEP, ::RANGE_SAMPLE_STEP]
+    n = sample.size
+    low, high = _order_statistics(sample, (n // 100, n - 1 - n // 100))
+    return high - low
+
+
+def _order_statistics(sample: np.ndarray, ranks: tuple[int, ...]) -> list[float]:
+    """The values of the given ranks (0 = smallest) in ``sample``: for 8- and 16-bit images
+    from a histogram (one pass, no sort), else by partition."""
+    if sample.dtype in (np.uint8, np.uint16):
+        counts = np.cumsum(np.bincount(sample.ravel()))
+        return [float(v) for v in np.searchsorted(counts, np.asarray(ranks) + 1)]  # the first value with more below
+    part = np.partition(sample.ravel(), ranks)
+    return [float(part[r]) for r in ranks]
 
 
 def _line_opening(grey: np.ndarray, length: int, axis: int, work: Workspace, name: str) -> np.ndarray:
