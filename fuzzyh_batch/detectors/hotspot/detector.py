@@ -396,11 +396,12 @@ class HotspotDetector:
         sel = candidate[lab]
         xs, ys, lab = xs[sel], ys[sel], lab[sel]
         if min_rows > 1 and len(lab):  # blobs of fewer rows are left out (the foot row still sees them)
-            top = np.full(len(candidate), np.iinfo(np.int32).max, dtype=np.int64)
-            bottom = np.full(len(candidate), -1, dtype=np.int64)
-            np.minimum.at(top, lab, ys)
-            np.maximum.at(bottom, lab, ys)
-            sel = (bottom - top + 1 >= min_rows)[lab]
+            # The pixels come in raster order: a blob's first and last are on its top and bottom rows.
+            by_blob = np.argsort(lab, kind="stable")
+            starts, ends = _runs(lab[by_blob])
+            tall_enough = np.zeros(len(candidate), dtype=bool)
+            tall_enough[lab[by_blob[starts]]] = ys[by_blob[ends - 1]] - ys[by_blob[starts]] + 1 >= min_rows
+            sel = tall_enough[lab]
             xs, ys, lab = xs[sel], ys[sel], lab[sel]
         if len(lab) == 0:
             return None
@@ -411,16 +412,13 @@ class HotspotDetector:
         present = np.zeros(int(lab.max()) + 1, dtype=bool)
         present[lab] = True
         lab = (np.cumsum(present) - 1)[lab]  # 0, 1, ... in the labels' order
-        count = int(lab.max()) + 1
-        peak = np.zeros(count, dtype=np.float32)
-        np.maximum.at(peak, lab, smoothed)
-        raw_peak = np.full(count, -np.inf, dtype=np.float32)
-        np.maximum.at(raw_peak, lab, raw)
-        inside = raw >= extent * raw_peak[lab]
-        xs, ys, lab = xs[inside], ys[inside], lab[inside]
-        # Per-blob min/max of x and y at once: sort by label, reduce over each run (every
-        # candidate keeps at least its raw peak pixel, so there is one run per candidate).
+        # Per-blob reductions at once: sort by label, reduce over each run (label k is run k).
         order = np.argsort(lab, kind="stable")
+        starts = _runs(lab[order])[0]
+        peak = np.maximum.reduceat(smoothed[order], starts)
+        raw_peak = np.maximum.reduceat(raw[order], starts)
+        # Every candidate keeps at least its raw peak pixel, so there is still one run per candidate.
+        order = order[(raw >= extent * raw_peak[lab])[order]]
         lab, xs, ys = lab[order], xs[order], ys[order]
         starts, ends = _runs(lab)
         peak = peak[lab[starts]].astype(np.float64)
