@@ -2,9 +2,9 @@
 
 A frame's search makes a dozen arrays of the image's size (the padded images and buffers of
 the openings, the top-hat, the contrast, the masks, the labels). Each is 0.3-1.2 MB: more than
-the C library hands out from its heap, so every new one is fresh memory from the system whose
-pages fault in on first use, and that cost about as much as the image operations themselves
-(2 ms of a 6 ms frame on 640x480). Reusing the arrays of the previous frame, written through
+the C library keeps for reuse once its heap is trimmed, so a new one is often fresh memory
+from the system whose pages fault in on first use: up to 2 ms a 640x480 frame, as much as some
+of the image operations themselves. Reusing the arrays of the previous frame, written through
 OpenCV's ``dst=``, avoids it.
 """
 
