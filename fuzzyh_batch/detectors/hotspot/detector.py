@@ -19,6 +19,7 @@ Per frame (all vectorised OpenCV/numpy; docs/detectors.md has the details):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Literal
 
@@ -29,6 +30,7 @@ from pydantic import Field, model_validator
 from fuzzyh_batch.detectors.boxes import to_frame
 from fuzzyh_batch.detectors.hotspot.foot import FootContext, refine_bottoms
 from fuzzyh_batch.detectors.hotspot.levels import COARSE_SMALLEST_PX, LEVEL_FILL, halve, level_count, merge_levels
+from fuzzyh_batch.detectors.hotspot.workspace import Workspace
 from fuzzyh_batch.detectors.longrange import LongRange, LongRangeParams
 from fuzzyh_batch.detectors.track import MarksFile, TrackProfile, load_track_marks
 from fuzzyh_batch.errors import StageError
@@ -40,6 +42,7 @@ CORE_FRACTION = 0.15  # a core holds at least this fraction of the blob's larges
 UPRIGHT = 1.5  # least height / width of a person cut from a blob by the calibration
 MIN_SPLIT_AREA = 16  # blobs smaller than this (pixels) hold one person at most
 MAX_PARTS = 16  # most people one blob is split into
+ROI_MARGIN = 16  # pixels around the seeds in which blobs are first looked for (4x more while one reaches beyond)
 NOISE_SAMPLE_STEP = 4  # estimate the noise on every 4th row and column: 16x fewer pixels
 RANGE_SAMPLE_STEP = 8  # the grey range from every 8th row and column (4800 pixels of 640x480)
 TYPICAL_ASPECT = 2.5  # height / width of a standing person
@@ -203,6 +206,7 @@ class HotspotDetector:
         lr_marks = None if p.long_range.calibration is not None else marks
         self.long_range = LongRange(p.long_range, lr_marks)
         self._kernel_sets: dict[float, _Kernels] = {}
+        self._work = Workspace()
 
     def _kernels(self, scale: float) -> "_Kernels":
         """The filter windows for an image enlarged ``scale`` times. The smoothing and the
@@ -313,67 +317,110 @@ class HotspotDetector:
         # floor scaled alike (a faint textured background then stays out of every blob).
         seed_level = max(offset + p.threshold_sigma * sigma, (floor if seed_floor is None else seed_floor) * unit)
         grow_level = max(offset + p.grow_sigma * sigma, floor * unit * p.grow_sigma / p.threshold_sigma)
-        warm = cv2.compare(contrast, _below(grow_level, contrast), cv2.CMP_GT)
-        # Keep only pixels near their local peak (in the unsmoothed contrast, which keeps the
-        # valleys): a person must not melt into a warm (but much less warm) ballast bed
-        # under their feet, nor into a neighbour a pixel or two away.
-        local_peak = cv2.dilate(tophat, kernels.local)
-        near_peak = cv2.compare(tophat.astype(np.float32), local_peak.astype(np.float32) * np.float32(p.local_level if local_level is None else local_level), cv2.CMP_GE)
-        grow = cv2.bitwise_and(warm, near_peak)
-        if kernels.close is not None:
-            grow = cv2.morphologyEx(grow, cv2.MORPH_CLOSE, kernels.close)
-        count, labels = cv2.connectedComponentsWithAlgorithm(grow, 8, cv2.CV_32S, cv2.CCL_GRANA)
-        if count <= 1:
+        warm = cv2.compare(contrast, _below(grow_level, contrast), cv2.CMP_GT, dst=self._work.array("warm", contrast.shape, np.uint8))
+        seeds = cv2.compare(contrast, _below(seed_level, contrast), cv2.CMP_GT, dst=self._work.array("seeds", contrast.shape, np.uint8))
+        grown = self._grow(tophat, warm, seeds, kernels, p.local_level if local_level is None else local_level)
+        if grown is None:
             return Detections(), 0.0
-        # A blob is a candidate when it holds a seed pixel (few of them: cheap to look up).
-        seeds = cv2.findNonZero(cv2.compare(contrast, _below(seed_level, contrast), cv2.CMP_GT))
-        if seeds is None:
-            return Detections(), 0.0
-        candidate = np.zeros(count, dtype=bool)
-        seeds = seeds.reshape(-1, 2)
-        candidate[labels[seeds[:, 1], seeds[:, 0]]] = True
-        candidate[0] = False  # label 0 is the background
+        labels, candidate, points = grown
+        band = (p.min_height_px, p.max_height_px) if band is None else band
+        # Blobs too short for a box that passes are not measured (no box, nor a part split
+        # off, is taller than its blob), up to the height that decides on the next level.
         found = self._blobs(
-            tophat, contrast, grow, labels, candidate, origin, scale, p.extent_level if extent is None else extent, coarse
+            tophat, contrast, points, labels, candidate, origin, scale, p.extent_level if extent is None else extent, coarse,
+            min(band[0], 2 * COARSE_SMALLEST_PX),
         )
         if found is None:
             return Detections(), 0.0
         box, area, peak, head = found
         feet = FootContext(grey, tophat, labels, candidate, sigma / unit * kernels.smooth)
-        band = (p.min_height_px, p.max_height_px) if band is None else band
         tallest = float((box[:, 3] - box[:, 1]).max()) if len(box) else 0.0
         return self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band, coarse), tallest
 
-    def _blobs(self, tophat, contrast, grow, labels, candidate, origin, scale, extent, coarse=False):
+    def _grow(self, tophat, warm, seeds, kernels, local_level):
+        """The blobs: connected pixels that are ``warm`` and at least ``local_level`` of the
+        highest contrast within ``local_px`` (in the unsmoothed contrast, which keeps the
+        valleys: a person must not melt into a warm but much less warm ballast bed under the
+        feet, nor into a neighbour a pixel or two away), closed by ``close_px`` (head and body
+        joined). Returns the blob labels (image-sized, 0 outside blobs), which labels are
+        candidates (hold a ``seeds`` pixel) and the blob pixels (x, y, in raster order); None
+        without seeds.
+
+        Only candidates matter and they are found near the seeds, which are few: the work is
+        done in a window around the seeds, made larger until no candidate touches its inner
+        edges (a blob reaching beyond it). That gives the candidates the whole image would,
+        for a fraction of the cost; blobs without seeds elsewhere are not labelled."""
+        x, y, width, height = cv2.boundingRect(seeds)
+        if width == 0:
+            return None
+        rows, cols = warm.shape
+        close = 0 if kernels.close is None else kernels.close.shape[0] // 2
+        reach = kernels.local.shape[0] // 2
+        margin = ROI_MARGIN
+        while True:
+            # Even corners: the labelling's 2 x 2 blocks lie as on the whole image, and so
+            # the labels come in the same order.
+            x0, y0 = max(0, x - margin) & ~1, max(0, y - margin) & ~1
+            x1, y1 = min(cols, x + width + margin), min(rows, y + height + margin)
+            whole = x0 == 0 and y0 == 0 and x1 == cols and y1 == rows
+            # The closing reaches 2 * close pixels, the local peak `reach` more.
+            cx0, cy0, cx1, cy1 = max(0, x0 - 2 * close), max(0, y0 - 2 * close), min(cols, x1 + 2 * close), min(rows, y1 + 2 * close)
+            px0, py0, px1, py1 = max(0, cx0 - reach), max(0, cy0 - reach), min(cols, cx1 + reach), min(rows, cy1 + reach)
+            local_peak = cv2.dilate(tophat[py0:py1, px0:px1], kernels.local)[cy0 - py0 : cy1 - py0, cx0 - px0 : cx1 - px0]
+            grow = cv2.bitwise_and(warm[cy0:cy1, cx0:cx1], _near_local_peak(tophat[cy0:cy1, cx0:cx1], local_peak, local_level))
+            if kernels.close is not None:
+                grow = cv2.morphologyEx(grow, cv2.MORPH_CLOSE, kernels.close)
+            grow = grow[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0]
+            count, window = cv2.connectedComponentsWithAlgorithm(grow, 8, cv2.CV_32S, cv2.CCL_GRANA)
+            candidate = np.zeros(count, dtype=bool)
+            at = cv2.findNonZero(seeds[y : y + height, x : x + width]).reshape(-1, 2)
+            candidate[window[at[:, 1] + y - y0, at[:, 0] + x - x0]] = True
+            candidate[0] = False  # label 0 is the background
+            edges = [window[0] if y0 > 0 else (), window[-1] if y1 < rows else (), window[:, 0] if x0 > 0 else (), window[:, -1] if x1 < cols else ()]
+            if whole or not any(candidate[np.asarray(edge, dtype=np.int64)].any() for edge in edges):
+                break
+            margin *= 4
+        labels = self._work.zeros("labels", warm.shape, np.int32, (slice(y0, y1), slice(x0, x1)))
+        labels[y0:y1, x0:x1] = window
+        points = cv2.findNonZero(grow)
+        points = np.zeros((0, 2), dtype=np.int32) if points is None else points.reshape(-1, 2) + np.array([x0, y0], dtype=np.int32)
+        return labels, candidate, points
+
+    def _blobs(self, tophat, contrast, points, labels, candidate, origin, scale, extent, coarse=False, min_rows=0):
         """Box, area and peak smoothed contrast of each candidate blob. The box spans the
         blob's pixels whose contrast in the unsmoothed image reaches ``extent_level`` of the
         blob's peak: the smoothing and the low grow threshold would otherwise widen small
         blobs by a pixel or two each side."""
-        pts = cv2.findNonZero(grow).reshape(-1, 2)  # (x, y) rows
-        xs, ys = pts[:, 0], pts[:, 1]
+        xs, ys = points[:, 0], points[:, 1]
         lab = labels[ys, xs]
         sel = candidate[lab]
         xs, ys, lab = xs[sel], ys[sel], lab[sel]
+        if min_rows > 1 and len(lab):  # blobs of fewer rows are left out (the foot row still sees them)
+            # The pixels come in raster order: a blob's first and last are on its top and bottom rows.
+            by_blob = np.argsort(lab, kind="stable")
+            starts, ends = _runs(lab[by_blob])
+            tall_enough = np.zeros(len(candidate), dtype=bool)
+            tall_enough[lab[by_blob[starts]]] = ys[by_blob[ends - 1]] - ys[by_blob[starts]] + 1 >= min_rows
+            sel = tall_enough[lab]
+            xs, ys, lab = xs[sel], ys[sel], lab[sel]
         if len(lab) == 0:
             return None
         smoothed = contrast[ys, xs].astype(np.float32)
         raw = tophat[ys, xs].astype(np.float32)
         if self.params.core_level < 1:
             lab = self._split_side_by_side(xs, ys, lab, raw)
-        _, lab = np.unique(lab, return_inverse=True)
-        count = int(lab.max()) + 1
-        peak = np.zeros(count, dtype=np.float32)
-        np.maximum.at(peak, lab, smoothed)
-        raw_peak = np.full(count, -np.inf, dtype=np.float32)
-        np.maximum.at(raw_peak, lab, raw)
-        inside = raw >= extent * raw_peak[lab]
-        xs, ys, lab = xs[inside], ys[inside], lab[inside]
-        # Per-blob min/max of x and y at once: sort by label, reduce over each run (every
-        # candidate keeps at least its raw peak pixel, so there is one run per candidate).
+        present = np.zeros(int(lab.max()) + 1, dtype=bool)
+        present[lab] = True
+        lab = (np.cumsum(present) - 1)[lab]  # 0, 1, ... in the labels' order
+        # Per-blob reductions at once: sort by label, reduce over each run (label k is run k).
         order = np.argsort(lab, kind="stable")
+        starts = _runs(lab[order])[0]
+        peak = np.maximum.reduceat(smoothed[order], starts)
+        raw_peak = np.maximum.reduceat(raw[order], starts)
+        # Every candidate keeps at least its raw peak pixel, so there is still one run per candidate.
+        order = order[(raw >= extent * raw_peak[lab])[order]]
         lab, xs, ys = lab[order], xs[order], ys[order]
-        starts = np.flatnonzero(np.r_[True, lab[1:] != lab[:-1]])
-        ends = np.r_[starts[1:], len(lab)]
+        starts, ends = _runs(lab)
         peak = peak[lab[starts]].astype(np.float64)
         if self.params.split_ratio > 0:
             starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale)
@@ -403,10 +450,9 @@ class HotspotDetector:
         (height / width at least 1.2) and at least a quarter as tall as the blob."""
         order = np.argsort(lab, kind="stable")
         sorted_lab = lab[order]
-        starts = np.flatnonzero(np.r_[True, sorted_lab[1:] != sorted_lab[:-1]])
-        ends = np.r_[starts[1:], len(lab)]
+        starts, ends = _runs(sorted_lab)
         new = lab.astype(np.int64) * MAX_PARTS
-        for i in np.flatnonzero(ends - starts >= MIN_SPLIT_AREA):
+        for i in self._several_cores(xs[order], ys[order], value[order], starts, ends):
             idx = order[starts[i] : ends[i]]
             px, py, val = xs[idx], ys[idx], value[idx]
             x0, y0 = int(px.min()), int(py.min())
@@ -434,6 +480,27 @@ class HotspotDetector:
                 new[idx] += part
         return new
 
+    def _several_cores(self, xs, ys, value, starts, ends) -> np.ndarray:
+        """The blobs (pixel runs ``starts:ends`` of pixels sorted by blob) of at least
+        MIN_SPLIT_AREA pixels with 2 to MAX_PARTS - 1 cores of at least CORE_FRACTION of their
+        largest: the only ones _split_side_by_side may split, found for all blobs at once (one
+        labelling of every blob's cores; the blobs do not touch, so neither do their cores)."""
+        run = np.repeat(np.arange(len(starts)), ends - starts)
+        strong = value >= self.params.core_level * np.maximum.reduceat(value, starts)[run]
+        x0, y0 = int(xs.min()), int(ys.min())
+        cores = np.zeros((int(ys.max()) - y0 + 1, int(xs.max()) - x0 + 1), dtype=np.uint8)
+        cores[ys[strong] - y0, xs[strong] - x0] = 1
+        count, core_labels = cv2.connectedComponentsWithAlgorithm(cores, 8, cv2.CV_32S, cv2.CCL_GRANA)
+        core = core_labels[ys[strong] - y0, xs[strong] - x0]
+        blob_of_core = np.zeros(count, dtype=np.int64)
+        blob_of_core[core] = run[strong]
+        area, blob_of_core = np.bincount(core, minlength=count)[1:], blob_of_core[1:]
+        largest = np.zeros(len(starts), dtype=np.int64)
+        np.maximum.at(largest, blob_of_core, area)
+        big = area >= np.maximum(2, CORE_FRACTION * largest[blob_of_core])
+        count = np.bincount(blob_of_core[big], minlength=len(starts))
+        return np.flatnonzero((ends - starts >= MIN_SPLIT_AREA) & (count >= 2) & (count < MAX_PARTS))
+
     @staticmethod
     def _upright_parts(px, py, part, blob_height) -> bool:
         for k in np.unique(part):
@@ -451,8 +518,12 @@ class HotspotDetector:
         a third of the blob on each side (a single person's neck leaves only the head above).
         With calibration, a blob without such a row but ``stack_ratio`` times taller than a
         person at its bottom row is cut where the person standing there ends."""
-        heights = np.maximum.reduceat(ys, starts) - np.minimum.reduceat(ys, starts) + 1
-        tall = np.flatnonzero(heights >= 2 * max(self.params.min_height_px, 4))
+        top = np.minimum.reduceat(ys, starts)
+        heights = np.maximum.reduceat(ys, starts) - top + 1
+        tall = heights >= 2 * max(self.params.min_height_px, 4)
+        if self._person_height(origin, scale) is None:  # only a narrow row can split a blob
+            tall &= _narrowest_row(ys, starts, ends, top, heights) <= self.params.split_ratio
+        tall = np.flatnonzero(tall)
         if len(tall) == 0:
             return starts, ends, peak, xs, ys
         runs = [(int(a), int(b)) for a, b in zip(starts, ends)]
@@ -531,11 +602,11 @@ class HotspotDetector:
         structures (a ballast bed, a horizon, ground texture streaks) stay in the background;
         a person does not. The image is extended by replication first so that the border
         rows and columns get a fair background too."""
-        rx, ry = kernels.wide.shape[1] // 2, kernels.tall.shape[0] // 2
-        h, w = grey.shape[:2]
-        wide = cv2.morphologyEx(cv2.copyMakeBorder(grey, 0, 0, rx, rx, cv2.BORDER_REPLICATE), cv2.MORPH_OPEN, kernels.wide)
-        tall = cv2.morphologyEx(cv2.copyMakeBorder(grey, ry, ry, 0, 0, cv2.BORDER_REPLICATE), cv2.MORPH_OPEN, kernels.tall)
-        return cv2.subtract(grey, cv2.max(wide[:, rx : rx + w], tall[ry : ry + h]))
+        work = self._work
+        wide = _line_opening(grey, kernels.wide.shape[1], 1, work, "wide")
+        tall = _line_opening(grey, kernels.tall.shape[0], 0, work, "tall")
+        background = cv2.max(wide, tall, dst=work.array("background", grey.shape, grey.dtype))
+        return cv2.subtract(grey, background, dst=work.array("tophat", grey.shape, grey.dtype))
 
     def _smoothed(self, tophat: np.ndarray, k: int) -> tuple[np.ndarray, float]:
         """The contrast box-filtered over k x k pixels, and how many of its grey levels one
@@ -544,19 +615,18 @@ class HotspotDetector:
             return tophat, 1.0
         if tophat.dtype == np.uint8 and k * k * 255 <= 65535:
             # Sum (not mean) over the window, in 16 bits: exact and fast.
-            return cv2.boxFilter(tophat, cv2.CV_16U, (k, k), normalize=False), float(k * k)
-        return cv2.boxFilter(tophat, -1, (k, k)), 1.0
+            sums = self._work.array("contrast", tophat.shape, np.uint16)
+            return cv2.boxFilter(tophat, cv2.CV_16U, (k, k), dst=sums, normalize=False), float(k * k)
+        return cv2.boxFilter(tophat, -1, (k, k), dst=self._work.array("contrast", tophat.shape, tophat.dtype)), 1.0
 
     def _noise(self, contrast: np.ndarray, unit: float) -> tuple[float, float]:
         """Robust noise sigma and offset of the contrast image: its median, and the distance
         from the 15.87th percentile to the median (one sigma for normal noise; the lower half
         is untouched by warm objects)."""
-        sample = contrast[::NOISE_SAMPLE_STEP, ::NOISE_SAMPLE_STEP].ravel()
-        n = len(sample)
-        lo, mid = int(n * 0.1587), n // 2
-        part = np.partition(sample, (lo, mid))
-        offset = float(part[mid])
-        return max(offset - float(part[lo]), self.params.min_noise * unit), offset
+        sample = contrast[::NOISE_SAMPLE_STEP, ::NOISE_SAMPLE_STEP]
+        n = sample.size
+        low, offset = _order_statistics(sample, (int(n * 0.1587), n // 2))
+        return max(offset - low, self.params.min_noise * unit), offset
 
 
 @dataclass(frozen=True)
@@ -571,6 +641,12 @@ class _Kernels:
 def _odd(n: float) -> int:
     n = max(1, int(round(n)))
     return n if n % 2 else n + 1
+
+
+def _runs(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Start and end (exclusive) of each run of equal ``values`` (sorted, not empty)."""
+    change = np.flatnonzero(values[1:] != values[:-1]) + 1
+    return np.concatenate(([0], change)), np.concatenate((change, [len(values)]))
 
 
 def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
@@ -623,6 +699,25 @@ def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:
     return np.unique(group, return_inverse=True)[1]
 
 
+def _narrowest_row(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np.ndarray, heights: np.ndarray) -> np.ndarray:
+    """Per blob (pixel runs ``starts:ends``, top row ``top``, ``heights`` rows), the least
+    width of a row that _split_rows may cut at, relative to the widest rows above and below
+    it (inf where none): what its first cut is decided on, for all blobs at once."""
+    run = np.repeat(np.arange(len(starts)), ends - starts)
+    tall = int(heights.max())
+    widths = np.bincount(run * tall + (ys - top[run]), minlength=len(starts) * tall).reshape(len(starts), tall).astype(np.float64)
+    above = np.maximum.accumulate(widths, axis=1)
+    below = np.maximum.accumulate(widths[:, ::-1], axis=1)[:, ::-1]  # rows past a blob's bottom are empty
+    rows = np.arange(tall)[None, :]
+    h = heights[:, None]
+    ok = (rows >= h / 3) & (rows <= h - h / 3) & (rows >= 1)
+    rel = np.full(widths.shape, np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel[:, 1:] = widths[:, 1:] / np.minimum(above[:, :-1], below[:, 1:])
+    rel[~ok] = np.inf
+    return rel.min(axis=1)
+
+
 def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person_height=None, too_tall: float = 1.35):
     """The pixels of one blob, split at its narrowest qualifying row or, failing that, where a
     person standing at its bottom row ends (see _split_stacked)."""
@@ -658,10 +753,79 @@ def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person
 
 def _robust_range(grey: np.ndarray) -> float:
     """1st to 99th percentile of the grey levels (sampled), the scene's dynamic range."""
-    sample = grey[::RANGE_SAMPLE_STEP, ::RANGE_SAMPLE_STEP].ravel()
-    n = len(sample)
-    part = np.partition(sample, (n // 100, n - 1 - n // 100))
-    return float(part[n - 1 - n // 100]) - float(part[n // 100])
+    sample = grey[::RANGE_SAMPLE_STEP, ::RANGE_SAMPLE_STEP]
+    n = sample.size
+    low, high = _order_statistics(sample, (n // 100, n - 1 - n // 100))
+    return high - low
+
+
+def _order_statistics(sample: np.ndarray, ranks: tuple[int, ...]) -> list[float]:
+    """The values of the given ranks (0 = smallest) in ``sample``: for 8- and 16-bit images
+    from a histogram (one pass, no sort), else by partition."""
+    if sample.dtype in (np.uint8, np.uint16):
+        counts = np.cumsum(np.bincount(sample.ravel()))
+        return [float(v) for v in np.searchsorted(counts, np.asarray(ranks) + 1)]  # the first value with more below
+    part = np.partition(sample.ravel(), ranks)
+    return [float(part[r]) for r in ranks]
+
+
+def _line_opening(grey: np.ndarray, length: int, axis: int, work: Workspace, name: str) -> np.ndarray:
+    """Grey opening of ``grey`` by a line of odd ``length`` along ``axis`` (0: vertical), the
+    image extended by replication: what cv2.morphologyEx(MORPH_OPEN) gives on the replicated
+    image, the same values, in a third less time for lines of 31-81 px (logarithmic
+    decomposition: the min over 2s rows is the min of two shifted mins over s, so a line of L
+    costs about log2(L) passes of cv2.min instead of L / 2). The result is a view into
+    ``work``'s arrays of ``name``."""
+    r = length // 2
+    rows, cols = grey.shape
+    shape = (rows + 4 * r, cols) if axis == 0 else (rows, cols + 4 * r)
+    padded = work.array(f"{name}-padded", shape, grey.dtype)
+    pads = (2 * r, 2 * r, 0, 0) if axis == 0 else (0, 0, 2 * r, 2 * r)
+    cv2.copyMakeBorder(grey, *pads, cv2.BORDER_REPLICATE, dst=padded)
+    if r > 0:  # beyond the replicated border the erosion has nothing to take (morphologyEx's default)
+        top = np.inf if grey.dtype == np.float32 else np.iinfo(grey.dtype).max
+        outer = (padded[:r], padded[-r:]) if axis == 0 else (padded[:, :r], padded[:, -r:])
+        for part in outer:
+            part[...] = top
+    buffers = (work.array(f"{name}-a", shape, grey.dtype), work.array(f"{name}-b", shape, grey.dtype))
+    eroded = _sliding(padded, length, axis, cv2.min, buffers)
+    return _sliding(eroded, length, axis, cv2.max, (padded, buffers[0] if np.shares_memory(eroded, buffers[1]) else buffers[1]))
+
+
+def _sliding(image: np.ndarray, length: int, axis: int, op, buffers) -> np.ndarray:
+    """``op`` (cv2.min or cv2.max) over every window of ``length`` along ``axis`` that lies
+    inside ``image`` (length - 1 fewer rows or columns), ping-ponging between two buffers of
+    the image's shape."""
+
+    def part(a: np.ndarray, start: int, stop: int) -> np.ndarray:
+        return a[start:stop] if axis == 0 else a[:, start:stop]
+
+    current, span, k = image, 1, 0
+    while span < length:
+        step = min(span, length - span)  # windows of span + step from two of span, overlapping
+        m = current.shape[axis] - step
+        current = op(part(current, 0, m), part(current, step, m + step), dst=part(buffers[k], 0, m))
+        k ^= 1
+        span += step
+    return current
+
+
+def _near_local_peak(tophat: np.ndarray, local_peak: np.ndarray, level: float) -> np.ndarray:
+    """Mask of ``tophat >= level * local_peak`` (the product in float32). On integer images
+    through a table of the least passing contrast for each local peak value: a look-up and an
+    integer compare instead of two float conversions of the image (a tenth of the cost)."""
+    if tophat.dtype == np.float32:
+        return cv2.compare(tophat, local_peak * np.float32(level), cv2.CMP_GE)
+    least = _least_passing(np.dtype(tophat.dtype).str, float(level))
+    threshold = cv2.LUT(local_peak, least) if tophat.dtype == np.uint8 else least[local_peak]
+    return cv2.compare(tophat, threshold, cv2.CMP_GE)
+
+
+@functools.lru_cache(maxsize=8)
+def _least_passing(dtype: str, level: float) -> np.ndarray:
+    """Per value v of an integer type, the least integer t with t >= float32(v) * float32(level)."""
+    values = np.arange(np.iinfo(dtype).max + 1, dtype=np.float32)
+    return np.ceil(values * np.float32(level)).astype(dtype)  # level < 1: never above v itself
 
 
 def _below(threshold: float, image: np.ndarray) -> float:

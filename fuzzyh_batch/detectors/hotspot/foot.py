@@ -45,7 +45,10 @@ SIDE_COLUMNS = 4  # columns either side of the box the row terms come from
 SIDE_GAP = 1  # columns between the box and those (blur of the body)
 RISE_SIGMAS = 3.0  # a background row this many noise sigmas above the rows before it is another object
 POLISH_ROUNDS = 1
+LEG_LEVEL = 0.5  # leg columns: at least this fraction of the warmest column of the row above the feet
 MAX_SHIFT = 2.0  # pixels: the most a sub-pixel correction moves the box edge (the window reaches 2 rows below)
+# Patch rows whose contrast is looked at: the row r0 and the background rows below the window.
+CONTRAST_ROWS = np.r_[FULL_ROWS - 1, FULL_ROWS + ROWS_ABOVE + ROWS_BELOW : FULL_ROWS + ROWS_ABOVE + ROWS_BELOW + BACKGROUND_ROWS]
 
 
 @dataclass(frozen=True)
@@ -73,7 +76,7 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     top = (box[:, 1] + 0.5).astype(int)
     last = (box[:, 3] - 0.5).astype(int)
     r0 = last - ROWS_ABOVE
-    full_rows = np.clip(np.floor(0.4 * (last - top + 1)).astype(int) - 2, 1, FULL_ROWS)  # legs: the lower 0.44 of a person
+    full_rows = np.minimum(np.maximum(np.floor(0.4 * (last - top + 1)).astype(int) - 2, 1), FULL_ROWS)  # legs: the lower 0.44 of a person
     fits = (r0 - full_rows + 1 > top) & (last + ROWS_BELOW + BACKGROUND_ROWS < h) & (c1 > c0)
     if not fits.any():
         return out
@@ -94,16 +97,15 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     col_ok = (k[None, :] < width[:, None]) & (cols >= 0) & (cols < w)
     in_box = (k[None, :] >= SIDE_GAP + SIDE_COLUMNS) & (k[None, :] < SIDE_GAP + SIDE_COLUMNS + (c1 - c0)[:, None])
     side = col_ok & ((k[None, :] < SIDE_COLUMNS) | (k[None, :] >= SIDE_COLUMNS + 2 * SIDE_GAP + (c1 - c0)[:, None]))
-    flat = np.clip(rows, 0, h - 1)[:, :, None] * w + np.clip(cols, 0, w - 1)[:, None, :]  # n x R x W
+    flat = np.minimum(np.maximum(rows, 0), h - 1)[:, :, None] * w + np.minimum(np.maximum(cols, 0), w - 1)[:, None, :]  # n x R x W
     grey = ctx.grey.reshape(-1)[flat].astype(np.float32)
     labels = ctx.labels.reshape(-1)[flat]
     # The contrast of the row r0 and of the rows below the window, within the box.
-    contrast = ctx.contrast.reshape(-1)[flat[:, FULL_ROWS - 1 :: 1]].astype(np.float32)
-    contrast = contrast[:, np.r_[0, first_bg - FULL_ROWS + 1 : rows_n - FULL_ROWS + 1]] * in_box[:, None, :]
+    contrast = ctx.contrast.reshape(-1)[flat[:, CONTRAST_ROWS]].astype(np.float32) * in_box[:, None, :]
 
     # The legs: the box's columns at least half as warm as the warmest in row r0.
     reference = contrast[:, 0, :]
-    legs = in_box & (reference >= 0.5 * reference.max(axis=1, keepdims=True)) & (reference > 0)
+    legs = in_box & (reference >= LEG_LEVEL * reference.max(axis=1, keepdims=True)) & (reference > 0)
     # Rows below the window are background down to where a nearer warm object begins.
     below = (contrast[:, 1:, :] * legs[:, None, :]).sum(axis=2)
     rise = RISE_SIGMAS * ctx.noise_px * np.sqrt(legs.sum(axis=1))
@@ -124,7 +126,7 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     row_term, col_term = _median_polish(grey, known)
     foreground = np.where(other | ~valid, 0.0, grey - row_term[:, :, None] - col_term[:, None, :])
     full_row = row_ok & (j[None, :] < FULL_ROWS)
-    weights = np.clip((foreground * full_row[:, :, None]).sum(axis=1) / full_row.sum(axis=1)[:, None], 0.0, None) * legs
+    weights = np.maximum((foreground * full_row[:, :, None]).sum(axis=1) / full_row.sum(axis=1)[:, None], 0.0) * legs
     total = weights.sum(axis=1)
     mass = (foreground * weights[:, None, :]).sum(axis=2) / np.maximum(total, 1e-12)[:, None]
     full = (mass * full_row).sum(axis=1) / full_row.sum(axis=1)
@@ -162,10 +164,11 @@ def _median_polish(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, n
 
 def _masked_median(values: np.ndarray, mask: np.ndarray, axis: int) -> np.ndarray:
     """Median along ``axis`` of the entries where ``mask`` is set; 0 where none is."""
-    data = np.where(mask, values, np.inf)
-    data.sort(axis=axis)
-    n = np.count_nonzero(mask, axis=axis)
-    lo = np.expand_dims(np.maximum(n - 1, 0) // 2, axis)
-    hi = np.expand_dims(np.minimum(n // 2, data.shape[axis] - 1), axis)
-    med = 0.5 * (np.take_along_axis(data, lo, axis) + np.take_along_axis(data, hi, axis))
-    return np.where(n > 0, np.squeeze(med, axis), 0.0)
+    data = np.sort(np.moveaxis(np.where(mask, values, np.inf), axis, -1), axis=-1)
+    length = data.shape[-1]
+    data = data.reshape(-1, length)
+    n = np.moveaxis(mask, axis, -1).sum(axis=-1).reshape(-1)
+    at = np.arange(len(data))
+    med = 0.5 * (data[at, np.maximum(n - 1, 0) // 2] + data[at, np.minimum(n // 2, length - 1)])
+    shape = values.shape[:axis] + values.shape[axis + 1 :]
+    return np.where(n > 0, med, 0.0).reshape(shape)
