@@ -8,9 +8,11 @@ rendered to an mp4, calibrated from its rail marks); the stages are those of
 and without its tracker, as the issue's figure is defined.
 
 - ``pipeline_fps`` / ``plain_fps``: frames per second of one recording of ``--frames`` frames
-  in this process with the threaded and with the plain frame loop, interleaved ``--repeat``
-  times so that machine load hits both alike; the best run of each counts (load only ever
-  adds time). Both CSVs must be byte-identical.
+  in this process with the default frame loop (``auto``: here ``rails-process``, the rail
+  finder in a process of its own) and with the plain one, interleaved with the threaded loop
+  ``--repeat`` times so that machine load hits all alike; the best run of each counts (load
+  only ever adds time). The CSVs must be byte-identical. Also printed: the threaded loop's
+  frames per second, and the CPU time per frame of this process and of its children.
 - ``jobs2_speedup`` / ``dask_speedup``: wall time of a batch of four recordings (``--batch-frames``
   each) on one worker over that on two, local worker processes (``--jobs``) and a local Dask
   cluster (started and warmed before the clock starts). Every worker runs the plain loop: a
@@ -107,17 +109,30 @@ def run(path: Path, executor) -> tuple[float, list[dict]]:
 def loops(folder: Path, video: Path, calibration: Path, repeat: int) -> tuple[float, float]:
     from fuzzyh_batch.runner import make_executor
 
-    fps: dict[str, list[float]] = {"threaded": [], "plain": []}
+    fps: dict[str, list[float]] = {"auto": [], "threaded": [], "plain": []}
+    cpu_ms: dict[str, list[str]] = {loop: [] for loop in fps}
+    chosen = None
     for i in range(repeat):
         for loop in fps:
             out = folder / f"loop-{loop}-{i}"
+            before = (resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN))
             elapsed, (entry,) = run(pipeline_file(folder, calibration, [video], out), make_executor("local", loop=loop))
+            after = (resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN))
+            used = [1000 * (b.ru_utime + b.ru_stime - a.ru_utime - a.ru_stime) / entry["frames_read"] for a, b in zip(before, after)]
+            cpu_ms[loop].append(f"{used[0]:.1f}+{used[1]:.1f}")
             fps[loop].append(entry["frames_read"] / elapsed)
+            if loop == "auto":
+                chosen = entry["frame_loop"]
         name = video.stem + ".csv"
-        same = (folder / f"loop-threaded-{i}" / name).read_bytes() == (folder / f"loop-plain-{i}" / name).read_bytes()
-        assert same, "the threaded loop's CSV differs from the plain loop's"
-    print(f"frames/s, threaded: {[round(f) for f in fps['threaded']]}, plain: {[round(f) for f in fps['plain']]} (CSVs identical)")
-    return max(fps["threaded"]), max(fps["plain"])
+        reference = (folder / f"loop-plain-{i}" / name).read_bytes()
+        for loop in ("auto", "threaded"):
+            assert (folder / f"loop-{loop}-{i}" / name).read_bytes() == reference, f"the {loop} loop's CSV differs from the plain loop's"
+    print(
+        f"frames/s, auto ({chosen}): {[round(f, 1) for f in fps['auto']]}, threaded: {[round(f, 1) for f in fps['threaded']]}, "
+        f"plain: {[round(f, 1) for f in fps['plain']]} (CSVs identical)"
+    )
+    print("CPU ms a frame, this process + children: " + ", ".join(f"{loop} {' '.join(v)}" for loop, v in cpu_ms.items()))
+    return max(fps["auto"]), max(fps["plain"])
 
 
 def batches(folder: Path, video: Path, calibration: Path, batch_frames: int) -> tuple[float, float]:

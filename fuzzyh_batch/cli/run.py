@@ -26,8 +26,9 @@ PIPELINE_ARG = click.argument("pipeline", type=click.Path(dir_okay=False, path_t
 @click.option("--scheduler", metavar="ADDRESS", default=None,
               help="Dask scheduler to send recordings to, e.g. tcp://HOST:8786 (default: a local cluster of --jobs workers).")
 @click.option("--loop", "loop", type=click.Choice(LOOPS), default=DEFAULT_LOOP, show_default=True,
-              help="Frame loop: threaded decodes ahead and detects on threads of their own, overlapping the rest; plain runs one step at a time (same results); "
-                   "auto: threaded unless the recordings running at once leave fewer than two cores each.")
+              help="Frame loop (same results in each): rails-process runs the rail finder in a process of its own beside the rest (Linux); "
+                   "threaded decodes ahead and detects on threads of their own; plain runs one step at a time; "
+                   "auto: rails-process with a rail finder, else threaded, or plain when the recordings running at once leave fewer than two cores each.")
 @click.pass_context
 def run(ctx, pipeline, inputs, output, overrides, jobs, resume, executor, scheduler, loop):
     """Run PIPELINE over its recordings: one CSV row per object per frame, every estimator side

@@ -286,8 +286,8 @@ def run_on_worker(doc: dict[str, Any], ref: RecordingRef, batch: str, work: str,
 
     worker = get_worker()
     asked, hosts = loop
-    loop = choose_loop(asked, hosts.get(urlsplit(worker.address).hostname or worker.address, 1))
     pipeline = worker_pipeline(doc, f"Dask worker {worker.address}")
+    loop = choose_loop(asked, hosts.get(urlsplit(worker.address).hostname or worker.address, 1), pipeline.rails is not None)
     log = _Attempts(Path(work), ref.id)
     if log.finished is not None:  # done before, but the result was lost with its worker: Dask asks again
         return log.finished

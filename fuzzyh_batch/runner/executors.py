@@ -80,7 +80,7 @@ class LocalProcesses(Executor):
             InProcess(self.loop).run(pipeline, refs, record, progress)
             return
         context = multiprocessing.get_context("fork")
-        loop = choose_loop(self.loop, min(self.jobs, len(refs)))
+        loop = choose_loop(self.loop, min(self.jobs, len(refs)), pipeline.rails is not None)
         waiting: deque[tuple[RecordingRef, list[str]]] = deque((ref, []) for ref in refs)
         running: dict[Connection, _Child] = {}
         try:

@@ -15,9 +15,19 @@ Two loops run the same steps and give the same results byte for byte:
   sees every frame in order and from one thread; the detector gets the rails of the previous
   frame, as in the plain loop; the tracker runs on this thread, in frame order. Memory stays
   bounded by the queues' depth.
-- ``auto`` (the default): threaded, unless the recordings running at once on this machine
-  leave fewer than two cores each (``--jobs 2`` on two cores): then processes already fill the
-  cores and threads would only add hand-overs.
+- ``rails-process``: the rail finder (with the pitch meter) runs in a process of its own,
+  forked from this one when the recording starts, a frame or two ahead of the rest; the reader
+  decodes ahead on a thread, and this thread detects, estimates and writes. The rail finder and
+  the detector are mostly Python and small NumPy calls that hold the GIL, so threads cannot run
+  them at once; two processes can. Frames go to the finder and its rails come back through
+  pipes, pickled whole, so it computes exactly what it computes in this process. The detector
+  still gets the rails of the previous frame; the finder's counts and the pitch tally come
+  back when the recording ends, and a finder that fails or dies fails the recording as
+  ``rails (...)`` after the frames before. Linux only (``fork``).
+- ``auto`` (the default): ``rails-process`` when the pipeline has a rail finder and Linux can
+  fork, else threaded; plain when the recordings running at once on this machine leave fewer
+  than two cores each (``--jobs 2`` on two cores): then processes already fill the cores and
+  more lanes would only add hand-overs.
 
 A failing stage is raised as :class:`StageFailure` (which stage, what it raised) after every
 earlier frame has been written, so that both loops leave the same partial outputs.
@@ -26,11 +36,16 @@ earlier frame has been written, so that both loops leave the same partial output
 from __future__ import annotations
 
 import os
+import pickle
 import queue
+import signal
 import sys
 import threading
 import time
+import traceback
 from dataclasses import dataclass, field
+from multiprocessing import Pipe
+from multiprocessing.connection import Connection
 from typing import Any, Callable, Iterable
 
 import numpy as np
@@ -39,7 +54,7 @@ from fuzzyh_batch.errors import FuzzyhError
 from fuzzyh_batch.pipeline.model import StageConfig
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult, Rails
 
-LOOPS = ("auto", "threaded", "plain")
+LOOPS = ("auto", "rails-process", "threaded", "plain")
 DEFAULT_LOOP = "auto"
 QUEUE_DEPTH = 4  # frames decoded ahead: enough to ride out jitter, little memory
 # While one thread runs Python, another that comes back from a GIL-free call (a decode, an
@@ -78,6 +93,9 @@ class RecordingStages:
     writers: list[tuple[StageConfig, Any]] = field(default_factory=list)
     tracker: tuple[StageConfig, Any] | None = None
     pitch: Any = None  # a fuzzyh_batch.motion.RailPitch: sets each frame's rails' pitch offset
+    # what a stage counted where it ran in another process (the rails-process loop), by
+    # id() of its instance here, whose own counts() saw no frame
+    counted_elsewhere: dict[int, dict[str, int]] = field(default_factory=dict)
 
 
 class FrameCounter:
@@ -184,22 +202,39 @@ class _FrameSteps:
                 raise StageFailure(cfg, exc) from exc
 
 
-def choose_loop(loop: str, recordings_at_once: int = 1) -> str:
-    """The loop that ``loop`` means with this many recordings running at once on this machine."""
+def choose_loop(loop: str, recordings_at_once: int = 1, has_rails: bool = True) -> str:
+    """The loop that ``loop`` means with this many recordings running at once on this machine,
+    for a pipeline with or without a rail finder."""
     if loop != "auto":
         return loop
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return "threaded" if cores >= 2 * max(1, recordings_at_once) else "plain"
+    if cores < 2 * max(1, recordings_at_once):
+        return "plain"
+    return "rails-process" if has_rails and can_fork() else "threaded"
+
+
+def can_fork() -> bool:
+    """Whether the rail finder can run in a forked process: Linux (macOS can fork, but its
+    system frameworks are not safe to use in a forked child)."""
+    return hasattr(os, "fork") and sys.platform.startswith("linux")
 
 
 def run_frames(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCounter, loop: str = DEFAULT_LOOP) -> None:
     """Run every frame through the stages; raises :class:`StageFailure` on the first failure,
     after every earlier frame has been written."""
-    loop = choose_loop(loop)
+    loop = choose_loop(loop, has_rails=stages.rails is not None)
     if loop == "plain":
         _plain(stages, frames, counter)
     elif loop == "threaded":
         _threaded(stages, frames, counter)
+    elif loop == "rails-process":
+        if stages.rails is None:  # nothing to run beside: the same frames as the threaded loop
+            _threaded(stages, frames, counter)
+        elif not can_fork():
+            error = FuzzyhError("the rails-process frame loop needs Linux (fork); use --loop threaded")
+            raise StageFailure(stages.rails[0], error)
+        else:
+            _rails_process(stages, frames, counter)
     else:
         raise ValueError(f"unknown frame loop {loop!r}; loops: {', '.join(LOOPS)}")
 
@@ -260,6 +295,16 @@ class _Lanes:
                 continue
         return _END
 
+    def frames(self, q: queue.Queue) -> Iterable[Frame]:
+        """The frames coming down ``q`` until its end; raises the failure that comes instead."""
+        while True:
+            item = self.get(q)
+            if item is _END:
+                return
+            if isinstance(item, _Failed):
+                raise item.error
+            yield item
+
     def start(self, name: str, target: Callable[[], None]) -> None:
         thread = threading.Thread(target=target, name=f"fuzzyh-{name}", daemon=True)
         thread.start()
@@ -312,12 +357,7 @@ def _threaded(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCo
     try:
         lanes.start("reader", read)
         lanes.start("detector", detect)
-        while True:
-            frame = lanes.get(to_main)
-            if frame is _END:
-                return
-            if isinstance(frame, _Failed):
-                raise frame.error
+        for frame in lanes.frames(to_main):
             rails = steps.rails(frame)
             lanes.put(hints, rails)
             dets = lanes.get(detections)
@@ -328,3 +368,183 @@ def _threaded(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCo
     finally:
         lanes.close()
         sys.setswitchinterval(previous_interval)
+
+
+# --- the rails-process loop ----------------------------------------------------------------
+
+_CHILD_EXIT_WAIT_S = 10.0  # for the finder's process to finish its frame in hand, send its counts and end
+
+
+def _rails_process(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCounter, depth: int = QUEUE_DEPTH) -> None:
+    steps = _FrameSteps(stages)
+    frames_in, frames_out = Pipe(duplex=False)
+    rails_in, rails_out = Pipe(duplex=False)
+    pid = os.fork()  # before any thread of this loop starts: the child has this thread only
+    if pid == 0:
+        status = 1
+        try:
+            frames_out.close()
+            rails_in.close()
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the parent, which ends this
+            _serve_rails(steps, frames_in, rails_out)
+            status = 0
+        finally:
+            os._exit(status)  # no atexit handlers, no flushing of the parent's buffered files
+    frames_in.close()
+    rails_out.close()
+    finder = _FinderProcess(pid, rails_in, stages)
+    lanes = _Lanes()
+    to_main = queue.Queue(depth)
+
+    def read() -> None:  # owns frames_out: the only thread that sends frames or closes it
+        item: Any = _END
+        try:
+            for frame in frames:
+                frames_out.send(frame)  # blocks while the finder is a frame ahead: its pace
+                if not lanes.put(to_main, frame):
+                    return
+        except OSError as exc:
+            if isinstance(exc, BrokenPipeError) or lanes.stop.is_set():
+                return  # the finder has ended (failed or died): the main thread says why
+            item = _Failed(StageFailure(stages.reader, exc))
+        except Exception as exc:
+            item = _Failed(StageFailure(stages.reader, exc))
+        finally:
+            try:
+                frames_out.send(None)  # no more frames
+            except OSError:
+                pass
+            frames_out.close()
+        lanes.put(to_main, item)
+
+    previous_interval = sys.getswitchinterval()
+    sys.setswitchinterval(min(previous_interval, THREADED_SWITCH_INTERVAL_S))
+    previous: Rails | None = None
+    try:
+        lanes.start("reader", read)
+        for frame in lanes.frames(to_main):
+            detector_failure = None
+            try:
+                dets = steps.detect(frame, previous)  # while the finder works on this frame's rails
+            except StageFailure as failure:
+                detector_failure = failure
+            rails = finder.rails()  # a failure of the rails comes first, as in the plain loop
+            if detector_failure is not None:
+                raise detector_failure
+            previous = rails
+            steps.write(steps.estimate(frame, dets, rails))
+            counter.add(len(dets))
+    finally:
+        lanes.stop.set()
+        finder.close()
+        lanes.close()
+        sys.setswitchinterval(previous_interval)
+
+
+def _serve_rails(steps: _FrameSteps, frames_in: Connection, rails_out: Connection) -> None:
+    """The finder's process: rails (and pitch) of every frame sent, in order, until the end or a
+    failure; then what the finder and the pitch meter counted."""
+    try:
+        while True:
+            try:
+                frame = frames_in.recv()
+            except EOFError:  # the parent has stopped
+                break
+            if frame is None:
+                break
+            try:
+                rails_out.send(("rails", steps.rails(frame)))
+            except StageFailure as failure:
+                which = "motion" if failure.stage is MOTION_STAGE else "rails"
+                rails_out.send(("failed", which, _portable(failure.error)))
+                break
+    finally:
+        finder = steps._rails[1]
+        counts = getattr(finder, "counts", None)
+        try:
+            finder_counts = {str(k): int(v) for k, v in dict(counts()).items()} if callable(counts) else None
+        except Exception:  # a broken counter is left out, as in this process (stage_counts)
+            finder_counts = None
+        pitch_counts = dict(steps._pitch.counts) if steps._pitch is not None else None
+        try:
+            rails_out.send(("counts", finder_counts, pitch_counts))
+        except OSError:
+            pass
+
+
+def _portable(error: BaseException) -> BaseException:
+    """``error`` as it can cross to the parent: itself if it pickles (with the child's
+    traceback as a note), else a FuzzyhError that keeps its type's name and message."""
+    text = "".join(traceback.format_exception(error, limit=8))
+    try:
+        pickle.loads(pickle.dumps(error))
+        portable = error
+    except Exception:
+        portable = FuzzyhError(f"{type(error).__name__}: {error}")
+    portable.add_note(f"in the rail finder's process:\n{text}")
+    return portable
+
+
+class _FinderProcess:
+    """The parent's end of the finder's process: each frame's rails in order, its counts at
+    the end, and no process left behind."""
+
+    def __init__(self, pid: int, conn: Connection, stages: RecordingStages):
+        self.pid: int | None = pid
+        self.conn = conn
+        self.stages = stages
+
+    def rails(self) -> Rails | None:
+        try:
+            message = self.conn.recv()
+        except (EOFError, OSError):
+            error = RuntimeError(f"the rail finder's process ended without a result ({self._reap(grace_s=1.0)})")
+            raise StageFailure(self.stages.rails[0], error) from None
+        if message[0] == "rails":
+            return message[1]
+        if message[0] == "failed":
+            _, which, error = message
+            raise StageFailure(MOTION_STAGE if which == "motion" else self.stages.rails[0], error)
+        raise RuntimeError(f"unexpected message from the rail finder's process: {message[0]!r}")
+
+    def close(self) -> None:
+        """Takes the finder's counts (its process sends them once its frames end, after rails
+        nobody waits for any more), then reaps the process, killing it if it hangs."""
+        deadline = time.monotonic() + _CHILD_EXIT_WAIT_S
+        while self.pid is not None:
+            left = deadline - time.monotonic()
+            try:
+                if left <= 0 or not self.conn.poll(left):
+                    break
+                message = self.conn.recv()
+            except (EOFError, OSError):
+                break
+            if message[0] == "counts":
+                self._adopt_counts(*message[1:])
+                break
+        if self.pid is not None:
+            self._reap(grace_s=1.0)
+        self.conn.close()
+
+    def _adopt_counts(self, finder_counts: dict | None, pitch_counts: dict | None) -> None:
+        if finder_counts is not None:
+            self.stages.counted_elsewhere[id(self.stages.rails[1])] = finder_counts
+        if pitch_counts is not None and self.stages.pitch is not None:
+            self.stages.pitch.counts.clear()
+            self.stages.pitch.counts.update(pitch_counts)
+
+    def _reap(self, grace_s: float) -> str:
+        """Waits up to ``grace_s`` for the process to end, then kills it; how it ended."""
+        assert self.pid is not None
+        deadline = time.monotonic() + grace_s
+        done, status = os.waitpid(self.pid, os.WNOHANG)
+        while not done and time.monotonic() < deadline:
+            time.sleep(0.005)
+            done, status = os.waitpid(self.pid, os.WNOHANG)
+        if not done:
+            os.kill(self.pid, signal.SIGKILL)
+            done, status = os.waitpid(self.pid, 0)
+        self.pid = None
+        if os.WIFSIGNALED(status):
+            return f"killed by signal {os.WTERMSIG(status)}"
+        return f"exit status {os.WEXITSTATUS(status)}"

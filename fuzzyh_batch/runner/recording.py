@@ -52,7 +52,7 @@ def process_recording(
     told every half second how many more frames are done; ``attempt_tag`` goes into the names of
     the temporary output files (see :class:`AtomicOutputs`)."""
     started = time.perf_counter()
-    loop = choose_loop(loop)
+    loop = choose_loop(loop, has_rails=pipeline.rails is not None)
     entry = new_entry(pipeline, ref)
     entry["error"] = ref.error
     if ref.error is not None:
@@ -70,6 +70,7 @@ def process_recording(
     source = None
     bar = None
     pitch = None
+    stages: RecordingStages | None = None
 
     def report(n: int) -> None:
         if bar is not None:
@@ -154,7 +155,7 @@ def process_recording(
     if pitch is not None:
         entry["pitch"] = {str(k): int(v) for k, v in sorted(pitch.counts.items())}
     entry["frame_loop"] = loop
-    entry["counts"] = stage_counts(built)
+    entry["counts"] = stage_counts(built, {} if stages is None else stages.counted_elsewhere)
     entry["seconds"] = round(time.perf_counter() - started, 3)
     entry["finished"] = now_iso()
     return entry
@@ -166,13 +167,19 @@ def _build(cfg: StageConfig, built: list[tuple[StageConfig, Any]]) -> Any:
     return stage
 
 
-def stage_counts(stages: list[tuple[StageConfig, Any]]) -> dict[str, dict[str, dict[str, int]]]:
+def stage_counts(
+    stages: list[tuple[StageConfig, Any]], counted_elsewhere: dict[int, dict[str, int]] | None = None
+) -> dict[str, dict[str, dict[str, int]]]:
     """What the stages of a recording counted, for its manifest entry: ``{kind: {name:
     {event: count}}}`` of every stage with a ``counts()`` method (see docs/plugins.md). A
     ``counts()`` that fails or gives no mapping of names to numbers is left out: counting is
-    a report on the recording, never a reason to fail it."""
+    a report on the recording, never a reason to fail it. ``counted_elsewhere`` has the counts
+    of stages that ran in another process (by ``id`` of the instance here)."""
     out: dict[str, dict[str, dict[str, int]]] = {}
     for cfg, stage in stages:
+        if counted_elsewhere and id(stage) in counted_elsewhere:
+            out.setdefault(cfg.kind, {})[cfg.name] = counted_elsewhere[id(stage)]
+            continue
         counts = getattr(stage, "counts", None)
         if not callable(counts):
             continue

@@ -1,5 +1,6 @@
-"""The threaded frame loop against the plain one: the same results byte for byte, stateful
-stages see frames in order, failures leave the same partial outputs, memory stays bounded."""
+"""The threaded and rails-process frame loops against the plain one: the same results byte for
+byte, stateful stages see frames in order, failures leave the same partial outputs, memory
+stays bounded."""
 
 from __future__ import annotations
 
@@ -37,15 +38,20 @@ def run_with(loop: str, path: Path, output: Path, **kwargs):
     return run_batch(load_pipeline(path, output=output, **kwargs), executor=make_executor("local", loop=loop))
 
 
-def test_threaded_loop_gives_the_plain_loops_csv_and_stages_see_frames_in_order(tmp_path, test_plugins):
+PARALLEL_LOOPS = ["threaded", "rails-process"]
+
+
+@pytest.mark.parametrize("loop", PARALLEL_LOOPS)
+def test_parallel_loops_give_the_plain_loops_csv_and_stages_see_frames_in_order(loop, tmp_path, test_plugins):
     (tmp_path / "videos").mkdir()
     write_video(tmp_path / "videos" / "a.mkv", frames=20)
     (tmp_path / "p.yaml").write_text(ORDER_PIPELINE)
     plain = run_with("plain", tmp_path / "p.yaml", tmp_path / "plain")
-    threaded = run_with("threaded", tmp_path / "p.yaml", tmp_path / "threaded")
-    assert plain.exit_code == threaded.exit_code == 0  # the stages raise on a frame out of order
-    assert (tmp_path / "plain" / "a.csv").read_bytes() == (tmp_path / "threaded" / "a.csv").read_bytes()
-    rows = list(csv.DictReader((tmp_path / "threaded" / "a.csv").open()))
+    parallel = run_with(loop, tmp_path / "p.yaml", tmp_path / loop)
+    assert plain.exit_code == parallel.exit_code == 0  # the stages raise on a frame out of order
+    assert parallel.entries[0]["frame_loop"] == loop
+    assert (tmp_path / "plain" / "a.csv").read_bytes() == (tmp_path / loop / "a.csv").read_bytes()
+    rows = list(csv.DictReader((tmp_path / loop / "a.csv").open()))
     assert [int(r["frame"]) for r in rows] == list(range(20))
     for row in rows:
         i = int(row["frame"])
@@ -67,12 +73,45 @@ def test_a_stage_failing_mid_recording_leaves_the_same_partial_output_in_both_lo
     write_video(tmp_path / "videos" / "a.mkv", frames=12)
     text = ORDER_PIPELINE.replace("{use: hint-echo}", detector).replace("{use: frame-order}", rails)
     (tmp_path / "p.yaml").write_text(text)
-    entries = [run_with(loop, tmp_path / "p.yaml", tmp_path / loop).entries[0] for loop in ("plain", "threaded")]
+    loops = ["plain", *PARALLEL_LOOPS]
+    entries = [run_with(loop, tmp_path / "p.yaml", tmp_path / loop).entries[0] for loop in loops]
     for entry in entries:
         assert entry["status"] == "failed" and entry["error"] == error and entry["frames_read"] == 7
         assert not (tmp_path / "out" / "a.csv").exists()
-    plain, threaded = (Path(e["incomplete_outputs"][0]).read_bytes() for e in entries)
-    assert threaded == plain and plain.count(b"\n") == 1 + 7
+    plain, *parallel = (Path(e["incomplete_outputs"][0]).read_bytes() for e in entries)
+    assert parallel == [plain] * len(PARALLEL_LOOPS) and plain.count(b"\n") == 1 + 7
+
+
+def test_the_rail_finders_counts_come_back_from_its_process(tmp_path, test_plugins):
+    (tmp_path / "videos").mkdir()
+    write_video(tmp_path / "videos" / "a.mkv", frames=10)
+    (tmp_path / "p.yaml").write_text(ORDER_PIPELINE)
+    entries = [run_with(loop, tmp_path / "p.yaml", tmp_path / loop).entries[0] for loop in ("plain", "rails-process")]
+    assert entries[0]["counts"]["rails"] == entries[1]["counts"]["rails"] == {"frame-order": {"frames": 10, "without_rails": 3}}
+
+
+def test_a_rail_finder_killed_in_its_process_fails_that_recording_only_after_the_frames_before(tmp_path, test_plugins):
+    (tmp_path / "videos").mkdir()
+    write_video(tmp_path / "videos" / "a.mkv", frames=12)
+    write_video(tmp_path / "videos" / "b.mkv", frames=6)
+    text = ORDER_PIPELINE.replace("{use: frame-order}", "{use: frame-order, crash_at: 8}")
+    (tmp_path / "p.yaml").write_text(text)
+    result = run_with("rails-process", tmp_path / "p.yaml", tmp_path / "out")
+    a, b = sorted(result.entries, key=lambda e: e["recording"])
+    assert a["status"] == "failed" and a["frames_read"] == 8
+    assert a["error"] == "rails (frame-order): RuntimeError: the rail finder's process ended without a result (killed by signal 9)"
+    assert Path(a["incomplete_outputs"][0]).read_bytes().count(b"\n") == 1 + 8
+    assert b["status"] == "ok" and b["frames_read"] == 6 and result.exit_code == 1
+
+
+def test_auto_puts_the_rail_finder_in_a_process_when_each_recording_has_two_cores(monkeypatch):
+    from fuzzyh_batch.runner.frame_loop import choose_loop
+
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    assert choose_loop("auto", 1, has_rails=True) == "rails-process"
+    assert choose_loop("auto", 1, has_rails=False) == "threaded"
+    assert choose_loop("auto", 2, has_rails=True) == "plain"
+    assert choose_loop("threaded", 2, has_rails=True) == "threaded"
 
 
 def _frames(n: int, alive: list[int], peak: list[int]):
@@ -116,7 +155,7 @@ def _stages(writer):
     return RecordingStages(pipeline.reader, (pipeline.detector, _OneBox()), None, [(pipeline.estimators[0], _Constant())], [(pipeline.writers[0], writer)])
 
 
-@pytest.mark.parametrize("loop", ["plain", "threaded"])
+@pytest.mark.parametrize("loop", ["plain", *PARALLEL_LOOPS])
 def test_frames_in_flight_are_bounded_whatever_the_recordings_length(loop, test_plugins):
     alive, peak = [0], [0]
     writer = _Count()
@@ -127,15 +166,19 @@ def test_frames_in_flight_are_bounded_whatever_the_recordings_length(loop, test_
     assert peak[0] <= 30 and alive[0] == 0
 
 
-def test_a_reader_breaking_mid_recording_is_raised_after_the_frames_before_it(test_plugins):
+@pytest.mark.parametrize("loop", PARALLEL_LOOPS)
+def test_a_reader_breaking_mid_recording_is_raised_after_the_frames_before_it(loop, test_plugins):
+    from dataclasses import replace
+
     def broken():
         for i in range(5):
             yield Frame("r", i, i, np.zeros((8, 8), np.uint8))
         raise OSError("disk gone")
 
     writer = _Count()
+    stages = replace(_stages(writer), rails=(_rails_config(), _FixedRails()))
     with pytest.raises(StageFailure) as info:
-        run_frames(_stages(writer), broken(), FrameCounter(), "threaded")
+        run_frames(stages, broken(), FrameCounter(), loop)
     assert info.value.stage.kind == "reader" and isinstance(info.value.error, OSError)
     assert writer.frames == [0, 1, 2, 3, 4]
 
@@ -156,11 +199,16 @@ def test_paper_site_with_its_real_stages_is_byte_identical_in_both_loops(tmp_pat
         if "calibration" in stage:
             stage["calibration"] = "cal.yaml"
     (tmp_path / "p.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    for loop in ("plain", "threaded"):
+    for loop in ("plain", *PARALLEL_LOOPS):
         assert run_with(loop, tmp_path / "p.yaml", tmp_path / loop).exit_code == 0
     plain = (tmp_path / "plain" / "paper-site.csv").read_bytes()
     assert plain.count(b"\n") > 12 * 4  # five people a frame or so: rows to compare
-    assert (tmp_path / "threaded" / "paper-site.csv").read_bytes() == plain
+    for loop in PARALLEL_LOOPS:
+        assert (tmp_path / loop / "paper-site.csv").read_bytes() == plain
+
+
+def _rails_config():
+    return build_pipeline({"reader": {"use": "video"}, "detector": {"use": "failing"}, "rails": {"use": "hough"}}, source="t", base_dir=Path(".")).rails
 
 
 class _FixedRails:
@@ -170,7 +218,7 @@ class _FixedRails:
         return Rails(np.array([[2.0, 0.0], [1.0, 7.0]]), np.array([[5.0, 0.0], [6.0, 7.0]]))
 
 
-@pytest.mark.parametrize("loop", ["plain", "threaded"])
+@pytest.mark.parametrize("loop", ["plain", *PARALLEL_LOOPS])
 def test_the_pitch_meter_runs_with_the_rails_and_a_failure_names_the_motion_section(loop, test_plugins):
     """The runner's pitch meter sees each frame's rails before the estimators; a calibration
     for other frames fails the recording as ``motion: ...`` after the frames before it."""
@@ -180,9 +228,8 @@ def test_the_pitch_meter_runs_with_the_rails_and_a_failure_names_the_motion_sect
 
     marks = Renderer(load_scenario("approach")).marks()
     pitch = RailPitch(GaugeLaw.from_marks(marks, 15.0), MotionParams(), (8, 8))
-    rails_cfg = build_pipeline({"reader": {"use": "video"}, "detector": {"use": "failing"}, "rails": {"use": "hough"}}, source="t", base_dir=Path(".")).rails
     writer = _Count()
-    stages = replace(_stages(writer), rails=(rails_cfg, _FixedRails()), pitch=pitch)
+    stages = replace(_stages(writer), rails=(_rails_config(), _FixedRails()), pitch=pitch)
     frames = [Frame("r", i, i, np.zeros((8, 8) if i < 3 else (9, 9), np.uint8)) for i in range(5)]
     with pytest.raises(StageFailure) as info:
         run_frames(stages, frames, FrameCounter(), loop)

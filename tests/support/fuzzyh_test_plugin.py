@@ -94,6 +94,7 @@ class CrashingDetector:
 
 class FrameOrderParams(StageParams):
     fail_at: int | None = Field(None, ge=0, description="frame index at which to raise")
+    crash_at: int | None = Field(None, ge=0, description="frame index at which the finder kills its process (SIGKILL)")
 
 
 class FrameOrderRails:
@@ -104,14 +105,22 @@ class FrameOrderRails:
     def __init__(self, params: FrameOrderParams):
         self.params = params
         self.last_index = -1
+        self.tally = {"frames": 0, "without_rails": 0}
+
+    def counts(self):  # for the manifest, from whichever process the finder ran in
+        return dict(self.tally)
 
     def find(self, frame):
         if frame.index == self.params.fail_at:
             raise RuntimeError(f"rails broke on frame {frame.index}")
+        if frame.index == self.params.crash_at:
+            os.kill(os.getpid(), signal.SIGKILL)
         if frame.index <= self.last_index:
             raise RuntimeError(f"frame {frame.index} after frame {self.last_index}")
         self.last_index = frame.index
+        self.tally["frames"] += 1
         if frame.index % 3 == 2:
+            self.tally["without_rails"] += 1
             return None  # a frame without rails: the hint stays the last rails found
         return Rails([[40, 10], [20, 110]], [[80, 10], [140, 110]], clearance_m=float(frame.index))
 
