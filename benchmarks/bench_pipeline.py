@@ -20,7 +20,7 @@ and without its tracker, as the issue's figure is defined.
   which is the point of the threaded loop, and is not what this figure measures).
 - ``rss_growth``: peak resident memory of a process that runs a recording 10x as long as one
   of ``--rss-frames`` frames (the same footage played ten times), over that of the 1x run, minus
-  one; each run in a fresh process, with the default (threaded) loop.
+  one; each run in a fresh process, with the default loop (its rail finder's process included).
 
 Last line: ``pipeline_fps=<a> plain_fps=<b> jobs2_speedup=<c> dask_speedup=<d> rss_growth=<e>``.
 
@@ -171,7 +171,10 @@ def rss_child(path: str) -> None:
     from fuzzyh_batch.runner import make_executor
 
     run(Path(path), make_executor("local"))
-    print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+    # with the rail finder's process (the default loop forks one): the sum of both peaks, an
+    # upper bound of their peak together (the pages they share count twice)
+    peaks = [resource.getrusage(who).ru_maxrss for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)]
+    print(sum(peaks) * 1024)
 
 
 def main() -> None:
