@@ -60,13 +60,17 @@ class GroundTracker:
         su, sv = params.foot_sigma_px
         self._pixel_var = (su * su, sv * sv)
         self._q = params.accel_mps2**2
-        self._f = np.eye(4)  # transition and process noise of the last step, filled in place
-        self._q_unit = np.zeros((4, 4))
+        self._q_dt = None  # the step of the process noise below
+        self._q_step = np.zeros((4, 4))
         self._ones = np.ones(64)
         self._range = np.arange(64)
+        self._minus_ones = np.full(64, -1, dtype=np.int64)
+        su_vote = max(2.0, 3.0 * su)  # a track votes the row offsets of the detections in its column
+        self._vote_window = np.array([su_vote, params.pitch_shift_px])
         if self.matrix is not None:
-            self._h_inv = self.matrix.H_inv.tolist()
-            self._h = self.matrix.H.tolist()
+            h_inv, h = np.asarray(self.matrix.H_inv, dtype=np.float64), np.asarray(self.matrix.H, dtype=np.float64)
+            self._h_inv_uv, self._h_inv_1 = h_inv[:, :2].copy(), h_inv[:, 2].copy()  # image -> plane: H^-1 (u, v, 1)
+            self._h_xy, self._h_1 = h[:, :2].copy(), h[:, 2].copy()  # plane -> image
             horizon = self.matrix.H_inv[2]
             self._front = self.matrix.front_sign
             self._horizon_margin = HORIZON_MARGIN_PX * math.hypot(horizon[0], horizon[1])
@@ -109,68 +113,57 @@ class GroundTracker:
         n = len(dets)
         t = result.frame.timestamp_ns * 1e-9
         self._predict(t)
-        ids = np.full(n, -1, dtype=np.int64)
+        ids = self._unset(n)
         live = len(self._x)
         if n == 0:
-            self._age(np.zeros(live, dtype=bool), t)
+            self._age(None, t)
             return ids
         feet = compensated_foot_points(dets, result.rails)
         if self._to_ideal is not None:  # the matrices map the undistorted image (as the estimators do)
             feet = self._to_ideal(feet)
-        shift = None
+        shift, row_sigma = None, 0.0
         if self.params.pitch_shift_px > 0 and live:
             shift, row_sigma = self._frame_shift(feet)
-        z, r00, r01, r11, ok, scale, row_jacobian = self._measure(feet.copy(), dets, self._pixel_var[1])
-        track_of = np.full(n, -1, dtype=np.int64)  # row of the live track each detection joined
-        uid_of = np.full(n, -1, dtype=np.int64)
+        # the frame's common shift is removed for association only: the tracks are updated with
+        # the foot points as measured, so that nothing lets them drift with the shifts
+        z, r, ok, scale, association = self._measure(feet, dets.widths, dets.heights, shift, row_sigma)
+        track_of = self._unset(n)  # row of the live track each detection joined
+        uid_of = self._unset(n)
+        joined = self._rows(0)
         if live:
-            if shift is None:
-                cost = self._cost(z, r00, r01, r11, ok, dets.label)
-            else:
-                # the frame's common shift removed for association only: the tracks are updated
-                # with the foot points as measured, so nothing lets them drift with the shifts
-                feet[:, 1] -= shift
-                zc, okc = self._to_ground(feet)
-                # the covariance with the frame's remaining row uncertainty instead of the
-                # pixel's, through the Jacobian at the measured point (the shift is a few px)
-                jxv, jyv = row_jacobian if row_jacobian is not None else (0.0, 1.0)  # pixels: v itself
-                extra = row_sigma * row_sigma - self._pixel_var[1]
-                c00, c01, c11 = r00 + jxv * jxv * extra, r01 + jxv * jyv * extra, r11 + jyv * jyv * extra
-                cost = self._cost(zc, c00, c01, c11, okc & ok, dets.label)
+            cost = self._cost(*association, dets.label)
             public = self._public
             tentative = public < 0
-            if not tentative.any():
+            any_tentative = tentative.any()
+            if not any_tentative:
                 self._assign(cost, self._rows(live), self._rows(n), track_of)
             else:  # confirmed tracks choose first, tentative ones take what is left
-                self._assign(cost, np.nonzero(~tentative)[0], self._rows(n), track_of)
-                self._assign(cost, np.nonzero(tentative)[0], np.nonzero(track_of < 0)[0], track_of)
-            joined = np.nonzero(track_of >= 0)[0]
-            matched = np.zeros(live, dtype=bool)
+                self._assign(cost, np.flatnonzero(~tentative), self._rows(n), track_of)
+                self._assign(cost, np.flatnonzero(tentative), np.flatnonzero(track_of < 0), track_of)
+            joined = np.flatnonzero(track_of >= 0)
+            rows = track_of[joined]
             if len(joined):
-                rows = track_of[joined]
-                self._correct(rows, z[joined], r00[joined], r01[joined], r11[joined])
+                self._correct(rows, z[joined], r[joined])
                 if self.matrix is None:
                     self._scale[rows] = scale[joined]
-                matched[rows] = True
                 self._hits[rows] += 1
                 self._misses[rows] = 0
                 self._last_hit[rows] = t
-                if tentative.any():
+                if any_tentative:
                     self._confirm(rows)
                 ids[joined] = public[rows]
                 uid_of[joined] = self._uid[rows]
-            self._age(matched, t)
-        new = np.nonzero((track_of < 0) & ok)[0]
-        if len(new) and (ids >= 0).any():
-            new = self._not_split(dets.xyxy, new, ids)
+            self._age(rows, t)
+        new = np.flatnonzero((track_of < 0) & ok)
         if len(new):
-            uid_of[new] = self._start(z[new], r00[new], r01[new], r11[new], scale[new], dets.label[new], t)
-            if self.params.confirm_hits <= 1:
-                self._confirm(self._rows(len(self._x))[-len(new) :])
-                ids[new] = self._public[-len(new) :]
-        rows = np.nonzero(uid_of >= 0)[0]
-        if len(rows):
-            self._record(result, rows, uid_of[rows])
+            if (ids >= 0).any():
+                new = self._not_split(dets.xyxy, new, ids)
+            if len(new):
+                uid_of[new] = self._start(z[new], r[new], scale[new], dets.label[new], t)
+                if self.params.confirm_hits <= 1:
+                    self._confirm(self._rows(len(self._x))[-len(new) :])
+                    ids[new] = self._public[-len(new) :]
+        self._record(result, uid_of, joined=len(joined), started=len(new))
         return ids
 
     @staticmethod
@@ -191,6 +184,12 @@ class GroundTracker:
         if len(self._range) < n:
             self._range = np.arange(2 * n)
         return self._range[:n]
+
+    def _unset(self, n: int) -> np.ndarray:
+        """A new (n,) int64 array of -1 (a copy of a cached one: np.full costs more)."""
+        if len(self._minus_ones) < n:
+            self._minus_ones = np.full(2 * n, -1, dtype=np.int64)
+        return self._minus_ones[:n].copy()
 
     @staticmethod
     def _assign(cost: np.ndarray, rows: np.ndarray, columns: np.ndarray, track_of: np.ndarray) -> None:
@@ -248,96 +247,91 @@ class GroundTracker:
         predicted foot point and the detections in its column; the shift most tracks agree on
         (within 1.5 px) is the median of their votes, and the spread of those votes the
         frame's remaining row uncertainty. None unless two tracks and half of those with a
-        vote agree (one track cannot tell its own motion from the camera's)."""
-        seen = np.nonzero((self._public >= 0) & (self._misses == 0))[0]
+        vote agree (one track cannot tell its own motion from the camera's). A handful of
+        numbers: past the (tracks, detections) differences, Python lists beat numpy calls."""
+        seen = np.flatnonzero((self._public >= 0) & (self._misses == 0))
         if len(seen) < 2:
             return None, 0.0
-        x, y = self._x[seen, 0], self._x[seen, 1]
         if self.matrix is None:
-            pu, pv = x, y
+            predicted = self._x[seen, :2]
         else:
-            (a, b, c), (d, e, f), (g, h, i) = self._h
-            w = g * x + h * y + i
-            pu, pv = (a * x + b * y + c) / w, (d * x + e * y + f) / w
-        du = feet[None, :, 0] - pu[:, None]
-        dv = feet[None, :, 1] - pv[:, None]
-        su, sv = self.params.foot_sigma_px
-        near = (np.abs(du) <= max(2.0, 3.0 * su)) & (np.abs(dv) <= self.params.pitch_shift_px)
-        voter, which = np.nonzero(near)  # voter ascending (np.nonzero is row-major)
+            hom = self._x[seen, :2] @ self._h_xy.T + self._h_1
+            predicted = hom[:, :2] / hom[:, 2:]
+        diff = feet[None, :, :] - predicted[:, None, :]  # (tracks, detections, (du, dv))
+        voter, which = np.nonzero((np.abs(diff) <= self._vote_window).all(axis=2))  # voter ascending
         if len(voter) < 2:
             return None, 0.0
-        first = np.empty(len(voter), dtype=bool)
-        first[0] = True
-        np.not_equal(voter[1:], voter[:-1], out=first[1:])
-        tracks_voting = int(first.sum())
-        if tracks_voting < 2:
+        votes = diff[voter, which, 1]
+        # each track's votes are consecutive (voter ascending): where they begin
+        starts = [0]
+        voters = voter.tolist()
+        starts += [j for j in range(1, len(voters)) if voters[j] != voters[j - 1]]
+        if len(starts) < 2:
             return None, 0.0
-        track = np.cumsum(first) - 1  # each vote's voter as 0..tracks_voting-1
-        votes = dv[voter, which]
-        close = np.abs(votes[:, None] - votes[None, :]) <= SHIFT_AGREEMENT_PX
         # support of a vote: how many tracks have a vote close to it
-        voted = np.zeros((len(votes), tracks_voting), dtype=bool)
-        a, b = np.nonzero(close)
-        voted[a, track[b]] = True
-        support = voted.sum(axis=1)
-        best = int(np.lexsort((np.abs(votes), -support))[0])
-        if support[best] < max(2, (tracks_voting + 1) // 2):
+        close = np.abs(votes[:, None] - votes[None, :]) <= SHIFT_AGREEMENT_PX
+        support = np.add.reduce(np.logical_or.reduceat(close, starts, axis=1), axis=1).tolist()
+        votes = votes.tolist()
+        best = min(range(len(votes)), key=lambda j: (-support[j], abs(votes[j])))  # ties: the first
+        if support[best] < max(2, (len(starts) + 1) // 2):
             return None, 0.0
-        # one vote per agreeing track: its closest to the mode
-        agree = np.flatnonzero(close[best])
-        off = np.abs(votes[agree] - votes[best])
-        order = agree[np.lexsort((off, track[agree]))]
-        voter_of = track[order]
-        keep = np.empty(len(order), dtype=bool)
-        keep[0] = True
-        np.not_equal(voter_of[1:], voter_of[:-1], out=keep[1:])
-        chosen = votes[order[keep]].tolist()  # a handful of numbers: Python's median is faster than numpy's
+        mode = votes[best]
+        # one vote per agreeing track: its closest to the mode (ties: the first)
+        closest: dict[int, tuple[float, float]] = {}
+        for tr, w in zip(voters, votes):
+            off = abs(w - mode)
+            if off <= SHIFT_AGREEMENT_PX and (tr not in closest or off < closest[tr][0]):
+                closest[tr] = (off, w)
+        chosen = [w for _, w in closest.values()]
         shift = statistics.median(chosen)
+        su, sv = self.params.foot_sigma_px
         spread = MAD_TO_SIGMA * statistics.median([abs(c - shift) for c in chosen]) if len(chosen) >= 3 else su
         return shift, min(sv, max(su, spread))
 
-    def _measure(self, feet: np.ndarray, dets, row_var: float):
-        """Ground-plane positions (N, 2) of foot points (``feet`` is overwritten with them),
-        their covariances (three (N,) entries), whether each is usable, the pixels-per-metre
-        scale of each (1 on the ground plane), and the Jacobian's row terms (d(x, y)/dv,
-        None without a calibration)."""
-        su2, sv2 = self._pixel_var[0], row_var
+    def _measure(self, feet: np.ndarray, widths: np.ndarray, heights: np.ndarray, shift: float | None, row_sigma: float):
+        """The measurements of foot points: ground-plane positions z (N, 2), covariances R
+        (N, 2, 2), whether each is usable, the pixels-per-metre scale of each (1 on the ground
+        plane), and what association compares with the tracks: (z, R, usable) of the foot
+        points with the frame's row shift removed and R with the frame's remaining row
+        uncertainty instead of the pixel's (the measured ones when there is no shift)."""
         n = len(feet)
-        widths = dets.widths
+        su2, sv2 = self._pixel_var
         if self.matrix is None:
-            scale = np.maximum(dets.heights, 1.0) / self.params.object_height_m
-            su2 = self._column_var(widths, self.params.object_width_m * scale)
-            return feet, su2, np.zeros(n), np.full(n, sv2), np.isfinite(feet).all(axis=1), scale, None
-        x, y, w, ok = self._project(feet)
-        (a, b, _), (d, e, _), (g, h, _) = self._h_inv
-        # Jacobian of (x, y) with respect to (u, v)
-        jxu, jxv = (a - x * g) / w, (b - x * h) / w
-        jyu, jyv = (d - y * g) / w, (e - y * h) / w
-        su2 = self._column_var(widths, self.params.object_width_m / np.abs(jxu))
-        r00 = jxu * jxu * su2 + jxv * jxv * sv2
-        r01 = jxu * jyu * su2 + jxv * jyv * sv2
-        r11 = jyu * jyu * su2 + jyv * jyv * sv2
-        feet[:, 0], feet[:, 1] = x, y
-        return feet, r00, r01, r11, ok, self._unit_scale(n), (jxv, jyv)
-
-    def _to_ground(self, feet: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Ground-plane positions of foot points (``feet`` is overwritten) and which are usable."""
-        if self.matrix is None:
-            return feet, np.isfinite(feet).all(axis=1)
-        x, y, _, ok = self._project(feet)
-        feet[:, 0], feet[:, 1] = x, y
-        return feet, ok
-
-    def _project(self, feet: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(x, y) on the ground plane of foot points through H^-1, the homogeneous coordinate
-        w, and whether each is in front of the camera and ahead (the homogeneous coordinate
-        has the front side's sign, clear of the horizon; False for NaN too)."""
-        (a, b, c), (d, e, f), (g, h, i) = self._h_inv
-        u, v = feet[:, 0], feet[:, 1]
-        w = g * u + h * v + i
-        x = (a * u + b * v + c) / w
-        y = (d * u + e * v + f) / w
-        return x, y, w, (self._front * w > self._horizon_margin) & (y > 0)
+            scale = np.maximum(heights, 1.0) / self.params.object_height_m
+            r = np.zeros((n, 2, 2))
+            r[:, 0, 0] = self._column_var(widths, self.params.object_width_m * scale)
+            r[:, 1, 1] = sv2
+            ok = np.isfinite(feet).all(axis=1)
+            if shift is None:
+                return feet, r, ok, scale, (feet, r, ok)
+            shifted, rc = feet.copy(), r.copy()
+            shifted[:, 1] -= shift
+            rc[:, 1, 1] = row_sigma * row_sigma
+            return feet, r, ok, scale, (shifted, rc, ok)
+        hom = np.empty((1 if shift is None else 2, n, 3))  # H^-1 (u, v, 1)
+        np.matmul(feet, self._h_inv_uv.T, out=hom[0])
+        hom[0] += self._h_inv_1
+        if shift is not None:  # the shifted foot points: v - shift, in the same projection
+            np.subtract(hom[0], shift * self._h_inv_uv[:, 1], out=hom[1])
+        w = hom[..., 2]
+        z = hom[..., :2] / w[..., None]
+        ok = (self._front * w > self._horizon_margin) & (z[..., 1] > 0)  # in front, clear of the horizon; False for NaN
+        if shift is not None:
+            zc, okc = z[1], ok[0] & ok[1]
+        z, w, ok = z[0], w[0], ok[0]
+        # Jacobian d(x, y) / d(u, v) at the measured points: (H^-1[i, j] - z_i H^-1[2, j]) / w
+        jac = (self._h_inv_uv[None, :2, :] - z[:, :, None] * self._h_inv_uv[2]) / w[:, None, None]
+        single_px = self.params.object_width_m / np.abs(jac[:, 0, 0])
+        variance = np.empty((2, n, 1, 2)) if shift is not None else np.empty((1, n, 1, 2))
+        variance[..., 0, 0] = self._column_var(widths, single_px) if (widths > single_px).any() else su2
+        variance[0, :, 0, 1] = sv2
+        if shift is not None:
+            variance[1, :, 0, 1] = row_sigma * row_sigma
+        r = (jac * variance) @ jac.transpose(0, 2, 1)  # J diag(su^2, sv^2) J^T
+        unit = self._unit_scale(n)
+        if shift is None:
+            return z, r[0], ok, unit, (z, r[0], ok)
+        return z, r[0], ok, unit, (zc, r[1], okc)
 
     def _column_var(self, widths: np.ndarray, single_px: np.ndarray) -> np.ndarray:
         """Variance of each foot point's column: the pixel uncertainty, and for a box wider than
@@ -361,70 +355,72 @@ class GroundTracker:
         if dt <= 0:
             return
         self._time = t
-        f = self._f
-        f[0, 2] = f[1, 3] = dt
-        self._x = self._x @ f.T
-        q = self._q_unit
-        a, b, c = self._q * dt**3 / 3.0, self._q * dt**2 / 2.0, self._q * dt
-        q[0, 0] = q[1, 1] = a
-        q[0, 2] = q[2, 0] = q[1, 3] = q[3, 1] = b
-        q[2, 2] = q[3, 3] = c
-        p = f @ self._p @ f.T
+        x, p = self._x, self._p
+        x[:, :2] += dt * x[:, 2:]  # F x, F = [[I, dt I], [0, I]]
+        p[:, :2] += dt * p[:, 2:]  # F P
+        p[:, :, :2] += dt * p[:, :, 2:]  # (F P) F^T
+        if dt != self._q_dt:  # the process noise of a step of dt (the same every frame at a fixed rate)
+            a, b, c = self._q * dt**3 / 3.0, self._q * dt**2 / 2.0, self._q * dt
+            self._q_step = np.array([[a, 0, b, 0], [0, a, 0, b], [b, 0, c, 0], [0, b, 0, c]])
+            self._q_dt = dt
         if self.matrix is None:  # pixels: the model's metres scaled per track
-            p += (self._scale**2)[:, None, None] * q
+            p += (self._scale**2)[:, None, None] * self._q_step
         else:
-            p += q
-        self._p = p
+            p += self._q_step
 
-    def _cost(self, z, r00, r01, r11, ok, labels) -> np.ndarray:
+    def _cost(self, z, r, ok, labels) -> np.ndarray:
         """(T, N) cost of each track-detection pair against leaving both unpaired: the squared
         Mahalanobis distance plus ln(det S / det R) (how much the track's own uncertainty
         widens the detection's: a coasting track pays for its spread, the same everywhere
         along the track because both determinants scale alike with distance), less the gate;
         0 for pairs the gate or the labels exclude. Only negative pairs are worth making, so
         the optimal assignment never pairs a track with a poor detection just to pair more."""
-        p = self._p
-        s00 = p[:, 0, 0][:, None] + r00[None, :]
-        s01 = p[:, 0, 1][:, None] + r01[None, :]
-        s11 = p[:, 1, 1][:, None] + r11[None, :]
+        s = self._p[:, None, :2, :2] + r[None]  # (T, N, 2, 2)
+        s00, s01, s11 = s[..., 0, 0], s[..., 0, 1], s[..., 1, 1]
         det = s00 * s11 - s01 * s01
-        dx = z[None, :, 0] - self._x[:, 0][:, None]
-        dy = z[None, :, 1] - self._x[:, 1][:, None]
+        nu = z[None] - self._x[:, None, :2]
+        dx, dy = nu[..., 0], nu[..., 1]
         d2 = (dx * dx * s11 - 2.0 * dx * dy * s01 + dy * dy * s00) / det
         gate = self.params.gate
-        cost = d2 + np.log(det / (r00 * r11 - r01 * r01)[None, :]) - gate
-        allowed = (d2 <= gate) & ok[None, :] & (det > 0) & (cost < 0)
+        det_r = r[:, 0, 0] * r[:, 1, 1] - r[:, 0, 1] * r[:, 0, 1]
+        cost = d2 + np.log(det / det_r) - gate
+        allowed = (d2 <= gate) & ok & (det > 0) & (cost < 0)
         kinds = set(labels.tolist())
         if len(kinds) > 1 or kinds != self._kinds:  # (with one label ever seen, every pair has it)
             allowed &= self._label[:, None] == labels[None, :]
         self._kinds |= kinds
         return np.where(allowed, cost, 0.0)
 
-    def _correct(self, rows, z, r00, r01, r11) -> None:
+    def _correct(self, rows, z, r) -> None:
         x, p = self._x[rows], self._p[rows]
-        s00, s01, s11 = p[:, 0, 0] + r00, p[:, 0, 1] + r01, p[:, 1, 1] + r11
+        s = p[:, :2, :2] + r
+        s00, s01, s11 = s[:, 0, 0], s[:, 0, 1], s[:, 1, 1]
         det = s00 * s11 - s01 * s01
-        p0, p1 = p[:, :, 0], p[:, :, 1]
-        gain = np.empty((len(rows), 4, 2))
-        gain[:, :, 0] = (p0 * s11[:, None] - p1 * s01[:, None]) / det[:, None]
-        gain[:, :, 1] = (p1 * s00[:, None] - p0 * s01[:, None]) / det[:, None]
+        s_inv = np.empty_like(s)
+        s_inv[:, 0, 0], s_inv[:, 1, 1] = s11 / det, s00 / det
+        s_inv[:, 0, 1] = s_inv[:, 1, 0] = -s01 / det
+        gain = p[:, :, :2] @ s_inv  # (M, 4, 2)
         innovation = z - x[:, :2]
-        x += gain[:, :, 0] * innovation[:, 0:1] + gain[:, :, 1] * innovation[:, 1:2]
+        x += (gain @ innovation[:, :, None])[:, :, 0]
         p -= gain @ p[:, :2, :]
         self._x[rows], self._p[rows] = x, p
 
     # -- track management ----------------------------------------------------------------------
-    def _age(self, matched: np.ndarray, t: float) -> None:
-        """Count misses; drop tentative tracks missed too often, confirmed ones unseen for
-        longer than ``max_age_s``, and tracks that went behind the camera."""
-        if not len(self._x):
+    def _age(self, matched_rows: np.ndarray | None, t: float) -> None:
+        """Count misses of the tracks not among ``matched_rows``; drop tentative tracks missed
+        too often, confirmed ones unseen for longer than ``max_age_s``, and tracks that went
+        behind the camera."""
+        live = len(self._x)
+        if not live:
             return
-        if matched.all():  # the common frame: every track seen, nothing to drop
+        if matched_rows is not None and len(matched_rows) == live:  # the common frame: every track seen, nothing to drop
             return
-        self._misses[~matched] += 1
-        tentative = self._public < 0
-        drop = (tentative & (self._misses >= self.params.tentative_misses)) | (
-            ~tentative & (t - self._last_hit > self.params.max_age_s)
+        missed = np.ones(live, dtype=bool)
+        if matched_rows is not None:
+            missed[matched_rows] = False
+        self._misses += missed
+        drop = np.where(
+            self._public < 0, self._misses >= self.params.tentative_misses, t - self._last_hit > self.params.max_age_s
         )
         if self.matrix is not None:
             drop |= self._x[:, 1] <= 0
@@ -434,14 +430,14 @@ class GroundTracker:
             self._uid, self._public, self._label = self._uid[keep], self._public[keep], self._label[keep]
             self._hits, self._misses, self._last_hit = self._hits[keep], self._misses[keep], self._last_hit[keep]
 
-    def _start(self, z, r00, r01, r11, scale, labels, t: float) -> np.ndarray:
+    def _start(self, z, r, scale, labels, t: float) -> np.ndarray:
         m = len(z)
         uid = np.arange(self._next_uid, self._next_uid + m, dtype=np.int64)
         self._next_uid += m
         x = np.zeros((m, 4))
         x[:, :2] = z
         p = np.zeros((m, 4, 4))
-        p[:, 0, 0], p[:, 0, 1], p[:, 1, 0], p[:, 1, 1] = r00, r01, r01, r11
+        p[:, 0, 0], p[:, 0, 1], p[:, 1, 0], p[:, 1, 1] = r[:, 0, 0], r[:, 0, 1], r[:, 0, 1], r[:, 1, 1]
         sx, sy = self.params.initial_speed_mps
         p[:, 2, 2] = (sx * scale) ** 2
         p[:, 3, 3] = (sy * scale) ** 2
@@ -466,22 +462,30 @@ class GroundTracker:
             self._confirmed[int(self._uid[row])] = self._next_id
             self._next_id += 1
 
-    def _record(self, result: FrameResult, rows: np.ndarray, uid: np.ndarray) -> None:
-        """Keep each hit as a few numbers, for the smoothing at the end."""
+    def _record(self, result: FrameResult, uid_of: np.ndarray, joined: int, started: int) -> None:
+        """Keep each hit (a detection that joined or started a track) as a few numbers, for
+        the smoothing at the end."""
+        count = joined + started
+        if not count:
+            return
+        everyone = count == len(uid_of)  # the common frame: no slicing
+        rows = None if everyone else np.flatnonzero(uid_of >= 0)
         buf = self._buffer
         if buf is None:
             buf = self._buffer = ColumnBuffer(
                 uid=np.int32, frame=np.int32, timestamp_ns=np.int64, detection=np.int32, on_track=np.int8,
                 distance=(np.float64, len(self._estimators)),
             )  # fmt: skip
-        at = buf.extend(len(rows))
+        at = buf.extend(count)
         cols = buf.data
-        cols["uid"][at] = uid
+        cols["uid"][at] = uid_of if everyone else uid_of[rows]
         cols["frame"][at] = result.frame.index
         cols["timestamp_ns"][at] = result.frame.timestamp_ns
-        cols["detection"][at] = rows
-        cols["on_track"][at] = -1 if result.on_track is None else result.on_track[rows]
+        cols["detection"][at] = self._rows(count) if everyone else rows
+        on_track = result.on_track
+        cols["on_track"][at] = -1 if on_track is None else (on_track if everyone else on_track[rows])
         distance = cols["distance"]
         estimates = result.estimates
         for j, name in enumerate(self._estimators):
-            distance[at, j] = estimates[name].metres[rows]
+            metres = estimates[name].metres
+            distance[at, j] = metres if everyone else metres[rows]
