@@ -46,7 +46,9 @@ MAD_TO_SIGMA = 1.4826
 
 
 class GroundTracker:
-    """See the module docstring. State of the live tracks as arrays (T rows)."""
+    """See the module docstring. The live tracks' Kalman states are arrays (T rows); their
+    bookkeeping (ids, hits, misses, last hit) plain lists: with ten-odd tracks a Python list
+    operation costs a fraction of a numpy call."""
 
     def __init__(self, params: GroundTrackerParams):
         self.params = params
@@ -63,8 +65,6 @@ class GroundTracker:
         self._q_dt = None  # the step of the process noise below
         self._q_step = np.zeros((4, 4))
         self._ones = np.ones(64)
-        self._range = np.arange(64)
-        self._minus_ones = np.full(64, -1, dtype=np.int64)
         su_vote = max(2.0, 3.0 * su)  # a track votes the row offsets of the detections in its column
         self._vote_window = np.array([su_vote, params.pitch_shift_px])
         if self.matrix is not None:
@@ -80,12 +80,12 @@ class GroundTracker:
         self._x = np.zeros((0, 4))
         self._p = np.zeros((0, 4, 4))
         self._scale = np.zeros(0)  # pixels per metre (1 on the ground plane)
-        self._uid = np.zeros(0, dtype=np.int64)  # internal id of every track ever started
-        self._public = np.zeros(0, dtype=np.int64)  # confirmed id, -1 while tentative
-        self._hits = np.zeros(0, dtype=np.int64)
-        self._misses = np.zeros(0, dtype=np.int64)
-        self._last_hit = np.zeros(0)
-        self._label = np.zeros(0, dtype=object)
+        self._uid: list[int] = []  # internal id of every track ever started
+        self._public: list[int] = []  # confirmed id, -1 while tentative
+        self._hits: list[int] = []
+        self._misses: list[int] = []
+        self._last_hit: list[float] = []
+        self._label = np.zeros(0, dtype=object)  # (an array: compared with the detections' labels)
         self._time: float | None = None
         self._next_uid = 0
         self._next_id = 1
@@ -113,11 +113,10 @@ class GroundTracker:
         n = len(dets)
         t = result.frame.timestamp_ns * 1e-9
         self._predict(t)
-        ids = self._unset(n)
-        live = len(self._x)
+        live = len(self._uid)
         if n == 0:
-            self._age(None, t)
-            return ids
+            self._age((), t)
+            return np.zeros(0, dtype=np.int64)
         feet = compensated_foot_points(dets, result.rails)
         if self._to_ideal is not None:  # the matrices map the undistorted image (as the estimators do)
             feet = self._to_ideal(feet)
@@ -126,81 +125,96 @@ class GroundTracker:
             shift, row_sigma = self._frame_shift(feet)
         # the frame's common shift is removed for association only: the tracks are updated with
         # the foot points as measured, so that nothing lets them drift with the shifts
-        z, r, ok, scale, association = self._measure(feet, dets.widths, dets.heights, shift, row_sigma)
-        track_of = self._unset(n)  # row of the live track each detection joined
-        uid_of = self._unset(n)
-        joined = self._rows(0)
+        z, r, ok, scale, association = self._measure(feet, dets, shift, row_sigma)
+        track_of = [-1] * n  # row of the live track each detection joined
+        ids, uid_of = [-1] * n, [-1] * n
+        joined: list[int] = []
         if live:
-            cost = self._cost(*association, dets.label)
+            allowed, cost = self._cost(*association, dets.label)
             public = self._public
-            tentative = public < 0
-            any_tentative = tentative.any()
-            if not any_tentative:
-                self._assign(cost, self._rows(live), self._rows(n), track_of)
+            tentative = [row for row in range(live) if public[row] < 0]
+            if not tentative:
+                self._assign(allowed, cost, range(live), range(n), track_of)
             else:  # confirmed tracks choose first, tentative ones take what is left
-                self._assign(cost, np.flatnonzero(~tentative), self._rows(n), track_of)
-                self._assign(cost, np.flatnonzero(tentative), np.flatnonzero(track_of < 0), track_of)
-            joined = np.flatnonzero(track_of >= 0)
-            rows = track_of[joined]
-            if len(joined):
-                self._correct(rows, z[joined], r[joined])
+                self._assign(allowed, cost, [row for row in range(live) if public[row] >= 0], range(n), track_of)
+                self._assign(allowed, cost, tentative, [j for j in range(n) if track_of[j] < 0], track_of)
+            joined = [j for j in range(n) if track_of[j] >= 0]
+            rows = [track_of[j] for j in joined]
+            if joined:
+                if len(joined) == live:  # every track seen: measurements in the tracks' order, no gather
+                    by_track = [0] * live
+                    for j, row in zip(joined, rows):
+                        by_track[row] = j
+                    self._correct(slice(None), z[by_track], r[by_track])
+                else:
+                    self._correct(rows, z[joined], r[joined])
                 if self.matrix is None:
                     self._scale[rows] = scale[joined]
-                self._hits[rows] += 1
-                self._misses[rows] = 0
-                self._last_hit[rows] = t
-                if any_tentative:
+                hits, misses, last_hit = self._hits, self._misses, self._last_hit
+                for row in rows:
+                    hits[row] += 1
+                    misses[row] = 0
+                    last_hit[row] = t
+                if tentative:
                     self._confirm(rows)
-                ids[joined] = public[rows]
-                uid_of[joined] = self._uid[rows]
+                uid = self._uid
+                for j, row in zip(joined, rows):
+                    ids[j], uid_of[j] = public[row], uid[row]
             self._age(rows, t)
-        new = np.flatnonzero((track_of < 0) & ok)
-        if len(new):
-            if (ids >= 0).any():
+        ok = ok.tolist()
+        new = [j for j in range(n) if track_of[j] < 0 and ok[j]]
+        if new:
+            if len(joined):
                 new = self._not_split(dets.xyxy, new, ids)
-            if len(new):
-                uid_of[new] = self._start(z[new], r[new], scale[new], dets.label[new], t)
+            if new:
+                first = len(self._uid)  # the new tracks' rows: first, first + 1, ...
+                started = self._start(z[new], r[new], scale[new], dets.label[new], t)
+                for j, u in zip(new, started):
+                    uid_of[j] = u
                 if self.params.confirm_hits <= 1:
-                    self._confirm(self._rows(len(self._x))[-len(new) :])
-                    ids[new] = self._public[-len(new) :]
-        self._record(result, uid_of, joined=len(joined), started=len(new))
-        return ids
+                    self._confirm(range(first, first + len(new)))
+                    for j, row in zip(new, range(first, first + len(new))):
+                        ids[j] = self._public[row]
+        self._record(result, uid_of, len(joined) + len(new))
+        return np.array(ids, dtype=np.int64)
 
     @staticmethod
-    def _not_split(xyxy: np.ndarray, new: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    def _not_split(xyxy: np.ndarray, new: list[int], ids: list[int]) -> list[int]:
         """The unpaired detections that may start a track: not those whose box touches the box
         a confirmed track took this frame (a detector's second box on one person, e.g. the
         head apart from the legs, would start a false track on the same line of sight)."""
-        taken = xyxy[ids >= 0]
+        taken = xyxy[[j for j, i in enumerate(ids) if i >= 0]]
+        if not len(taken):
+            return new
         box = xyxy[new]
         touch = (
             (box[:, None, 0] <= taken[None, :, 2] + 1.0) & (taken[None, :, 0] <= box[:, None, 2] + 1.0)
             & (box[:, None, 1] <= taken[None, :, 3] + 1.0) & (taken[None, :, 1] <= box[:, None, 3] + 1.0)
-        ).any(axis=1)  # fmt: skip
-        return new[~touch]
-
-    def _rows(self, n: int) -> np.ndarray:
-        """0..n-1 (cached: the common frame needs it twice)."""
-        if len(self._range) < n:
-            self._range = np.arange(2 * n)
-        return self._range[:n]
-
-    def _unset(self, n: int) -> np.ndarray:
-        """A new (n,) int64 array of -1 (a copy of a cached one: np.full costs more)."""
-        if len(self._minus_ones) < n:
-            self._minus_ones = np.full(2 * n, -1, dtype=np.int64)
-        return self._minus_ones[:n].copy()
+        ).any(axis=1).tolist()  # fmt: skip
+        return [j for j, hit in zip(new, touch) if not hit]
 
     @staticmethod
-    def _assign(cost: np.ndarray, rows: np.ndarray, columns: np.ndarray, track_of: np.ndarray) -> None:
-        """Optimal assignment of ``rows`` (tracks) to ``columns`` (detections) on ``cost``;
-        ``track_of[detection]`` gets the track of each pair the gate allows."""
+    def _assign(allowed: np.ndarray, cost: np.ndarray, rows, columns, track_of: list[int]) -> None:
+        """Optimal assignment of ``rows`` (tracks) to ``columns`` (detections) on ``cost``
+        where ``allowed`` (0 elsewhere); ``track_of[detection]`` gets the track of each pair
+        with a negative cost. When the allowed pairs already form a matching (no track or
+        detection in two: the common frame), they are the optimal assignment's negative pairs
+        (any assignment leaving one out costs more) and need no solver."""
         if not len(rows) or not len(columns):
             return
-        sub = cost[rows][:, columns] if len(columns) < cost.shape[1] else cost[rows]
-        ti, di = linear_sum_assignment(sub)
-        good = sub[ti, di] < 0
-        track_of[columns[di[good]]] = rows[ti[good]]
+        whole = len(rows) == allowed.shape[0] and len(columns) == allowed.shape[1]
+        sub = allowed if whole else allowed[np.ix_(rows, columns)]
+        ti, di = sub.nonzero()
+        ti, di = ti.tolist(), di.tolist()
+        if len(set(ti)) == len(ti) and len(set(di)) == len(di):
+            pairs = zip(ti, di)
+        else:
+            sub_cost = np.where(sub, cost if whole else cost[np.ix_(rows, columns)], 0.0)
+            ti, di = linear_sum_assignment(sub_cost)
+            good = (sub_cost[ti, di] < 0).tolist()
+            pairs = [(i, j) for i, j, g in zip(ti.tolist(), di.tolist(), good) if g]
+        for i, j in pairs:
+            track_of[columns[j]] = rows[i]
 
     def finish(self) -> Tracks:
         """Every confirmed track, its hits in time order, each estimator's distances smoothed."""
@@ -249,7 +263,7 @@ class GroundTracker:
         frame's remaining row uncertainty. None unless two tracks and half of those with a
         vote agree (one track cannot tell its own motion from the camera's). A handful of
         numbers: past the (tracks, detections) differences, Python lists beat numpy calls."""
-        seen = np.flatnonzero((self._public >= 0) & (self._misses == 0))
+        seen = [row for row, (public, misses) in enumerate(zip(self._public, self._misses)) if public >= 0 and misses == 0]
         if len(seen) < 2:
             return None, 0.0
         if self.matrix is None:
@@ -258,7 +272,8 @@ class GroundTracker:
             hom = self._x[seen, :2] @ self._h_xy.T + self._h_1
             predicted = hom[:, :2] / hom[:, 2:]
         diff = feet[None, :, :] - predicted[:, None, :]  # (tracks, detections, (du, dv))
-        voter, which = np.nonzero((np.abs(diff) <= self._vote_window).all(axis=2))  # voter ascending
+        near = np.abs(diff) <= self._vote_window
+        voter, which = (near[..., 0] & near[..., 1]).nonzero()  # voter ascending
         if len(voter) < 2:
             return None, 0.0
         votes = diff[voter, which, 1]
@@ -272,7 +287,8 @@ class GroundTracker:
         close = np.abs(votes[:, None] - votes[None, :]) <= SHIFT_AGREEMENT_PX
         support = np.add.reduce(np.logical_or.reduceat(close, starts, axis=1), axis=1).tolist()
         votes = votes.tolist()
-        best = min(range(len(votes)), key=lambda j: (-support[j], abs(votes[j])))  # ties: the first
+        keys = [(-k, abs(v)) for k, v in zip(support, votes)]
+        best = keys.index(min(keys))  # the most support, then the smallest shift; ties: the first
         if support[best] < max(2, (len(starts) + 1) // 2):
             return None, 0.0
         mode = votes[best]
@@ -288,7 +304,7 @@ class GroundTracker:
         spread = MAD_TO_SIGMA * statistics.median([abs(c - shift) for c in chosen]) if len(chosen) >= 3 else su
         return shift, min(sv, max(su, spread))
 
-    def _measure(self, feet: np.ndarray, widths: np.ndarray, heights: np.ndarray, shift: float | None, row_sigma: float):
+    def _measure(self, feet: np.ndarray, dets, shift: float | None, row_sigma: float):
         """The measurements of foot points: ground-plane positions z (N, 2), covariances R
         (N, 2, 2), whether each is usable, the pixels-per-metre scale of each (1 on the ground
         plane), and what association compares with the tracks: (z, R, usable) of the foot
@@ -296,8 +312,9 @@ class GroundTracker:
         uncertainty instead of the pixel's (the measured ones when there is no shift)."""
         n = len(feet)
         su2, sv2 = self._pixel_var
+        widths = dets.widths
         if self.matrix is None:
-            scale = np.maximum(heights, 1.0) / self.params.object_height_m
+            scale = np.maximum(dets.heights, 1.0) / self.params.object_height_m
             r = np.zeros((n, 2, 2))
             r[:, 0, 0] = self._column_var(widths, self.params.object_width_m * scale)
             r[:, 1, 1] = sv2
@@ -323,7 +340,7 @@ class GroundTracker:
         jac = (self._h_inv_uv[None, :2, :] - z[:, :, None] * self._h_inv_uv[2]) / w[:, None, None]
         single_px = self.params.object_width_m / np.abs(jac[:, 0, 0])
         variance = np.empty((2, n, 1, 2)) if shift is not None else np.empty((1, n, 1, 2))
-        variance[..., 0, 0] = self._column_var(widths, single_px) if (widths > single_px).any() else su2
+        variance[..., 0, 0] = self._column_var(widths, single_px) if True in (widths > single_px).tolist() else su2
         variance[0, :, 0, 1] = sv2
         if shift is not None:
             variance[1, :, 0, 1] = row_sigma * row_sigma
@@ -368,13 +385,13 @@ class GroundTracker:
         else:
             p += self._q_step
 
-    def _cost(self, z, r, ok, labels) -> np.ndarray:
+    def _cost(self, z, r, ok, labels) -> tuple[np.ndarray, np.ndarray]:
         """(T, N) cost of each track-detection pair against leaving both unpaired: the squared
         Mahalanobis distance plus ln(det S / det R) (how much the track's own uncertainty
         widens the detection's: a coasting track pays for its spread, the same everywhere
         along the track because both determinants scale alike with distance), less the gate;
-        0 for pairs the gate or the labels exclude. Only negative pairs are worth making, so
-        the optimal assignment never pairs a track with a poor detection just to pair more."""
+        and which pairs the gate and the labels allow (only negative pairs are worth making, so
+        the optimal assignment never pairs a track with a poor detection just to pair more)."""
         s = self._p[:, None, :2, :2] + r[None]  # (T, N, 2, 2)
         s00, s01, s11 = s[..., 0, 0], s[..., 0, 1], s[..., 1, 1]
         det = s00 * s11 - s01 * s01
@@ -389,7 +406,7 @@ class GroundTracker:
         if len(kinds) > 1 or kinds != self._kinds:  # (with one label ever seen, every pair has it)
             allowed &= self._label[:, None] == labels[None, :]
         self._kinds |= kinds
-        return np.where(allowed, cost, 0.0)
+        return allowed, cost
 
     def _correct(self, rows, z, r) -> None:
         x, p = self._x[rows], self._p[rows]
@@ -406,29 +423,33 @@ class GroundTracker:
         self._x[rows], self._p[rows] = x, p
 
     # -- track management ----------------------------------------------------------------------
-    def _age(self, matched_rows: np.ndarray | None, t: float) -> None:
+    def _age(self, matched_rows, t: float) -> None:
         """Count misses of the tracks not among ``matched_rows``; drop tentative tracks missed
         too often, confirmed ones unseen for longer than ``max_age_s``, and tracks that went
         behind the camera."""
-        live = len(self._x)
+        live = len(self._uid)
         if not live:
             return
-        if matched_rows is not None and len(matched_rows) == live:  # the common frame: every track seen, nothing to drop
+        if len(matched_rows) == live:  # the common frame: every track seen, nothing to drop
             return
-        missed = np.ones(live, dtype=bool)
-        if matched_rows is not None:
-            missed[matched_rows] = False
-        self._misses += missed
-        drop = np.where(
-            self._public < 0, self._misses >= self.params.tentative_misses, t - self._last_hit > self.params.max_age_s
-        )
+        matched = set(matched_rows)
+        params, misses, public, last_hit = self.params, self._misses, self._public, self._last_hit
+        drop = []
+        for row in range(live):
+            if row not in matched:
+                misses[row] += 1
+            if public[row] < 0:
+                drop.append(misses[row] >= params.tentative_misses)
+            else:
+                drop.append(t - last_hit[row] > params.max_age_s)
         if self.matrix is not None:
-            drop |= self._x[:, 1] <= 0
-        if drop.any():
-            keep = ~drop
-            self._x, self._p, self._scale = self._x[keep], self._p[keep], self._scale[keep]
-            self._uid, self._public, self._label = self._uid[keep], self._public[keep], self._label[keep]
-            self._hits, self._misses, self._last_hit = self._hits[keep], self._misses[keep], self._last_hit[keep]
+            drop = [d or y <= 0 for d, y in zip(drop, self._x[:, 1].tolist())]
+        if True in drop:
+            keep = [row for row, d in enumerate(drop) if not d]
+            self._x, self._p, self._scale, self._label = self._x[keep], self._p[keep], self._scale[keep], self._label[keep]
+            for name in ("_uid", "_public", "_hits", "_misses", "_last_hit"):
+                column = getattr(self, name)
+                setattr(self, name, [column[row] for row in keep])
 
     def _start(self, z, r, scale, labels, t: float) -> np.ndarray:
         m = len(z)
@@ -443,33 +464,34 @@ class GroundTracker:
         p[:, 3, 3] = (sy * scale) ** 2
         self._x, self._p = np.concatenate([self._x, x]), np.concatenate([self._p, p])
         self._scale = np.concatenate([self._scale, scale])
-        self._uid = np.concatenate([self._uid, uid])
-        self._public = np.concatenate([self._public, np.full(m, -1, dtype=np.int64)])
-        self._hits = np.concatenate([self._hits, np.ones(m, dtype=np.int64)])
-        self._misses = np.concatenate([self._misses, np.zeros(m, dtype=np.int64)])
-        self._last_hit = np.concatenate([self._last_hit, np.full(m, t)])
+        uid = uid.tolist()
+        self._uid += uid
+        self._public += [-1] * m
+        self._hits += [1] * m
+        self._misses += [0] * m
+        self._last_hit += [t] * m
         self._label = np.concatenate([self._label, np.asarray(labels, dtype=object)])
-        self._labels.update(zip(uid.tolist(), (str(lb) for lb in labels)))
+        self._labels.update(zip(uid, (str(lb) for lb in labels)))
         if self._time is None:
             self._time = t
         return uid
 
-    def _confirm(self, rows: np.ndarray) -> None:
+    def _confirm(self, rows) -> None:
         """Give the tentative tracks among ``rows`` with enough hits their ids."""
-        due = rows[(self._public[rows] < 0) & (self._hits[rows] >= self.params.confirm_hits)]
-        for row in due.tolist():
-            self._public[row] = self._next_id
-            self._confirmed[int(self._uid[row])] = self._next_id
-            self._next_id += 1
+        public, hits, needed = self._public, self._hits, self.params.confirm_hits
+        for row in rows:
+            if public[row] < 0 and hits[row] >= needed:
+                public[row] = self._next_id
+                self._confirmed[self._uid[row]] = self._next_id
+                self._next_id += 1
 
-    def _record(self, result: FrameResult, uid_of: np.ndarray, joined: int, started: int) -> None:
-        """Keep each hit (a detection that joined or started a track) as a few numbers, for
-        the smoothing at the end."""
-        count = joined + started
+    def _record(self, result: FrameResult, uid_of: list[int], count: int) -> None:
+        """Keep each hit (a detection that joined or started a track: ``count`` of them) as a
+        few numbers, for the smoothing at the end."""
         if not count:
             return
-        everyone = count == len(uid_of)  # the common frame: no slicing
-        rows = None if everyone else np.flatnonzero(uid_of >= 0)
+        everyone = count == len(uid_of)  # the common frame: no selection
+        rows = None if everyone else [j for j, u in enumerate(uid_of) if u >= 0]
         buf = self._buffer
         if buf is None:
             buf = self._buffer = ColumnBuffer(
@@ -478,10 +500,10 @@ class GroundTracker:
             )  # fmt: skip
         at = buf.extend(count)
         cols = buf.data
-        cols["uid"][at] = uid_of if everyone else uid_of[rows]
+        cols["uid"][at] = uid_of if everyone else [uid_of[j] for j in rows]
         cols["frame"][at] = result.frame.index
         cols["timestamp_ns"][at] = result.frame.timestamp_ns
-        cols["detection"][at] = self._rows(count) if everyone else rows
+        cols["detection"][at] = range(count) if everyone else rows
         on_track = result.on_track
         cols["on_track"][at] = -1 if on_track is None else (on_track if everyone else on_track[rows])
         distance = cols["distance"]
