@@ -46,7 +46,9 @@ MAD_TO_SIGMA = 1.4826
 
 
 class GroundTracker:
-    """See the module docstring. The live tracks' Kalman states are arrays (T rows); their
+    """See the module docstring. The live tracks' Kalman states are arrays with the track as
+    the last axis (x: (4, T), P: (4, 4, T); a measurement's z: (2, N), R: (2, 2, N)), so that
+    every entry is a contiguous row and each step a few whole-row numpy calls; their
     bookkeeping (ids, hits, misses, last hit) plain lists: with ten-odd tracks a Python list
     operation costs a fraction of a numpy call."""
 
@@ -66,19 +68,19 @@ class GroundTracker:
         self._q_step = np.zeros((4, 4))
         self._ones = np.ones(64)
         su_vote = max(2.0, 3.0 * su)  # a track votes the row offsets of the detections in its column
-        self._vote_window = np.array([su_vote, params.pitch_shift_px])
+        self._vote_window = np.array([su_vote, params.pitch_shift_px])[:, None, None]
         if self.matrix is not None:
             h_inv, h = np.asarray(self.matrix.H_inv, dtype=np.float64), np.asarray(self.matrix.H, dtype=np.float64)
-            self._h_inv_uv, self._h_inv_1 = h_inv[:, :2].copy(), h_inv[:, 2].copy()  # image -> plane: H^-1 (u, v, 1)
-            self._h_xy, self._h_1 = h[:, :2].copy(), h[:, 2].copy()  # plane -> image
+            self._h_inv_uv, self._h_inv_1 = h_inv[:, :2].copy(), h_inv[:, 2:].copy()  # image -> plane: H^-1 (u, v, 1)
+            self._h_xy, self._h_1 = h[:, :2].copy(), h[:, 2:].copy()  # plane -> image
             horizon = self.matrix.H_inv[2]
             self._front = self.matrix.front_sign
             self._horizon_margin = HORIZON_MARGIN_PX * math.hypot(horizon[0], horizon[1])
         self._estimators: list[str] = []
         self._closing_from: str | None = None
         # live tracks
-        self._x = np.zeros((0, 4))
-        self._p = np.zeros((0, 4, 4))
+        self._x = np.zeros((4, 0))  # (x, y, vx, vy) per track
+        self._p = np.zeros((4, 4, 0))
         self._scale = np.zeros(0)  # pixels per metre (1 on the ground plane)
         self._uid: list[int] = []  # internal id of every track ever started
         self._public: list[int] = []  # confirmed id, -1 while tentative
@@ -145,9 +147,9 @@ class GroundTracker:
                     by_track = [0] * live
                     for j, row in zip(joined, rows):
                         by_track[row] = j
-                    self._correct(slice(None), z[by_track], r[by_track])
+                    self._correct(slice(None), z[:, by_track], r[:, :, by_track])
                 else:
-                    self._correct(rows, z[joined], r[joined])
+                    self._correct(rows, z[:, joined], r[:, :, joined])
                 if self.matrix is None:
                     self._scale[rows] = scale[joined]
                 hits, misses, last_hit = self._hits, self._misses, self._last_hit
@@ -168,7 +170,7 @@ class GroundTracker:
                 new = self._not_split(dets.xyxy, new, ids)
             if new:
                 first = len(self._uid)  # the new tracks' rows: first, first + 1, ...
-                started = self._start(z[new], r[new], scale[new], dets.label[new], t)
+                started = self._start(z[:, new], r[:, :, new], scale[new], dets.label[new], t)
                 for j, u in zip(new, started):
                     uid_of[j] = u
                 if self.params.confirm_hits <= 1:
@@ -266,17 +268,18 @@ class GroundTracker:
         seen = [row for row, (public, misses) in enumerate(zip(self._public, self._misses)) if public >= 0 and misses == 0]
         if len(seen) < 2:
             return None, 0.0
+        xy = self._x[:2] if len(seen) == len(self._uid) else self._x[:2, seen]
         if self.matrix is None:
-            predicted = self._x[seen, :2]
+            predicted = xy
         else:
-            hom = self._x[seen, :2] @ self._h_xy.T + self._h_1
-            predicted = hom[:, :2] / hom[:, 2:]
-        diff = feet[None, :, :] - predicted[:, None, :]  # (tracks, detections, (du, dv))
+            hom = self._h_xy @ xy + self._h_1
+            predicted = hom[:2] / hom[2]
+        diff = feet.T[:, None, :] - predicted[:, :, None]  # ((du, dv), tracks, detections)
         near = np.abs(diff) <= self._vote_window
-        voter, which = (near[..., 0] & near[..., 1]).nonzero()  # voter ascending
+        voter, which = (near[0] & near[1]).nonzero()  # voter ascending
         if len(voter) < 2:
             return None, 0.0
-        votes = diff[voter, which, 1]
+        votes = diff[1][voter, which]
         # each track's votes are consecutive (voter ascending): where they begin
         starts = [0]
         voters = voter.tolist()
@@ -305,8 +308,8 @@ class GroundTracker:
         return shift, min(sv, max(su, spread))
 
     def _measure(self, feet: np.ndarray, dets, shift: float | None, row_sigma: float):
-        """The measurements of foot points: ground-plane positions z (N, 2), covariances R
-        (N, 2, 2), whether each is usable, the pixels-per-metre scale of each (1 on the ground
+        """The measurements of foot points: ground-plane positions z (2, N), covariances R
+        (2, 2, N), whether each is usable, the pixels-per-metre scale of each (1 on the ground
         plane), and what association compares with the tracks: (z, R, usable) of the foot
         points with the frame's row shift removed and R with the frame's remaining row
         uncertainty instead of the pixel's (the measured ones when there is no shift)."""
@@ -315,36 +318,40 @@ class GroundTracker:
         widths = dets.widths
         if self.matrix is None:
             scale = np.maximum(dets.heights, 1.0) / self.params.object_height_m
-            r = np.zeros((n, 2, 2))
-            r[:, 0, 0] = self._column_var(widths, self.params.object_width_m * scale)
-            r[:, 1, 1] = sv2
+            z = np.ascontiguousarray(feet.T)
+            r = np.zeros((2, 2, n))
+            r[0, 0] = self._column_var(widths, self.params.object_width_m * scale)
+            r[1, 1] = sv2
             ok = np.isfinite(feet).all(axis=1)
             if shift is None:
-                return feet, r, ok, scale, (feet, r, ok)
-            shifted, rc = feet.copy(), r.copy()
-            shifted[:, 1] -= shift
-            rc[:, 1, 1] = row_sigma * row_sigma
-            return feet, r, ok, scale, (shifted, rc, ok)
-        hom = np.empty((1 if shift is None else 2, n, 3))  # H^-1 (u, v, 1)
-        np.matmul(feet, self._h_inv_uv.T, out=hom[0])
+                return z, r, ok, scale, (z, r, ok)
+            zc, rc = z.copy(), r.copy()
+            zc[1] -= shift
+            rc[1, 1] = row_sigma * row_sigma
+            return z, r, ok, scale, (zc, rc, ok)
+        k = 1 if shift is None else 2
+        hom = np.empty((k, 3, n))  # H^-1 (u, v, 1)
+        np.matmul(self._h_inv_uv, feet.T, out=hom[0])
         hom[0] += self._h_inv_1
         if shift is not None:  # the shifted foot points: v - shift, in the same projection
-            np.subtract(hom[0], shift * self._h_inv_uv[:, 1], out=hom[1])
-        w = hom[..., 2]
-        z = hom[..., :2] / w[..., None]
-        ok = (self._front * w > self._horizon_margin) & (z[..., 1] > 0)  # in front, clear of the horizon; False for NaN
+            np.subtract(hom[0], shift * self._h_inv_uv[:, 1:], out=hom[1])
+        w = hom[:, 2]
+        z = hom[:, :2] / w[:, None]
+        ok = (self._front * w > self._horizon_margin) & (z[:, 1] > 0)  # in front, clear of the horizon; False for NaN
         if shift is not None:
             zc, okc = z[1], ok[0] & ok[1]
         z, w, ok = z[0], w[0], ok[0]
         # Jacobian d(x, y) / d(u, v) at the measured points: (H^-1[i, j] - z_i H^-1[2, j]) / w
-        jac = (self._h_inv_uv[None, :2, :] - z[:, :, None] * self._h_inv_uv[2]) / w[:, None, None]
-        single_px = self.params.object_width_m / np.abs(jac[:, 0, 0])
-        variance = np.empty((2, n, 1, 2)) if shift is not None else np.empty((1, n, 1, 2))
-        variance[..., 0, 0] = self._column_var(widths, single_px) if True in (widths > single_px).tolist() else su2
-        variance[0, :, 0, 1] = sv2
+        jac = (self._h_inv_uv[:2, :, None] - z[:, None, :] * self._h_inv_uv[2][:, None]) / w
+        single_px = self.params.object_width_m / np.abs(jac[0, 0])
+        variance = np.empty((k, 2, n))  # of u and v: (su^2, sv^2), and with the frame's row uncertainty
+        variance[:, 0] = self._column_var(widths, single_px) if True in (widths > single_px).tolist() else su2
+        variance[0, 1] = sv2
         if shift is not None:
-            variance[1, :, 0, 1] = row_sigma * row_sigma
-        r = (jac * variance) @ jac.transpose(0, 2, 1)  # J diag(su^2, sv^2) J^T
+            variance[1, 1] = row_sigma * row_sigma
+        # R = J diag(variance) J^T: R[i, l] = sum_j J[i, j] variance[j] J[l, j]
+        weighted = jac * variance[:, None]  # (k, i, j, N)
+        r = weighted[:, :, None, 0] * jac[:, 0] + weighted[:, :, None, 1] * jac[:, 1]  # (k, i, l, N)
         unit = self._unit_scale(n)
         if shift is None:
             return z, r[0], ok, unit, (z, r[0], ok)
@@ -365,7 +372,7 @@ class GroundTracker:
 
     # -- Kalman filter -------------------------------------------------------------------------
     def _predict(self, t: float) -> None:
-        if self._time is None or not len(self._x):
+        if self._time is None or not len(self._uid):
             self._time = t if self._time is None else max(self._time, t)
             return
         dt = t - self._time
@@ -373,15 +380,15 @@ class GroundTracker:
             return
         self._time = t
         x, p = self._x, self._p
-        x[:, :2] += dt * x[:, 2:]  # F x, F = [[I, dt I], [0, I]]
-        p[:, :2] += dt * p[:, 2:]  # F P
-        p[:, :, :2] += dt * p[:, :, 2:]  # (F P) F^T
+        x[:2] += dt * x[2:]  # F x, F = [[I, dt I], [0, I]]
+        p[:2] += dt * p[2:]  # F P
+        p[:, :2] += dt * p[:, 2:]  # (F P) F^T
         if dt != self._q_dt:  # the process noise of a step of dt (the same every frame at a fixed rate)
             a, b, c = self._q * dt**3 / 3.0, self._q * dt**2 / 2.0, self._q * dt
-            self._q_step = np.array([[a, 0, b, 0], [0, a, 0, b], [b, 0, c, 0], [0, b, 0, c]])
+            self._q_step = np.array([[a, 0, b, 0], [0, a, 0, b], [b, 0, c, 0], [0, b, 0, c]])[:, :, None]
             self._q_dt = dt
         if self.matrix is None:  # pixels: the model's metres scaled per track
-            p += (self._scale**2)[:, None, None] * self._q_step
+            p += self._scale**2 * self._q_step
         else:
             p += self._q_step
 
@@ -392,15 +399,16 @@ class GroundTracker:
         along the track because both determinants scale alike with distance), less the gate;
         and which pairs the gate and the labels allow (only negative pairs are worth making, so
         the optimal assignment never pairs a track with a poor detection just to pair more)."""
-        s = self._p[:, None, :2, :2] + r[None]  # (T, N, 2, 2)
-        s00, s01, s11 = s[..., 0, 0], s[..., 0, 1], s[..., 1, 1]
+        p, x = self._p, self._x
+        s00 = p[0, 0][:, None] + r[0, 0]
+        s01 = p[0, 1][:, None] + r[0, 1]
+        s11 = p[1, 1][:, None] + r[1, 1]
         det = s00 * s11 - s01 * s01
-        nu = z[None] - self._x[:, None, :2]
-        dx, dy = nu[..., 0], nu[..., 1]
+        dx = z[0] - x[0][:, None]
+        dy = z[1] - x[1][:, None]
         d2 = (dx * dx * s11 - 2.0 * dx * dy * s01 + dy * dy * s00) / det
         gate = self.params.gate
-        det_r = r[:, 0, 0] * r[:, 1, 1] - r[:, 0, 1] * r[:, 0, 1]
-        cost = d2 + np.log(det / det_r) - gate
+        cost = d2 + np.log(det / (r[0, 0] * r[1, 1] - r[0, 1] * r[0, 1])) - gate
         allowed = (d2 <= gate) & ok & (det > 0) & (cost < 0)
         kinds = set(labels.tolist())
         if len(kinds) > 1 or kinds != self._kinds:  # (with one label ever seen, every pair has it)
@@ -409,18 +417,18 @@ class GroundTracker:
         return allowed, cost
 
     def _correct(self, rows, z, r) -> None:
-        x, p = self._x[rows], self._p[rows]
-        s = p[:, :2, :2] + r
-        s00, s01, s11 = s[:, 0, 0], s[:, 0, 1], s[:, 1, 1]
+        """Kalman update of the tracks ``rows`` (a list, or a slice of all) with z (2, M), R (2, 2, M)."""
+        x, p = self._x[:, rows], self._p[:, :, rows]
+        s00, s01, s11 = p[0, 0] + r[0, 0], p[0, 1] + r[0, 1], p[1, 1] + r[1, 1]
         det = s00 * s11 - s01 * s01
-        s_inv = np.empty_like(s)
-        s_inv[:, 0, 0], s_inv[:, 1, 1] = s11 / det, s00 / det
-        s_inv[:, 0, 1] = s_inv[:, 1, 0] = -s01 / det
-        gain = p[:, :, :2] @ s_inv  # (M, 4, 2)
-        innovation = z - x[:, :2]
-        x += (gain @ innovation[:, :, None])[:, :, 0]
-        p -= gain @ p[:, :2, :]
-        self._x[rows], self._p[rows] = x, p
+        p0, p1 = p[:, 0], p[:, 1]
+        gain0 = (p0 * s11 - p1 * s01) / det  # K = P H^T S^-1, its two columns (4, M)
+        gain1 = (p1 * s00 - p0 * s01) / det
+        dz0, dz1 = z[0] - x[0], z[1] - x[1]
+        x += gain0 * dz0 + gain1 * dz1
+        p -= gain0[:, None] * p[0] + gain1[:, None] * p[1]  # P -= K H P
+        if not isinstance(rows, slice):
+            self._x[:, rows], self._p[:, :, rows] = x, p
 
     # -- track management ----------------------------------------------------------------------
     def _age(self, matched_rows, t: float) -> None:
@@ -443,26 +451,26 @@ class GroundTracker:
             else:
                 drop.append(t - last_hit[row] > params.max_age_s)
         if self.matrix is not None:
-            drop = [d or y <= 0 for d, y in zip(drop, self._x[:, 1].tolist())]
+            drop = [d or y <= 0 for d, y in zip(drop, self._x[1].tolist())]
         if True in drop:
             keep = [row for row, d in enumerate(drop) if not d]
-            self._x, self._p, self._scale, self._label = self._x[keep], self._p[keep], self._scale[keep], self._label[keep]
+            self._x, self._p, self._scale, self._label = self._x[:, keep], self._p[:, :, keep], self._scale[keep], self._label[keep]
             for name in ("_uid", "_public", "_hits", "_misses", "_last_hit"):
                 column = getattr(self, name)
                 setattr(self, name, [column[row] for row in keep])
 
     def _start(self, z, r, scale, labels, t: float) -> np.ndarray:
-        m = len(z)
+        m = z.shape[1]
         uid = np.arange(self._next_uid, self._next_uid + m, dtype=np.int64)
         self._next_uid += m
-        x = np.zeros((m, 4))
-        x[:, :2] = z
-        p = np.zeros((m, 4, 4))
-        p[:, 0, 0], p[:, 0, 1], p[:, 1, 0], p[:, 1, 1] = r[:, 0, 0], r[:, 0, 1], r[:, 0, 1], r[:, 1, 1]
+        x = np.zeros((4, m))
+        x[:2] = z
+        p = np.zeros((4, 4, m))
+        p[0, 0], p[0, 1], p[1, 0], p[1, 1] = r[0, 0], r[0, 1], r[0, 1], r[1, 1]
         sx, sy = self.params.initial_speed_mps
-        p[:, 2, 2] = (sx * scale) ** 2
-        p[:, 3, 3] = (sy * scale) ** 2
-        self._x, self._p = np.concatenate([self._x, x]), np.concatenate([self._p, p])
+        p[2, 2] = (sx * scale) ** 2
+        p[3, 3] = (sy * scale) ** 2
+        self._x, self._p = np.concatenate([self._x, x], axis=1), np.concatenate([self._p, p], axis=2)
         self._scale = np.concatenate([self._scale, scale])
         uid = uid.tolist()
         self._uid += uid
