@@ -43,6 +43,9 @@ from fuzzyh_batch.types import FrameResult, RecordingInfo, Track, Tracks, compen
 STAGE = "tracker (ground)"
 SHIFT_AGREEMENT_PX = 1.5  # votes for the frame's row shift within this of each other agree
 MAD_TO_SIGMA = 1.4826
+# rows of a frame's measurement array (see GroundTracker._measure): (x, y, r00, r01, r11) as
+# measured, the same for association, the pixels-per-metre scale
+MEASURED, ASSOCIATION, SCALE = slice(0, 5), slice(5, 10), 10
 
 
 class GroundTracker:
@@ -66,12 +69,11 @@ class GroundTracker:
         self._q = params.accel_mps2**2
         self._q_dt = None  # the step of the process noise below
         self._q_step = np.zeros((4, 4))
-        self._ones = np.ones(64)
         su_vote = max(2.0, 3.0 * su)  # a track votes the row offsets of the detections in its column
         self._vote_window = np.array([su_vote, params.pitch_shift_px])[:, None, None]
         if self.matrix is not None:
             h_inv, h = np.asarray(self.matrix.H_inv, dtype=np.float64), np.asarray(self.matrix.H, dtype=np.float64)
-            self._h_inv_uv, self._h_inv_1 = h_inv[:, :2].copy(), h_inv[:, 2:].copy()  # image -> plane: H^-1 (u, v, 1)
+            self._h_inv = h_inv.tolist()  # image -> plane, for Python floats
             self._h_xy, self._h_1 = h[:, :2].copy(), h[:, 2:].copy()  # plane -> image
             horizon = self.matrix.H_inv[2]
             self._front = self.matrix.front_sign
@@ -127,12 +129,12 @@ class GroundTracker:
             shift, row_sigma = self._frame_shift(feet)
         # the frame's common shift is removed for association only: the tracks are updated with
         # the foot points as measured, so that nothing lets them drift with the shifts
-        z, r, ok, scale, association = self._measure(feet, dets, shift, row_sigma)
+        meas, ok = self._measure(feet, dets.xyxy, shift, row_sigma)
         track_of = [-1] * n  # row of the live track each detection joined
         ids, uid_of = [-1] * n, [-1] * n
         joined: list[int] = []
         if live:
-            allowed, cost = self._cost(*association, dets.label)
+            allowed, cost = self._cost(meas[ASSOCIATION], dets.label)
             public = self._public
             tentative = [row for row in range(live) if public[row] < 0]
             if not tentative:
@@ -147,11 +149,11 @@ class GroundTracker:
                     by_track = [0] * live
                     for j, row in zip(joined, rows):
                         by_track[row] = j
-                    self._correct(slice(None), z[:, by_track], r[:, :, by_track])
+                    self._correct(slice(None), meas[MEASURED, by_track])
                 else:
-                    self._correct(rows, z[:, joined], r[:, :, joined])
+                    self._correct(rows, meas[MEASURED, joined])
                 if self.matrix is None:
-                    self._scale[rows] = scale[joined]
+                    self._scale[rows] = meas[SCALE, joined]
                 hits, misses, last_hit = self._hits, self._misses, self._last_hit
                 for row in rows:
                     hits[row] += 1
@@ -163,14 +165,13 @@ class GroundTracker:
                 for j, row in zip(joined, rows):
                     ids[j], uid_of[j] = public[row], uid[row]
             self._age(rows, t)
-        ok = ok.tolist()
         new = [j for j in range(n) if track_of[j] < 0 and ok[j]]
         if new:
             if len(joined):
                 new = self._not_split(dets.xyxy, new, ids)
             if new:
                 first = len(self._uid)  # the new tracks' rows: first, first + 1, ...
-                started = self._start(z[:, new], r[:, :, new], scale[new], dets.label[new], t)
+                started = self._start(meas[MEASURED, new], meas[SCALE, new], dets.label[new], t)
                 for j, u in zip(new, started):
                     uid_of[j] = u
                 if self.params.confirm_hits <= 1:
@@ -307,68 +308,67 @@ class GroundTracker:
         spread = MAD_TO_SIGMA * statistics.median([abs(c - shift) for c in chosen]) if len(chosen) >= 3 else su
         return shift, min(sv, max(su, spread))
 
-    def _measure(self, feet: np.ndarray, dets, shift: float | None, row_sigma: float):
-        """The measurements of foot points: ground-plane positions z (2, N), covariances R
-        (2, 2, N), whether each is usable, the pixels-per-metre scale of each (1 on the ground
-        plane), and what association compares with the tracks: (z, R, usable) of the foot
-        points with the frame's row shift removed and R with the frame's remaining row
-        uncertainty instead of the pixel's (the measured ones when there is no shift)."""
-        n = len(feet)
+    def _measure(self, feet: np.ndarray, xyxy: np.ndarray, shift: float | None, row_sigma: float) -> tuple[np.ndarray, list[bool]]:
+        """The measurements of foot points as one (11, N) array, whether each is usable (in
+        front of the camera, clear of the horizon; finite). Rows ``MEASURED``: ground-plane
+        position (x, y) and covariance R (r00, r01, r11); rows ``ASSOCIATION``: the same for
+        association, with the frame's row shift removed and the frame's remaining row
+        uncertainty instead of the pixel's (the measured ones when there is no shift; NaN
+        where not usable, so that no pair with it passes the gate); row ``SCALE``: pixels per
+        metre (1 on the ground plane). A handful of detections: per-detection arithmetic on
+        Python floats costs less than the numpy calls for it, and one array is made at the end."""
         su2, sv2 = self._pixel_var
-        widths = dets.widths
-        if self.matrix is None:
-            scale = np.maximum(dets.heights, 1.0) / self.params.object_height_m
-            z = np.ascontiguousarray(feet.T)
-            r = np.zeros((2, 2, n))
-            r[0, 0] = self._column_var(widths, self.params.object_width_m * scale)
-            r[1, 1] = sv2
-            ok = np.isfinite(feet).all(axis=1)
-            if shift is None:
-                return z, r, ok, scale, (z, r, ok)
-            zc, rc = z.copy(), r.copy()
-            zc[1] -= shift
-            rc[1, 1] = row_sigma * row_sigma
-            return z, r, ok, scale, (zc, rc, ok)
-        k = 1 if shift is None else 2
-        hom = np.empty((k, 3, n))  # H^-1 (u, v, 1)
-        np.matmul(self._h_inv_uv, feet.T, out=hom[0])
-        hom[0] += self._h_inv_1
-        if shift is not None:  # the shifted foot points: v - shift, in the same projection
-            np.subtract(hom[0], shift * self._h_inv_uv[:, 1:], out=hom[1])
-        w = hom[:, 2]
-        z = hom[:, :2] / w[:, None]
-        ok = (self._front * w > self._horizon_margin) & (z[:, 1] > 0)  # in front, clear of the horizon; False for NaN
-        if shift is not None:
-            zc, okc = z[1], ok[0] & ok[1]
-        z, w, ok = z[0], w[0], ok[0]
-        # Jacobian d(x, y) / d(u, v) at the measured points: (H^-1[i, j] - z_i H^-1[2, j]) / w
-        jac = (self._h_inv_uv[:2, :, None] - z[:, None, :] * self._h_inv_uv[2][:, None]) / w
-        single_px = self.params.object_width_m / np.abs(jac[0, 0])
-        variance = np.empty((k, 2, n))  # of u and v: (su^2, sv^2), and with the frame's row uncertainty
-        variance[:, 0] = self._column_var(widths, single_px) if True in (widths > single_px).tolist() else su2
-        variance[0, 1] = sv2
-        if shift is not None:
-            variance[1, 1] = row_sigma * row_sigma
-        # R = J diag(variance) J^T: R[i, l] = sum_j J[i, j] variance[j] J[l, j]
-        weighted = jac * variance[:, None]  # (k, i, j, N)
-        r = weighted[:, :, None, 0] * jac[:, 0] + weighted[:, :, None, 1] * jac[:, 1]  # (k, i, l, N)
-        unit = self._unit_scale(n)
-        if shift is None:
-            return z, r[0], ok, unit, (z, r[0], ok)
-        return z, r[0], ok, unit, (zc, r[1], okc)
+        rs2 = row_sigma * row_sigma if shift is not None else sv2
+        shift = shift if shift is not None else 0.0
+        width_m = self.params.object_width_m
+        out = []
+        ok = []
+        if self.matrix is None:  # pixels: R = diag(su^2, sv^2), the model's metres scaled by the box height
+            height_m = self.params.object_height_m
+            for (u, v), (x1, y1, x2, y2) in zip(feet.tolist(), xyxy.tolist()):
+                scale = max(y2 - y1, 1.0) / height_m
+                cu = self._column_var(x2 - x1, width_m * scale)
+                out.append((u, v, cu, 0.0, sv2, u, v - shift, cu, 0.0, rs2, scale))
+                ok.append(math.isfinite(u) and math.isfinite(v))
+            return np.array(out).T, ok
+        (a, b, c), (d, e, f), (g, h, i) = self._h_inv
+        front, margin, nan = self._front, self._horizon_margin, math.nan
+        for (u, v), (x1, _, x2, _) in zip(feet.tolist(), xyxy.tolist()):
+            w = g * u + h * v + i
+            x = (a * u + b * v + c) / w
+            y = (d * u + e * v + f) / w
+            # Jacobian d(x, y) / d(u, v), and R = J diag(su^2, sv^2) J^T
+            jxu, jxv = (a - x * g) / w, (b - x * h) / w
+            jyu, jyv = (d - y * g) / w, (e - y * h) / w
+            cu = self._column_var(x2 - x1, width_m / abs(jxu))
+            r00 = jxu * jxu * cu + jxv * jxv * sv2
+            r01 = jxu * jyu * cu + jxv * jyv * sv2
+            r11 = jyu * jyu * cu + jyv * jyv * sv2
+            usable = front * w > margin and y > 0
+            ok.append(usable)
+            # the shifted foot point (v - shift), with the frame's row variance through the same J
+            vs = v - shift
+            ws = g * u + h * vs + i
+            xs = (a * u + b * vs + c) / ws
+            ys = (d * u + e * vs + f) / ws
+            if not (usable and front * ws > margin and ys > 0):
+                xs = nan
+            out.append((
+                x, y, r00, r01, r11,
+                xs, ys, jxu * jxu * cu + jxv * jxv * rs2, jxu * jyu * cu + jxv * jyv * rs2, jyu * jyu * cu + jyv * jyv * rs2,
+                1.0,
+            ))  # fmt: skip
+        return np.array(out).T, ok
 
-    def _column_var(self, widths: np.ndarray, single_px: np.ndarray) -> np.ndarray:
-        """Variance of each foot point's column: the pixel uncertainty, and for a box wider than
+    def _column_var(self, width: float, single_px: float) -> float:
+        """Variance of a foot point's column: the pixel uncertainty, and for a box wider than
         one object can be at its place (people merged in the image as one passes another) half
         the excess as well, so that the merged box barely moves a track across: its velocity
         survives the crossing."""
-        excess = np.maximum(widths - single_px, 0.0) * 0.5
+        if width <= single_px:  # (False for NaN, as the excess is then NaN)
+            return self._pixel_var[0]
+        excess = (width - single_px) * 0.5
         return self._pixel_var[0] + excess * excess
-
-    def _unit_scale(self, n: int) -> np.ndarray:
-        if len(self._ones) < n:
-            self._ones = np.ones(2 * n)
-        return self._ones[:n]
 
     # -- Kalman filter -------------------------------------------------------------------------
     def _predict(self, t: float) -> None:
@@ -392,7 +392,7 @@ class GroundTracker:
         else:
             p += self._q_step
 
-    def _cost(self, z, r, ok, labels) -> tuple[np.ndarray, np.ndarray]:
+    def _cost(self, measured: np.ndarray, labels) -> tuple[np.ndarray, np.ndarray]:
         """(T, N) cost of each track-detection pair against leaving both unpaired: the squared
         Mahalanobis distance plus ln(det S / det R) (how much the track's own uncertainty
         widens the detection's: a coasting track pays for its spread, the same everywhere
@@ -400,31 +400,34 @@ class GroundTracker:
         and which pairs the gate and the labels allow (only negative pairs are worth making, so
         the optimal assignment never pairs a track with a poor detection just to pair more)."""
         p, x = self._p, self._x
-        s00 = p[0, 0][:, None] + r[0, 0]
-        s01 = p[0, 1][:, None] + r[0, 1]
-        s11 = p[1, 1][:, None] + r[1, 1]
+        zx, zy, r00, r01, r11 = measured  # (N,) each; NaN position where not usable
+        s00 = p[0, 0][:, None] + r00
+        s01 = p[0, 1][:, None] + r01
+        s11 = p[1, 1][:, None] + r11
         det = s00 * s11 - s01 * s01
-        dx = z[0] - x[0][:, None]
-        dy = z[1] - x[1][:, None]
+        dx = zx - x[0][:, None]
+        dy = zy - x[1][:, None]
         d2 = (dx * dx * s11 - 2.0 * dx * dy * s01 + dy * dy * s00) / det
         gate = self.params.gate
-        cost = d2 + np.log(det / (r[0, 0] * r[1, 1] - r[0, 1] * r[0, 1])) - gate
-        allowed = (d2 <= gate) & ok & (det > 0) & (cost < 0)
+        cost = d2 + np.log(det / (r00 * r11 - r01 * r01)) - gate
+        allowed = (d2 <= gate) & (det > 0) & (cost < 0)
         kinds = set(labels.tolist())
         if len(kinds) > 1 or kinds != self._kinds:  # (with one label ever seen, every pair has it)
             allowed &= self._label[:, None] == labels[None, :]
         self._kinds |= kinds
         return allowed, cost
 
-    def _correct(self, rows, z, r) -> None:
-        """Kalman update of the tracks ``rows`` (a list, or a slice of all) with z (2, M), R (2, 2, M)."""
+    def _correct(self, rows, measured: np.ndarray) -> None:
+        """Kalman update of the tracks ``rows`` (a list, or a slice of all) with their
+        measurements (rows x, y, r00, r01, r11; a column each)."""
         x, p = self._x[:, rows], self._p[:, :, rows]
-        s00, s01, s11 = p[0, 0] + r[0, 0], p[0, 1] + r[0, 1], p[1, 1] + r[1, 1]
+        zx, zy, r00, r01, r11 = measured
+        s00, s01, s11 = p[0, 0] + r00, p[0, 1] + r01, p[1, 1] + r11
         det = s00 * s11 - s01 * s01
         p0, p1 = p[:, 0], p[:, 1]
         gain0 = (p0 * s11 - p1 * s01) / det  # K = P H^T S^-1, its two columns (4, M)
         gain1 = (p1 * s00 - p0 * s01) / det
-        dz0, dz1 = z[0] - x[0], z[1] - x[1]
+        dz0, dz1 = zx - x[0], zy - x[1]
         x += gain0 * dz0 + gain1 * dz1
         p -= gain0[:, None] * p[0] + gain1[:, None] * p[1]  # P -= K H P
         if not isinstance(rows, slice):
@@ -459,14 +462,16 @@ class GroundTracker:
                 column = getattr(self, name)
                 setattr(self, name, [column[row] for row in keep])
 
-    def _start(self, z, r, scale, labels, t: float) -> np.ndarray:
-        m = z.shape[1]
+    def _start(self, measured: np.ndarray, scale: np.ndarray, labels, t: float) -> list[int]:
+        """Tentative tracks at the measurements (rows x, y, r00, r01, r11; a column each),
+        at rest with the initial speed uncertainty; their uids."""
+        m = measured.shape[1]
         uid = np.arange(self._next_uid, self._next_uid + m, dtype=np.int64)
         self._next_uid += m
         x = np.zeros((4, m))
-        x[:2] = z
+        x[:2] = measured[:2]
         p = np.zeros((4, 4, m))
-        p[0, 0], p[0, 1], p[1, 0], p[1, 1] = r[0, 0], r[0, 1], r[0, 1], r[1, 1]
+        p[0, 0], p[0, 1], p[1, 0], p[1, 1] = measured[2], measured[3], measured[3], measured[4]
         sx, sy = self.params.initial_speed_mps
         p[2, 2] = (sx * scale) ** 2
         p[3, 3] = (sy * scale) ** 2
