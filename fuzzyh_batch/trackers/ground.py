@@ -67,8 +67,8 @@ class GroundTracker:
         su, sv = params.foot_sigma_px
         self._pixel_var = (su * su, sv * sv)
         self._q = params.accel_mps2**2
-        self._q_dt = None  # the step of the process noise below
-        self._q_step = np.zeros((4, 4))
+        self._q_dt = None  # the time step of the process noise _q_step
+        self._q_step = None
         su_vote = max(2.0, 3.0 * su)  # a track votes the row offsets of the detections in its column
         self._vote_window = np.array([su_vote, params.pitch_shift_px])[:, None, None]
         if self.matrix is not None:
@@ -208,14 +208,13 @@ class GroundTracker:
         whole = len(rows) == allowed.shape[0] and len(columns) == allowed.shape[1]
         sub = allowed if whole else allowed[np.ix_(rows, columns)]
         ti, di = sub.nonzero()
-        ti, di = ti.tolist(), di.tolist()
-        if len(set(ti)) == len(ti) and len(set(di)) == len(di):
-            pairs = zip(ti, di)
-        else:
-            sub_cost = np.where(sub, cost if whole else cost[np.ix_(rows, columns)], 0.0)
+        pairs = list(zip(ti.tolist(), di.tolist()))
+        if len({i for i, _ in pairs}) < len(pairs) or len({j for _, j in pairs}) < len(pairs):
+            sub_cost = np.zeros(sub.shape)
+            np.copyto(sub_cost, cost if whole else cost[np.ix_(rows, columns)], where=sub)
             ti, di = linear_sum_assignment(sub_cost)
-            good = (sub_cost[ti, di] < 0).tolist()
-            pairs = [(i, j) for i, j, g in zip(ti.tolist(), di.tolist(), good) if g]
+            allowed_pairs = set(pairs)  # (every allowed pair has a negative cost)
+            pairs = [pair for pair in zip(ti.tolist(), di.tolist()) if pair in allowed_pairs]
         for i, j in pairs:
             track_of[columns[j]] = rows[i]
 
@@ -280,20 +279,15 @@ class GroundTracker:
         voter, which = (near[0] & near[1]).nonzero()  # voter ascending
         if len(voter) < 2:
             return None, 0.0
-        votes = diff[1][voter, which]
-        # each track's votes are consecutive (voter ascending): where they begin
-        starts = [0]
         voters = voter.tolist()
-        starts += [j for j in range(1, len(voters)) if voters[j] != voters[j - 1]]
-        if len(starts) < 2:
+        tracks_voting = len(set(voters))
+        if tracks_voting < 2:
             return None, 0.0
-        # support of a vote: how many tracks have a vote close to it
-        close = np.abs(votes[:, None] - votes[None, :]) <= SHIFT_AGREEMENT_PX
-        support = np.add.reduce(np.logical_or.reduceat(close, starts, axis=1), axis=1).tolist()
-        votes = votes.tolist()
+        votes = diff[1][voter, which].tolist()
+        support = self._support(votes, voters)
         keys = [(-k, abs(v)) for k, v in zip(support, votes)]
         best = keys.index(min(keys))  # the most support, then the smallest shift; ties: the first
-        if support[best] < max(2, (len(starts) + 1) // 2):
+        if support[best] < max(2, (tracks_voting + 1) // 2):
             return None, 0.0
         mode = votes[best]
         # one vote per agreeing track: its closest to the mode (ties: the first)
@@ -307,6 +301,29 @@ class GroundTracker:
         su, sv = self.params.foot_sigma_px
         spread = MAD_TO_SIGMA * statistics.median([abs(c - shift) for c in chosen]) if len(chosen) >= 3 else su
         return shift, min(sv, max(su, spread))
+
+    @staticmethod
+    def _support(votes: list[float], voters: list[int]) -> list[int]:
+        """Support of each vote: how many tracks have a vote within SHIFT_AGREEMENT_PX of it
+        (the votes in ascending order, a window sliding over them, the tracks in it counted)."""
+        order = sorted(range(len(votes)), key=votes.__getitem__)
+        ascending = [votes[k] for k in order]
+        in_window: dict[int, int] = {}  # track -> its votes in the window
+        support = [0] * len(votes)
+        low = high = 0
+        for k, vote in zip(order, ascending):
+            while high < len(ascending) and ascending[high] - vote <= SHIFT_AGREEMENT_PX:
+                track = voters[order[high]]
+                in_window[track] = in_window.get(track, 0) + 1
+                high += 1
+            while vote - ascending[low] > SHIFT_AGREEMENT_PX:
+                track = voters[order[low]]
+                in_window[track] -= 1
+                if not in_window[track]:
+                    del in_window[track]
+                low += 1
+            support[k] = len(in_window)
+        return support
 
     def _measure(self, feet: np.ndarray, xyxy: np.ndarray, shift: float | None, row_sigma: float) -> tuple[np.ndarray, list[bool]]:
         """The measurements of foot points as one (11, N) array, whether each is usable (in
