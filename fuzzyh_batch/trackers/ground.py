@@ -109,7 +109,7 @@ class GroundTracker:
         self._closing_from = wanted if wanted is not None else (self._estimators[0] if self._estimators else None)
 
     def update(self, result: FrameResult) -> np.ndarray:
-        with np.errstate(divide="ignore", invalid="ignore"):  # once a frame: foot points on the horizon
+        with np.errstate(divide="ignore", invalid="ignore"):  # once a frame: tracks predicted onto the horizon, degenerate covariances
             return self._update(result)
 
     def _update(self, result: FrameResult) -> np.ndarray:
@@ -332,8 +332,12 @@ class GroundTracker:
         association, with the frame's row shift removed and the frame's remaining row
         uncertainty instead of the pixel's (the measured ones when there is no shift; NaN
         where not usable, so that no pair with it passes the gate); row ``SCALE``: pixels per
-        metre (1 on the ground plane). A handful of detections: per-detection arithmetic on
-        Python floats costs less than the numpy calls for it, and one array is made at the end."""
+        metre (1 on the ground plane). The column's variance cu is the pixel's, and for a box
+        wider than one object can be at its place (people merged in the image as one passes
+        another) half the excess squared as well, so that the merged box barely moves a track
+        across: its velocity survives the crossing. A handful of detections: per-detection
+        arithmetic on Python floats costs less than the numpy calls for it, and one array is
+        made at the end."""
         su2, sv2 = self._pixel_var
         rs2 = row_sigma * row_sigma if shift is not None else sv2
         shift = shift if shift is not None else 0.0
@@ -344,48 +348,48 @@ class GroundTracker:
             height_m = self.params.object_height_m
             for (u, v), (x1, y1, x2, y2) in zip(feet.tolist(), xyxy.tolist()):
                 scale = max(y2 - y1, 1.0) / height_m
-                cu = self._column_var(x2 - x1, width_m * scale)
+                excess = (x2 - x1) - width_m * scale
+                cu = su2 + 0.25 * excess * excess if excess > 0 else su2
                 out.append((u, v, cu, 0.0, sv2, u, v - shift, cu, 0.0, rs2, scale))
                 ok.append(math.isfinite(u) and math.isfinite(v))
             return np.array(out).T, ok
         (a, b, c), (d, e, f), (g, h, i) = self._h_inv
         front, margin, nan = self._front, self._horizon_margin, math.nan
+        unusable = (nan,) * 10 + (1.0,)
         for (u, v), (x1, _, x2, _) in zip(feet.tolist(), xyxy.tolist()):
             w = g * u + h * v + i
+            if not front * w > margin:  # at or above the horizon (or NaN): no ground position
+                out.append(unusable)
+                ok.append(False)
+                continue
             x = (a * u + b * v + c) / w
             y = (d * u + e * v + f) / w
+            if not y > 0:
+                out.append(unusable)
+                ok.append(False)
+                continue
             # Jacobian d(x, y) / d(u, v), and R = J diag(su^2, sv^2) J^T
             jxu, jxv = (a - x * g) / w, (b - x * h) / w
             jyu, jyv = (d - y * g) / w, (e - y * h) / w
-            cu = self._column_var(x2 - x1, width_m / abs(jxu))
+            excess = (x2 - x1) - (width_m / abs(jxu) if jxu else math.inf)
+            cu = su2 + 0.25 * excess * excess if excess > 0 else su2
             r00 = jxu * jxu * cu + jxv * jxv * sv2
             r01 = jxu * jyu * cu + jxv * jyv * sv2
             r11 = jyu * jyu * cu + jyv * jyv * sv2
-            usable = front * w > margin and y > 0
-            ok.append(usable)
+            ok.append(True)
             # the shifted foot point (v - shift), with the frame's row variance through the same J
             vs = v - shift
             ws = g * u + h * vs + i
-            xs = (a * u + b * vs + c) / ws
-            ys = (d * u + e * vs + f) / ws
-            if not (usable and front * ws > margin and ys > 0):
-                xs = nan
+            xs = ys = nan
+            if front * ws > margin:
+                ys = (d * u + e * vs + f) / ws
+                xs = (a * u + b * vs + c) / ws if ys > 0 else nan
             out.append((
                 x, y, r00, r01, r11,
                 xs, ys, jxu * jxu * cu + jxv * jxv * rs2, jxu * jyu * cu + jxv * jyv * rs2, jyu * jyu * cu + jyv * jyv * rs2,
                 1.0,
             ))  # fmt: skip
         return np.array(out).T, ok
-
-    def _column_var(self, width: float, single_px: float) -> float:
-        """Variance of a foot point's column: the pixel uncertainty, and for a box wider than
-        one object can be at its place (people merged in the image as one passes another) half
-        the excess as well, so that the merged box barely moves a track across: its velocity
-        survives the crossing."""
-        if width <= single_px:  # (False for NaN, as the excess is then NaN)
-            return self._pixel_var[0]
-        excess = (width - single_px) * 0.5
-        return self._pixel_var[0] + excess * excess
 
     # -- Kalman filter -------------------------------------------------------------------------
     def _predict(self, t: float) -> None:
