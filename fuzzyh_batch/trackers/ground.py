@@ -13,7 +13,8 @@ Per frame (see docs/tracking.md for the method and its parameters):
 3. detections are assigned to tracks by ``scipy.optimize.linear_sum_assignment`` on the
    negative log-likelihood of each pairing (squared Mahalanobis distance plus log det S),
    pairs beyond the chi-square gate or of different labels excluded; confirmed tracks choose
-   first, then tentative ones;
+   first, then tentative ones (when the allowed pairs already form a matching, they are the
+   optimal assignment and the solver is not called);
 4. matched tracks are updated; a track is confirmed after ``confirm_hits`` hits and kept
    without detections (behind a nearer person, a post) for ``max_age_s``; every other
    detection starts a tentative track.
