@@ -114,3 +114,25 @@ def test_a_second_box_on_a_tracked_person_starts_no_track(calibration_file):
         ids = tracker.update(result).tolist()
         assert ids[0] == (1 if i >= 2 else -1) and all(k == -1 for k in ids[1:])
     assert len(tracker.finish()) == 1
+
+
+def test_a_box_at_or_above_the_horizon_starts_no_track_and_leaves_the_others_alone(calibration_file):
+    """A hot spot in the sky (its foot point on or above the horizon has no ground position):
+    never a track, never an error, and the person in view keeps their id."""
+    from fuzzyh_batch.types import Detections, DistanceEstimates
+
+    tracker = build_tracker(calibration=calibration_file)
+    person = frame_result(0, [(0.0, 700.0)]).detections.xyxy[0]
+    # the horizon row at the person's column: where the third row of H^-1 (u, v, 1) vanishes
+    g, h, i = tracker.matrix.H_inv[2]
+    u = (person[0] + person[2]) / 2
+    on_horizon = -(g * u + i) / h
+    ids = []
+    for k in range(8):
+        result = frame_result(k, [(0.0, 700.0)])
+        sky = [[u - 1.0, on_horizon - 34.0, u + 1.0, on_horizon - 30.0], [u - 1.0, on_horizon - 4.0, u + 1.0, on_horizon]]
+        result.detections = Detections(np.vstack([result.detections.xyxy, sky]), label=["person"] * 3)
+        result.estimates = {"exact": DistanceEstimates("exact", [700.0, np.nan, np.nan])}
+        ids.append(tracker.update(result).tolist())
+    assert ids[2:] == [[1, -1, -1]] * 6
+    assert [t.id for t in tracker.finish()] == [1]
