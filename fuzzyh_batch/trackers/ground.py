@@ -13,7 +13,8 @@ Per frame (see docs/tracking.md for the method and its parameters):
 3. detections are assigned to tracks by ``scipy.optimize.linear_sum_assignment`` on the
    negative log-likelihood of each pairing (squared Mahalanobis distance plus log det S),
    pairs beyond the chi-square gate or of different labels excluded; confirmed tracks choose
-   first, then tentative ones;
+   first, then tentative ones (when the allowed pairs already form a matching, they are the
+   optimal assignment and the solver is not called);
 4. matched tracks are updated; a track is confirmed after ``confirm_hits`` hits and kept
    without detections (behind a nearer person, a post) for ``max_age_s``; every other
    detection starts a tentative track.
@@ -43,10 +44,17 @@ from fuzzyh_batch.types import FrameResult, RecordingInfo, Track, Tracks, compen
 STAGE = "tracker (ground)"
 SHIFT_AGREEMENT_PX = 1.5  # votes for the frame's row shift within this of each other agree
 MAD_TO_SIGMA = 1.4826
+# rows of a frame's measurement array (see GroundTracker._measure): (x, y, r00, r01, r11) as
+# measured, the same for association, the pixels-per-metre scale
+MEASURED, ASSOCIATION, SCALE = slice(0, 5), slice(5, 10), 10
 
 
 class GroundTracker:
-    """See the module docstring. State of the live tracks as arrays (T rows)."""
+    """See the module docstring. The live tracks' Kalman states are arrays with the track as
+    the last axis (x: (4, T), P: (4, 4, T); a measurement's z: (2, N), R: (2, 2, N)), so that
+    every entry is a contiguous row and each step a few whole-row numpy calls; their
+    bookkeeping (ids, hits, misses, last hit) plain lists: with ten-odd tracks a Python list
+    operation costs a fraction of a numpy call."""
 
     def __init__(self, params: GroundTrackerParams):
         self.params = params
@@ -60,28 +68,29 @@ class GroundTracker:
         su, sv = params.foot_sigma_px
         self._pixel_var = (su * su, sv * sv)
         self._q = params.accel_mps2**2
-        self._f = np.eye(4)  # transition and process noise of the last step, filled in place
-        self._q_unit = np.zeros((4, 4))
-        self._ones = np.ones(64)
-        self._range = np.arange(64)
+        self._q_dt = None  # the time step of the process noise _q_step
+        self._q_step = None
+        su_vote = max(2.0, 3.0 * su)  # a track votes the row offsets of the detections in its column
+        self._vote_window = np.array([su_vote, params.pitch_shift_px])[:, None, None]
         if self.matrix is not None:
-            self._h_inv = self.matrix.H_inv.tolist()
-            self._h = self.matrix.H.tolist()
+            h_inv, h = np.asarray(self.matrix.H_inv, dtype=np.float64), np.asarray(self.matrix.H, dtype=np.float64)
+            self._h_inv = h_inv.tolist()  # image -> plane, for Python floats
+            self._h_xy, self._h_1 = h[:, :2].copy(), h[:, 2:].copy()  # plane -> image
             horizon = self.matrix.H_inv[2]
             self._front = self.matrix.front_sign
             self._horizon_margin = HORIZON_MARGIN_PX * math.hypot(horizon[0], horizon[1])
         self._estimators: list[str] = []
         self._closing_from: str | None = None
         # live tracks
-        self._x = np.zeros((0, 4))
-        self._p = np.zeros((0, 4, 4))
+        self._x = np.zeros((4, 0))  # (x, y, vx, vy) per track
+        self._p = np.zeros((4, 4, 0))
         self._scale = np.zeros(0)  # pixels per metre (1 on the ground plane)
-        self._uid = np.zeros(0, dtype=np.int64)  # internal id of every track ever started
-        self._public = np.zeros(0, dtype=np.int64)  # confirmed id, -1 while tentative
-        self._hits = np.zeros(0, dtype=np.int64)
-        self._misses = np.zeros(0, dtype=np.int64)
-        self._last_hit = np.zeros(0)
-        self._label = np.zeros(0, dtype=object)
+        self._uid: list[int] = []  # internal id of every track ever started
+        self._public: list[int] = []  # confirmed id, -1 while tentative
+        self._hits: list[int] = []
+        self._misses: list[int] = []
+        self._last_hit: list[float] = []
+        self._label = np.zeros(0, dtype=object)  # (an array: compared with the detections' labels)
         self._time: float | None = None
         self._next_uid = 0
         self._next_id = 1
@@ -101,7 +110,7 @@ class GroundTracker:
         self._closing_from = wanted if wanted is not None else (self._estimators[0] if self._estimators else None)
 
     def update(self, result: FrameResult) -> np.ndarray:
-        with np.errstate(divide="ignore", invalid="ignore"):  # once a frame: foot points on the horizon
+        with np.errstate(divide="ignore", invalid="ignore"):  # once a frame: tracks predicted onto the horizon, degenerate covariances
             return self._update(result)
 
     def _update(self, result: FrameResult) -> np.ndarray:
@@ -109,99 +118,106 @@ class GroundTracker:
         n = len(dets)
         t = result.frame.timestamp_ns * 1e-9
         self._predict(t)
-        ids = np.full(n, -1, dtype=np.int64)
-        live = len(self._x)
+        live = len(self._uid)
         if n == 0:
-            self._age(np.zeros(live, dtype=bool), t)
-            return ids
+            self._age((), t)
+            return np.zeros(0, dtype=np.int64)
         feet = compensated_foot_points(dets, result.rails)
         if self._to_ideal is not None:  # the matrices map the undistorted image (as the estimators do)
             feet = self._to_ideal(feet)
-        shift = None
+        shift, row_sigma = None, 0.0
         if self.params.pitch_shift_px > 0 and live:
             shift, row_sigma = self._frame_shift(feet)
-        z, r00, r01, r11, ok, scale, row_jacobian = self._measure(feet.copy(), dets, self._pixel_var[1])
-        track_of = np.full(n, -1, dtype=np.int64)  # row of the live track each detection joined
-        uid_of = np.full(n, -1, dtype=np.int64)
+        # the frame's common shift is removed for association only: the tracks are updated with
+        # the foot points as measured, so that nothing lets them drift with the shifts
+        meas, ok = self._measure(feet, dets.xyxy, shift, row_sigma)
+        track_of = [-1] * n  # row of the live track each detection joined
+        ids, uid_of = [-1] * n, [-1] * n
+        joined: list[int] = []
         if live:
-            if shift is None:
-                cost = self._cost(z, r00, r01, r11, ok, dets.label)
-            else:
-                # the frame's common shift removed for association only: the tracks are updated
-                # with the foot points as measured, so nothing lets them drift with the shifts
-                feet[:, 1] -= shift
-                zc, okc = self._to_ground(feet)
-                # the covariance with the frame's remaining row uncertainty instead of the
-                # pixel's, through the Jacobian at the measured point (the shift is a few px)
-                jxv, jyv = row_jacobian if row_jacobian is not None else (0.0, 1.0)  # pixels: v itself
-                extra = row_sigma * row_sigma - self._pixel_var[1]
-                c00, c01, c11 = r00 + jxv * jxv * extra, r01 + jxv * jyv * extra, r11 + jyv * jyv * extra
-                cost = self._cost(zc, c00, c01, c11, okc & ok, dets.label)
+            allowed, cost = self._cost(meas[ASSOCIATION], dets.label)
             public = self._public
-            tentative = public < 0
-            if not tentative.any():
-                self._assign(cost, self._rows(live), self._rows(n), track_of)
+            tentative = [row for row in range(live) if public[row] < 0]
+            if not tentative:
+                self._assign(allowed, cost, range(live), range(n), track_of)
             else:  # confirmed tracks choose first, tentative ones take what is left
-                self._assign(cost, np.nonzero(~tentative)[0], self._rows(n), track_of)
-                self._assign(cost, np.nonzero(tentative)[0], np.nonzero(track_of < 0)[0], track_of)
-            joined = np.nonzero(track_of >= 0)[0]
-            matched = np.zeros(live, dtype=bool)
-            if len(joined):
-                rows = track_of[joined]
-                self._correct(rows, z[joined], r00[joined], r01[joined], r11[joined])
+                self._assign(allowed, cost, [row for row in range(live) if public[row] >= 0], range(n), track_of)
+                self._assign(allowed, cost, tentative, [j for j in range(n) if track_of[j] < 0], track_of)
+            joined = [j for j in range(n) if track_of[j] >= 0]
+            rows = [track_of[j] for j in joined]
+            if joined:
+                if len(joined) == live:  # every track seen: measurements in the tracks' order, no gather
+                    by_track = [0] * live
+                    for j, row in zip(joined, rows):
+                        by_track[row] = j
+                    self._correct(slice(None), meas[MEASURED, by_track])
+                else:
+                    self._correct(rows, meas[MEASURED, joined])
                 if self.matrix is None:
-                    self._scale[rows] = scale[joined]
-                matched[rows] = True
-                self._hits[rows] += 1
-                self._misses[rows] = 0
-                self._last_hit[rows] = t
-                if tentative.any():
+                    self._scale[rows] = meas[SCALE, joined]
+                hits, misses, last_hit = self._hits, self._misses, self._last_hit
+                for row in rows:
+                    hits[row] += 1
+                    misses[row] = 0
+                    last_hit[row] = t
+                if tentative:
                     self._confirm(rows)
-                ids[joined] = public[rows]
-                uid_of[joined] = self._uid[rows]
-            self._age(matched, t)
-        new = np.nonzero((track_of < 0) & ok)[0]
-        if len(new) and (ids >= 0).any():
-            new = self._not_split(dets.xyxy, new, ids)
-        if len(new):
-            uid_of[new] = self._start(z[new], r00[new], r01[new], r11[new], scale[new], dets.label[new], t)
-            if self.params.confirm_hits <= 1:
-                self._confirm(self._rows(len(self._x))[-len(new) :])
-                ids[new] = self._public[-len(new) :]
-        rows = np.nonzero(uid_of >= 0)[0]
-        if len(rows):
-            self._record(result, rows, uid_of[rows])
-        return ids
+                uid = self._uid
+                for j, row in zip(joined, rows):
+                    ids[j], uid_of[j] = public[row], uid[row]
+            self._age(rows, t)
+        new = [j for j in range(n) if track_of[j] < 0 and ok[j]]
+        if new:
+            if len(joined):
+                new = self._not_split(dets.xyxy, new, ids)
+            if new:
+                first = len(self._uid)  # the new tracks' rows: first, first + 1, ...
+                started = self._start(meas[MEASURED, new], meas[SCALE, new], dets.label[new], t)
+                for j, u in zip(new, started):
+                    uid_of[j] = u
+                if self.params.confirm_hits <= 1:
+                    self._confirm(range(first, first + len(new)))
+                    for j, row in zip(new, range(first, first + len(new))):
+                        ids[j] = self._public[row]
+        self._record(result, uid_of, len(joined) + len(new))
+        return np.array(ids, dtype=np.int64)
 
     @staticmethod
-    def _not_split(xyxy: np.ndarray, new: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    def _not_split(xyxy: np.ndarray, new: list[int], ids: list[int]) -> list[int]:
         """The unpaired detections that may start a track: not those whose box touches the box
         a confirmed track took this frame (a detector's second box on one person, e.g. the
         head apart from the legs, would start a false track on the same line of sight)."""
-        taken = xyxy[ids >= 0]
+        taken = xyxy[[j for j, i in enumerate(ids) if i >= 0]]
+        if not len(taken):
+            return new
         box = xyxy[new]
         touch = (
             (box[:, None, 0] <= taken[None, :, 2] + 1.0) & (taken[None, :, 0] <= box[:, None, 2] + 1.0)
             & (box[:, None, 1] <= taken[None, :, 3] + 1.0) & (taken[None, :, 1] <= box[:, None, 3] + 1.0)
-        ).any(axis=1)  # fmt: skip
-        return new[~touch]
-
-    def _rows(self, n: int) -> np.ndarray:
-        """0..n-1 (cached: the common frame needs it twice)."""
-        if len(self._range) < n:
-            self._range = np.arange(2 * n)
-        return self._range[:n]
+        ).any(axis=1).tolist()  # fmt: skip
+        return [j for j, hit in zip(new, touch) if not hit]
 
     @staticmethod
-    def _assign(cost: np.ndarray, rows: np.ndarray, columns: np.ndarray, track_of: np.ndarray) -> None:
-        """Optimal assignment of ``rows`` (tracks) to ``columns`` (detections) on ``cost``;
-        ``track_of[detection]`` gets the track of each pair the gate allows."""
+    def _assign(allowed: np.ndarray, cost: np.ndarray, rows, columns, track_of: list[int]) -> None:
+        """Optimal assignment of ``rows`` (tracks) to ``columns`` (detections) on ``cost``
+        where ``allowed`` (0 elsewhere); ``track_of[detection]`` gets the track of each pair
+        with a negative cost. When the allowed pairs already form a matching (no track or
+        detection in two: the common frame), they are the optimal assignment's negative pairs
+        (any assignment leaving one out costs more) and need no solver."""
         if not len(rows) or not len(columns):
             return
-        sub = cost[rows][:, columns] if len(columns) < cost.shape[1] else cost[rows]
-        ti, di = linear_sum_assignment(sub)
-        good = sub[ti, di] < 0
-        track_of[columns[di[good]]] = rows[ti[good]]
+        whole = len(rows) == allowed.shape[0] and len(columns) == allowed.shape[1]
+        sub = allowed if whole else allowed[np.ix_(rows, columns)]
+        ti, di = sub.nonzero()
+        pairs = list(zip(ti.tolist(), di.tolist()))
+        if len({i for i, _ in pairs}) < len(pairs) or len({j for _, j in pairs}) < len(pairs):
+            sub_cost = np.zeros(sub.shape)
+            np.copyto(sub_cost, cost if whole else cost[np.ix_(rows, columns)], where=sub)
+            ti, di = linear_sum_assignment(sub_cost)
+            allowed_pairs = set(pairs)  # (every allowed pair has a negative cost)
+            pairs = [pair for pair in zip(ti.tolist(), di.tolist()) if pair in allowed_pairs]
+        for i, j in pairs:
+            track_of[columns[j]] = rows[i]
 
     def finish(self) -> Tracks:
         """Every confirmed track, its hits in time order, each estimator's distances smoothed."""
@@ -248,240 +264,285 @@ class GroundTracker:
         predicted foot point and the detections in its column; the shift most tracks agree on
         (within 1.5 px) is the median of their votes, and the spread of those votes the
         frame's remaining row uncertainty. None unless two tracks and half of those with a
-        vote agree (one track cannot tell its own motion from the camera's)."""
-        seen = np.nonzero((self._public >= 0) & (self._misses == 0))[0]
+        vote agree (one track cannot tell its own motion from the camera's). A handful of
+        numbers: past the (tracks, detections) differences, Python lists beat numpy calls."""
+        seen = [row for row, (public, misses) in enumerate(zip(self._public, self._misses)) if public >= 0 and misses == 0]
         if len(seen) < 2:
             return None, 0.0
-        x, y = self._x[seen, 0], self._x[seen, 1]
+        xy = self._x[:2] if len(seen) == len(self._uid) else self._x[:2, seen]
         if self.matrix is None:
-            pu, pv = x, y
+            predicted = xy
         else:
-            (a, b, c), (d, e, f), (g, h, i) = self._h
-            w = g * x + h * y + i
-            pu, pv = (a * x + b * y + c) / w, (d * x + e * y + f) / w
-        du = feet[None, :, 0] - pu[:, None]
-        dv = feet[None, :, 1] - pv[:, None]
-        su, sv = self.params.foot_sigma_px
-        near = (np.abs(du) <= max(2.0, 3.0 * su)) & (np.abs(dv) <= self.params.pitch_shift_px)
-        voter, which = np.nonzero(near)  # voter ascending (np.nonzero is row-major)
+            hom = self._h_xy @ xy + self._h_1
+            predicted = hom[:2] / hom[2]
+        diff = feet.T[:, None, :] - predicted[:, :, None]  # ((du, dv), tracks, detections)
+        near = np.abs(diff) <= self._vote_window
+        voter, which = (near[0] & near[1]).nonzero()  # voter ascending
         if len(voter) < 2:
             return None, 0.0
-        first = np.empty(len(voter), dtype=bool)
-        first[0] = True
-        np.not_equal(voter[1:], voter[:-1], out=first[1:])
-        tracks_voting = int(first.sum())
+        voters = voter.tolist()
+        tracks_voting = len(set(voters))
         if tracks_voting < 2:
             return None, 0.0
-        track = np.cumsum(first) - 1  # each vote's voter as 0..tracks_voting-1
-        votes = dv[voter, which]
-        close = np.abs(votes[:, None] - votes[None, :]) <= SHIFT_AGREEMENT_PX
-        # support of a vote: how many tracks have a vote close to it
-        voted = np.zeros((len(votes), tracks_voting), dtype=bool)
-        a, b = np.nonzero(close)
-        voted[a, track[b]] = True
-        support = voted.sum(axis=1)
-        best = int(np.lexsort((np.abs(votes), -support))[0])
+        votes = diff[1][voter, which].tolist()
+        support = self._support(votes, voters)
+        keys = [(-k, abs(v)) for k, v in zip(support, votes)]
+        best = keys.index(min(keys))  # the most support, then the smallest shift; ties: the first
         if support[best] < max(2, (tracks_voting + 1) // 2):
             return None, 0.0
-        # one vote per agreeing track: its closest to the mode
-        agree = np.flatnonzero(close[best])
-        off = np.abs(votes[agree] - votes[best])
-        order = agree[np.lexsort((off, track[agree]))]
-        voter_of = track[order]
-        keep = np.empty(len(order), dtype=bool)
-        keep[0] = True
-        np.not_equal(voter_of[1:], voter_of[:-1], out=keep[1:])
-        chosen = votes[order[keep]].tolist()  # a handful of numbers: Python's median is faster than numpy's
+        mode = votes[best]
+        # one vote per agreeing track: its closest to the mode (ties: the first)
+        closest: dict[int, tuple[float, float]] = {}
+        for tr, w in zip(voters, votes):
+            off = abs(w - mode)
+            if off <= SHIFT_AGREEMENT_PX and (tr not in closest or off < closest[tr][0]):
+                closest[tr] = (off, w)
+        chosen = [w for _, w in closest.values()]
         shift = statistics.median(chosen)
+        su, sv = self.params.foot_sigma_px
         spread = MAD_TO_SIGMA * statistics.median([abs(c - shift) for c in chosen]) if len(chosen) >= 3 else su
         return shift, min(sv, max(su, spread))
 
-    def _measure(self, feet: np.ndarray, dets, row_var: float):
-        """Ground-plane positions (N, 2) of foot points (``feet`` is overwritten with them),
-        their covariances (three (N,) entries), whether each is usable, the pixels-per-metre
-        scale of each (1 on the ground plane), and the Jacobian's row terms (d(x, y)/dv,
-        None without a calibration)."""
-        su2, sv2 = self._pixel_var[0], row_var
-        n = len(feet)
-        widths = dets.widths
-        if self.matrix is None:
-            scale = np.maximum(dets.heights, 1.0) / self.params.object_height_m
-            su2 = self._column_var(widths, self.params.object_width_m * scale)
-            return feet, su2, np.zeros(n), np.full(n, sv2), np.isfinite(feet).all(axis=1), scale, None
-        x, y, w, ok = self._project(feet)
-        (a, b, _), (d, e, _), (g, h, _) = self._h_inv
-        # Jacobian of (x, y) with respect to (u, v)
-        jxu, jxv = (a - x * g) / w, (b - x * h) / w
-        jyu, jyv = (d - y * g) / w, (e - y * h) / w
-        su2 = self._column_var(widths, self.params.object_width_m / np.abs(jxu))
-        r00 = jxu * jxu * su2 + jxv * jxv * sv2
-        r01 = jxu * jyu * su2 + jxv * jyv * sv2
-        r11 = jyu * jyu * su2 + jyv * jyv * sv2
-        feet[:, 0], feet[:, 1] = x, y
-        return feet, r00, r01, r11, ok, self._unit_scale(n), (jxv, jyv)
+    @staticmethod
+    def _support(votes: list[float], voters: list[int]) -> list[int]:
+        """Support of each vote: how many tracks have a vote within SHIFT_AGREEMENT_PX of it
+        (the votes in ascending order, a window sliding over them, the tracks in it counted)."""
+        order = sorted(range(len(votes)), key=votes.__getitem__)
+        ascending = [votes[k] for k in order]
+        in_window: dict[int, int] = {}  # track -> its votes in the window
+        support = [0] * len(votes)
+        low = high = 0
+        for k, vote in zip(order, ascending):
+            while high < len(ascending) and ascending[high] - vote <= SHIFT_AGREEMENT_PX:
+                track = voters[order[high]]
+                in_window[track] = in_window.get(track, 0) + 1
+                high += 1
+            while vote - ascending[low] > SHIFT_AGREEMENT_PX:
+                track = voters[order[low]]
+                in_window[track] -= 1
+                if not in_window[track]:
+                    del in_window[track]
+                low += 1
+            support[k] = len(in_window)
+        return support
 
-    def _to_ground(self, feet: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Ground-plane positions of foot points (``feet`` is overwritten) and which are usable."""
-        if self.matrix is None:
-            return feet, np.isfinite(feet).all(axis=1)
-        x, y, _, ok = self._project(feet)
-        feet[:, 0], feet[:, 1] = x, y
-        return feet, ok
-
-    def _project(self, feet: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(x, y) on the ground plane of foot points through H^-1, the homogeneous coordinate
-        w, and whether each is in front of the camera and ahead (the homogeneous coordinate
-        has the front side's sign, clear of the horizon; False for NaN too)."""
+    def _measure(self, feet: np.ndarray, xyxy: np.ndarray, shift: float | None, row_sigma: float) -> tuple[np.ndarray, list[bool]]:
+        """The measurements of foot points as one (11, N) array, whether each is usable (in
+        front of the camera, clear of the horizon; finite). Rows ``MEASURED``: ground-plane
+        position (x, y) and covariance R (r00, r01, r11); rows ``ASSOCIATION``: the same for
+        association, with the frame's row shift removed and the frame's remaining row
+        uncertainty instead of the pixel's (the measured ones when there is no shift; NaN
+        where not usable, so that no pair with it passes the gate); row ``SCALE``: pixels per
+        metre (1 on the ground plane). The column's variance cu is the pixel's, and for a box
+        wider than one object can be at its place (people merged in the image as one passes
+        another) half the excess squared as well, so that the merged box barely moves a track
+        across: its velocity survives the crossing. A handful of detections: per-detection
+        arithmetic on Python floats costs less than the numpy calls for it, and one array is
+        made at the end."""
+        su2, sv2 = self._pixel_var
+        rs2 = row_sigma * row_sigma if shift is not None else sv2
+        shift = shift if shift is not None else 0.0
+        width_m = self.params.object_width_m
+        out = []
+        ok = []
+        if self.matrix is None:  # pixels: R = diag(su^2, sv^2), the model's metres scaled by the box height
+            height_m = self.params.object_height_m
+            for (u, v), (x1, y1, x2, y2) in zip(feet.tolist(), xyxy.tolist()):
+                scale = max(y2 - y1, 1.0) / height_m
+                excess = (x2 - x1) - width_m * scale
+                cu = su2 + 0.25 * excess * excess if excess > 0 else su2
+                out.append((u, v, cu, 0.0, sv2, u, v - shift, cu, 0.0, rs2, scale))
+                ok.append(math.isfinite(u) and math.isfinite(v))
+            return np.array(out).T, ok
         (a, b, c), (d, e, f), (g, h, i) = self._h_inv
-        u, v = feet[:, 0], feet[:, 1]
-        w = g * u + h * v + i
-        x = (a * u + b * v + c) / w
-        y = (d * u + e * v + f) / w
-        return x, y, w, (self._front * w > self._horizon_margin) & (y > 0)
-
-    def _column_var(self, widths: np.ndarray, single_px: np.ndarray) -> np.ndarray:
-        """Variance of each foot point's column: the pixel uncertainty, and for a box wider than
-        one object can be at its place (people merged in the image as one passes another) half
-        the excess as well, so that the merged box barely moves a track across: its velocity
-        survives the crossing."""
-        excess = np.maximum(widths - single_px, 0.0) * 0.5
-        return self._pixel_var[0] + excess * excess
-
-    def _unit_scale(self, n: int) -> np.ndarray:
-        if len(self._ones) < n:
-            self._ones = np.ones(2 * n)
-        return self._ones[:n]
+        front, margin, nan = self._front, self._horizon_margin, math.nan
+        unusable = (nan,) * 10 + (1.0,)
+        for (u, v), (x1, _, x2, _) in zip(feet.tolist(), xyxy.tolist()):
+            w = g * u + h * v + i
+            if not front * w > margin:  # at or above the horizon (or NaN): no ground position
+                out.append(unusable)
+                ok.append(False)
+                continue
+            x = (a * u + b * v + c) / w
+            y = (d * u + e * v + f) / w
+            if not y > 0:
+                out.append(unusable)
+                ok.append(False)
+                continue
+            # Jacobian d(x, y) / d(u, v), and R = J diag(su^2, sv^2) J^T
+            jxu, jxv = (a - x * g) / w, (b - x * h) / w
+            jyu, jyv = (d - y * g) / w, (e - y * h) / w
+            excess = (x2 - x1) - (width_m / abs(jxu) if jxu else math.inf)
+            cu = su2 + 0.25 * excess * excess if excess > 0 else su2
+            r00 = jxu * jxu * cu + jxv * jxv * sv2
+            r01 = jxu * jyu * cu + jxv * jyv * sv2
+            r11 = jyu * jyu * cu + jyv * jyv * sv2
+            ok.append(True)
+            # the shifted foot point (v - shift), with the frame's row variance through the same J
+            vs = v - shift
+            ws = g * u + h * vs + i
+            xs = ys = nan
+            if front * ws > margin:
+                ys = (d * u + e * vs + f) / ws
+                xs = (a * u + b * vs + c) / ws if ys > 0 else nan
+            out.append((
+                x, y, r00, r01, r11,
+                xs, ys, jxu * jxu * cu + jxv * jxv * rs2, jxu * jyu * cu + jxv * jyv * rs2, jyu * jyu * cu + jyv * jyv * rs2,
+                1.0,
+            ))  # fmt: skip
+        return np.array(out).T, ok
 
     # -- Kalman filter -------------------------------------------------------------------------
     def _predict(self, t: float) -> None:
-        if self._time is None or not len(self._x):
+        if self._time is None or not len(self._uid):
             self._time = t if self._time is None else max(self._time, t)
             return
         dt = t - self._time
         if dt <= 0:
             return
         self._time = t
-        f = self._f
-        f[0, 2] = f[1, 3] = dt
-        self._x = self._x @ f.T
-        q = self._q_unit
-        a, b, c = self._q * dt**3 / 3.0, self._q * dt**2 / 2.0, self._q * dt
-        q[0, 0] = q[1, 1] = a
-        q[0, 2] = q[2, 0] = q[1, 3] = q[3, 1] = b
-        q[2, 2] = q[3, 3] = c
-        p = f @ self._p @ f.T
+        x, p = self._x, self._p
+        x[:2] += dt * x[2:]  # F x, F = [[I, dt I], [0, I]]
+        p[:2] += dt * p[2:]  # F P
+        p[:, :2] += dt * p[:, 2:]  # (F P) F^T
+        if dt != self._q_dt:  # the process noise of a step of dt (the same every frame at a fixed rate)
+            a, b, c = self._q * dt**3 / 3.0, self._q * dt**2 / 2.0, self._q * dt
+            self._q_step = np.array([[a, 0, b, 0], [0, a, 0, b], [b, 0, c, 0], [0, b, 0, c]])[:, :, None]
+            self._q_dt = dt
         if self.matrix is None:  # pixels: the model's metres scaled per track
-            p += (self._scale**2)[:, None, None] * q
+            p += self._scale**2 * self._q_step
         else:
-            p += q
-        self._p = p
+            p += self._q_step
 
-    def _cost(self, z, r00, r01, r11, ok, labels) -> np.ndarray:
+    def _cost(self, measured: np.ndarray, labels) -> tuple[np.ndarray, np.ndarray]:
         """(T, N) cost of each track-detection pair against leaving both unpaired: the squared
         Mahalanobis distance plus ln(det S / det R) (how much the track's own uncertainty
         widens the detection's: a coasting track pays for its spread, the same everywhere
         along the track because both determinants scale alike with distance), less the gate;
-        0 for pairs the gate or the labels exclude. Only negative pairs are worth making, so
-        the optimal assignment never pairs a track with a poor detection just to pair more."""
-        p = self._p
-        s00 = p[:, 0, 0][:, None] + r00[None, :]
-        s01 = p[:, 0, 1][:, None] + r01[None, :]
-        s11 = p[:, 1, 1][:, None] + r11[None, :]
+        and which pairs the gate and the labels allow (only negative pairs are worth making, so
+        the optimal assignment never pairs a track with a poor detection just to pair more)."""
+        p, x = self._p, self._x
+        zx, zy, r00, r01, r11 = measured  # (N,) each; NaN position where not usable
+        s00 = p[0, 0][:, None] + r00
+        s01 = p[0, 1][:, None] + r01
+        s11 = p[1, 1][:, None] + r11
         det = s00 * s11 - s01 * s01
-        dx = z[None, :, 0] - self._x[:, 0][:, None]
-        dy = z[None, :, 1] - self._x[:, 1][:, None]
+        dx = zx - x[0][:, None]
+        dy = zy - x[1][:, None]
         d2 = (dx * dx * s11 - 2.0 * dx * dy * s01 + dy * dy * s00) / det
         gate = self.params.gate
-        cost = d2 + np.log(det / (r00 * r11 - r01 * r01)[None, :]) - gate
-        allowed = (d2 <= gate) & ok[None, :] & (det > 0) & (cost < 0)
+        cost = d2 + np.log(det / (r00 * r11 - r01 * r01)) - gate
+        allowed = (d2 <= gate) & (det > 0) & (cost < 0)
         kinds = set(labels.tolist())
         if len(kinds) > 1 or kinds != self._kinds:  # (with one label ever seen, every pair has it)
             allowed &= self._label[:, None] == labels[None, :]
         self._kinds |= kinds
-        return np.where(allowed, cost, 0.0)
+        return allowed, cost
 
-    def _correct(self, rows, z, r00, r01, r11) -> None:
-        x, p = self._x[rows], self._p[rows]
-        s00, s01, s11 = p[:, 0, 0] + r00, p[:, 0, 1] + r01, p[:, 1, 1] + r11
+    def _correct(self, rows, measured: np.ndarray) -> None:
+        """Kalman update of the tracks ``rows`` (a list, or a slice of all) with their
+        measurements (rows x, y, r00, r01, r11; a column each)."""
+        x, p = self._x[:, rows], self._p[:, :, rows]
+        zx, zy, r00, r01, r11 = measured
+        s00, s01, s11 = p[0, 0] + r00, p[0, 1] + r01, p[1, 1] + r11
         det = s00 * s11 - s01 * s01
-        p0, p1 = p[:, :, 0], p[:, :, 1]
-        gain = np.empty((len(rows), 4, 2))
-        gain[:, :, 0] = (p0 * s11[:, None] - p1 * s01[:, None]) / det[:, None]
-        gain[:, :, 1] = (p1 * s00[:, None] - p0 * s01[:, None]) / det[:, None]
-        innovation = z - x[:, :2]
-        x += gain[:, :, 0] * innovation[:, 0:1] + gain[:, :, 1] * innovation[:, 1:2]
-        p -= gain @ p[:, :2, :]
-        self._x[rows], self._p[rows] = x, p
+        p0, p1 = p[:, 0], p[:, 1]
+        gain0 = (p0 * s11 - p1 * s01) / det  # K = P H^T S^-1, its two columns (4, M)
+        gain1 = (p1 * s00 - p0 * s01) / det
+        dz0, dz1 = zx - x[0], zy - x[1]
+        x += gain0 * dz0 + gain1 * dz1
+        p -= gain0[:, None] * p[0] + gain1[:, None] * p[1]  # P -= K H P
+        if not isinstance(rows, slice):
+            self._x[:, rows], self._p[:, :, rows] = x, p
 
     # -- track management ----------------------------------------------------------------------
-    def _age(self, matched: np.ndarray, t: float) -> None:
-        """Count misses; drop tentative tracks missed too often, confirmed ones unseen for
-        longer than ``max_age_s``, and tracks that went behind the camera."""
-        if not len(self._x):
+    def _age(self, matched_rows, t: float) -> None:
+        """Count misses of the tracks not among ``matched_rows``; drop tentative tracks missed
+        too often, confirmed ones unseen for longer than ``max_age_s``, and tracks that went
+        behind the camera."""
+        live = len(self._uid)
+        if not live:
             return
-        if matched.all():  # the common frame: every track seen, nothing to drop
+        if len(matched_rows) == live:  # the common frame: every track seen, nothing to drop
             return
-        self._misses[~matched] += 1
-        tentative = self._public < 0
-        drop = (tentative & (self._misses >= self.params.tentative_misses)) | (
-            ~tentative & (t - self._last_hit > self.params.max_age_s)
-        )
+        matched = set(matched_rows)
+        params, misses, public, last_hit = self.params, self._misses, self._public, self._last_hit
+        drop = []
+        for row in range(live):
+            if row not in matched:
+                misses[row] += 1
+            if public[row] < 0:
+                drop.append(misses[row] >= params.tentative_misses)
+            else:
+                drop.append(t - last_hit[row] > params.max_age_s)
         if self.matrix is not None:
-            drop |= self._x[:, 1] <= 0
-        if drop.any():
-            keep = ~drop
-            self._x, self._p, self._scale = self._x[keep], self._p[keep], self._scale[keep]
-            self._uid, self._public, self._label = self._uid[keep], self._public[keep], self._label[keep]
-            self._hits, self._misses, self._last_hit = self._hits[keep], self._misses[keep], self._last_hit[keep]
+            drop = [d or y <= 0 for d, y in zip(drop, self._x[1].tolist())]
+        if True in drop:
+            keep = [row for row, d in enumerate(drop) if not d]
+            self._x, self._p, self._scale, self._label = self._x[:, keep], self._p[:, :, keep], self._scale[keep], self._label[keep]
+            for name in ("_uid", "_public", "_hits", "_misses", "_last_hit"):
+                column = getattr(self, name)
+                setattr(self, name, [column[row] for row in keep])
 
-    def _start(self, z, r00, r01, r11, scale, labels, t: float) -> np.ndarray:
-        m = len(z)
+    def _start(self, measured: np.ndarray, scale: np.ndarray, labels, t: float) -> list[int]:
+        """Tentative tracks at the measurements (rows x, y, r00, r01, r11; a column each),
+        at rest with the initial speed uncertainty; their uids."""
+        m = measured.shape[1]
         uid = np.arange(self._next_uid, self._next_uid + m, dtype=np.int64)
         self._next_uid += m
-        x = np.zeros((m, 4))
-        x[:, :2] = z
-        p = np.zeros((m, 4, 4))
-        p[:, 0, 0], p[:, 0, 1], p[:, 1, 0], p[:, 1, 1] = r00, r01, r01, r11
+        x = np.zeros((4, m))
+        x[:2] = measured[:2]
+        p = np.zeros((4, 4, m))
+        p[0, 0], p[0, 1], p[1, 0], p[1, 1] = measured[2], measured[3], measured[3], measured[4]
         sx, sy = self.params.initial_speed_mps
-        p[:, 2, 2] = (sx * scale) ** 2
-        p[:, 3, 3] = (sy * scale) ** 2
-        self._x, self._p = np.concatenate([self._x, x]), np.concatenate([self._p, p])
+        p[2, 2] = (sx * scale) ** 2
+        p[3, 3] = (sy * scale) ** 2
+        self._x, self._p = np.concatenate([self._x, x], axis=1), np.concatenate([self._p, p], axis=2)
         self._scale = np.concatenate([self._scale, scale])
-        self._uid = np.concatenate([self._uid, uid])
-        self._public = np.concatenate([self._public, np.full(m, -1, dtype=np.int64)])
-        self._hits = np.concatenate([self._hits, np.ones(m, dtype=np.int64)])
-        self._misses = np.concatenate([self._misses, np.zeros(m, dtype=np.int64)])
-        self._last_hit = np.concatenate([self._last_hit, np.full(m, t)])
+        uid = uid.tolist()
+        self._uid += uid
+        self._public += [-1] * m
+        self._hits += [1] * m
+        self._misses += [0] * m
+        self._last_hit += [t] * m
         self._label = np.concatenate([self._label, np.asarray(labels, dtype=object)])
-        self._labels.update(zip(uid.tolist(), (str(lb) for lb in labels)))
+        self._labels.update(zip(uid, (str(lb) for lb in labels)))
         if self._time is None:
             self._time = t
         return uid
 
-    def _confirm(self, rows: np.ndarray) -> None:
+    def _confirm(self, rows) -> None:
         """Give the tentative tracks among ``rows`` with enough hits their ids."""
-        due = rows[(self._public[rows] < 0) & (self._hits[rows] >= self.params.confirm_hits)]
-        for row in due.tolist():
-            self._public[row] = self._next_id
-            self._confirmed[int(self._uid[row])] = self._next_id
-            self._next_id += 1
+        public, hits, needed = self._public, self._hits, self.params.confirm_hits
+        for row in rows:
+            if public[row] < 0 and hits[row] >= needed:
+                public[row] = self._next_id
+                self._confirmed[self._uid[row]] = self._next_id
+                self._next_id += 1
 
-    def _record(self, result: FrameResult, rows: np.ndarray, uid: np.ndarray) -> None:
-        """Keep each hit as a few numbers, for the smoothing at the end."""
+    def _record(self, result: FrameResult, uid_of: list[int], count: int) -> None:
+        """Keep each hit (a detection that joined or started a track: ``count`` of them) as a
+        few numbers, for the smoothing at the end."""
+        if not count:
+            return
+        everyone = count == len(uid_of)  # the common frame: no selection
+        rows = None if everyone else [j for j, u in enumerate(uid_of) if u >= 0]
         buf = self._buffer
         if buf is None:
             buf = self._buffer = ColumnBuffer(
                 uid=np.int32, frame=np.int32, timestamp_ns=np.int64, detection=np.int32, on_track=np.int8,
                 distance=(np.float64, len(self._estimators)),
             )  # fmt: skip
-        at = buf.extend(len(rows))
+        at = buf.extend(count)
         cols = buf.data
-        cols["uid"][at] = uid
+        cols["uid"][at] = uid_of if everyone else [uid_of[j] for j in rows]
         cols["frame"][at] = result.frame.index
         cols["timestamp_ns"][at] = result.frame.timestamp_ns
-        cols["detection"][at] = rows
-        cols["on_track"][at] = -1 if result.on_track is None else result.on_track[rows]
+        cols["detection"][at] = range(count) if everyone else rows
+        on_track = result.on_track
+        cols["on_track"][at] = -1 if on_track is None else (on_track if everyone else on_track[rows])
         distance = cols["distance"]
         estimates = result.estimates
         for j, name in enumerate(self._estimators):
-            distance[at, j] = estimates[name].metres[rows]
+            metres = estimates[name].metres
+            distance[at, j] = metres if everyone else metres[rows]
