@@ -54,7 +54,10 @@ class RidgeFinderParams(RailFinderParams):
         "(reported as extrapolated rows; the on-track test uses them, measurements do not)",
     )
     extrapolate_to_gauge_px: float = Field(
-        1.0, gt=0, description="the extrapolated track goes on up to where its rails are this close together, pixels"
+        3.0,
+        gt=0,
+        description="the extrapolated track goes on up to where its rails are this close together, pixels "
+        "(3 px: 2 km at f 4200 px)",
     )
 
 
@@ -77,47 +80,13 @@ def rails_with_extrapolation(
     left, right = np.stack([ul, v], axis=1), np.stack([ur, v], axis=1)
     found_top = float(v[0])
     if params.extrapolate:
-        top_u = (float(ul[0]), float(ur[0]))
         model = fit_far_model(v, ul, ur, gauge_m, ground)
         beyond = None
         if model is not None:
-            beyond = extrapolate(model, found_top, top_u, params.extrapolate_to_gauge_px)
-        if beyond is not None and ground is not None and model.ground is ground:
-            # The calibration's plane is the marks' (a level straight track where they were
-            # taken): beyond a curve or a grade it is not the track's. Believed only as far
-            # as the plane the found rails span themselves agrees with it.
-            own = fit_far_model(v, ul, ur, gauge_m, None)
-            mine = extrapolate(own, found_top, top_u, params.extrapolate_to_gauge_px) if own is not None else None
-            beyond = _while_agreeing(beyond, mine)
+            beyond = extrapolate(model, found_top, (float(ul[0]), float(ur[0])), params.extrapolate_to_gauge_px)
         if beyond is not None:
             left, right = np.vstack([beyond[0][:-1], left]), np.vstack([beyond[1][:-1], right])
     return Rails(left, right, gauge_m=gauge_m, clearance_m=params.clearance_m, found_top_row=found_top)
-
-
-AGREE_GAUGES = 0.2  # two extrapolations agree within this share of the gauge at the row ...
-AGREE_PX = 0.75  # ... or this many pixels, whichever is more
-
-
-def _while_agreeing(
-    beyond: tuple[np.ndarray, np.ndarray], other: tuple[np.ndarray, np.ndarray] | None
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """The extrapolated polylines ``beyond`` (ascending rows, the found top last) cut to the
-    rows, from the found top up, where ``other`` (another model's) has both rails within
-    AGREE_GAUGES gauges (or AGREE_PX) of them. None when fewer than two rows are left."""
-    if other is None:
-        return None
-    v = beyond[0][:, 1]
-    ol = np.interp(v, other[0][:, 1], other[0][:, 0], left=np.nan)
-    orr = np.interp(v, other[1][:, 1], other[1][:, 0], left=np.nan)
-    gauge = beyond[1][:, 0] - beyond[0][:, 0]
-    tol = np.maximum(AGREE_GAUGES * gauge, AGREE_PX)
-    with np.errstate(invalid="ignore"):
-        ok = (np.abs(ol - beyond[0][:, 0]) <= tol) & (np.abs(orr - beyond[1][:, 0]) <= tol)
-    bad = np.flatnonzero(~ok[::-1])  # from the found top up
-    n = int(bad[0]) if bad.size else len(v)
-    if n < 2:
-        return None
-    return beyond[0][len(v) - n :], beyond[1][len(v) - n :]
 
 
 def ground_reach(gauge_px: np.ndarray) -> np.ndarray:

@@ -32,7 +32,7 @@ from fuzzyh_batch.errors import CalibrationError
 from fuzzyh_batch.rails.fit import robust_line
 
 MIN_FIT_ROWS = 10  # rows of found rails a model needs
-MAX_SLOPE = 4.0  # |du/dv| of a model rail beyond which the track is not extrapolated (as region-growing follows)
+MAX_SLOPE = 30.0  # |du/dv| of a model rail beyond which the track is not extrapolated
 CENTRE_DEGREE = 2
 WIDTH_DEGREE = 1
 
@@ -194,7 +194,13 @@ class TrackModel:
         return out[0], out[1]
 
 
-FAR_PART = 3.0  # the far part of found rails: where the gauge is at most this times its top value
+# How far beyond the farthest fitted distance the track is extrapolated: a camera 2-3 m high
+# sees the track found to 200-300 m on a curve, and people stand on it at 1 km.
+EXTRAPOLATE_REACH = 8.0
+# The part of the found rails the model is fitted to: where the gauge is at most this times its
+# top value (on approach-hilly, 10 rather than 3 puts people beyond 600 m on the track in 98 %
+# of frames rather than 93 %: the longer lever pins the curve's bend down).
+FAR_PART = 10.0
 WIDTH_RANGE = (0.7, 1.4)  # a plane whose fitted width strays beyond this (x gauge) is not the rails' plane
 
 
@@ -202,8 +208,15 @@ def fit_far_model(
     v: np.ndarray, ul: np.ndarray, ur: np.ndarray, gauge_m: float, ground: GroundMap | None = None
 ) -> TrackModel | None:
     """The track model fitted to the far part of found rails: rows v (ascending), u of each
-    rail there (NaN where that rail was not found). On the calibration's plane (``ground``)
-    where the rails lie on it, else on the plane they span there themselves."""
+    rail there (NaN where that rail was not found). On the plane the rails span themselves
+    (its gauge line fitted on every row where both are found: the near rows pin the
+    horizon down), else on the calibration's plane (``ground``) where the rails lie on it.
+
+    The rails' own plane comes first: on a moving train the camera pitches against its
+    calibration and the track climbs or turns away from where the marks were taken, and
+    a horizon a fraction of a pixel off is many metres of distance far away (on a frame of
+    ``approach-hilly`` found to 300 m, the calibration's plane put the extrapolated track
+    13 px off at 600 m and 50 px at 1200 m, the rails' own within 2 px)."""
     both = np.isfinite(ul) & np.isfinite(ur) & (ur > ul)
     if both.sum() < MIN_FIT_ROWS:
         return None
@@ -215,17 +228,17 @@ def fit_far_model(
         far[np.flatnonzero(both)[: 2 * MIN_FIT_ROWS]] = True
         far[: np.flatnonzero(far)[-1]] = True
     fv, fl, fr, fg = v[far], ul[far], ur[far], gauge[far]
-    if ground is not None:
+    own = GroundMap.from_rails(v[both], ul[both], ur[both], gauge_m)
+    model = TrackModel.fit(own, fv, fl, fr, fg, gauge_m) if own is not None else None
+    if model is None and ground is not None:
         model = TrackModel.fit(ground, fv, fl, fr, fg, gauge_m)
-        if model is not None and WIDTH_RANGE[0] <= np.polyval(model.width, 1.0) / gauge_m <= WIDTH_RANGE[1]:
-            return model
-    fb = np.isfinite(fl) & np.isfinite(fr)
-    own = GroundMap.from_rails(fv[fb], fl[fb], fr[fb], gauge_m)
-    return TrackModel.fit(own, fv, fl, fr, fg, gauge_m) if own is not None else None
+        if model is not None and not WIDTH_RANGE[0] <= np.polyval(model.width, 1.0) / gauge_m <= WIDTH_RANGE[1]:
+            return None
+    return model
 
 
 def extrapolate(
-    model: TrackModel, v_top: float, u_top: tuple[float, float], to_gauge_px: float, reach: float = 3.0, step: float = 0.5
+    model: TrackModel, v_top: float, u_top: tuple[float, float], to_gauge_px: float, reach: float = EXTRAPOLATE_REACH, step: float = 0.5
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Polylines (K, 2) of both rails above row ``v_top`` (the found top, where the rails are
     at ``u_top``): the model's rails, shifted to meet the found ones there, on rows ``step``
@@ -239,8 +252,8 @@ def extrapolate(
     ml, mr = ml + (u_top[0] - ml[0]), mr + (u_top[1] - mr[0])
     ok = np.isfinite(ml) & np.isfinite(mr) & (mr - ml >= to_gauge_px)
     if len(rows) > 1:
-        # Where a curve turns the rails flatter than MAX_SLOPE px per row, a small error in
-        # the model's distance is a large one across the row: no farther.
+        # Where a curve turns the rails flatter than MAX_SLOPE px per row, a fraction of a
+        # row (a foot point's precision) spans the whole track and then some: no farther.
         with np.errstate(invalid="ignore"):
             flat = (np.abs(np.gradient(ml, step)) > MAX_SLOPE) | (np.abs(np.gradient(mr, step)) > MAX_SLOPE)
         ok &= ~flat

@@ -79,6 +79,13 @@ class _Measured:
     measured: np.ndarray  # rows searched (near the camera only every few rows are)
     fitted: bool = False  # ``fit`` and ``found`` are the robust fit of these very hits
 
+    def from_row(self, v_top: int) -> "_Measured":
+        """The rows from ``v_top`` down."""
+        i = max(int(v_top - self.v[0]), 0)
+        return _Measured(
+            self.v[i:], self.u_hit[i:], self.found[i:], self.fit[i:], self.strength[i:], self.measured[i:], self.fitted
+        )
+
     def curve(self, top: int, bottom: int, reach: int = 3) -> RailCurve | None:
         """The fit from row index ``top`` to ``bottom``; across gaps in the hits (farther
         than ``reach`` rows from any hit) a straight line between the fit on either side:
@@ -251,7 +258,7 @@ class RailTracker:
             left = RailCurve.from_polyline(self.hint.left, 0, h - 1)
             right = RailCurve.from_polyline(self.hint.right, 0, h - 1)
             for sign in signs:
-                got = self._follow(image, left, right, sign, 2.0 * self.p.max_shift_px)
+                got = self._follow(image, left, right, sign, 2.0 * self.p.max_shift_px, grow=False)
                 if got is not None:
                     # Where the track leaves the hint (a curve the marks do not follow, a
                     # grade), its band loses the rails: grown on from where they were found.
@@ -425,15 +432,20 @@ class RailTracker:
         self, image, left: _Measured, right: _Measured, sign: float, start_within: int | None = None
     ) -> tuple[_Measured, _Measured]:
         """Extend both rails upwards from the top of the searched rows, chunk by chunk, while
-        each keeps finding its ridge. With ``start_within``, only a rail whose hits reach
-        that close to the searched top starts growing (following: the rail did not end
-        where it ended in the last frame)."""
+        each keeps finding its ridge. With ``start_within`` (following), a rail whose hits
+        end farther than that below the searched top grows from its top hit. The rails grow
+        in step: one more than a chunk ahead waits for the other, whose curve gives the gauge."""
         rails = [left, right]
         active = [True, True]
         chunk = 0  # rows grown per pass; the curves use the top max(16, 3 * chunk) hits
         if start_within is not None:
-            tops = [self._hit_top(r) for r in rails]
-            active = [t is not None and t - r.v[0] <= start_within for t, r in zip(tops, rails)]
+            # A rail whose hits end below the searched rows was searched there along the
+            # last frame's rails continued straight (a curve turns away from them): it grows
+            # on from its own top hits instead.
+            for k, r in enumerate(rails):
+                top = self._hit_top(r)
+                if top is not None and top - r.v[0] > start_within:
+                    rails[k] = r.from_row(int(top) - 1)
         for _ in range(200):  # bounded: each pass moves up at least 2 rows
             if not any(active):
                 break
@@ -456,11 +468,14 @@ class RailTracker:
             if gauge_top < self.p.min_gauge_px:
                 break
             chunk = int(np.clip(round(0.3 * gauge_top), 2, 16))
+            searched = [int(r.v[0]) for r in rails]
             for k, r in enumerate(rails):
                 if not active[k]:
                     continue
                 searched_top = int(r.v[0])
                 hit_top = int(tops[k])
+                if active[1 - k] and searched_top < searched[1 - k] - chunk:
+                    continue  # the other rail, behind, first: its curve up here would be a guess
                 if searched_top <= 0 or hit_top - searched_top > self._max_gap(np.array([gauge_top]))[0]:
                     active[k] = False
                     continue

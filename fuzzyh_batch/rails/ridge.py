@@ -198,7 +198,7 @@ def search_band(
     window = (np.abs(k[None, :] - half) <= search[:, None]) & inside
     # The strongest rail-like ridge of each row's window (beside a warm person the
     # strongest ridge is the person's flank, the rail a weaker one next to it).
-    ground = _ground_level(smooth, half, ground_px)
+    ground = _ground_level(smooth, half, None if ground_px is None else np.asarray(ground_px, dtype=np.float64) / stretch)
     masked = np.where(window & _rail_like(smooth, scales, sign, level_noise, ground), response, -np.inf)
     best = masked.argmax(axis=1)
     rows = np.arange(n)

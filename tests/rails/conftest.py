@@ -48,6 +48,11 @@ class Scene:
         """The image row of the track at a distance (flat ground)."""
         return V_HORIZON + FOCAL * CAM_HEIGHT / distance_m
 
+    @staticmethod
+    def distance_at(v):
+        """The distance of the track at image rows v (flat ground)."""
+        return FOCAL * CAM_HEIGHT / (np.asarray(v, dtype=np.float64) - V_HORIZON)
+
     def truth(self) -> Rails:
         v_top = V_HORIZON + FOCAL * CAM_HEIGHT / self.max_distance_m
         v = np.linspace(np.ceil(v_top), H - 1, 200)

@@ -68,15 +68,26 @@ def test_finders_extrapolate_beyond_the_found_rails(scene_factory):
         assert not spec.build(spec.params(extrapolate=False)).find(scene.frame()).extrapolated
 
 
-def test_no_extrapolation_where_a_curve_turns_the_track_flat(scene_factory):
-    """On a sharp curve the model rails turn flat far away, where a small error in distance
-    is a large one across the row: the extrapolation stops before they run flatter than
-    4 px per row."""
+def test_the_extrapolation_follows_a_curve_until_it_turns_flat(scene_factory):
+    """On a curve seen from low down the far track turns flat in the image. The model (a
+    parabola on the rails' own plane) follows it there, within a gauge out to 2.5 times as
+    far as the rails were found; it stops before the rails run flatter than 30 px per row,
+    where a fraction of a row spans the whole track."""
     from fuzzyh_batch.plugins import get_registry
 
     spec = get_registry().get("rails", "region-growing")
-    rails = spec.build(spec.params()).find(scene_factory(curvature=1 / 8000).frame())
+    scene = scene_factory(curvature=1 / 8000)
+    rails = spec.build(spec.params()).find(scene.frame())
     beyond = rails.extrapolated_part()
-    assert beyond is not None  # it does extrapolate, a little
+    assert beyond is not None
     for poly in beyond:
-        assert np.all(np.abs(np.diff(poly[:, 0]) / np.diff(poly[:, 1])) <= 4.0 + 1e-6)
+        assert np.all(np.abs(np.diff(poly[:, 0]) / np.diff(poly[:, 1])) <= 30.0 + 1e-6)
+    truth = scene.truth()
+    v = beyond[0][:, 1]
+    tl, tr = truth.u_at(v)
+    found_y = scene.distance_at(rails.found_top_row)
+    within = scene.distance_at(v) <= 2.5 * found_y
+    flat = np.abs(np.gradient(tl, v)) > 4.0
+    assert (within & flat).sum() >= 10  # the track does turn flatter than 4 px per row there
+    err = np.maximum(np.abs(beyond[0][:, 0] - tl), np.abs(beyond[1][:, 0] - tr))
+    assert np.all(err[within] < (tr - tl)[within])

@@ -90,3 +90,32 @@ def test_hough_on_straight_scenarios(scenario, score):
     frames = SEQUENCE[:6] + SEQUENCE[-8:]
     result = score(finder, Renderer(load_scenario(scenario)), frames)
     assert_meets_goal(result, 0.7)
+
+
+@pytest.mark.e2e
+def test_region_growing_puts_far_people_on_a_curving_climbing_track():
+    """approach-hilly (a 12 km curve and a 1 % climb, seen from 2.4 m up): beyond 300-400 m
+    the track turns flatter than 4 px per row, and people stand on it at 600-1200 m. The
+    found rails follow the inner rail where it turns back on itself, and the track model on
+    the rails' own plane carries them to the people: their true feet are on the track in
+    at least 85 % of the frames (the first 12 s, without a calibration), those 4 m or more
+    beside it in none."""
+    renderer = Renderer(load_scenario("approach-hilly").with_overrides(duration_s=12))
+    finder = region_growing(calibration=None)
+    on = on_hit = beside = beside_hit = 0
+    reach = []
+    for i in range(0, renderer.frame_count, 6):
+        rails = finder.find(renderer.frame(i))
+        assert rails is not None
+        reach.append(renderer.backproject([[float(np.mean(rails.u_at(rails.found_top_row))), rails.found_top_row]], index=i)[0][1])
+        people = [t for t in renderer.truth(i) if t.label == "person" and not t.occluded]
+        foot = np.array([t.foot for t in people])
+        inside = rails.contains(foot[:, 0], foot[:, 1])
+        lateral = np.abs([t.lateral_m for t in people])
+        far_on = (lateral <= renderer.track.gauge_m / 2) & (np.array([t.distance_m for t in people]) > 600)
+        on, on_hit = on + int(far_on.sum()), on_hit + int((far_on & inside).sum())
+        beside, beside_hit = beside + int((lateral >= 4).sum()), beside_hit + int(((lateral >= 4) & inside).sum())
+    assert on >= 50 and beside >= 100
+    assert on_hit >= 0.85 * on, (on_hit, on)  # main before this change: none
+    assert beside_hit == 0, (beside_hit, beside)
+    assert np.median(reach) >= 270.0  # found, not extrapolated (main before: 249 m)

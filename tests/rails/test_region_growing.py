@@ -30,10 +30,12 @@ def test_finds_both_rails_to_sub_pixel(scene, scene_factory, errors_of):
     s = scene_factory(**scene)
     rails = finder().find(s.frame())
     assert rails is not None
-    mean_err, covered, above = errors_of(rails, s.truth())
+    mean_err, covered, _ = errors_of(rails, s.truth())
     assert mean_err < 0.25
     assert covered > 0.75  # the faint far rails (sub-pixel, 0.07 m) are not all found
-    assert above <= 0.5
+    # Nothing found beyond the rails' end (the extrapolated track, which cannot see where
+    # they end, may go on a row or two: it stops where its gauge is 3 px, here 2.9 km).
+    assert errors_of(rails.found(), s.truth())[2] <= 0.5
     assert rails.clearance_m == 0.8 and rails.gauge_m == 1.435
 
 
