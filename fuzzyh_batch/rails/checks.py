@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fuzzyh_batch.rails.curve import RailCurve
-from fuzzyh_batch.rails.fit import robust_smooth
+from fuzzyh_batch.rails.fit import median, robust_smooth
 
 
 def reaches_towards_vanishing_point(left: RailCurve, right: RailCurve, fraction: float = 0.25) -> bool:
@@ -33,9 +33,9 @@ def obstacle_above(image: np.ndarray, rail: RailCurve, rows: int = 8, half_width
     if top - rows < 0 or not (half_width + 6 <= u < w - half_width - 6) or len(rail.u) < rows:
         return False
     below = image[top : top + rows, u - half_width - 6 : u + half_width + 7]
-    ground = float(np.median(below))
+    ground = float(median(below))
     on_rail = image[np.arange(top, top + rows), np.rint(rail.u[:rows]).astype(np.int64)]
-    contrast = max(float(np.median(np.abs(on_rail - ground))), float(np.std(below)))
+    contrast = max(float(median(np.abs(on_rail - ground))), float(np.std(below)))
     above = image[top - rows : top, u - half_width : u + half_width + 1]
     return float(np.max(np.abs(above - ground))) > 3.0 * contrast
 

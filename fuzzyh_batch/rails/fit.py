@@ -82,7 +82,7 @@ def robust_smooth(
         ok = inliers & np.isfinite(resid)
         if ok.sum() < 3:
             break
-        sigma = 1.4826 * np.median(resid[ok])
+        sigma = 1.4826 * median(resid[ok])
         limit = np.maximum(reject_px, 3.0 * sigma)
         new = found & np.isfinite(resid) & (resid <= limit)
         if np.array_equal(new, inliers):
@@ -135,6 +135,22 @@ def trim_sparse_top(
     return int(top + good[0]) if good.size else n
 
 
+def median(values) -> np.floating:
+    """np.median of a float array (flattened), the same number, without its overhead (a
+    frame takes some forty medians of a few dozen values, where the overhead is most of the
+    cost): the middle value, or the mean of the two, of a partition; NaN when any is NaN or
+    there are none."""
+    a = np.asarray(values).ravel()
+    n = a.size
+    if n == 0:
+        return np.float64(np.nan)
+    k = n // 2
+    part = np.partition(a, (k - 1, k, n - 1) if n % 2 == 0 else (k, n - 1))
+    if np.isnan(part[-1]):
+        return part[-1]
+    return part[k] if n % 2 else (part[k - 1] + part[k]) / 2
+
+
 def robust_line(x: np.ndarray, y: np.ndarray, min_points: int = 4) -> tuple[float, float] | None:
     """Least-squares line y = a + b x after dropping points beyond 3 robust sigmas of a first
     fit; None with too few points."""
@@ -144,7 +160,7 @@ def robust_line(x: np.ndarray, y: np.ndarray, min_points: int = 4) -> tuple[floa
     x, y = x[ok], y[ok]
     a, b = _line(x, y)
     resid = np.abs(y - (a + b * x))
-    keep = resid <= max(3.0 * 1.4826 * np.median(resid), 0.5)
+    keep = resid <= max(3.0 * 1.4826 * median(resid), 0.5)
     if keep.sum() >= min_points and np.ptp(x[keep]) > 0:
         a, b = _line(x[keep], y[keep])
     return a, b
@@ -169,6 +185,6 @@ def sharpen_end(found: np.ndarray, strength: np.ndarray, top: int, blur_rows: in
     plateau = strength[lo : lo + plateau_rows][found[lo : lo + plateau_rows]]
     if plateau.size < 3:
         return top
-    half = 0.5 * float(np.median(plateau))
+    half = 0.5 * float(median(plateau))
     strong = np.flatnonzero(found[top:lo] & (strength[top:lo] >= half))
     return int(top + strong[0]) if strong.size else min(lo, n)

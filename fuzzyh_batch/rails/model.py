@@ -29,7 +29,7 @@ import numpy as np
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.calibration.homography import fit_least_squares
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.rails.fit import robust_line
+from fuzzyh_batch.rails.fit import median, robust_line
 
 MIN_FIT_ROWS = 10  # rows of found rails a model needs
 MAX_SLOPE = 30.0  # |du/dv| of a model rail beyond which the track is not extrapolated
@@ -70,7 +70,7 @@ class GroundMap:
             return None
         a, b = line
         centre = robust_line(g, uc, min_points=MIN_FIT_ROWS)
-        u0 = centre[0] if centre is not None else float(np.median(uc))
+        u0 = centre[0] if centre is not None else float(median(uc))
         # (x, y, 1) ~ (G (u - u0), G, a + b v)
         to_plane = np.array([[gauge_m, 0.0, -gauge_m * u0], [0.0, 0.0, gauge_m], [0.0, b, a]])
         return cls(np.linalg.inv(to_plane))
@@ -147,7 +147,7 @@ class TrackModel:
             wts = px_per_m[keep]
             coef, *_ = np.linalg.lstsq(design[keep] * wts[:, None], x[keep] * wts, rcond=None)
             resid = np.abs(design @ coef - x) * px_per_m  # pixels
-            limit = max(reject_px, 3.0 * 1.4826 * float(np.median(resid[keep])))
+            limit = max(reject_px, 3.0 * 1.4826 * float(median(resid[keep])))
             new = resid <= limit
             if np.array_equal(new, keep):
                 break

@@ -33,7 +33,7 @@ from fuzzyh_batch.rails.checks import (
 )
 from fuzzyh_batch.rails.common import RidgeFinderParams, ground_reach, rails_with_extrapolation, sign_options
 from fuzzyh_batch.rails.curve import RailCurve
-from fuzzyh_batch.rails.fit import extent_from_bottom, robust_line, robust_smooth, sharpen_end, trim_sparse_top
+from fuzzyh_batch.rails.fit import extent_from_bottom, median, robust_line, robust_smooth, sharpen_end, trim_sparse_top
 from fuzzyh_batch.rails.marks_rails import check_image_size, load_rail_marks, rails_from_marks
 from fuzzyh_batch.rails.model import GroundMap
 from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, RidgeHits, search_band, working_image
@@ -414,7 +414,7 @@ class RailTracker:
         ok = near & hits.found
         if ok.sum() < 0.3 * max(near.sum(), 1):
             return False
-        return abs(float(np.median(hits.u[ok] - u_pred[ok]))) < 0.75
+        return abs(float(median(hits.u[ok] - u_pred[ok]))) < 0.75
 
     def _shift(self, image, v, u_pred, gauge, rows, sign, max_shift) -> np.ndarray:
         """The prediction's error on every row, as a line in v fitted to the near rows' hits."""
@@ -511,7 +511,7 @@ class RailTracker:
             return None
         if idx.size >= 12 and np.ptp(vv) >= 12:
             resid = np.abs(uu - (line[0] + line[1] * vv))
-            keep = resid <= max(3.0 * 1.4826 * np.median(resid), 1.0)
+            keep = resid <= max(3.0 * 1.4826 * median(resid), 1.0)
             if keep.sum() >= 10:
                 return np.polyfit(vv[keep] - vv[0], uu[keep], 2) @ _shift_matrix(vv[0])
         return np.array([0.0, line[1], line[0]])
@@ -585,7 +585,7 @@ class RailTracker:
                 return None
             # Faint at its end (night, fog), a rail's last rows are measured less surely.
             end = strength[top : top + 12][m.found[top : top + 12]]
-            faint = end.size == 0 or float(np.median(end)) < 2.0 * self.p.threshold_sigma
+            faint = end.size == 0 or float(median(end)) < 2.0 * self.p.threshold_sigma
             curve.end_margin = END_MARGIN_ROWS * (2 if faint else 1)
             out.append(curve)
             strong.append(m.found & (strength >= 2.0 * self.p.threshold_sigma))

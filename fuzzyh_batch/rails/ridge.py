@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from fuzzyh_batch.rails.fit import median
 from fuzzyh_batch.types import Frame
 
 # Scales (Gaussian sigma, pixels) of the across-rail second-derivative filter. Each row uses
@@ -84,8 +85,8 @@ def robust_sigma(values: np.ndarray, max_samples: int = 1500) -> float:
     values = values.ravel()
     if values.size > max_samples:
         values = values[:: values.size // max_samples + 1]
-    med = np.median(values)
-    s = float(np.median(np.abs(values - med))) * MAD_TO_SIGMA
+    med = median(values)
+    s = float(median(np.abs(values - med))) * MAD_TO_SIGMA
     return s if s > 1e-9 else 1e-9
 
 
@@ -228,7 +229,8 @@ def _ground_level(smooth: np.ndarray, half: int, ground_px: np.ndarray | None) -
     outside = k > np.broadcast_to(reach, (len(smooth),))[:, None]
     left = np.arange(2 * half + 1)[None, :] < half
     padded = np.where(outside, np.where(left, -np.inf, np.inf), smooth)
-    return np.median(padded, axis=1)
+    middle = half  # the band is 2 half + 1 wide: the median is the middle value (np.median's, cheaper)
+    return np.partition(padded, middle, axis=1)[:, middle]
 
 
 def _rail_like(
