@@ -432,24 +432,21 @@ class RailTracker:
         self, image, left: _Measured, right: _Measured, sign: float, start_within: int | None = None
     ) -> tuple[_Measured, _Measured]:
         """Extend both rails upwards from the top of the searched rows, chunk by chunk, while
-        each keeps finding its ridge. With ``start_within`` (following), a rail grows when its
-        hits reach that close to the searched top, or from its top hit when they end that far
-        short of the other rail's. The rails grow
+        each keeps finding its ridge. With ``start_within`` (following), a rail whose hits
+        end farther than that below the searched top grows from its top hit. The rails grow
         in step: one more than a chunk ahead waits for the other, whose curve gives the gauge."""
         rails = [left, right]
         active = [True, True]
         chunk = 0  # rows grown per pass; the curves use the top max(16, 3 * chunk) hits
         if start_within is not None:
-            tops = [self._hit_top(r) for r in rails]
-            active = [t is not None and t - r.v[0] <= start_within for t, r in zip(tops, rails)]
-            # A rail whose hits end well short of the other's was searched beyond them along
-            # the last frame's rails continued straight, which a curve (its inner rail turning
-            # back) leaves: it grows on from its own top hits. (Both ending short is the end
-            # of the view or a person on the track: not grown, growing is the costly part.)
+            # A rail whose hits end below the searched rows was searched there along the
+            # last frame's rails continued straight (a curve turns away from them): it grows
+            # on from its own top hits instead. (Growing only the rail that ends short of the
+            # other, cheaper, left the curved scenario's worst row 1.1 px off.)
             for k, r in enumerate(rails):
-                if not active[k] and tops[k] is not None and tops[1 - k] is not None and tops[k] - tops[1 - k] > start_within:
-                    rails[k] = r.from_row(int(tops[k]) - 1)
-                    active[k] = True
+                top = self._hit_top(r)
+                if top is not None and top - r.v[0] > start_within:
+                    rails[k] = r.from_row(int(top) - 1)
         for _ in range(200):  # bounded: each pass moves up at least 2 rows
             if not any(active):
                 break
