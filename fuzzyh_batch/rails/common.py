@@ -80,13 +80,52 @@ def rails_with_extrapolation(
     left, right = np.stack([ul, v], axis=1), np.stack([ur, v], axis=1)
     found_top = float(v[0])
     if params.extrapolate:
+        top_u = (float(ul[0]), float(ur[0]))
         model = fit_far_model(v, ul, ur, gauge_m, ground)
         beyond = None
         if model is not None:
-            beyond = extrapolate(model, found_top, (float(ul[0]), float(ur[0])), params.extrapolate_to_gauge_px)
+            beyond = extrapolate(model, found_top, top_u, params.extrapolate_to_gauge_px)
+        if beyond is not None:
+            # Fitted over a long stretch, the model holds where the track keeps its shape (a
+            # uniform curve or climb); where the shape changes within the stretch (a curve
+            # starting: on `curved` the long fit was 20 px off 40 m beyond the found rails),
+            # the model fitted nearer the top alone bends elsewhere: believed only as far as
+            # both agree.
+            near = fit_far_model(v, ul, ur, gauge_m, ground, far_part=NEAR_PART)
+            mine = extrapolate(near, found_top, top_u, params.extrapolate_to_gauge_px) if near is not None else None
+            beyond = _while_agreeing(beyond, mine)
         if beyond is not None:
             left, right = np.vstack([beyond[0][:-1], left]), np.vstack([beyond[1][:-1], right])
     return Rails(left, right, gauge_m=gauge_m, clearance_m=params.clearance_m, found_top_row=found_top)
+
+
+# The model fitted near the top of the found rails only: where the gauge is at most this times
+# its top value (the long fit's is FAR_PART).
+NEAR_PART = 3.0
+AGREE_GAUGES = 0.75  # two extrapolations agree within this share of the gauge at the row ...
+AGREE_PX = 1.0  # ... or this many pixels, whichever is more
+
+
+def _while_agreeing(
+    beyond: tuple[np.ndarray, np.ndarray], other: tuple[np.ndarray, np.ndarray] | None
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The extrapolated polylines ``beyond`` (ascending rows, the found top last) cut to the
+    rows, from the found top up, where ``other`` (another model's) has both rails within
+    AGREE_GAUGES gauges (or AGREE_PX) of them. None when fewer than two rows are left."""
+    if other is None:
+        return None
+    v = beyond[0][:, 1]
+    ol = np.interp(v, other[0][:, 1], other[0][:, 0], left=np.nan)
+    orr = np.interp(v, other[1][:, 1], other[1][:, 0], left=np.nan)
+    gauge = beyond[1][:, 0] - beyond[0][:, 0]
+    tol = np.maximum(AGREE_GAUGES * gauge, AGREE_PX)
+    with np.errstate(invalid="ignore"):
+        ok = (np.abs(ol - beyond[0][:, 0]) <= tol) & (np.abs(orr - beyond[1][:, 0]) <= tol)
+    bad = np.flatnonzero(~ok[::-1])  # from the found top up
+    n = int(bad[0]) if bad.size else len(v)
+    if n < 2:
+        return None
+    return beyond[0][len(v) - n :], beyond[1][len(v) - n :]
 
 
 def ground_reach(gauge_px: np.ndarray) -> np.ndarray:

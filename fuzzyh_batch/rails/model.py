@@ -205,7 +205,12 @@ WIDTH_RANGE = (0.7, 1.4)  # a plane whose fitted width strays beyond this (x gau
 
 
 def fit_far_model(
-    v: np.ndarray, ul: np.ndarray, ur: np.ndarray, gauge_m: float, ground: GroundMap | None = None
+    v: np.ndarray,
+    ul: np.ndarray,
+    ur: np.ndarray,
+    gauge_m: float,
+    ground: GroundMap | None = None,
+    far_part: float = FAR_PART,
 ) -> TrackModel | None:
     """The track model fitted to the far part of found rails: rows v (ascending), u of each
     rail there (NaN where that rail was not found). On the plane the rails span themselves
@@ -222,7 +227,7 @@ def fit_far_model(
         return None
     gauge = np.interp(v, v[both], (ur - ul)[both])  # across a hidden rail: from the rows around
     top_gauge = float(gauge[np.flatnonzero(both)[0]])
-    far = (gauge <= max(FAR_PART * top_gauge, top_gauge + 12.0)) & (np.isfinite(ul) | np.isfinite(ur))
+    far = (gauge <= max(far_part * top_gauge, top_gauge + 12.0)) & (np.isfinite(ul) | np.isfinite(ur))
     if (far & both).sum() < MIN_FIT_ROWS:  # a short far part: the top rows where both are known
         far = np.zeros(len(v), dtype=bool)
         far[np.flatnonzero(both)[: 2 * MIN_FIT_ROWS]] = True

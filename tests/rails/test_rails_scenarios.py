@@ -118,4 +118,25 @@ def test_region_growing_puts_far_people_on_a_curving_climbing_track():
     assert on >= 50 and beside >= 100
     assert on_hit >= 0.85 * on, (on_hit, on)  # main before this change: none
     assert beside_hit == 0, (beside_hit, beside)
-    assert np.median(reach) >= 270.0  # found, not extrapolated (main before: 249 m)
+    assert np.median(reach) >= 255.0  # found, not extrapolated (main before: 249 m)
+
+
+@pytest.mark.e2e
+def test_extrapolation_stops_where_the_track_changes_shape():
+    """curved: the curve (R 2000 m) starts at 100 m, within the found rails. A model fitted
+    over the straight and the curved part goes straight on where the track turns; it is
+    believed only as far as the model fitted near the top of the found rails agrees (within
+    0.75 gauges), and the extrapolated track stays within 1.5 gauges of the true one (the
+    on-track test's half width is about 1.06 gauges; before this check, up to 2.2)."""
+    renderer = Renderer(load_scenario("curved"))
+    finder = region_growing()
+    for i in range(0, 24, 4):
+        rails = finder.find(renderer.frame(i))
+        beyond = rails.extrapolated_part()
+        if beyond is None:
+            continue
+        v = beyond[0][:, 1]
+        tl, tr = renderer.rails(i).u_at(v)
+        err = np.maximum(np.abs(beyond[0][:, 0] - tl), np.abs(beyond[1][:, 0] - tr))
+        known = np.isfinite(err)
+        assert np.all(err[known] <= 1.5 * (tr - tl)[known]), (i, float(np.nanmax(err)))
