@@ -9,7 +9,7 @@ import numpy as np
 from pydantic import Field
 
 from fuzzyh_batch.params import InputPath, StageParams
-from fuzzyh_batch.rails.model import GroundMap, extrapolate, fit_far_model
+from fuzzyh_batch.rails.model import FAR_PART, GroundMap, extrapolate, fit_far_models
 from fuzzyh_batch.types import Rails
 
 # How the rails look against the ballast, whatever the palette: at night rails are usually
@@ -81,7 +81,7 @@ def rails_with_extrapolation(
     found_top = float(v[0])
     if params.extrapolate:
         top_u = (float(ul[0]), float(ur[0]))
-        model = fit_far_model(v, ul, ur, gauge_m, ground)
+        model, near = fit_far_models(v, ul, ur, gauge_m, ground, (FAR_PART, NEAR_PART))
         beyond = None
         if model is not None:
             beyond = extrapolate(model, found_top, top_u, params.extrapolate_to_gauge_px)
@@ -91,7 +91,6 @@ def rails_with_extrapolation(
             # starting: on `curved` the long fit was 20 px off 40 m beyond the found rails),
             # the model fitted nearer the top alone bends elsewhere: believed only as far as
             # both agree.
-            near = fit_far_model(v, ul, ur, gauge_m, ground, far_part=NEAR_PART)
             mine = extrapolate(near, found_top, top_u, params.extrapolate_to_gauge_px) if near is not None else None
             beyond = _while_agreeing(beyond, mine)
         if beyond is not None:

@@ -204,15 +204,16 @@ FAR_PART = 10.0
 WIDTH_RANGE = (0.7, 1.4)  # a plane whose fitted width strays beyond this (x gauge) is not the rails' plane
 
 
-def fit_far_model(
+def fit_far_models(
     v: np.ndarray,
     ul: np.ndarray,
     ur: np.ndarray,
     gauge_m: float,
-    ground: GroundMap | None = None,
-    far_part: float = FAR_PART,
-) -> TrackModel | None:
-    """The track model fitted to the far part of found rails: rows v (ascending), u of each
+    ground: GroundMap | None,
+    far_parts: tuple[float, ...],
+) -> list[TrackModel | None]:
+    """The track models fitted to the far parts of found rails (where the gauge is at most
+    ``far_parts`` times its top value, or 12 px more), on one plane: rows v (ascending), u of each
     rail there (NaN where that rail was not found). On the plane the rails span themselves
     (its gauge line fitted on every row where both are found: the near rows pin the
     horizon down), else on the calibration's plane (``ground``) where the rails lie on it.
@@ -224,22 +225,25 @@ def fit_far_model(
     13 px off at 600 m and 50 px at 1200 m, the rails' own within 2 px)."""
     both = np.isfinite(ul) & np.isfinite(ur) & (ur > ul)
     if both.sum() < MIN_FIT_ROWS:
-        return None
+        return [None] * len(far_parts)
     gauge = np.interp(v, v[both], (ur - ul)[both])  # across a hidden rail: from the rows around
     top_gauge = float(gauge[np.flatnonzero(both)[0]])
-    far = (gauge <= max(far_part * top_gauge, top_gauge + 12.0)) & (np.isfinite(ul) | np.isfinite(ur))
-    if (far & both).sum() < MIN_FIT_ROWS:  # a short far part: the top rows where both are known
-        far = np.zeros(len(v), dtype=bool)
-        far[np.flatnonzero(both)[: 2 * MIN_FIT_ROWS]] = True
-        far[: np.flatnonzero(far)[-1]] = True
-    fv, fl, fr, fg = v[far], ul[far], ur[far], gauge[far]
     own = GroundMap.from_rails(v[both], ul[both], ur[both], gauge_m)
-    model = TrackModel.fit(own, fv, fl, fr, fg, gauge_m) if own is not None else None
-    if model is None and ground is not None:
-        model = TrackModel.fit(ground, fv, fl, fr, fg, gauge_m)
-        if model is not None and not WIDTH_RANGE[0] <= np.polyval(model.width, 1.0) / gauge_m <= WIDTH_RANGE[1]:
-            return None
-    return model
+    models = []
+    for far_part in far_parts:
+        far = (gauge <= max(far_part * top_gauge, top_gauge + 12.0)) & (np.isfinite(ul) | np.isfinite(ur))
+        if (far & both).sum() < MIN_FIT_ROWS:  # a short far part: the top rows where both are known
+            far = np.zeros(len(v), dtype=bool)
+            far[np.flatnonzero(both)[: 2 * MIN_FIT_ROWS]] = True
+            far[: np.flatnonzero(far)[-1]] = True
+        fv, fl, fr, fg = v[far], ul[far], ur[far], gauge[far]
+        model = TrackModel.fit(own, fv, fl, fr, fg, gauge_m) if own is not None else None
+        if model is None and ground is not None:
+            model = TrackModel.fit(ground, fv, fl, fr, fg, gauge_m)
+            if model is not None and not WIDTH_RANGE[0] <= np.polyval(model.width, 1.0) / gauge_m <= WIDTH_RANGE[1]:
+                model = None
+        models.append(model)
+    return models
 
 
 def extrapolate(
