@@ -9,7 +9,7 @@ import numpy as np
 from pydantic import Field
 
 from fuzzyh_batch.params import InputPath, StageParams
-from fuzzyh_batch.rails.model import GroundMap, extrapolate, fit_far_model
+from fuzzyh_batch.rails.model import FAR_PART, GroundMap, extrapolate, fit_far_models
 from fuzzyh_batch.types import Rails
 
 # How the rails look against the ballast, whatever the palette: at night rails are usually
@@ -54,7 +54,10 @@ class RidgeFinderParams(RailFinderParams):
         "(reported as extrapolated rows; the on-track test uses them, measurements do not)",
     )
     extrapolate_to_gauge_px: float = Field(
-        1.0, gt=0, description="the extrapolated track goes on up to where its rails are this close together, pixels"
+        3.0,
+        gt=0,
+        description="the extrapolated track goes on up to where its rails are this close together, pixels "
+        "(3 px: 2 km at f 4200 px)",
     )
 
 
@@ -78,24 +81,28 @@ def rails_with_extrapolation(
     found_top = float(v[0])
     if params.extrapolate:
         top_u = (float(ul[0]), float(ur[0]))
-        model = fit_far_model(v, ul, ur, gauge_m, ground)
+        model, near = fit_far_models(v, ul, ur, gauge_m, ground, (FAR_PART, NEAR_PART))
         beyond = None
         if model is not None:
             beyond = extrapolate(model, found_top, top_u, params.extrapolate_to_gauge_px)
-        if beyond is not None and ground is not None and model.ground is ground:
-            # The calibration's plane is the marks' (a level straight track where they were
-            # taken): beyond a curve or a grade it is not the track's. Believed only as far
-            # as the plane the found rails span themselves agrees with it.
-            own = fit_far_model(v, ul, ur, gauge_m, None)
-            mine = extrapolate(own, found_top, top_u, params.extrapolate_to_gauge_px) if own is not None else None
+        if beyond is not None:
+            # Fitted over a long stretch, the model holds where the track keeps its shape (a
+            # uniform curve or climb); where the shape changes within the stretch (a curve
+            # starting: on `curved` the long fit was 20 px off 40 m beyond the found rails),
+            # the model fitted nearer the top alone bends elsewhere: believed only as far as
+            # both agree.
+            mine = extrapolate(near, found_top, top_u, params.extrapolate_to_gauge_px) if near is not None else None
             beyond = _while_agreeing(beyond, mine)
         if beyond is not None:
             left, right = np.vstack([beyond[0][:-1], left]), np.vstack([beyond[1][:-1], right])
     return Rails(left, right, gauge_m=gauge_m, clearance_m=params.clearance_m, found_top_row=found_top)
 
 
-AGREE_GAUGES = 0.2  # two extrapolations agree within this share of the gauge at the row ...
-AGREE_PX = 0.75  # ... or this many pixels, whichever is more
+# The model fitted near the top of the found rails only: where the gauge is at most this times
+# its top value (the long fit's is FAR_PART).
+NEAR_PART = 3.0
+AGREE_GAUGES = 0.75  # two extrapolations agree within this share of the gauge at the row ...
+AGREE_PX = 1.0  # ... or this many pixels, whichever is more
 
 
 def _while_agreeing(

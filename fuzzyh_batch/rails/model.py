@@ -29,10 +29,10 @@ import numpy as np
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.calibration.homography import fit_least_squares
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.rails.fit import robust_line
+from fuzzyh_batch.rails.fit import median, robust_line
 
 MIN_FIT_ROWS = 10  # rows of found rails a model needs
-MAX_SLOPE = 4.0  # |du/dv| of a model rail beyond which the track is not extrapolated (as region-growing follows)
+MAX_SLOPE = 30.0  # |du/dv| of a model rail beyond which the track is not extrapolated
 CENTRE_DEGREE = 2
 WIDTH_DEGREE = 1
 
@@ -70,7 +70,7 @@ class GroundMap:
             return None
         a, b = line
         centre = robust_line(g, uc, min_points=MIN_FIT_ROWS)
-        u0 = centre[0] if centre is not None else float(np.median(uc))
+        u0 = centre[0] if centre is not None else float(median(uc))
         # (x, y, 1) ~ (G (u - u0), G, a + b v)
         to_plane = np.array([[gauge_m, 0.0, -gauge_m * u0], [0.0, 0.0, gauge_m], [0.0, b, a]])
         return cls(np.linalg.inv(to_plane))
@@ -147,7 +147,7 @@ class TrackModel:
             wts = px_per_m[keep]
             coef, *_ = np.linalg.lstsq(design[keep] * wts[:, None], x[keep] * wts, rcond=None)
             resid = np.abs(design @ coef - x) * px_per_m  # pixels
-            limit = max(reject_px, 3.0 * 1.4826 * float(np.median(resid[keep])))
+            limit = max(reject_px, 3.0 * 1.4826 * float(median(resid[keep])))
             new = resid <= limit
             if np.array_equal(new, keep):
                 break
@@ -194,38 +194,60 @@ class TrackModel:
         return out[0], out[1]
 
 
-FAR_PART = 3.0  # the far part of found rails: where the gauge is at most this times its top value
+# How far beyond the farthest fitted distance the track is extrapolated: a camera 2-3 m high
+# sees the track found to 200-300 m on a curve, and people stand on it at 1 km.
+EXTRAPOLATE_REACH = 8.0
+# The part of the found rails the model is fitted to: where the gauge is at most this times its
+# top value (on approach-hilly, 10 rather than 3 puts people beyond 600 m on the track in 98 %
+# of frames rather than 93 %: the longer lever pins the curve's bend down).
+FAR_PART = 10.0
 WIDTH_RANGE = (0.7, 1.4)  # a plane whose fitted width strays beyond this (x gauge) is not the rails' plane
 
 
-def fit_far_model(
-    v: np.ndarray, ul: np.ndarray, ur: np.ndarray, gauge_m: float, ground: GroundMap | None = None
-) -> TrackModel | None:
-    """The track model fitted to the far part of found rails: rows v (ascending), u of each
-    rail there (NaN where that rail was not found). On the calibration's plane (``ground``)
-    where the rails lie on it, else on the plane they span there themselves."""
+def fit_far_models(
+    v: np.ndarray,
+    ul: np.ndarray,
+    ur: np.ndarray,
+    gauge_m: float,
+    ground: GroundMap | None,
+    far_parts: tuple[float, ...],
+) -> list[TrackModel | None]:
+    """The track models fitted to the far parts of found rails (where the gauge is at most
+    ``far_parts`` times its top value, or 12 px more), on one plane: rows v (ascending), u of each
+    rail there (NaN where that rail was not found). On the plane the rails span themselves
+    (its gauge line fitted on every row where both are found: the near rows pin the
+    horizon down), else on the calibration's plane (``ground``) where the rails lie on it.
+
+    The rails' own plane comes first: on a moving train the camera pitches against its
+    calibration and the track climbs or turns away from where the marks were taken, and
+    a horizon a fraction of a pixel off is many metres of distance far away (on a frame of
+    ``approach-hilly`` found to 300 m, the calibration's plane put the extrapolated track
+    13 px off at 600 m and 50 px at 1200 m, the rails' own within 2 px)."""
     both = np.isfinite(ul) & np.isfinite(ur) & (ur > ul)
     if both.sum() < MIN_FIT_ROWS:
-        return None
+        return [None] * len(far_parts)
     gauge = np.interp(v, v[both], (ur - ul)[both])  # across a hidden rail: from the rows around
     top_gauge = float(gauge[np.flatnonzero(both)[0]])
-    far = (gauge <= max(FAR_PART * top_gauge, top_gauge + 12.0)) & (np.isfinite(ul) | np.isfinite(ur))
-    if (far & both).sum() < MIN_FIT_ROWS:  # a short far part: the top rows where both are known
-        far = np.zeros(len(v), dtype=bool)
-        far[np.flatnonzero(both)[: 2 * MIN_FIT_ROWS]] = True
-        far[: np.flatnonzero(far)[-1]] = True
-    fv, fl, fr, fg = v[far], ul[far], ur[far], gauge[far]
-    if ground is not None:
-        model = TrackModel.fit(ground, fv, fl, fr, fg, gauge_m)
-        if model is not None and WIDTH_RANGE[0] <= np.polyval(model.width, 1.0) / gauge_m <= WIDTH_RANGE[1]:
-            return model
-    fb = np.isfinite(fl) & np.isfinite(fr)
-    own = GroundMap.from_rails(fv[fb], fl[fb], fr[fb], gauge_m)
-    return TrackModel.fit(own, fv, fl, fr, fg, gauge_m) if own is not None else None
+    own = GroundMap.from_rails(v[both], ul[both], ur[both], gauge_m)
+    models = []
+    for far_part in far_parts:
+        far = (gauge <= max(far_part * top_gauge, top_gauge + 12.0)) & (np.isfinite(ul) | np.isfinite(ur))
+        if (far & both).sum() < MIN_FIT_ROWS:  # a short far part: the top rows where both are known
+            far = np.zeros(len(v), dtype=bool)
+            far[np.flatnonzero(both)[: 2 * MIN_FIT_ROWS]] = True
+            far[: np.flatnonzero(far)[-1]] = True
+        fv, fl, fr, fg = v[far], ul[far], ur[far], gauge[far]
+        model = TrackModel.fit(own, fv, fl, fr, fg, gauge_m) if own is not None else None
+        if model is None and ground is not None:
+            model = TrackModel.fit(ground, fv, fl, fr, fg, gauge_m)
+            if model is not None and not WIDTH_RANGE[0] <= np.polyval(model.width, 1.0) / gauge_m <= WIDTH_RANGE[1]:
+                model = None
+        models.append(model)
+    return models
 
 
 def extrapolate(
-    model: TrackModel, v_top: float, u_top: tuple[float, float], to_gauge_px: float, reach: float = 3.0, step: float = 0.5
+    model: TrackModel, v_top: float, u_top: tuple[float, float], to_gauge_px: float, reach: float = EXTRAPOLATE_REACH, step: float = 0.5
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """Polylines (K, 2) of both rails above row ``v_top`` (the found top, where the rails are
     at ``u_top``): the model's rails, shifted to meet the found ones there, on rows ``step``
@@ -239,8 +261,8 @@ def extrapolate(
     ml, mr = ml + (u_top[0] - ml[0]), mr + (u_top[1] - mr[0])
     ok = np.isfinite(ml) & np.isfinite(mr) & (mr - ml >= to_gauge_px)
     if len(rows) > 1:
-        # Where a curve turns the rails flatter than MAX_SLOPE px per row, a small error in
-        # the model's distance is a large one across the row: no farther.
+        # Where a curve turns the rails flatter than MAX_SLOPE px per row, a fraction of a
+        # row (a foot point's precision) spans the whole track and then some: no farther.
         with np.errstate(invalid="ignore"):
             flat = (np.abs(np.gradient(ml, step)) > MAX_SLOPE) | (np.abs(np.gradient(mr, step)) > MAX_SLOPE)
         ok &= ~flat
