@@ -15,14 +15,15 @@ Two loops run the same steps and give the same results byte for byte:
   sees every frame in order and from one thread; the detector gets the rails of the previous
   frame, as in the plain loop; the tracker runs on this thread, in frame order. Memory stays
   bounded by the queues' depth.
-- ``rails-process``: the rail finder (with the pitch meter) runs in a process of its own,
-  forked from this one when the recording starts, a frame or two ahead of the rest; the reader
-  decodes ahead on a thread, and this thread detects, estimates and writes. The rail finder and
+- ``rails-process``: the rail finder runs in a process of its own, forked from this one when
+  the recording starts, a frame or two ahead of the rest; the reader decodes ahead on a thread,
+  and this thread detects, measures the pitch on the rails that come back, estimates and
+  writes (the pitch meter here: it balances the two processes' work). The rail finder and
   the detector are mostly Python and small NumPy calls that hold the GIL, so threads cannot run
   them at once; two processes can. Frames go to the finder and its rails come back through
   pipes, pickled whole, so it computes exactly what it computes in this process. The detector
-  still gets the rails of the previous frame; the finder's counts and the pitch tally come
-  back when the recording ends, and a finder that fails or dies fails the recording as
+  still gets the rails of the previous frame; the finder's counts come back when the
+  recording ends, and a finder that fails or dies fails the recording as
   ``rails (...)`` after the frames before. Linux only (``fork``).
 - ``auto`` (the default): ``rails-process`` when the pipeline has a rail finder and Linux can
   fork, else threaded; plain when the recordings running at once on this machine leave fewer
@@ -140,13 +141,20 @@ class _FrameSteps:
         self._writers = [(cfg, w.write) for cfg, w in stages.writers]
 
     def rails(self, frame: Frame) -> Rails | None:
+        """The frame's rails with the camera's pitch set on them."""
+        return self.pitch(frame, self.find_rails(frame))
+
+    def find_rails(self, frame: Frame) -> Rails | None:
         if self._find is None:
             return None
         try:
-            rails = self._find(frame)
+            return self._find(frame)
         except Exception as exc:
             raise StageFailure(self._rails[0], exc) from exc
-        if self._pitch is not None:  # on the rail finder's rails, whichever finder it is
+
+    def pitch(self, frame: Frame, rails: Rails | None) -> Rails | None:
+        """``rails`` with the pitch meter's estimate set on them, when it runs."""
+        if self._pitch is not None and self._find is not None:  # on the rail finder's rails, whichever finder it is
             try:
                 self._pitch.frame(frame, rails)
             except Exception as exc:
@@ -431,6 +439,7 @@ def _rails_process(stages: RecordingStages, frames: Iterable[Frame], counter: Fr
             rails = finder.rails()  # a failure of the rails comes first, as in the plain loop
             if detector_failure is not None:
                 raise detector_failure
+            steps.pitch(frame, rails)  # here: it balances the two processes' work better
             previous = rails
             steps.write(steps.estimate(frame, dets, rails))
             counter.add(len(dets))
@@ -442,8 +451,8 @@ def _rails_process(stages: RecordingStages, frames: Iterable[Frame], counter: Fr
 
 
 def _serve_rails(steps: _FrameSteps, frames_in: Connection, rails_out: Connection) -> None:
-    """The finder's process: rails (and pitch) of every frame sent, in order, until the end or a
-    failure; then what the finder and the pitch meter counted."""
+    """The finder's process: the rails of every frame sent, in order, until the end or a
+    failure; then what the finder counted."""
     try:
         while True:
             try:
@@ -453,10 +462,9 @@ def _serve_rails(steps: _FrameSteps, frames_in: Connection, rails_out: Connectio
             if frame is None:
                 break
             try:
-                rails_out.send(("rails", steps.rails(frame)))
+                rails_out.send(("rails", steps.find_rails(frame)))
             except StageFailure as failure:
-                which = "motion" if failure.stage is MOTION_STAGE else "rails"
-                rails_out.send(("failed", which, _portable(failure.error)))
+                rails_out.send(("failed", _portable(failure.error)))
                 break
     finally:
         finder = steps._rails[1]
@@ -465,9 +473,8 @@ def _serve_rails(steps: _FrameSteps, frames_in: Connection, rails_out: Connectio
             finder_counts = {str(k): int(v) for k, v in dict(counts()).items()} if callable(counts) else None
         except Exception:  # a broken counter is left out, as in this process (stage_counts)
             finder_counts = None
-        pitch_counts = dict(steps._pitch.counts) if steps._pitch is not None else None
         try:
-            rails_out.send(("counts", finder_counts, pitch_counts))
+            rails_out.send(("counts", finder_counts))
         except OSError:
             pass
 
@@ -503,8 +510,7 @@ class _FinderProcess:
         if message[0] == "rails":
             return message[1]
         if message[0] == "failed":
-            _, which, error = message
-            raise StageFailure(MOTION_STAGE if which == "motion" else self.stages.rails[0], error)
+            raise StageFailure(self.stages.rails[0], message[1])
         raise RuntimeError(f"unexpected message from the rail finder's process: {message[0]!r}")
 
     def close(self) -> None:
@@ -526,12 +532,9 @@ class _FinderProcess:
             self._reap(grace_s=1.0)
         self.conn.close()
 
-    def _adopt_counts(self, finder_counts: dict | None, pitch_counts: dict | None) -> None:
+    def _adopt_counts(self, finder_counts: dict | None) -> None:
         if finder_counts is not None:
             self.stages.counted_elsewhere[id(self.stages.rails[1])] = finder_counts
-        if pitch_counts is not None and self.stages.pitch is not None:
-            self.stages.pitch.counts.clear()
-            self.stages.pitch.counts.update(pitch_counts)
 
     def _reap(self, grace_s: float) -> str:
         """Waits up to ``grace_s`` for the process to end, then kills it; how it ended."""
