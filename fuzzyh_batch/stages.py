@@ -112,3 +112,16 @@ class Counting(Protocol):
     ``counts.<kind>.<stage name>``."""
 
     def counts(self) -> Mapping[str, int]: ...
+
+
+def read_counts(stage: object) -> dict[str, int] | None:
+    """A stage's :class:`Counting` ``counts()`` as ``{event: count}``; None for a stage without
+    one, or whose ``counts()`` fails or gives no mapping of names to numbers: counting is a
+    report on the recording, never a reason to fail it."""
+    counts = getattr(stage, "counts", None)
+    if not callable(counts):
+        return None
+    try:
+        return {str(k): int(v) for k, v in dict(counts()).items()}
+    except Exception:  # a broken counter: see the docstring
+        return None

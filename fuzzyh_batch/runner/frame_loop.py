@@ -53,6 +53,7 @@ import numpy as np
 
 from fuzzyh_batch.errors import FuzzyhError
 from fuzzyh_batch.pipeline.model import StageConfig
+from fuzzyh_batch.stages import read_counts
 from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult, Rails
 
 LOOPS = ("auto", "rails-process", "threaded", "plain")
@@ -467,14 +468,8 @@ def _serve_rails(steps: _FrameSteps, frames_in: Connection, rails_out: Connectio
                 rails_out.send(("failed", _portable(failure.error)))
                 break
     finally:
-        finder = steps._rails[1]
-        counts = getattr(finder, "counts", None)
         try:
-            finder_counts = {str(k): int(v) for k, v in dict(counts()).items()} if callable(counts) else None
-        except Exception:  # a broken counter is left out, as in this process (stage_counts)
-            finder_counts = None
-        try:
-            rails_out.send(("counts", finder_counts))
+            rails_out.send(("counts", read_counts(steps._rails[1])))
         except OSError:
             pass
 

@@ -26,6 +26,7 @@ from fuzzyh_batch.runner.frame_loop import (
 from fuzzyh_batch.runner.manifest import STATUS_FAILED, STATUS_OK, STATUS_PARTIAL, now_iso
 from fuzzyh_batch.runner.outputs import AtomicOutputs
 from fuzzyh_batch.runner.progress import recording_bar
+from fuzzyh_batch.stages import read_counts
 from fuzzyh_batch.types import RecordingInfo
 
 
@@ -171,23 +172,18 @@ def stage_counts(
     stages: list[tuple[StageConfig, Any]], counted_elsewhere: dict[int, dict[str, int]] | None = None
 ) -> dict[str, dict[str, dict[str, int]]]:
     """What the stages of a recording counted, for its manifest entry: ``{kind: {name:
-    {event: count}}}`` of every stage with a ``counts()`` method (see docs/plugins.md). A
-    ``counts()`` that fails or gives no mapping of names to numbers is left out: counting is
-    a report on the recording, never a reason to fail it. ``counted_elsewhere`` has the counts
-    of stages that ran in another process (by ``id`` of the instance here)."""
+    {event: count}}}`` of every stage with a ``counts()`` method (see docs/plugins.md and
+    :func:`fuzzyh_batch.stages.read_counts`: a broken counter is left out).
+    ``counted_elsewhere`` has the counts of stages that ran in another process (by ``id`` of
+    the instance here)."""
     out: dict[str, dict[str, dict[str, int]]] = {}
     for cfg, stage in stages:
         if counted_elsewhere and id(stage) in counted_elsewhere:
-            out.setdefault(cfg.kind, {})[cfg.name] = counted_elsewhere[id(stage)]
-            continue
-        counts = getattr(stage, "counts", None)
-        if not callable(counts):
-            continue
-        try:
-            got = {str(k): int(v) for k, v in dict(counts()).items()}
-        except Exception:  # a broken counter: see the docstring
-            continue
-        out.setdefault(cfg.kind, {})[cfg.name] = got
+            got = counted_elsewhere[id(stage)]
+        else:
+            got = read_counts(stage)
+        if got is not None:
+            out.setdefault(cfg.kind, {})[cfg.name] = got
     return out
 
 
