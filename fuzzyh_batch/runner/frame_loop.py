@@ -381,6 +381,7 @@ def _threaded(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCo
 
 # --- the rails-process loop ----------------------------------------------------------------
 
+_FINDER_ENDED = object()  # the reader could not send a frame: the finder's process has ended
 _CHILD_EXIT_WAIT_S = 10.0  # for the finder's process to finish its frame in hand, send its counts and end
 
 
@@ -409,13 +410,13 @@ def _rails_process(stages: RecordingStages, frames: Iterable[Frame], counter: Fr
         item: Any = _END
         try:
             for frame in frames:
-                frames_out.send(frame)  # blocks while the finder is a frame ahead: its pace
+                try:
+                    frames_out.send(frame)  # blocks while the finder is a frame ahead: its pace
+                except OSError:  # the finder's process has ended, maybe between two frames
+                    item = _FINDER_ENDED  # the main thread asks it why
+                    return
                 if not lanes.put(to_main, frame):
                     return
-        except OSError as exc:
-            if isinstance(exc, BrokenPipeError) or lanes.stop.is_set():
-                return  # the finder has ended (failed or died): the main thread says why
-            item = _Failed(StageFailure(stages.reader, exc))
         except Exception as exc:
             item = _Failed(StageFailure(stages.reader, exc))
         finally:
@@ -424,7 +425,7 @@ def _rails_process(stages: RecordingStages, frames: Iterable[Frame], counter: Fr
             except OSError:
                 pass
             frames_out.close()
-        lanes.put(to_main, item)
+            lanes.put(to_main, item)  # returns at once when the main thread has stopped
 
     previous_interval = sys.getswitchinterval()
     sys.setswitchinterval(min(previous_interval, THREADED_SWITCH_INTERVAL_S))
@@ -432,6 +433,9 @@ def _rails_process(stages: RecordingStages, frames: Iterable[Frame], counter: Fr
     try:
         lanes.start("reader", read)
         for frame in lanes.frames(to_main):
+            if frame is _FINDER_ENDED:
+                finder.rails()  # raises: how the process ended, or what it said last
+                raise RuntimeError("the rail finder's process stopped taking frames")
             detector_failure = None
             try:
                 dets = steps.detect(frame, previous)  # while the finder works on this frame's rails

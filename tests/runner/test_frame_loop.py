@@ -6,6 +6,10 @@ from __future__ import annotations
 
 import csv
 import gc
+import os
+import signal
+import threading
+import time
 import weakref
 from pathlib import Path
 
@@ -102,6 +106,36 @@ def test_a_rail_finder_killed_in_its_process_fails_that_recording_only_after_the
     assert a["error"] == "rails (frame-order): RuntimeError: the rail finder's process ended without a result (killed by signal 9)"
     assert Path(a["incomplete_outputs"][0]).read_bytes().count(b"\n") == 1 + 8
     assert b["status"] == "ok" and b["frames_read"] == 6 and result.exit_code == 1
+
+
+class _DiesAfterFrame:
+    """Rails that kill their own process a moment after returning those of frame ``at``: it
+    dies waiting for the next frame, not while finding rails."""
+
+    def __init__(self, at: int):
+        self.at = at
+
+    def find(self, frame):
+        if frame.index == self.at:
+            threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGKILL)).start()
+        return None
+
+
+def test_a_finder_process_dying_between_frames_fails_the_recording_rather_than_hanging(test_plugins):
+    from dataclasses import replace
+
+    def slow_after_two():
+        for i in range(5):
+            if i == 3:
+                time.sleep(0.5)  # the finder's process is gone before frame 3 is sent
+            yield Frame("r", i, i, np.zeros((8, 8), np.uint8))
+
+    writer = _Count()
+    stages = replace(_stages(writer), rails=(_rails_config(), _DiesAfterFrame(2)))
+    with pytest.raises(StageFailure) as info:
+        run_frames(stages, slow_after_two(), FrameCounter(), "rails-process")
+    assert info.value.stage.kind == "rails" and "killed by signal 9" in str(info.value.error)
+    assert writer.frames == [0, 1, 2]
 
 
 def test_auto_puts_the_rail_finder_in_a_process_when_each_recording_has_two_cores(monkeypatch):
