@@ -605,7 +605,7 @@ class HotspotDetector:
         work = self._work
         wide = _line_opening(grey, kernels.wide.shape[1], 1, work, "wide")
         tall = _line_opening(grey, kernels.tall.shape[0], 0, work, "tall")
-        background = cv2.max(wide, tall, dst=work.array("background", grey.shape, grey.dtype))
+        background = cv2.max(wide, tall, dst=wide)  # wide is scratch
         return cv2.subtract(grey, background, dst=work.array("tophat", grey.shape, grey.dtype))
 
     def _smoothed(self, tophat: np.ndarray, k: int) -> tuple[np.ndarray, float]:
@@ -775,39 +775,57 @@ def _line_opening(grey: np.ndarray, length: int, axis: int, work: Workspace, nam
     image, the same values, in a third less time for lines of 31-81 px (logarithmic
     decomposition: the min over 2s rows is the min of two shifted mins over s, so a line of L
     costs about log2(L) passes of cv2.min instead of L / 2). The result is a view into
-    ``work``'s arrays of ``name``."""
-    r = length // 2
-    rows, cols = grey.shape
-    shape = (rows + 4 * r, cols) if axis == 0 else (rows, cols + 4 * r)
-    padded = work.array(f"{name}-padded", shape, grey.dtype)
-    pads = (2 * r, 2 * r, 0, 0) if axis == 0 else (0, 0, 2 * r, 2 * r)
-    cv2.copyMakeBorder(grey, *pads, cv2.BORDER_REPLICATE, dst=padded)
-    if r > 0:  # beyond the replicated border the erosion has nothing to take (morphologyEx's default)
-        top = np.inf if grey.dtype == np.float32 else np.iinfo(grey.dtype).max
-        outer = (padded[:r], padded[-r:]) if axis == 0 else (padded[:, :r], padded[:, -r:])
-        for part in outer:
-            part[...] = top
-    buffers = (work.array(f"{name}-a", shape, grey.dtype), work.array(f"{name}-b", shape, grey.dtype))
-    eroded = _sliding(padded, length, axis, cv2.min, buffers)
-    return _sliding(eroded, length, axis, cv2.max, (padded, buffers[0] if np.shares_memory(eroded, buffers[1]) else buffers[1]))
+    ``work``'s buffers of ``name``, valid until the next call."""
+    key = (name, grey.shape, grey.dtype.str, length, axis)
+    return work.cached(key, lambda: _LineOpening(grey.shape, grey.dtype, length, axis))(grey)
 
 
-def _sliding(image: np.ndarray, length: int, axis: int, op, buffers) -> np.ndarray:
-    """``op`` (cv2.min or cv2.max) over every window of ``length`` along ``axis`` that lies
-    inside ``image`` (length - 1 fewer rows or columns), ping-ponging between two buffers of
-    the image's shape."""
+class _LineOpening:
+    """_line_opening for one image size, type, length and axis: its buffers and the views
+    every pass of cv2.min / cv2.max reads and writes, made once (per frame only the OpenCV
+    calls are left: numpy slicing costs about as much as a pass on a small image)."""
 
-    def part(a: np.ndarray, start: int, stop: int) -> np.ndarray:
-        return a[start:stop] if axis == 0 else a[:, start:stop]
+    def __init__(self, shape: tuple[int, int], dtype, length: int, axis: int):
+        r = length // 2
+        rows, cols = shape
+        padded_shape = (rows + 4 * r, cols) if axis == 0 else (rows, cols + 4 * r)
+        self._padded = np.empty(padded_shape, dtype)
+        # Beyond the replicated border the erosion has nothing to take (morphologyEx's
+        # default): the outer r rows or columns hold the type's top value, written once;
+        # every frame writes the image and its replicated border inside them.
+        top = np.inf if np.dtype(dtype) == np.float32 else np.iinfo(dtype).max
+        if r > 0:
+            outer = (self._padded[:r], self._padded[-r:]) if axis == 0 else (self._padded[:, :r], self._padded[:, -r:])
+            for part in outer:
+                part[...] = top
+            self._inner = self._padded[r:-r] if axis == 0 else self._padded[:, r:-r]
+        else:
+            self._inner = self._padded
+        self._pads = (r, r, 0, 0) if axis == 0 else (0, 0, r, r)
+        buffers = (np.empty(padded_shape, dtype), np.empty(padded_shape, dtype))
 
-    current, span, k = image, 1, 0
-    while span < length:
-        step = min(span, length - span)  # windows of span + step from two of span, overlapping
-        m = current.shape[axis] - step
-        current = op(part(current, 0, m), part(current, step, m + step), dst=part(buffers[k], 0, m))
-        k ^= 1
-        span += step
-    return current
+        def part(a: np.ndarray, start: int, stop: int) -> np.ndarray:
+            return a[start:stop] if axis == 0 else a[:, start:stop]
+
+        # Erosion then dilation, each by windows of span + step from two of span, overlapping:
+        # a pass leaves step fewer rows (columns), ping-ponging between the two buffers.
+        self._passes = []
+        current, k = self._padded, 0
+        for op in (cv2.min, cv2.max):
+            span = 1
+            while span < length:
+                step = min(span, length - span)
+                m = current.shape[axis] - step
+                out = part(buffers[k], 0, m)
+                self._passes.append((op, part(current, 0, m), part(current, step, m + step), out))
+                current, k, span = out, k ^ 1, span + step
+        self._result = current
+
+    def __call__(self, grey: np.ndarray) -> np.ndarray:
+        cv2.copyMakeBorder(grey, *self._pads, cv2.BORDER_REPLICATE, dst=self._inner)
+        for op, a, b, out in self._passes:
+            op(a, b, dst=out)
+        return self._result
 
 
 def _near_local_peak(tophat: np.ndarray, local_peak: np.ndarray, level: float) -> np.ndarray:

@@ -5,7 +5,8 @@ the openings, the top-hat, the contrast, the masks, the labels). Each is 0.3-1.2
 the C library keeps for reuse once its heap is trimmed, so a new one is often fresh memory
 from the system whose pages fault in on first use: up to 2 ms a 640x480 frame, as much as some
 of the image operations themselves. Reusing the arrays of the previous frame, written through
-OpenCV's ``dst=``, avoids it.
+OpenCV's ``dst=``, avoids it. Work that depends only on the image's size and type (a line
+opening's buffers and the views its passes read and write) is kept too: ``cached``.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import threading
 import numpy as np
 
 MAX_ARRAYS = 64  # kept at most (the least recently used go): a few names for each image size in use
+MAX_CACHED = 16  # objects of ``cached`` kept at most, likewise
 
 
 class Workspace:
@@ -27,6 +29,18 @@ class Workspace:
 
     def array(self, name: str, shape: tuple[int, ...], dtype) -> np.ndarray:
         return self._get(name, shape, dtype)[0]
+
+    def cached(self, key: tuple, build):
+        """The object ``build()`` made the first time this thread asked for ``key`` (e.g. one
+        holding its own scratch arrays for an image size), kept while it is in use."""
+        objects: dict = self._local.__dict__.setdefault("cached", {})
+        found = objects.pop(key, None)
+        if found is None:
+            found = build()
+        objects[key] = found  # the most recently used last
+        while len(objects) > MAX_CACHED:
+            objects.pop(next(iter(objects)))
+        return found
 
     def zeros(self, name: str, shape: tuple[int, ...], dtype, window: tuple[slice, ...]) -> np.ndarray:
         """An array of zeros outside ``window``, which the caller is about to write whole:
