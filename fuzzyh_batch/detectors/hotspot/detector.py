@@ -317,9 +317,8 @@ class HotspotDetector:
         # floor scaled alike (a faint textured background then stays out of every blob).
         seed_level = max(offset + p.threshold_sigma * sigma, (floor if seed_floor is None else seed_floor) * unit)
         grow_level = max(offset + p.grow_sigma * sigma, floor * unit * p.grow_sigma / p.threshold_sigma)
-        warm = cv2.compare(contrast, _below(grow_level, contrast), cv2.CMP_GT, dst=self._work.array("warm", contrast.shape, np.uint8))
         seeds = cv2.compare(contrast, _below(seed_level, contrast), cv2.CMP_GT, dst=self._work.array("seeds", contrast.shape, np.uint8))
-        grown = self._grow(tophat, warm, seeds, kernels, p.local_level if local_level is None else local_level)
+        grown = self._grow(tophat, contrast, _below(grow_level, contrast), seeds, kernels, p.local_level if local_level is None else local_level)
         if grown is None:
             return Detections(), 0.0
         labels, candidate, points = grown
@@ -337,12 +336,12 @@ class HotspotDetector:
         tallest = float((box[:, 3] - box[:, 1]).max()) if len(box) else 0.0
         return self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band, coarse), tallest
 
-    def _grow(self, tophat, warm, seeds, kernels, local_level):
-        """The blobs: connected pixels that are ``warm`` and at least ``local_level`` of the
-        highest contrast within ``local_px`` (in the unsmoothed contrast, which keeps the
-        valleys: a person must not melt into a warm but much less warm ballast bed under the
-        feet, nor into a neighbour a pixel or two away), closed by ``close_px`` (head and body
-        joined). Returns the blob labels (image-sized, 0 outside blobs), which labels are
+    def _grow(self, tophat, contrast, warm_level, seeds, kernels, local_level):
+        """The blobs: connected pixels that are warm (``contrast`` above ``warm_level``) and at
+        least ``local_level`` of the highest contrast within ``local_px`` (in the unsmoothed
+        contrast, which keeps the valleys: a person must not melt into a warm but much less
+        warm ballast bed under the feet, nor into a neighbour a pixel or two away), closed by
+        ``close_px`` (head and body joined). Returns the blob labels (image-sized, 0 outside blobs), which labels are
         candidates (hold a ``seeds`` pixel) and the blob pixels (x, y, in raster order); None
         without seeds.
 
@@ -353,7 +352,7 @@ class HotspotDetector:
         x, y, width, height = cv2.boundingRect(seeds)
         if width == 0:
             return None
-        rows, cols = warm.shape
+        rows, cols = contrast.shape
         close = 0 if kernels.close is None else kernels.close.shape[0] // 2
         reach = kernels.local.shape[0] // 2
         margin = ROI_MARGIN
@@ -367,7 +366,8 @@ class HotspotDetector:
             cx0, cy0, cx1, cy1 = max(0, x0 - 2 * close), max(0, y0 - 2 * close), min(cols, x1 + 2 * close), min(rows, y1 + 2 * close)
             px0, py0, px1, py1 = max(0, cx0 - reach), max(0, cy0 - reach), min(cols, cx1 + reach), min(rows, cy1 + reach)
             local_peak = cv2.dilate(tophat[py0:py1, px0:px1], kernels.local)[cy0 - py0 : cy1 - py0, cx0 - px0 : cx1 - px0]
-            grow = cv2.bitwise_and(warm[cy0:cy1, cx0:cx1], _near_local_peak(tophat[cy0:cy1, cx0:cx1], local_peak, local_level))
+            warm = cv2.compare(contrast[cy0:cy1, cx0:cx1], warm_level, cv2.CMP_GT)
+            grow = cv2.bitwise_and(warm, _near_local_peak(tophat[cy0:cy1, cx0:cx1], local_peak, local_level), dst=warm)
             if kernels.close is not None:
                 grow = cv2.morphologyEx(grow, cv2.MORPH_CLOSE, kernels.close)
             grow = grow[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0]
@@ -376,11 +376,13 @@ class HotspotDetector:
             at = cv2.findNonZero(seeds[y : y + height, x : x + width]).reshape(-1, 2)
             candidate[window[at[:, 1] + y - y0, at[:, 0] + x - x0]] = True
             candidate[0] = False  # label 0 is the background
-            edges = [window[0] if y0 > 0 else (), window[-1] if y1 < rows else (), window[:, 0] if x0 > 0 else (), window[:, -1] if x1 < cols else ()]
-            if whole or not any(candidate[np.asarray(edge, dtype=np.int64)].any() for edge in edges):
+            if whole:
+                break
+            edges = [edge for edge, inside in ((window[0], y0 > 0), (window[-1], y1 < rows), (window[:, 0], x0 > 0), (window[:, -1], x1 < cols)) if inside]
+            if not candidate[np.concatenate(edges)].any():
                 break
             margin *= 4
-        labels = self._work.zeros("labels", warm.shape, np.int32, (slice(y0, y1), slice(x0, x1)))
+        labels = self._work.zeros("labels", contrast.shape, np.int32, (slice(y0, y1), slice(x0, x1)))
         labels[y0:y1, x0:x1] = window
         points = cv2.findNonZero(grow)
         points = np.zeros((0, 2), dtype=np.int32) if points is None else points.reshape(-1, 2) + np.array([x0, y0], dtype=np.int32)
@@ -394,34 +396,39 @@ class HotspotDetector:
         xs, ys = points[:, 0], points[:, 1]
         lab = labels[ys, xs]
         sel = candidate[lab]
-        xs, ys, lab = xs[sel], ys[sel], lab[sel]
-        if min_rows > 1 and len(lab):  # blobs of fewer rows are left out (the foot row still sees them)
-            # The pixels come in raster order: a blob's first and last are on its top and bottom rows.
-            by_blob = np.argsort(lab, kind="stable")
-            starts, ends = _runs(lab[by_blob])
-            tall_enough = np.zeros(len(candidate), dtype=bool)
-            tall_enough[lab[by_blob[starts]]] = ys[by_blob[ends - 1]] - ys[by_blob[starts]] + 1 >= min_rows
-            sel = tall_enough[lab]
-            xs, ys, lab = xs[sel], ys[sel], lab[sel]
-        if len(lab) == 0:
+        if not sel.any():
             return None
+        # Sorted by blob once (stable: raster order within a blob, so a blob's first and last
+        # pixels are on its top and bottom rows); every step after keeps that order.
+        order = np.argsort(lab[sel], kind="stable")
+        xs, ys, lab = xs[sel][order], ys[sel][order], lab[sel][order]
+        starts, ends = _runs(lab)
+        if min_rows > 1:  # blobs of fewer rows are left out (the foot row still sees them)
+            tall_enough = ys[ends - 1] - ys[starts] + 1 >= min_rows
+            if not tall_enough.all():
+                if not tall_enough.any():
+                    return None
+                keep = np.repeat(tall_enough, ends - starts)
+                xs, ys, lab = xs[keep], ys[keep], lab[keep]
+                ends = np.cumsum((ends - starts)[tall_enough])
+                starts = np.r_[0, ends[:-1]]
         smoothed = contrast[ys, xs].astype(np.float32)
         raw = tophat[ys, xs].astype(np.float32)
         if self.params.core_level < 1:
-            lab = self._split_side_by_side(xs, ys, lab, raw)
-        present = np.zeros(int(lab.max()) + 1, dtype=bool)
-        present[lab] = True
-        lab = (np.cumsum(present) - 1)[lab]  # 0, 1, ... in the labels' order
-        # Per-blob reductions at once: sort by label, reduce over each run (label k is run k).
-        order = np.argsort(lab, kind="stable")
-        starts = _runs(lab[order])[0]
-        peak = np.maximum.reduceat(smoothed[order], starts)
-        raw_peak = np.maximum.reduceat(raw[order], starts)
+            parts = self._split_side_by_side(xs, ys, lab, raw, starts, ends)
+            if parts is not None:  # some blob was split: its parts' pixels go together, each in raster order
+                order = np.argsort(parts, kind="stable")
+                xs, ys, smoothed, raw = xs[order], ys[order], smoothed[order], raw[order]
+                starts, ends = _runs(parts[order])
+        # Per-blob reductions at once over each run (blob k is run k).
+        peak = np.maximum.reduceat(smoothed, starts)
+        raw_peak = np.maximum.reduceat(raw, starts)
         # Every candidate keeps at least its raw peak pixel, so there is still one run per candidate.
-        order = order[(raw >= extent * raw_peak[lab])[order]]
-        lab, xs, ys = lab[order], xs[order], ys[order]
-        starts, ends = _runs(lab)
-        peak = peak[lab[starts]].astype(np.float64)
+        strong = raw >= np.repeat(extent * raw_peak, ends - starts)
+        ends = np.cumsum(np.add.reduceat(strong, starts, dtype=np.intp))
+        starts = np.r_[0, ends[:-1]]
+        xs, ys = xs[strong], ys[strong]
+        peak = peak.astype(np.float64)
         if self.params.split_ratio > 0:
             starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale)
         box = np.stack(
@@ -440,20 +447,18 @@ class HotspotDetector:
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
         return box, area, peak, _head_width(xs, ys, starts, ends)
 
-    def _split_side_by_side(self, xs, ys, lab, value):
+    def _split_side_by_side(self, xs, ys, lab, value, starts, ends):
         """Labels that split blobs holding several people side by side. The cores of a blob
         are its parts above ``core_level`` of its peak (unsmoothed contrast, which keeps the
         valleys between people) at least ``CORE_FRACTION`` of its largest core; cores sharing
         more than half their columns are one person's (a body and its legs) or people one
         behind the other (left to _split_stacked) and are grouped. Every blob pixel goes to
         the group of its nearest core. The split is kept only if every part is upright
-        (height / width at least 1.2) and at least a quarter as tall as the blob."""
-        order = np.argsort(lab, kind="stable")
-        sorted_lab = lab[order]
-        starts, ends = _runs(sorted_lab)
-        new = lab.astype(np.int64) * MAX_PARTS
-        for i in self._several_cores(xs[order], ys[order], value[order], starts, ends):
-            idx = order[starts[i] : ends[i]]
+        (height / width at least 1.2) and at least a quarter as tall as the blob. The pixels come
+        sorted by blob (runs ``starts:ends``); None when no blob is split."""
+        new = None
+        for i in self._several_cores(xs, ys, value, starts, ends):
+            idx = slice(starts[i], ends[i])
             px, py, val = xs[idx], ys[idx], value[idx]
             x0, y0 = int(px.min()), int(py.min())
             shape = (int(py.max()) - y0 + 1, int(px.max()) - x0 + 1)
@@ -477,6 +482,8 @@ class HotspotDetector:
                 to_group[nearest[cy, cx]] = group[k] + 1
             part = to_group[nearest[py - y0, px - x0]]
             if part.min() >= 1 and self._upright_parts(px, py, part, shape[0]):
+                if new is None:
+                    new = lab.astype(np.int64) * MAX_PARTS
                 new[idx] += part
         return new
 

@@ -154,21 +154,19 @@ def _median_polish(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, n
     """Row and column terms a_r + b_c of each patch (values: patches x rows x columns) fitted
     to its known entries by Tukey's median polish (robust to a rail or a stray warm pixel
     among them)."""
-    rows = np.zeros(values.shape[:2])
-    cols = np.zeros((values.shape[0], values.shape[2]))
-    for _ in range(POLISH_ROUNDS):
+    cols = _masked_median(values, known, axis=1)  # the first round's terms start at 0
+    rows = _masked_median(values - cols[:, None, :], known, axis=2)
+    for _ in range(POLISH_ROUNDS - 1):
         cols += _masked_median(values - rows[:, :, None] - cols[:, None, :], known, axis=1)
         rows += _masked_median(values - rows[:, :, None] - cols[:, None, :], known, axis=2)
     return rows, cols
 
 
 def _masked_median(values: np.ndarray, mask: np.ndarray, axis: int) -> np.ndarray:
-    """Median along ``axis`` of the entries where ``mask`` is set; 0 where none is."""
-    data = np.sort(np.moveaxis(np.where(mask, values, np.inf), axis, -1), axis=-1)
-    length = data.shape[-1]
-    data = data.reshape(-1, length)
-    n = np.moveaxis(mask, axis, -1).sum(axis=-1).reshape(-1)
-    at = np.arange(len(data))
-    med = 0.5 * (data[at, np.maximum(n - 1, 0) // 2] + data[at, np.minimum(n // 2, length - 1)])
-    shape = values.shape[:axis] + values.shape[axis + 1 :]
-    return np.where(n > 0, med, 0.0).reshape(shape)
+    """Median along ``axis`` of the entries where ``mask`` is set (in float64); 0 where none is."""
+    data = np.where(mask, values, np.inf)
+    data.sort(axis=axis)  # the entries left out last
+    n = np.count_nonzero(mask, axis=axis)
+    middle = np.stack((np.maximum(n - 1, 0) // 2, np.minimum(n // 2, values.shape[axis] - 1)), axis=axis)
+    med = 0.5 * np.take_along_axis(data, middle, axis=axis).astype(np.float64).sum(axis=axis)
+    return np.where(n > 0, med, 0.0)
