@@ -48,6 +48,8 @@ POLISH_ROUNDS = 1
 LEG_LEVEL = 0.5  # leg columns: at least this fraction of the warmest column of the row above the feet
 MAX_SHIFT = 2.0  # pixels: the most a sub-pixel correction moves the box edge (the window reaches 2 rows below)
 # Patch rows whose contrast is looked at: the row r0 and the background rows below the window.
+_PATCH_ROWS = np.arange(FULL_ROWS + ROWS_ABOVE + ROWS_BELOW + BACKGROUND_ROWS)
+_TO_PIXELS = np.array([0.5, 0.5, 0.5, -0.5])  # pixel-edge box to its first column and row, one past its last column, and its last row
 CONTRAST_ROWS = np.r_[FULL_ROWS - 1, FULL_ROWS + ROWS_ABOVE + ROWS_BELOW : FULL_ROWS + ROWS_ABOVE + ROWS_BELOW + BACKGROUND_ROWS]
 
 
@@ -67,37 +69,36 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     fraction of a pixel; boxes whose feet cannot be measured (too short, at the image border,
     something as warm right under them) keep their edge. All boxes at once: one patch of
     rows x columns around each box's feet, padded to the widest."""
-    out = box[:, 3].astype(np.float64).copy()
+    out = np.array(box[:, 3], dtype=np.float64)
     if len(box) == 0:
         return out
     h, w = ctx.grey.shape[:2]
-    c0 = (box[:, 0] + 0.5).astype(int)
-    c1 = (box[:, 2] + 0.5).astype(int)  # box columns c0 .. c1 - 1
-    top = (box[:, 1] + 0.5).astype(int)
-    last = (box[:, 3] - 0.5).astype(int)
+    c0, top, c1, last = ((box + _TO_PIXELS).astype(int)).T  # box columns c0 .. c1 - 1, rows top .. last
     r0 = last - ROWS_ABOVE
-    full_rows = np.minimum(np.maximum(np.floor(0.4 * (last - top + 1)).astype(int) - 2, 1), FULL_ROWS)  # legs: the lower 0.44 of a person
+    full_rows = np.minimum(np.maximum((0.4 * (last - top + 1)).astype(int) - 2, 1), FULL_ROWS)  # legs: the lower 0.44 of a person
     fits = (r0 - full_rows + 1 > top) & (last + ROWS_BELOW + BACKGROUND_ROWS < h) & (c1 > c0)
-    if not fits.any():
-        return out
     idx = np.flatnonzero(fits)
-    c0, c1, r0, full_rows = c0[idx], c1[idx], r0[idx], full_rows[idx]
+    if len(idx) < len(box):
+        if len(idx) == 0:
+            return out
+        c0, c1, r0, full_rows = c0[idx], c1[idx], r0[idx], full_rows[idx]
     n = len(idx)
 
     # Patch rows j = 0 .. R-1 are image rows r0 - FULL_ROWS + 1 + j: the full rows end at
     # j = FULL_ROWS - 1 (r0), the window follows, then the background rows.
     first_bg = FULL_ROWS + ROWS_ABOVE + ROWS_BELOW
     rows_n = first_bg + BACKGROUND_ROWS
-    j = np.arange(rows_n)
-    rows = r0[:, None] - FULL_ROWS + 1 + j[None, :]
-    row_ok = j[None, :] >= FULL_ROWS - full_rows[:, None]
-    width = c1 - c0 + 2 * (SIDE_GAP + SIDE_COLUMNS)
-    k = np.arange(int(width.max()))
-    cols = c0[:, None] - SIDE_GAP - SIDE_COLUMNS + k[None, :]
-    col_ok = (k[None, :] < width[:, None]) & (cols >= 0) & (cols < w)
-    in_box = (k[None, :] >= SIDE_GAP + SIDE_COLUMNS) & (k[None, :] < SIDE_GAP + SIDE_COLUMNS + (c1 - c0)[:, None])
-    side = col_ok & ((k[None, :] < SIDE_COLUMNS) | (k[None, :] >= SIDE_COLUMNS + 2 * SIDE_GAP + (c1 - c0)[:, None]))
-    flat = np.minimum(np.maximum(rows, 0), h - 1)[:, :, None] * w + np.minimum(np.maximum(cols, 0), w - 1)[:, None, :]  # n x R x W
+    j = _PATCH_ROWS
+    rows = r0[:, None] + (j - (FULL_ROWS - 1))
+    row_ok = j >= (FULL_ROWS - full_rows)[:, None]
+    box_w = (c1 - c0)[:, None]
+    k = np.arange(int(box_w.max()) + 2 * (SIDE_GAP + SIDE_COLUMNS))
+    cols = (c0 - (SIDE_GAP + SIDE_COLUMNS))[:, None] + k
+    col_ok = (k < box_w + 2 * (SIDE_GAP + SIDE_COLUMNS)) & (cols >= 0) & (cols < w)
+    in_box = (k >= SIDE_GAP + SIDE_COLUMNS) & (k < box_w + (SIDE_GAP + SIDE_COLUMNS))
+    side = col_ok & ((k < SIDE_COLUMNS) | (k >= box_w + (SIDE_COLUMNS + 2 * SIDE_GAP)))
+    # Rows are inside the image but for the top of a short person's patch (its rows there are not used).
+    flat = (np.maximum(rows, 0) * w)[:, :, None] + np.minimum(np.maximum(cols, 0), w - 1)[:, None, :]  # n x R x W
     grey = ctx.grey.reshape(-1)[flat].astype(np.float32)
     labels = ctx.labels.reshape(-1)[flat]
     # The contrast of the row r0 and of the rows below the window, within the box.
