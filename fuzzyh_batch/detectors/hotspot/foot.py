@@ -12,6 +12,15 @@ with ``r0`` the row above the box's bottom pixel row ``last`` and ``mass_full`` 
 of up to four leg rows ending at ``r0``. Three rows past ``r0`` hold what a blur of up to about
 a pixel spreads below the feet.
 
+Each summed row adds its noise, and most of those rows are far from the edge. So the sum is
+taken a second time, centred on that first estimate ``b1``: the image rows within one pixel of
+it, a row in part by its part inside, everything above taken as covered::
+
+    bottom = (b1 - 1) + sum_r overlap(r, [b1 - 1, b1 + 1]) mass(r) / mass_full
+
+Two rows' worth of noise instead of three, and a blur of up to about 0.7 px still lies within
+the span (what lies beyond on one side is nearly what lies beyond on the other).
+
 What makes or breaks this is the background subtracted from each pixel, which the feet hide.
 The first build took it from the contrast image of the detector (the frame minus its line
 openings), as the smallest of two row sums just below the box, and clipped each row's share to
@@ -41,11 +50,12 @@ ROWS_ABOVE = 1  # r0 = last - ROWS_ABOVE: the last row taken as fully covered
 ROWS_BELOW = 2  # the window ends at last + ROWS_BELOW (blur of up to about a pixel)
 FULL_ROWS = 4  # at most this many leg rows, ending at r0, give the full row's mass
 BACKGROUND_ROWS = 4  # rows below the window the background is fitted on
-SIDE_COLUMNS = 4  # columns either side of the box the row terms come from
+SIDE_COLUMNS = 8  # columns either side of the box the row terms come from
 SIDE_GAP = 1  # columns between the box and those (blur of the body)
 RISE_SIGMAS = 3.0  # a background row this many noise sigmas above the rows before it is another object
 POLISH_ROUNDS = 1
 LEG_LEVEL = 0.5  # leg columns: at least this fraction of the warmest column of the row above the feet
+CENTRED_HALF_WIDTH = 1.0  # pixels: the second sum covers the rows within this of the first edge
 MAX_SHIFT = 2.0  # pixels: the most a sub-pixel correction moves the box edge (the window reaches 2 rows below)
 # Patch rows whose contrast is looked at: the row r0 and the background rows below the window.
 _PATCH_ROWS = np.arange(FULL_ROWS + ROWS_ABOVE + ROWS_BELOW + BACKGROUND_ROWS)
@@ -132,7 +142,14 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     mass = (foreground * weights[:, None, :]).sum(axis=2) / np.maximum(total, 1e-12)[:, None]
     full = (mass * full_row).sum(axis=1) / full_row.sum(axis=1)
     tail = mass[:, FULL_ROWS:first_bg].sum(axis=1)
-    bottom = r0 + 0.5 + tail / np.where(full > 0, full, 1.0)
+    full_or_one = np.where(full > 0, full, 1.0)
+    first = r0 + 0.5 + tail / full_or_one
+    # Again over the image rows within CENTRED_HALF_WIDTH of that first edge only, a row by the
+    # part of it inside: everything above is covered, everything below empty.
+    start, stop = first - CENTRED_HALF_WIDTH, first + CENTRED_HALF_WIDTH
+    inside = np.maximum(np.minimum(rows + 0.5, stop[:, None]) - np.maximum(rows - 0.5, start[:, None]), 0.0)
+    covered = np.where(row_ok, mass, full[:, None])  # rows above a short person's full rows are full
+    bottom = start + (covered * inside).sum(axis=1) / full_or_one
     # No falling edge under the box (something else goes on below: a nearer person), or one
     # more than a pixel from the box's edge (the legs do not end in one edge: not this model).
     ok = leg_known & (total > 0) & (full > 0) & (mass[:, first_bg - 1] <= 0.5 * full)
