@@ -431,14 +431,9 @@ class HotspotDetector:
         peak = peak.astype(np.float64)
         if self.params.split_ratio > 0:
             starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale)
+        # Each blob's pixels are in raster order: its first is on its top row, its last on its bottom row.
         box = np.stack(
-            [
-                np.minimum.reduceat(xs, starts),
-                np.minimum.reduceat(ys, starts),
-                np.maximum.reduceat(xs, starts),
-                np.maximum.reduceat(ys, starts),
-            ],
-            axis=1,
+            [np.minimum.reduceat(xs, starts), ys[starts], np.maximum.reduceat(xs, starts), ys[ends - 1]], axis=1
         ).astype(np.float64)
         area = (ends - starts).astype(np.float64)
         if coarse:  # large people only: far ones are blurred to one temperature, and noise would lead a fringe on
@@ -525,8 +520,8 @@ class HotspotDetector:
         a third of the blob on each side (a single person's neck leaves only the head above).
         With calibration, a blob without such a row but ``stack_ratio`` times taller than a
         person at its bottom row is cut where the person standing there ends."""
-        top = np.minimum.reduceat(ys, starts)
-        heights = np.maximum.reduceat(ys, starts) - top + 1
+        top = ys[starts]  # pixels in raster order
+        heights = ys[ends - 1] - top + 1
         tall = heights >= 2 * max(self.params.min_height_px, 4)
         if self._person_height(origin, scale) is None:  # only a narrow row can split a blob
             tall &= _narrowest_row(ys, starts, ends, top, heights) <= self.params.split_ratio
@@ -657,11 +652,11 @@ def _runs(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """Per blob (pixel runs ``starts:ends``), the mean pixels per row of its top sixth over
+    """Per blob (pixel runs ``starts:ends``, each in raster order), the mean pixels per row of its top sixth over
     the most in any row: about a third for a person's head, 1 for a rectangle."""
     run = np.repeat(np.arange(len(starts)), ends - starts)
-    top = np.minimum.reduceat(ys, starts)
-    height = np.maximum.reduceat(ys, starts) - top + 1
+    top = ys[starts]  # pixels in raster order
+    height = ys[ends - 1] - top + 1
     row = ys - top[run]
     tall = int(height.max())
     counts = np.bincount(run * tall + row, minlength=len(starts) * tall).reshape(len(starts), tall)
