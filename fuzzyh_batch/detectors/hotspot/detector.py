@@ -468,13 +468,15 @@ class HotspotDetector:
             group = _column_groups(stats[big, cv2.CC_STAT_LEFT], stats[big, cv2.CC_STAT_WIDTH])
             if group.max() == 0:
                 continue
-            source = np.where(np.isin(core_labels, big), 0, 255).astype(np.uint8)
-            _, nearest = cv2.distanceTransformWithLabels(source, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
-            # nearest numbers the cores its own way: map each of its labels to a group
+            not_big = np.full(n, 255, dtype=np.uint8)
+            not_big[big] = 0
+            _, nearest = cv2.distanceTransformWithLabels(not_big[core_labels], cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
+            # nearest numbers the cores its own way: map each of its labels, read at the core's
+            # first pixel (raster order: on its top row, the leftmost there), to a group
+            top = stats[big, cv2.CC_STAT_TOP]
+            first = np.argmax(core_labels[top] == big[:, None], axis=1)
             to_group = np.zeros(int(nearest.max()) + 1, dtype=np.int64)
-            for k, core in enumerate(big):
-                cy, cx = np.argwhere(core_labels == core)[0]
-                to_group[nearest[cy, cx]] = group[k] + 1
+            to_group[nearest[top, first]] = group + 1
             part = to_group[nearest[py - y0, px - x0]]
             if part.min() >= 1 and self._upright_parts(px, py, part, shape[0]):
                 if new is None:
@@ -505,8 +507,10 @@ class HotspotDetector:
 
     @staticmethod
     def _upright_parts(px, py, part, blob_height) -> bool:
-        for k in np.unique(part):
+        for k in range(1, int(part.max()) + 1):  # the parts 1, 2, ...
             inside = part == k
+            if not inside.any():  # a group whose cores all share another's nearest label
+                continue
             h = int(py[inside].max() - py[inside].min()) + 1
             w = int(px[inside].max() - px[inside].min()) + 1
             if h < 1.2 * w or 4 * h < blob_height:
@@ -698,7 +702,9 @@ def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:
         if (merged == group).all():
             break
         group = np.minimum(group, merged)
-    return np.unique(group, return_inverse=True)[1]
+    present = np.zeros(n, dtype=bool)
+    present[group] = True
+    return (np.cumsum(present) - 1)[group]  # 0, 1, ... in the order of the smallest indices
 
 
 def _narrowest_row(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np.ndarray, heights: np.ndarray) -> np.ndarray:
