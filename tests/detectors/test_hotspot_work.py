@@ -4,6 +4,7 @@ frames of different sizes and types."""
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import cv2
@@ -90,3 +91,22 @@ def test_workspace_zeros_are_zero_outside_the_window_written_however_the_last_wa
     assert again is first  # reused, not allocated
     assert not again.any()
     assert work.array("labels", (20, 30), np.int16) is not first  # another type, another array
+
+
+def test_workspace_keeps_one_cached_object_per_key_and_thread():
+    work = Workspace()
+    built = []
+
+    def build():
+        built.append(object())
+        return built[-1]
+
+    first = work.cached(("opening", (4, 5)), build)
+    assert work.cached(("opening", (4, 5)), build) is first  # built once, then reused
+    assert work.cached(("opening", (6, 5)), build) is not first  # another size, another object
+    other_thread = []
+    worker = threading.Thread(target=lambda: other_thread.append(work.cached(("opening", (4, 5)), build)))
+    worker.start()
+    worker.join()
+    assert other_thread[0] is not first  # each thread its own (its buffers are written by its frames)
+    assert len(built) == 3
