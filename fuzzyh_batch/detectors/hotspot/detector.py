@@ -317,9 +317,8 @@ class HotspotDetector:
         # floor scaled alike (a faint textured background then stays out of every blob).
         seed_level = max(offset + p.threshold_sigma * sigma, (floor if seed_floor is None else seed_floor) * unit)
         grow_level = max(offset + p.grow_sigma * sigma, floor * unit * p.grow_sigma / p.threshold_sigma)
-        warm = cv2.compare(contrast, _below(grow_level, contrast), cv2.CMP_GT, dst=self._work.array("warm", contrast.shape, np.uint8))
         seeds = cv2.compare(contrast, _below(seed_level, contrast), cv2.CMP_GT, dst=self._work.array("seeds", contrast.shape, np.uint8))
-        grown = self._grow(tophat, warm, seeds, kernels, p.local_level if local_level is None else local_level)
+        grown = self._grow(tophat, contrast, _below(grow_level, contrast), seeds, kernels, p.local_level if local_level is None else local_level)
         if grown is None:
             return Detections(), 0.0
         labels, candidate, points = grown
@@ -337,12 +336,12 @@ class HotspotDetector:
         tallest = float((box[:, 3] - box[:, 1]).max()) if len(box) else 0.0
         return self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band, coarse), tallest
 
-    def _grow(self, tophat, warm, seeds, kernels, local_level):
-        """The blobs: connected pixels that are ``warm`` and at least ``local_level`` of the
-        highest contrast within ``local_px`` (in the unsmoothed contrast, which keeps the
-        valleys: a person must not melt into a warm but much less warm ballast bed under the
-        feet, nor into a neighbour a pixel or two away), closed by ``close_px`` (head and body
-        joined). Returns the blob labels (image-sized, 0 outside blobs), which labels are
+    def _grow(self, tophat, contrast, warm_level, seeds, kernels, local_level):
+        """The blobs: connected pixels that are warm (``contrast`` above ``warm_level``) and at
+        least ``local_level`` of the highest contrast within ``local_px`` (in the unsmoothed
+        contrast, which keeps the valleys: a person must not melt into a warm but much less
+        warm ballast bed under the feet, nor into a neighbour a pixel or two away), closed by
+        ``close_px`` (head and body joined). Returns the blob labels (image-sized, 0 outside blobs), which labels are
         candidates (hold a ``seeds`` pixel) and the blob pixels (x, y, in raster order); None
         without seeds.
 
@@ -353,7 +352,7 @@ class HotspotDetector:
         x, y, width, height = cv2.boundingRect(seeds)
         if width == 0:
             return None
-        rows, cols = warm.shape
+        rows, cols = contrast.shape
         close = 0 if kernels.close is None else kernels.close.shape[0] // 2
         reach = kernels.local.shape[0] // 2
         margin = ROI_MARGIN
@@ -367,7 +366,8 @@ class HotspotDetector:
             cx0, cy0, cx1, cy1 = max(0, x0 - 2 * close), max(0, y0 - 2 * close), min(cols, x1 + 2 * close), min(rows, y1 + 2 * close)
             px0, py0, px1, py1 = max(0, cx0 - reach), max(0, cy0 - reach), min(cols, cx1 + reach), min(rows, cy1 + reach)
             local_peak = cv2.dilate(tophat[py0:py1, px0:px1], kernels.local)[cy0 - py0 : cy1 - py0, cx0 - px0 : cx1 - px0]
-            grow = cv2.bitwise_and(warm[cy0:cy1, cx0:cx1], _near_local_peak(tophat[cy0:cy1, cx0:cx1], local_peak, local_level))
+            warm = cv2.compare(contrast[cy0:cy1, cx0:cx1], warm_level, cv2.CMP_GT)
+            grow = cv2.bitwise_and(warm, _near_local_peak(tophat[cy0:cy1, cx0:cx1], local_peak, local_level), dst=warm)
             if kernels.close is not None:
                 grow = cv2.morphologyEx(grow, cv2.MORPH_CLOSE, kernels.close)
             grow = grow[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0]
@@ -376,11 +376,13 @@ class HotspotDetector:
             at = cv2.findNonZero(seeds[y : y + height, x : x + width]).reshape(-1, 2)
             candidate[window[at[:, 1] + y - y0, at[:, 0] + x - x0]] = True
             candidate[0] = False  # label 0 is the background
-            edges = [window[0] if y0 > 0 else (), window[-1] if y1 < rows else (), window[:, 0] if x0 > 0 else (), window[:, -1] if x1 < cols else ()]
-            if whole or not any(candidate[np.asarray(edge, dtype=np.int64)].any() for edge in edges):
+            if whole:
+                break
+            edges = [edge for edge, inside in ((window[0], y0 > 0), (window[-1], y1 < rows), (window[:, 0], x0 > 0), (window[:, -1], x1 < cols)) if inside]
+            if not candidate[np.concatenate(edges)].any():
                 break
             margin *= 4
-        labels = self._work.zeros("labels", warm.shape, np.int32, (slice(y0, y1), slice(x0, x1)))
+        labels = self._work.zeros("labels", contrast.shape, np.int32, (slice(y0, y1), slice(x0, x1)))
         labels[y0:y1, x0:x1] = window
         points = cv2.findNonZero(grow)
         points = np.zeros((0, 2), dtype=np.int32) if points is None else points.reshape(-1, 2) + np.array([x0, y0], dtype=np.int32)
@@ -394,44 +396,44 @@ class HotspotDetector:
         xs, ys = points[:, 0], points[:, 1]
         lab = labels[ys, xs]
         sel = candidate[lab]
-        xs, ys, lab = xs[sel], ys[sel], lab[sel]
-        if min_rows > 1 and len(lab):  # blobs of fewer rows are left out (the foot row still sees them)
-            # The pixels come in raster order: a blob's first and last are on its top and bottom rows.
-            by_blob = np.argsort(lab, kind="stable")
-            starts, ends = _runs(lab[by_blob])
-            tall_enough = np.zeros(len(candidate), dtype=bool)
-            tall_enough[lab[by_blob[starts]]] = ys[by_blob[ends - 1]] - ys[by_blob[starts]] + 1 >= min_rows
-            sel = tall_enough[lab]
-            xs, ys, lab = xs[sel], ys[sel], lab[sel]
-        if len(lab) == 0:
+        if not sel.any():
             return None
+        # Sorted by blob once (stable: raster order within a blob, so a blob's first and last
+        # pixels are on its top and bottom rows); every step after keeps that order.
+        order = np.argsort(lab[sel], kind="stable")
+        xs, ys, lab = xs[sel][order], ys[sel][order], lab[sel][order]
+        starts, ends = _runs(lab)
+        if min_rows > 1:  # blobs of fewer rows are left out (the foot row still sees them)
+            tall_enough = ys[ends - 1] - ys[starts] + 1 >= min_rows
+            if not tall_enough.all():
+                if not tall_enough.any():
+                    return None
+                keep = np.repeat(tall_enough, ends - starts)
+                xs, ys, lab = xs[keep], ys[keep], lab[keep]
+                ends = np.cumsum((ends - starts)[tall_enough])
+                starts = np.r_[0, ends[:-1]]
         smoothed = contrast[ys, xs].astype(np.float32)
         raw = tophat[ys, xs].astype(np.float32)
         if self.params.core_level < 1:
-            lab = self._split_side_by_side(xs, ys, lab, raw)
-        present = np.zeros(int(lab.max()) + 1, dtype=bool)
-        present[lab] = True
-        lab = (np.cumsum(present) - 1)[lab]  # 0, 1, ... in the labels' order
-        # Per-blob reductions at once: sort by label, reduce over each run (label k is run k).
-        order = np.argsort(lab, kind="stable")
-        starts = _runs(lab[order])[0]
-        peak = np.maximum.reduceat(smoothed[order], starts)
-        raw_peak = np.maximum.reduceat(raw[order], starts)
+            parts = self._split_side_by_side(xs, ys, lab, raw, starts, ends)
+            if parts is not None:  # some blob was split: its parts' pixels go together, each in raster order
+                order = np.argsort(parts, kind="stable")
+                xs, ys, smoothed, raw = xs[order], ys[order], smoothed[order], raw[order]
+                starts, ends = _runs(parts[order])
+        # Per-blob reductions at once over each run (blob k is run k).
+        peak = np.maximum.reduceat(smoothed, starts)
+        raw_peak = np.maximum.reduceat(raw, starts)
         # Every candidate keeps at least its raw peak pixel, so there is still one run per candidate.
-        order = order[(raw >= extent * raw_peak[lab])[order]]
-        lab, xs, ys = lab[order], xs[order], ys[order]
-        starts, ends = _runs(lab)
-        peak = peak[lab[starts]].astype(np.float64)
+        strong = raw >= np.repeat(extent * raw_peak, ends - starts)
+        ends = np.cumsum(np.add.reduceat(strong, starts, dtype=np.intp))
+        starts = np.r_[0, ends[:-1]]
+        xs, ys = xs[strong], ys[strong]
+        peak = peak.astype(np.float64)
         if self.params.split_ratio > 0:
             starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale)
+        # Each blob's pixels are in raster order: its first is on its top row, its last on its bottom row.
         box = np.stack(
-            [
-                np.minimum.reduceat(xs, starts),
-                np.minimum.reduceat(ys, starts),
-                np.maximum.reduceat(xs, starts),
-                np.maximum.reduceat(ys, starts),
-            ],
-            axis=1,
+            [np.minimum.reduceat(xs, starts), ys[starts], np.maximum.reduceat(xs, starts), ys[ends - 1]], axis=1
         ).astype(np.float64)
         area = (ends - starts).astype(np.float64)
         if coarse:  # large people only: far ones are blurred to one temperature, and noise would lead a fringe on
@@ -440,20 +442,18 @@ class HotspotDetector:
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
         return box, area, peak, _head_width(xs, ys, starts, ends)
 
-    def _split_side_by_side(self, xs, ys, lab, value):
+    def _split_side_by_side(self, xs, ys, lab, value, starts, ends):
         """Labels that split blobs holding several people side by side. The cores of a blob
         are its parts above ``core_level`` of its peak (unsmoothed contrast, which keeps the
         valleys between people) at least ``CORE_FRACTION`` of its largest core; cores sharing
         more than half their columns are one person's (a body and its legs) or people one
         behind the other (left to _split_stacked) and are grouped. Every blob pixel goes to
         the group of its nearest core. The split is kept only if every part is upright
-        (height / width at least 1.2) and at least a quarter as tall as the blob."""
-        order = np.argsort(lab, kind="stable")
-        sorted_lab = lab[order]
-        starts, ends = _runs(sorted_lab)
-        new = lab.astype(np.int64) * MAX_PARTS
-        for i in self._several_cores(xs[order], ys[order], value[order], starts, ends):
-            idx = order[starts[i] : ends[i]]
+        (height / width at least 1.2) and at least a quarter as tall as the blob. The pixels come
+        sorted by blob (runs ``starts:ends``); None when no blob is split."""
+        new = None
+        for i in self._several_cores(xs, ys, value, starts, ends):
+            idx = slice(starts[i], ends[i])
             px, py, val = xs[idx], ys[idx], value[idx]
             x0, y0 = int(px.min()), int(py.min())
             shape = (int(py.max()) - y0 + 1, int(px.max()) - x0 + 1)
@@ -468,15 +468,19 @@ class HotspotDetector:
             group = _column_groups(stats[big, cv2.CC_STAT_LEFT], stats[big, cv2.CC_STAT_WIDTH])
             if group.max() == 0:
                 continue
-            source = np.where(np.isin(core_labels, big), 0, 255).astype(np.uint8)
-            _, nearest = cv2.distanceTransformWithLabels(source, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
-            # nearest numbers the cores its own way: map each of its labels to a group
+            not_big = np.full(n, 255, dtype=np.uint8)
+            not_big[big] = 0
+            _, nearest = cv2.distanceTransformWithLabels(not_big[core_labels], cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
+            # nearest numbers the cores its own way: map each of its labels, read at the core's
+            # first pixel (raster order: on its top row, the leftmost there), to a group
+            top = stats[big, cv2.CC_STAT_TOP]
+            first = np.argmax(core_labels[top] == big[:, None], axis=1)
             to_group = np.zeros(int(nearest.max()) + 1, dtype=np.int64)
-            for k, core in enumerate(big):
-                cy, cx = np.argwhere(core_labels == core)[0]
-                to_group[nearest[cy, cx]] = group[k] + 1
+            to_group[nearest[top, first]] = group + 1
             part = to_group[nearest[py - y0, px - x0]]
             if part.min() >= 1 and self._upright_parts(px, py, part, shape[0]):
+                if new is None:
+                    new = lab.astype(np.int64) * MAX_PARTS
                 new[idx] += part
         return new
 
@@ -503,8 +507,10 @@ class HotspotDetector:
 
     @staticmethod
     def _upright_parts(px, py, part, blob_height) -> bool:
-        for k in np.unique(part):
+        for k in range(1, int(part.max()) + 1):  # the parts 1, 2, ...
             inside = part == k
+            if not inside.any():  # a group whose cores all share another's nearest label
+                continue
             h = int(py[inside].max() - py[inside].min()) + 1
             w = int(px[inside].max() - px[inside].min()) + 1
             if h < 1.2 * w or 4 * h < blob_height:
@@ -518,8 +524,8 @@ class HotspotDetector:
         a third of the blob on each side (a single person's neck leaves only the head above).
         With calibration, a blob without such a row but ``stack_ratio`` times taller than a
         person at its bottom row is cut where the person standing there ends."""
-        top = np.minimum.reduceat(ys, starts)
-        heights = np.maximum.reduceat(ys, starts) - top + 1
+        top = ys[starts]  # pixels in raster order
+        heights = ys[ends - 1] - top + 1
         tall = heights >= 2 * max(self.params.min_height_px, 4)
         if self._person_height(origin, scale) is None:  # only a narrow row can split a blob
             tall &= _narrowest_row(ys, starts, ends, top, heights) <= self.params.split_ratio
@@ -605,7 +611,7 @@ class HotspotDetector:
         work = self._work
         wide = _line_opening(grey, kernels.wide.shape[1], 1, work, "wide")
         tall = _line_opening(grey, kernels.tall.shape[0], 0, work, "tall")
-        background = cv2.max(wide, tall, dst=work.array("background", grey.shape, grey.dtype))
+        background = cv2.max(wide, tall, dst=wide)  # wide is scratch
         return cv2.subtract(grey, background, dst=work.array("tophat", grey.shape, grey.dtype))
 
     def _smoothed(self, tophat: np.ndarray, k: int) -> tuple[np.ndarray, float]:
@@ -650,11 +656,11 @@ def _runs(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """Per blob (pixel runs ``starts:ends``), the mean pixels per row of its top sixth over
+    """Per blob (pixel runs ``starts:ends``, each in raster order), the mean pixels per row of its top sixth over
     the most in any row: about a third for a person's head, 1 for a rectangle."""
     run = np.repeat(np.arange(len(starts)), ends - starts)
-    top = np.minimum.reduceat(ys, starts)
-    height = np.maximum.reduceat(ys, starts) - top + 1
+    top = ys[starts]  # pixels in raster order
+    height = ys[ends - 1] - top + 1
     row = ys - top[run]
     tall = int(height.max())
     counts = np.bincount(run * tall + row, minlength=len(starts) * tall).reshape(len(starts), tall)
@@ -696,7 +702,9 @@ def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:
         if (merged == group).all():
             break
         group = np.minimum(group, merged)
-    return np.unique(group, return_inverse=True)[1]
+    present = np.zeros(n, dtype=bool)
+    present[group] = True
+    return (np.cumsum(present) - 1)[group]  # 0, 1, ... in the order of the smallest indices
 
 
 def _narrowest_row(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np.ndarray, heights: np.ndarray) -> np.ndarray:
@@ -775,39 +783,57 @@ def _line_opening(grey: np.ndarray, length: int, axis: int, work: Workspace, nam
     image, the same values, in a third less time for lines of 31-81 px (logarithmic
     decomposition: the min over 2s rows is the min of two shifted mins over s, so a line of L
     costs about log2(L) passes of cv2.min instead of L / 2). The result is a view into
-    ``work``'s arrays of ``name``."""
-    r = length // 2
-    rows, cols = grey.shape
-    shape = (rows + 4 * r, cols) if axis == 0 else (rows, cols + 4 * r)
-    padded = work.array(f"{name}-padded", shape, grey.dtype)
-    pads = (2 * r, 2 * r, 0, 0) if axis == 0 else (0, 0, 2 * r, 2 * r)
-    cv2.copyMakeBorder(grey, *pads, cv2.BORDER_REPLICATE, dst=padded)
-    if r > 0:  # beyond the replicated border the erosion has nothing to take (morphologyEx's default)
-        top = np.inf if grey.dtype == np.float32 else np.iinfo(grey.dtype).max
-        outer = (padded[:r], padded[-r:]) if axis == 0 else (padded[:, :r], padded[:, -r:])
-        for part in outer:
-            part[...] = top
-    buffers = (work.array(f"{name}-a", shape, grey.dtype), work.array(f"{name}-b", shape, grey.dtype))
-    eroded = _sliding(padded, length, axis, cv2.min, buffers)
-    return _sliding(eroded, length, axis, cv2.max, (padded, buffers[0] if np.shares_memory(eroded, buffers[1]) else buffers[1]))
+    ``work``'s buffers of ``name``, valid until the next call."""
+    key = (name, grey.shape, grey.dtype.str, length, axis)
+    return work.cached(key, lambda: _LineOpening(grey.shape, grey.dtype, length, axis))(grey)
 
 
-def _sliding(image: np.ndarray, length: int, axis: int, op, buffers) -> np.ndarray:
-    """``op`` (cv2.min or cv2.max) over every window of ``length`` along ``axis`` that lies
-    inside ``image`` (length - 1 fewer rows or columns), ping-ponging between two buffers of
-    the image's shape."""
+class _LineOpening:
+    """_line_opening for one image size, type, length and axis: its buffers and the views
+    every pass of cv2.min / cv2.max reads and writes, made once (per frame only the OpenCV
+    calls are left: numpy slicing costs about as much as a pass on a small image)."""
 
-    def part(a: np.ndarray, start: int, stop: int) -> np.ndarray:
-        return a[start:stop] if axis == 0 else a[:, start:stop]
+    def __init__(self, shape: tuple[int, int], dtype, length: int, axis: int):
+        r = length // 2
+        rows, cols = shape
+        padded_shape = (rows + 4 * r, cols) if axis == 0 else (rows, cols + 4 * r)
+        self._padded = np.empty(padded_shape, dtype)
+        # Beyond the replicated border the erosion has nothing to take (morphologyEx's
+        # default): the outer r rows or columns hold the type's top value, written once;
+        # every frame writes the image and its replicated border inside them.
+        top = np.inf if np.dtype(dtype) == np.float32 else np.iinfo(dtype).max
+        if r > 0:
+            outer = (self._padded[:r], self._padded[-r:]) if axis == 0 else (self._padded[:, :r], self._padded[:, -r:])
+            for part in outer:
+                part[...] = top
+            self._inner = self._padded[r:-r] if axis == 0 else self._padded[:, r:-r]
+        else:
+            self._inner = self._padded
+        self._pads = (r, r, 0, 0) if axis == 0 else (0, 0, r, r)
+        buffers = (np.empty(padded_shape, dtype), np.empty(padded_shape, dtype))
 
-    current, span, k = image, 1, 0
-    while span < length:
-        step = min(span, length - span)  # windows of span + step from two of span, overlapping
-        m = current.shape[axis] - step
-        current = op(part(current, 0, m), part(current, step, m + step), dst=part(buffers[k], 0, m))
-        k ^= 1
-        span += step
-    return current
+        def part(a: np.ndarray, start: int, stop: int) -> np.ndarray:
+            return a[start:stop] if axis == 0 else a[:, start:stop]
+
+        # Erosion then dilation, each by windows of span + step from two of span, overlapping:
+        # a pass leaves step fewer rows (columns), ping-ponging between the two buffers.
+        self._passes = []
+        current, k = self._padded, 0
+        for op in (cv2.min, cv2.max):
+            span = 1
+            while span < length:
+                step = min(span, length - span)
+                m = current.shape[axis] - step
+                out = part(buffers[k], 0, m)
+                self._passes.append((op, part(current, 0, m), part(current, step, m + step), out))
+                current, k, span = out, k ^ 1, span + step
+        self._result = current
+
+    def __call__(self, grey: np.ndarray) -> np.ndarray:
+        cv2.copyMakeBorder(grey, *self._pads, cv2.BORDER_REPLICATE, dst=self._inner)
+        for op, a, b, out in self._passes:
+            op(a, b, dst=out)
+        return self._result
 
 
 def _near_local_peak(tophat: np.ndarray, local_peak: np.ndarray, level: float) -> np.ndarray:

@@ -12,6 +12,15 @@ with ``r0`` the row above the box's bottom pixel row ``last`` and ``mass_full`` 
 of up to four leg rows ending at ``r0``. Three rows past ``r0`` hold what a blur of up to about
 a pixel spreads below the feet.
 
+Each summed row adds its noise, and most of those rows are far from the edge. So the sum is
+taken a second time, centred on that first estimate ``b1``: the image rows within one pixel of
+it, a row in part by its part inside, everything above taken as covered::
+
+    bottom = (b1 - 1) + sum_r overlap(r, [b1 - 1, b1 + 1]) mass(r) / mass_full
+
+Two rows' worth of noise instead of three, and a blur of up to about 0.7 px still lies within
+the span (what lies beyond on one side is nearly what lies beyond on the other).
+
 What makes or breaks this is the background subtracted from each pixel, which the feet hide.
 The first build took it from the contrast image of the detector (the frame minus its line
 openings), as the smallest of two row sums just below the box, and clipped each row's share to
@@ -41,13 +50,16 @@ ROWS_ABOVE = 1  # r0 = last - ROWS_ABOVE: the last row taken as fully covered
 ROWS_BELOW = 2  # the window ends at last + ROWS_BELOW (blur of up to about a pixel)
 FULL_ROWS = 4  # at most this many leg rows, ending at r0, give the full row's mass
 BACKGROUND_ROWS = 4  # rows below the window the background is fitted on
-SIDE_COLUMNS = 4  # columns either side of the box the row terms come from
+SIDE_COLUMNS = 8  # columns either side of the box the row terms come from
 SIDE_GAP = 1  # columns between the box and those (blur of the body)
 RISE_SIGMAS = 3.0  # a background row this many noise sigmas above the rows before it is another object
 POLISH_ROUNDS = 1
 LEG_LEVEL = 0.5  # leg columns: at least this fraction of the warmest column of the row above the feet
+CENTRED_HALF_WIDTH = 1.0  # pixels: the second sum covers the rows within this of the first edge
 MAX_SHIFT = 2.0  # pixels: the most a sub-pixel correction moves the box edge (the window reaches 2 rows below)
 # Patch rows whose contrast is looked at: the row r0 and the background rows below the window.
+_PATCH_ROWS = np.arange(FULL_ROWS + ROWS_ABOVE + ROWS_BELOW + BACKGROUND_ROWS)
+_TO_PIXELS = np.array([0.5, 0.5, 0.5, -0.5])  # pixel-edge box to its first column and row, one past its last column, and its last row
 CONTRAST_ROWS = np.r_[FULL_ROWS - 1, FULL_ROWS + ROWS_ABOVE + ROWS_BELOW : FULL_ROWS + ROWS_ABOVE + ROWS_BELOW + BACKGROUND_ROWS]
 
 
@@ -67,37 +79,36 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     fraction of a pixel; boxes whose feet cannot be measured (too short, at the image border,
     something as warm right under them) keep their edge. All boxes at once: one patch of
     rows x columns around each box's feet, padded to the widest."""
-    out = box[:, 3].astype(np.float64).copy()
+    out = np.array(box[:, 3], dtype=np.float64)
     if len(box) == 0:
         return out
     h, w = ctx.grey.shape[:2]
-    c0 = (box[:, 0] + 0.5).astype(int)
-    c1 = (box[:, 2] + 0.5).astype(int)  # box columns c0 .. c1 - 1
-    top = (box[:, 1] + 0.5).astype(int)
-    last = (box[:, 3] - 0.5).astype(int)
+    c0, top, c1, last = ((box + _TO_PIXELS).astype(int)).T  # box columns c0 .. c1 - 1, rows top .. last
     r0 = last - ROWS_ABOVE
-    full_rows = np.minimum(np.maximum(np.floor(0.4 * (last - top + 1)).astype(int) - 2, 1), FULL_ROWS)  # legs: the lower 0.44 of a person
+    full_rows = np.minimum(np.maximum((0.4 * (last - top + 1)).astype(int) - 2, 1), FULL_ROWS)  # legs: the lower 0.44 of a person
     fits = (r0 - full_rows + 1 > top) & (last + ROWS_BELOW + BACKGROUND_ROWS < h) & (c1 > c0)
-    if not fits.any():
-        return out
     idx = np.flatnonzero(fits)
-    c0, c1, r0, full_rows = c0[idx], c1[idx], r0[idx], full_rows[idx]
+    if len(idx) < len(box):
+        if len(idx) == 0:
+            return out
+        c0, c1, r0, full_rows = c0[idx], c1[idx], r0[idx], full_rows[idx]
     n = len(idx)
 
     # Patch rows j = 0 .. R-1 are image rows r0 - FULL_ROWS + 1 + j: the full rows end at
     # j = FULL_ROWS - 1 (r0), the window follows, then the background rows.
     first_bg = FULL_ROWS + ROWS_ABOVE + ROWS_BELOW
     rows_n = first_bg + BACKGROUND_ROWS
-    j = np.arange(rows_n)
-    rows = r0[:, None] - FULL_ROWS + 1 + j[None, :]
-    row_ok = j[None, :] >= FULL_ROWS - full_rows[:, None]
-    width = c1 - c0 + 2 * (SIDE_GAP + SIDE_COLUMNS)
-    k = np.arange(int(width.max()))
-    cols = c0[:, None] - SIDE_GAP - SIDE_COLUMNS + k[None, :]
-    col_ok = (k[None, :] < width[:, None]) & (cols >= 0) & (cols < w)
-    in_box = (k[None, :] >= SIDE_GAP + SIDE_COLUMNS) & (k[None, :] < SIDE_GAP + SIDE_COLUMNS + (c1 - c0)[:, None])
-    side = col_ok & ((k[None, :] < SIDE_COLUMNS) | (k[None, :] >= SIDE_COLUMNS + 2 * SIDE_GAP + (c1 - c0)[:, None]))
-    flat = np.minimum(np.maximum(rows, 0), h - 1)[:, :, None] * w + np.minimum(np.maximum(cols, 0), w - 1)[:, None, :]  # n x R x W
+    j = _PATCH_ROWS
+    rows = r0[:, None] + (j - (FULL_ROWS - 1))
+    row_ok = j >= (FULL_ROWS - full_rows)[:, None]
+    box_w = (c1 - c0)[:, None]
+    k = np.arange(int(box_w.max()) + 2 * (SIDE_GAP + SIDE_COLUMNS))
+    cols = (c0 - (SIDE_GAP + SIDE_COLUMNS))[:, None] + k
+    col_ok = (k < box_w + 2 * (SIDE_GAP + SIDE_COLUMNS)) & (cols >= 0) & (cols < w)
+    in_box = (k >= SIDE_GAP + SIDE_COLUMNS) & (k < box_w + (SIDE_GAP + SIDE_COLUMNS))
+    side = col_ok & ((k < SIDE_COLUMNS) | (k >= box_w + (SIDE_COLUMNS + 2 * SIDE_GAP)))
+    # Rows are inside the image but for the top of a short person's patch (its rows there are not used).
+    flat = (np.maximum(rows, 0) * w)[:, :, None] + np.minimum(np.maximum(cols, 0), w - 1)[:, None, :]  # n x R x W
     grey = ctx.grey.reshape(-1)[flat].astype(np.float32)
     labels = ctx.labels.reshape(-1)[flat]
     # The contrast of the row r0 and of the rows below the window, within the box.
@@ -131,7 +142,14 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     mass = (foreground * weights[:, None, :]).sum(axis=2) / np.maximum(total, 1e-12)[:, None]
     full = (mass * full_row).sum(axis=1) / full_row.sum(axis=1)
     tail = mass[:, FULL_ROWS:first_bg].sum(axis=1)
-    bottom = r0 + 0.5 + tail / np.where(full > 0, full, 1.0)
+    full_or_one = np.where(full > 0, full, 1.0)
+    first = r0 + 0.5 + tail / full_or_one
+    # Again over the image rows within CENTRED_HALF_WIDTH of that first edge only, a row by the
+    # part of it inside: everything above is covered, everything below empty.
+    start, stop = first - CENTRED_HALF_WIDTH, first + CENTRED_HALF_WIDTH
+    inside = np.maximum(np.minimum(rows + 0.5, stop[:, None]) - np.maximum(rows - 0.5, start[:, None]), 0.0)
+    covered = np.where(row_ok, mass, full[:, None])  # rows above a short person's full rows are full
+    bottom = start + (covered * inside).sum(axis=1) / full_or_one
     # No falling edge under the box (something else goes on below: a nearer person), or one
     # more than a pixel from the box's edge (the legs do not end in one edge: not this model).
     ok = leg_known & (total > 0) & (full > 0) & (mass[:, first_bg - 1] <= 0.5 * full)
@@ -154,21 +172,19 @@ def _median_polish(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, n
     """Row and column terms a_r + b_c of each patch (values: patches x rows x columns) fitted
     to its known entries by Tukey's median polish (robust to a rail or a stray warm pixel
     among them)."""
-    rows = np.zeros(values.shape[:2])
-    cols = np.zeros((values.shape[0], values.shape[2]))
-    for _ in range(POLISH_ROUNDS):
+    cols = _masked_median(values, known, axis=1)  # the first round's terms start at 0
+    rows = _masked_median(values - cols[:, None, :], known, axis=2)
+    for _ in range(POLISH_ROUNDS - 1):
         cols += _masked_median(values - rows[:, :, None] - cols[:, None, :], known, axis=1)
         rows += _masked_median(values - rows[:, :, None] - cols[:, None, :], known, axis=2)
     return rows, cols
 
 
 def _masked_median(values: np.ndarray, mask: np.ndarray, axis: int) -> np.ndarray:
-    """Median along ``axis`` of the entries where ``mask`` is set; 0 where none is."""
-    data = np.sort(np.moveaxis(np.where(mask, values, np.inf), axis, -1), axis=-1)
-    length = data.shape[-1]
-    data = data.reshape(-1, length)
-    n = np.moveaxis(mask, axis, -1).sum(axis=-1).reshape(-1)
-    at = np.arange(len(data))
-    med = 0.5 * (data[at, np.maximum(n - 1, 0) // 2] + data[at, np.minimum(n // 2, length - 1)])
-    shape = values.shape[:axis] + values.shape[axis + 1 :]
-    return np.where(n > 0, med, 0.0).reshape(shape)
+    """Median along ``axis`` of the entries where ``mask`` is set (in float64); 0 where none is."""
+    data = np.where(mask, values, np.inf)
+    data.sort(axis=axis)  # the entries left out last
+    n = np.count_nonzero(mask, axis=axis)
+    middle = np.stack((np.maximum(n - 1, 0) // 2, np.minimum(n // 2, values.shape[axis] - 1)), axis=axis)
+    med = 0.5 * np.take_along_axis(data, middle, axis=axis).astype(np.float64).sum(axis=axis)
+    return np.where(n > 0, med, 0.0)
