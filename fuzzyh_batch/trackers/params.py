@@ -30,16 +30,20 @@ class SmoothingParams(BaseModel):
         "acceleration of the constant-velocity model; smaller smooths more)",
     )
     noise_window_s: float = Field(
-        1.0, gt=0, description="the measurement noise is each track's spread about its running median over this many seconds",
+        1.0, gt=0, description="the first estimate of the measurement noise (refined from the residuals after) is each track's spread about its "
+        "running median over this many seconds",
     )
     min_relative_noise: float = Field(1e-4, gt=0, description="floor of the measurement noise, relative to distance")
-    outlier_sigma: float = Field(
-        3.0, gt=0, description="residuals beyond this many sigmas weigh less, beyond three times this nothing",
+    tail_dof: float = Field(
+        1.0, gt=0, description="degrees of freedom of the Student-t measurement noise each hit is weighed by (1: Cauchy, "
+        "a run of wild estimates on one side pulls least; large: Gaussian, the mean of the estimates)",
     )
     max_gap_s: float = Field(
         1.0, ge=0, description="hits without a distance get a smoothed one only inside gaps up to this long, seconds",
     )
-    iterations: int = Field(3, ge=1, le=20, description="Gauss-Newton / reweighting passes")
+    iterations: int = Field(
+        20, ge=1, le=100, description="most Gauss-Newton / reweighting passes (they stop earlier once the noise scale settles)",
+    )
     initial_rate_mps: float = Field(
         50.0, gt=0, description="prior standard deviation of a track's rate of change of distance, m/s (keeps short tracks solvable)",
     )

@@ -9,15 +9,24 @@ therefore the inverse distance u = 1/z with one noise level for the whole track,
 hits weigh less (their noise in metres grows with d^2) and averaging does not bias far
 distances upwards (E[1/x] > 1/E[x]).
 
-The smoothed trajectory is the posterior mean of that model given every hit: what a Kalman
-filter followed by a Rauch-Tung-Striebel pass computes. It is found here as the solution of the
-normal equations of the same least-squares problem, a symmetric banded system (bandwidth 3 in
-the order d0, r0, d1, r1, ...) solved by a banded Cholesky factorisation in O(K) (LAPACK, no
-Python loop over hits). The inverse-distance measurement is linearised about the current
-solution (Gauss-Newton: an iterated extended smoother) and outliers are down-weighted between
-iterations (iteratively reweighted least squares), so a few solves give the robust smoothed
-track. ``solve_constant_velocity`` is the linear solve alone (equal to Kalman + RTS, which the
-tests check).
+The measurement noise is Student-t (``tail_dof`` degrees of freedom, 1 by default: Cauchy), not
+Gaussian. The raw errors of a track are not a symmetric bell about the truth: in noisy footage
+the detector's box now and then grows a few pixels below the feet for a run of frames, so the
+errors have a long tail on one side, and the mean of the estimates (what a Gaussian smoother
+converges to) lands on that tail's weight, worse than most single estimates (night-noisy: median
+error 0.5 % raw, 1.0 % smoothed as a Gaussian, on the 420 m person). Under the t model the
+smoothed track follows the dense core of the estimates instead.
+
+The smoothed trajectory is the posterior mode of that model given every hit. For a fixed set of
+weights it is the posterior mean of a Gaussian model: what a Kalman filter followed by a
+Rauch-Tung-Striebel pass computes. It is found here as the solution of the normal equations of
+the same least-squares problem, a symmetric banded system (bandwidth 3 in the order d0, r0, d1,
+r1, ...) solved by a banded Cholesky factorisation in O(K) (LAPACK, no Python loop over hits).
+The inverse-distance measurement is linearised about the current solution (Gauss-Newton: an
+iterated extended smoother) and between solves an EM step of the t model re-estimates the noise
+scale from the weighted residuals and each hit's weight, (nu + 1) / (nu + (e / sigma)^2)
+(iteratively reweighted least squares), until the scale settles. ``solve_constant_velocity`` is
+the linear solve alone (equal to Kalman + RTS, which the tests check).
 """
 
 from __future__ import annotations
@@ -33,6 +42,7 @@ from fuzzyh_batch.trackers.params import SmoothingParams
 
 MIN_STEP_S = 1e-3  # hits closer in time than this are taken this far apart (Q stays invertible)
 MAD_TO_SIGMA = 1.4826
+CONVERGED = 1e-2  # the reweighting stops when the noise scale changes by less than this, relative
 
 
 @dataclass
@@ -95,43 +105,53 @@ def smooth_distances(t_s: np.ndarray, z: np.ndarray, config: SmoothingParams = S
     if len(idx) < 3:
         return Smoothed(np.where(valid, z, np.nan), nan.copy(), math.nan, math.nan)
     u = 1.0 / z[idx]
-    # noise level: spread of the inverse distances about their running median (robust, and
-    # it measures vibration a frame-to-frame difference would miss)
+    # first scale and linearisation point: the spread of the inverse distances about their
+    # running median (robust, and it sees vibration a frame-to-frame difference would miss)
     step = float(np.median(np.diff(t_s[idx]))) if len(idx) > 1 else 1.0
     window = int(min(len(idx), max(3, round(config.noise_window_s / max(step, MIN_STEP_S)))) | 1)
     window = min(window, len(idx) if len(idx) % 2 else len(idx) - 1)
     running = median_filter(u, size=window, mode="nearest")
-    sigma_u = MAD_TO_SIGMA * float(np.median(np.abs(u - running)))
-    sigma_u = max(sigma_u, config.min_relative_noise * float(np.median(u)))
+    floor = config.min_relative_noise * float(np.median(u))
+    sigma_u = max(MAD_TO_SIGMA * float(np.median(np.abs(u - running))), floor)
     q = config.accel_mps2**2
-    centre = 1.0 / running  # the first linearisation point: robust to outliers
+    nu = config.tail_dof
+    centre = 1.0 / running
     weight = np.ones(len(idx))
-    t_all = t_s
-    for _ in range(max(1, config.iterations)):
-        pseudo = 2.0 * centre - centre**2 * u  # u = 1/d linearised about d = centre
-        info = np.zeros(k)
-        info[idx] = weight / (sigma_u**2 * centre**4)
-        z_lin = np.zeros(k)
-        z_lin[idx] = pseudo
-        d, r, _ = solve_constant_velocity(t_all, z_lin, info, q, config.initial_rate_mps)
-        d_at = np.maximum(d[idx], 1e-3)
-        residual = np.abs(u - 1.0 / d_at) / sigma_u
-        c = config.outlier_sigma
-        weight = np.where(residual <= c, 1.0, np.where(residual <= 3.0 * c, c / np.maximum(residual, 1e-12), 0.0))
-        if weight.sum() < 3:
-            weight = np.ones(len(idx))
-        centre = d_at
-    info = np.zeros(k)
-    info[idx] = weight / (sigma_u**2 * centre**4)
-    z_lin = np.zeros(k)
-    z_lin[idx] = 2.0 * centre - centre**2 * u
+    for iteration in range(max(1, config.iterations)):
+        d, r, _ = _solve_linearised(t_s, u, idx, centre, weight / sigma_u**2, q, config.initial_rate_mps)
+        centre = np.maximum(d[idx], 1e-3)
+        residual = u - 1.0 / centre
+        # EM step of the Student-t noise model: its scale from the weighted residuals (over the
+        # sum of the weights, not their count: the same fixed point, where the weights sum to
+        # the count, reached in fewer steps; Kent, Tyler & Vardi 1994), then each hit's weight,
+        # its posterior precision factor (nu + 1) / (nu + (e / sigma)^2)
+        previous = sigma_u
+        sigma_u = max(math.sqrt(float(np.sum(weight * residual**2) / np.sum(weight))), floor)
+        weight = (nu + 1.0) / (nu + (residual / sigma_u) ** 2)
+        if iteration and abs(sigma_u - previous) <= CONVERGED * previous:  # (the first solve had no weights)
+            break
     last = int(idx[-1])
-    d, r, cov = solve_constant_velocity(t_all, z_lin, info, q, config.initial_rate_mps, covariance_at=last)
+    d, r, cov = _solve_linearised(t_s, u, idx, centre, weight / sigma_u**2, q, config.initial_rate_mps, covariance_at=last)
     keep = _covered(t_s, idx, config.max_gap_s)
     return Smoothed(
         np.where(keep, d, np.nan), np.where(keep, r, np.nan), float(math.sqrt(max(cov[1, 1], 0.0))),
         float(sigma_u * np.median(1.0 / u)),
     )
+
+
+def _solve_linearised(
+    t_s: np.ndarray, u: np.ndarray, idx: np.ndarray, centre: np.ndarray, info_u: np.ndarray, q: float,
+    initial_rate_std: float, covariance_at: int | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """The constant-velocity solve with the inverse-distance measurements ``u`` (information
+    ``info_u`` in 1/u units) of the hits ``idx`` linearised about the distances ``centre``:
+    u = 1/d ~ 2/c - d/c^2, i.e. a distance 2c - c^2 u with information info_u / c^4."""
+    k = len(t_s)
+    info = np.zeros(k)
+    info[idx] = info_u / centre**4
+    z_lin = np.zeros(k)
+    z_lin[idx] = 2.0 * centre - centre**2 * u
+    return solve_constant_velocity(t_s, z_lin, info, q, initial_rate_std, covariance_at=covariance_at)
 
 
 def _covered(t_s: np.ndarray, idx: np.ndarray, max_gap_s: float) -> np.ndarray:

@@ -89,3 +89,38 @@ def test_gaps_are_bridged_when_short_and_outliers_do_not_pull():
 def test_too_few_measurements_keep_the_raw_values():
     s = smooth_distances(np.array([0.0, 0.1, 0.2]), np.array([500.0, np.nan, 510.0]))
     assert s.distance[0] == 500.0 and np.isnan(s.distance[1]) and s.distance[2] == 510.0
+
+
+def static_with_runs_on_one_side(distance=420.0, seconds=10.0, fps=60.0, seed=0):
+    """A person standing still, seen through a foot row with 0.1 px noise (0.24 % at 420 m), whose
+    box grows 0.8-1.8 px below the feet in runs of 5-15 frames (about a third of the frames):
+    estimates 2-4 % too near, the errors' tail all on one side (the night-noisy scenario's)."""
+    rng = np.random.default_rng(seed)
+    n = int(seconds * fps)
+    foot_px = rng.normal(0.0, 0.1, n)
+    i = 0
+    while i < n:
+        i += int(rng.integers(10, 30))
+        run = int(rng.integers(5, 16))
+        foot_px[i : i + run] += rng.uniform(0.8, 1.8)
+        i += run
+    t = np.arange(n) / fps
+    z = 1.0 / (1.0 / distance + foot_px / FOCAL_HEIGHT)
+    return t, z
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_static_track_whose_errors_lean_to_one_side_is_not_pulled_onto_that_side(seed):
+    t, z = static_with_runs_on_one_side(seed=seed)
+    s = smooth_distances(t, z)
+    raw_error = np.median(np.abs(z - 420.0) / 420.0)
+    smoothed_error = np.median(np.abs(s.distance - 420.0) / 420.0)
+    mean_error = abs(np.mean(z) - 420.0) / 420.0  # where a Gaussian smoother of the estimates lands
+    assert mean_error > raw_error  # the tail makes the mean worse than most single estimates
+    assert smoothed_error < raw_error / 2
+
+
+def test_a_gaussian_tail_gives_the_mean_of_the_estimates():
+    t, z = static_with_runs_on_one_side(seed=0)
+    gaussian = smooth_distances(t, z, SmoothingParams(tail_dof=1e6))
+    np.testing.assert_allclose(np.median(gaussian.distance), 1.0 / np.mean(1.0 / z), rtol=2e-3)
