@@ -64,7 +64,7 @@ HELD_OUT = {
 SETS = {"tuning": TUNING, "held-out": HELD_OUT}
 
 
-def pipeline_text(scenario_file: Path, calibration: Path, tracker: dict | None) -> str:
+def pipeline_text(scenario_file: Path, calibration: Path, tracker: dict | None, compensate: str = "rails") -> str:
     cal = str(calibration)
     doc = {
         "name": "eval-tracking",
@@ -72,8 +72,8 @@ def pipeline_text(scenario_file: Path, calibration: Path, tracker: dict | None) 
         "detector": {"use": "hotspot", "calibration": cal},
         "rails": {"use": "region-growing", "calibration": cal},
         "estimators": [
-            {"use": "fuzzyh", "calibration": cal},
-            {"use": "homography", "name": "h400_950", "calibration": cal},
+            {"use": "fuzzyh", "calibration": cal, "compensate": compensate},
+            {"use": "homography", "name": "h400_950", "calibration": cal, "compensate": compensate},
         ],
         "tracker": {"use": "ground", "calibration": cal, **(tracker or {})},
         "writers": [{"use": "csv"}],
@@ -82,7 +82,7 @@ def pipeline_text(scenario_file: Path, calibration: Path, tracker: dict | None) 
     return yaml.safe_dump(doc, sort_keys=False)
 
 
-def retrack(folder: Path, label: str, tracker: dict | None) -> None:
+def retrack(folder: Path, label: str, tracker: dict | None, compensate: str = "rails") -> None:
     """Run the tracker again over the detections of ``folder/run/<label>.csv`` (from an earlier
     run) and write the CSV anew through the csv writer, as the runner would."""
     import csv as csvlib
@@ -94,7 +94,7 @@ def retrack(folder: Path, label: str, tracker: dict | None) -> None:
     from fuzzyh_batch.types import Detections, DistanceEstimates, Frame, FrameResult, RecordingInfo
 
     pipeline_file = folder / "pipeline.yaml"
-    pipeline_file.write_text(pipeline_text(folder / f"{label}.yaml", folder / "calibration.yaml", tracker))
+    pipeline_file.write_text(pipeline_text(folder / f"{label}.yaml", folder / "calibration.yaml", tracker, compensate))
     pipeline = load_pipeline(pipeline_file, check_files=False)
     with open(folder / "run" / f"{label}.csv", newline="") as f:
         rows = list(csvlib.DictReader(f))
@@ -126,7 +126,9 @@ def retrack(folder: Path, label: str, tracker: dict | None) -> None:
     (folder / "run" / "manifest.json").unlink(missing_ok=True)
 
 
-def evaluate(label: str, base: str, changes: dict, duration: float | None, work: Path, tracker: dict | None, again: bool = False) -> dict:
+def evaluate(
+    label: str, base: str, changes: dict, duration: float | None, work: Path, tracker: dict | None, again: bool = False, compensate: str = "rails"
+) -> dict:
     from fuzzyh_batch.calibration import calibrate
     from fuzzyh_batch.pipeline import load_pipeline
     from fuzzyh_batch.report.build import make_report
@@ -136,7 +138,7 @@ def evaluate(label: str, base: str, changes: dict, duration: float | None, work:
     folder = work / label
     folder.mkdir(parents=True, exist_ok=True)
     if again:
-        retrack(folder, label, tracker)
+        retrack(folder, label, tracker, compensate)
         return score(folder, label, load_scenario(folder / f"{label}.yaml"), None)
     scenario = load_scenario(base).with_overrides(name=label, **changes)
     if duration is not None:
@@ -156,7 +158,7 @@ def evaluate(label: str, base: str, changes: dict, duration: float | None, work:
             for obj in renderer.truth(i):
                 f.write(",".join(str(v) for v in (label, i, renderer.timestamp_ns(i) / 1e9, obj.object_id, obj.distance_m, obj.lateral_m, *obj.box, *obj.foot)) + "\n")
     pipeline_file = folder / "pipeline.yaml"
-    pipeline_file.write_text(pipeline_text(scenario_file, calibration, tracker))
+    pipeline_file.write_text(pipeline_text(scenario_file, calibration, tracker, compensate))
     batch = run_batch(load_pipeline(pipeline_file), quiet=True)
     entry = batch.entries[0]
     if entry["status"] != "ok":
@@ -202,6 +204,9 @@ def main(argv=None) -> int:
     parser.add_argument("--work", type=Path, default=None, help="folder for the runs (default: a temporary one)")
     parser.add_argument("--tracker", default="{}", help="tracker parameters as YAML, e.g. '{gate: 20}'")
     parser.add_argument("--retrack", action="store_true", help="only run the tracker again over the runs in --work")
+    parser.add_argument(
+        "--compensate", choices=("rails", "none"), default="rails", help="the estimators' pitch compensation (none: the raw errors of a vibrating camera)"
+    )
     args = parser.parse_args(argv)
     chosen = {**TUNING, **HELD_OUT} if args.set == "all" else SETS[args.set]
     if args.only:
@@ -211,7 +216,7 @@ def main(argv=None) -> int:
         work = args.work or Path(tmp)
         with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
             futures = [
-                pool.submit(evaluate, label, base, changes, args.duration, work, tracker, args.retrack)
+                pool.submit(evaluate, label, base, changes, args.duration, work, tracker, args.retrack, args.compensate)
                 for label, (base, changes) in chosen.items()
             ]
             results = []
