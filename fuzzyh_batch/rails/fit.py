@@ -188,3 +188,30 @@ def sharpen_end(found: np.ndarray, strength: np.ndarray, top: int, blur_rows: in
     half = 0.5 * float(median(plateau))
     strong = np.flatnonzero(found[top:lo] & (strength[top:lo] >= half))
     return int(top + strong[0]) if strong.size else min(lo, n)
+
+
+def gradient(f: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+    """np.gradient of a 1-D float array (at least 2 values), on unit spacing or on the
+    coordinates ``x``: the same numbers, the same arithmetic, without its generic overhead
+    (a frame takes a few dozen gradients of a few hundred values)."""
+    f = np.asarray(f, dtype=np.float64)
+    out = np.empty_like(f)
+    if x is not None:
+        dx = np.diff(np.asarray(x, dtype=np.float64))
+        if (dx == dx[0]).all():
+            x, step = None, dx[0]  # np.gradient's shortcut for even spacing
+    else:
+        step = 1.0
+    if x is None:
+        out[1:-1] = (f[2:] - f[:-2]) / (2.0 * step)
+        out[0] = (f[1] - f[0]) / step
+        out[-1] = (f[-1] - f[-2]) / step
+        return out
+    dx1, dx2 = dx[:-1], dx[1:]
+    a = -(dx2) / (dx1 * (dx1 + dx2))
+    b = (dx2 - dx1) / (dx1 * dx2)
+    c = dx1 / (dx2 * (dx1 + dx2))
+    out[1:-1] = a * f[:-2] + b * f[1:-1] + c * f[2:]
+    out[0] = (f[1] - f[0]) / dx[0]
+    out[-1] = (f[-1] - f[-2]) / dx[-1]
+    return out

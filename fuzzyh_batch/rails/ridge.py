@@ -13,12 +13,13 @@ or not), and the ridge filter runs on a few thousand pixels instead of the whole
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from fuzzyh_batch.rails.fit import median
+from fuzzyh_batch.rails.fit import gradient, median
 from fuzzyh_batch.types import Frame
 
 # Scales (Gaussian sigma, pixels) of the across-rail second-derivative filter. Each row uses
@@ -68,6 +69,8 @@ def _kernels(sigma: float) -> np.ndarray:
 _D2 = [_kernels(s) for s in SCALES]
 _ALONG = [cv2.getGaussianKernel(int(2 * np.ceil(3 * s) + 1), s).astype(np.float32) for s in ALONG_SIGMAS]
 _NONE = np.ones((1, 1), np.float32)
+_D2_REACH = int(np.ceil(3.5 * SCALES[-1]))  # half the widest second-derivative kernel
+_SIDE_PX = (np.ceil(2.0 * SCALES).astype(np.int64) + 1).tolist()  # where _rail_like looks beside a pixel, per scale
 
 
 def ridge_filter(patch: np.ndarray, scale: int, along: bool = True) -> np.ndarray:
@@ -159,26 +162,31 @@ def search_band(
     u_pred = np.asarray(u_pred, dtype=np.float64)
     n = len(v)
     if slope is None:
-        slope = np.gradient(u_pred, v) if n > 1 else np.zeros(n)
+        slope = gradient(u_pred, v) if n > 1 else np.zeros(n)
     stretch = np.sqrt(1.0 + slope * slope)
     # Search and widths across the rail (on its normal), from horizontal ones.
-    search = np.clip(np.rint(np.asarray(search_px, dtype=np.float64) / stretch), 1, None).astype(np.int64)
+    search = np.rint(np.asarray(search_px, dtype=np.float64) / stretch)
+    np.maximum(search, 1, out=search)
+    search = search.astype(np.int64)
+    search_max = int(search.max())
     if half is None:
-        half = int(search.max()) + int(np.ceil(3.5 * SCALES[-1])) + 1
-    search = np.minimum(search, half - 1)
+        half = search_max + _D2_REACH + 1
+    np.minimum(search, half - 1, out=search)
+    width = 2 * half + 1
     band, inside = sample_band(image, v, u_pred, half, slope)
     scales = scale_index(np.asarray(rail_width_px, dtype=np.float64) / stretch)
     response = np.empty_like(band)
     smooth = np.empty_like(band)
+    # The smoothed band on either side of each pixel, 2 scales + 1 px away (for _rail_like).
+    left_of, right_of = np.empty_like(band), np.empty_like(band)
     level_noise = np.empty(n)
     noise = {} if noise is None else noise
-    for s in np.unique(scales):
-        s = int(s)
+    for s, rows in _scale_blocks(scales):
         # Filter only the rows of this scale (one block: the rail widens down the image),
         # with the along-rail kernel's reach of context.
-        idx = np.flatnonzero(scales == s)
         reach = len(_ALONG[s]) // 2 if along else 0
-        lo, hi = max(idx[0] - reach, 0), min(idx[-1] + reach + 1, n)
+        first, last = (rows.start, rows.stop - 1) if isinstance(rows, slice) else (rows[0], rows[-1])
+        lo, hi = max(first - reach, 0), min(last + reach + 1, n)
         block = band[lo:hi]
         r = ridge_filter(block, s, along)
         # Noise of this scale, measured on the band away from the rail (a wide near rail's
@@ -186,21 +194,29 @@ def search_band(
         sm = cv2.sepFilter2D(block, cv2.CV_32F, _NONE, _ALONG[s], borderType=cv2.BORDER_REFLECT) if along else block
         key = s if along else _UNSMOOTHED + s
         if key not in noise:
-            outer = np.abs(np.arange(2 * half + 1) - half) > int(search.max()) + int(np.ceil(2.0 * SCALES[s]))
+            outer = np.abs(np.arange(width) - half) > search_max + int(np.ceil(2.0 * SCALES[s]))
             if outer.sum() * len(r) < 60:
                 outer[:] = True
             noise[key] = robust_sigma(r[:, outer])
             # ... and of the smoothed image itself (from neighbouring pixels' differences).
             noise[_LEVEL + key] = robust_sigma(np.diff(sm[:, outer], axis=1)) / np.sqrt(2.0)
-        response[idx] = sign * r[idx - lo] / noise[key]
-        smooth[idx] = sm[idx - lo]
-        level_noise[idx] = noise[_LEVEL + key]
-    k = np.arange(2 * half + 1)
-    window = (np.abs(k[None, :] - half) <= search[:, None]) & inside
+        own = slice(rows.start - lo, rows.stop - lo) if isinstance(rows, slice) else rows - lo
+        response[rows] = sign * r[own] / noise[key]
+        sm = sm[own]
+        smooth[rows] = sm
+        level_noise[rows] = noise[_LEVEL + key]
+        d = min(_SIDE_PX[s], width - 1)
+        left_of[rows, d:] = sm[:, : width - d]
+        left_of[rows, :d] = sm[:, :1]
+        right_of[rows, : width - d] = sm[:, d:]
+        right_of[rows, width - d :] = sm[:, -1:]
+    offset = np.abs(np.arange(width) - half)
+    window = (offset[None, :] <= search[:, None]) & inside
     # The strongest rail-like ridge of each row's window (beside a warm person the
     # strongest ridge is the person's flank, the rail a weaker one next to it).
     ground = _ground_level(smooth, half, None if ground_px is None else np.asarray(ground_px, dtype=np.float64) / stretch)
-    masked = np.where(window & _rail_like(smooth, scales, sign, level_noise, ground), response, -np.inf)
+    window &= _rail_like(smooth, left_of, right_of, sign, level_noise, ground)
+    masked = np.where(window, response, -np.inf)
     best = masked.argmax(axis=1)
     rows = np.arange(n)
     centre = response[rows, best]
@@ -210,10 +226,22 @@ def search_band(
     curvature = left - 2.0 * centre + right
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = np.where(curvature < 0, 0.5 * (left - right) / curvature, 0.0)
-    delta = np.clip(delta, -0.5, 0.5)
+    delta = np.minimum(np.maximum(delta, -0.5), 0.5)
     u = u_pred + ((best - half) + delta) * stretch
-    found = local_max & (centre >= threshold) & np.isfinite(centre)
-    return RidgeHits(v=v, u=np.where(found, u, np.nan), strength=np.where(np.isfinite(centre), centre, 0.0), found=found)
+    finite = np.isfinite(centre)
+    found = local_max & (centre >= threshold) & finite
+    return RidgeHits(v=v, u=np.where(found, u, np.nan), strength=np.where(finite, centre, 0.0), found=found)
+
+
+def _scale_blocks(scales: np.ndarray):
+    """(scale index, rows) for each scale present: rows a slice where that scale's rows are
+    consecutive (the usual case, one block per scale), else an index array."""
+    n = len(scales)
+    if n and (n == 1 or bool((scales[1:] >= scales[:-1]).all())):
+        edges = np.flatnonzero(scales[1:] != scales[:-1]) + 1
+        bounds = [0, *edges.tolist(), n]
+        return [(int(scales[a]), slice(a, b)) for a, b in zip(bounds[:-1], bounds[1:])]
+    return [(int(s), np.flatnonzero(scales == s)) for s in np.unique(scales)]
 
 
 def _ground_level(smooth: np.ndarray, half: int, ground_px: np.ndarray | None) -> np.ndarray:
@@ -224,32 +252,34 @@ def _ground_level(smooth: np.ndarray, half: int, ground_px: np.ndarray | None) -
     the whole row that of its window."""
     if ground_px is None:
         return np.median(smooth[:, ::3], axis=1)
-    reach = np.clip(np.rint(np.asarray(ground_px, dtype=np.float64)), 3, half)
-    k = np.abs(np.arange(2 * half + 1) - half)[None, :]
-    outside = k > np.broadcast_to(reach, (len(smooth),))[:, None]
-    left = np.arange(2 * half + 1)[None, :] < half
-    padded = np.where(outside, np.where(left, -np.inf, np.inf), smooth)
+    reach = np.minimum(np.maximum(np.rint(np.asarray(ground_px, dtype=np.float64)), 3), half)
+    reach = reach[:, None] if reach.ndim == 1 else np.broadcast_to(reach, (len(smooth),))[:, None]
+    outside = np.abs(np.arange(2 * half + 1) - half)[None, :] > reach
+    padded = np.where(outside, _padding(half), smooth)
     middle = half  # the band is 2 half + 1 wide: the median is the middle value (np.median's, cheaper)
     return np.partition(padded, middle, axis=1)[:, middle]
 
 
+@functools.lru_cache(maxsize=64)
+def _padding(half: int) -> np.ndarray:
+    """-inf left of the band's centre, +inf from it on (see _ground_level)."""
+    padding = np.where(np.arange(2 * half + 1) < half, -np.inf, np.inf)
+    padding.flags.writeable = False
+    return padding
+
+
 def _rail_like(
-    smooth: np.ndarray, scales: np.ndarray, sign: float, level_noise: np.ndarray, ground: np.ndarray
+    smooth: np.ndarray, left: np.ndarray, right: np.ndarray, sign: float, level_noise: np.ndarray, ground: np.ndarray
 ) -> np.ndarray:
     """Per band pixel: whether a ridge centred there would be a rail lying on ballast:
-    darker (brighter) than the ground on BOTH sides, 2 scales + 1 px away, by at least 3
-    noise deviations, the less different side being at the level of the ground
-    (``ground``, per row).
+    darker (brighter) than the ground on BOTH sides (``left``, ``right``: the smoothed band
+    2 scales + 1 px away, _SIDE_PX), by at least 3 noise deviations, the less different side
+    being at the level of the ground (``ground``, per row).
 
     Beside a warm person (any bright blob) the second derivative also peaks, on its dark
     flank: there one side is no darker than the centre. In the dark gap between two people
     both sides are far brighter than the ground. A rail right beside a person passes: its
     other side is ballast."""
-    n, width = smooth.shape
-    d = (np.ceil(2.0 * SCALES[scales]).astype(np.int64) + 1)[:, None]
-    k = np.arange(width)[None, :]
-    left = np.take_along_axis(smooth, np.clip(k - d, 0, width - 1), axis=1)
-    right = np.take_along_axis(smooth, np.clip(k + d, 0, width - 1), axis=1)
     dip_left, dip_right = sign * (smooth - left), sign * (smooth - right)
     dip = np.minimum(dip_left, dip_right)
     near_side = np.where(dip_left <= dip_right, left, right)
