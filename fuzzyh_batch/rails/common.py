@@ -9,6 +9,7 @@ import numpy as np
 from pydantic import Field
 
 from fuzzyh_batch.params import InputPath, StageParams
+from fuzzyh_batch.rails.fit import nan_to_zero
 from fuzzyh_batch.rails.model import FAR_PART, GroundMap, extrapolate, fit_far_models
 from fuzzyh_batch.types import Rails
 
@@ -130,4 +131,4 @@ def _while_agreeing(
 def ground_reach(gauge_px: np.ndarray) -> np.ndarray:
     """How far either side of a rail its ground (the ballast) is sampled, pixels: three
     quarters of a gauge, about as far as the ballast bed reaches beyond the rail."""
-    return 0.75 * np.nan_to_num(np.asarray(gauge_px, dtype=np.float64), nan=0.0)
+    return 0.75 * nan_to_zero(gauge_px)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -15,6 +15,9 @@ class RailCurve:
     u: np.ndarray
     end_margin: int = 0  # rows at the top not to report (the measurement there is unsure)
     derived_rows: int = 0  # rows at the top where this rail is hidden and follows the other one
+    # The lines through its end rows (see ``at``), by (first, last + 1) row index: fitted
+    # once per curve (``u`` is never changed in place; a finder asks ``at`` a dozen times).
+    _end_lines: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def v(self) -> np.ndarray:
@@ -45,22 +48,30 @@ class RailCurve:
         """u at rows v: interpolated inside, continued along the line of the nearest
         ``end_rows`` rows outside."""
         v = np.asarray(v, dtype=np.float64)
-        vv = self.v
-        out = np.interp(v, vv, self.u)
-        above, below = v < vv[0], v > vv[-1]
+        n = len(self.u)
+        out = np.interp(v, np.arange(self.v0, self.v0 + n, dtype=np.float64), self.u)
+        above, below = v < self.v0, v > self.v0 + n - 1
         if above.any():
-            out[above] = self._end_line(slice(0, end_rows), v[above])
+            out[above] = self._end_line(0, min(end_rows, n), v[above])
         if below.any():
-            out[below] = self._end_line(slice(max(len(vv) - end_rows, 0), len(vv)), v[below])
+            out[below] = self._end_line(max(n - end_rows, 0), n, v[below])
         return out
 
-    def _end_line(self, rows: slice, v: np.ndarray) -> np.ndarray:
-        vv, uu = self.v[rows], self.u[rows]
-        if len(vv) < 2:
-            return np.full(len(v), uu[0] if len(uu) else np.nan)
-        # The curve is already a smooth fit: plain least squares continues it.
-        b, a = np.polynomial.polynomial.polyfit(vv - vv[0], uu, 1)[::-1]
-        return a + b * (v - vv[0])
+    def _end_line(self, first: int, stop: int, v: np.ndarray) -> np.ndarray:
+        line = self._end_lines.get((first, stop))
+        if line is None:
+            vv, uu = self.v[first:stop], self.u[first:stop]
+            if len(vv) < 2:
+                line = (uu[0] if len(uu) else np.nan, None, None)
+            else:
+                # The curve is already a smooth fit: plain least squares continues it.
+                b, a = np.polynomial.polynomial.polyfit(vv - vv[0], uu, 1)[::-1]
+                line = (a, b, vv[0])
+            self._end_lines[(first, stop)] = line
+        a, b, v_first = line
+        if b is None:
+            return np.full(len(v), a)
+        return a + b * (v - v_first)
 
     def below(self, v_top: int) -> "RailCurve | None":
         """The part on rows v_top and below (None if nothing is left)."""

@@ -25,27 +25,39 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
     uu = np.where(w > 0, u, 0.0)
     x = v - v[0]  # small numbers keep the sums well conditioned
 
-    def window_sums(values):
-        c = np.zeros(n + 1)
-        np.cumsum(values, out=c[1:])
-        return c[hi] - c[lo]
-
     idx = np.arange(n)
     h = np.rint(half_window).astype(np.int64)
-    lo = np.clip(idx - h, 0, n)
-    hi = np.clip(idx + h + 1, 0, n)
-    R = [window_sums(w * x**k) for k in range(5)]
-    Q = [window_sums(w * uu * x**k) for k in range(3)]
+    lo = np.minimum(np.maximum(idx - h, 0), n)
+    hi = np.minimum(np.maximum(idx + h + 1, 0), n)
+    # Powers of x: whole numbers (consecutive rows), so exact however they are computed.
+    x2 = x * x
+    x3, x4 = x2 * x, x2 * x2
+    # The window sums of w x^k (k = 0..4) and w u x^k (k = 0..2), all from one cumulative
+    # sum (row by row, as separate ones would add).
+    wu = w * uu
+    terms = np.empty((8, n))
+    terms[0] = w
+    np.multiply(w, x, out=terms[1])
+    np.multiply(w, x2, out=terms[2])
+    np.multiply(w, x3, out=terms[3])
+    np.multiply(w, x4, out=terms[4])
+    terms[5] = wu
+    np.multiply(wu, x, out=terms[6])
+    np.multiply(wu, x2, out=terms[7])
+    c = np.zeros((8, n + 1))
+    np.cumsum(terms, axis=1, out=c[:, 1:])
+    sums = c[:, hi] - c[:, lo]
+    R, Q = sums[:5], sums[5:]
     # Moments about row i itself (binomial expansion of (x - a)^k).
     a = x
     C0 = R[0]
     C1 = R[1] - a * R[0]
-    C2 = R[2] - 2 * a * R[1] + a**2 * R[0]
-    C3 = R[3] - 3 * a * R[2] + 3 * a**2 * R[1] - a**3 * R[0]
-    C4 = R[4] - 4 * a * R[3] + 6 * a**2 * R[2] - 4 * a**3 * R[1] + a**4 * R[0]
+    C2 = R[2] - 2 * a * R[1] + x2 * R[0]
+    C3 = R[3] - 3 * a * R[2] + 3 * x2 * R[1] - x3 * R[0]
+    C4 = R[4] - 4 * a * R[3] + 6 * x2 * R[2] - 4 * x3 * R[1] + x4 * R[0]
     D0 = Q[0]
     D1 = Q[1] - a * Q[0]
-    D2 = Q[2] - 2 * a * Q[1] + a**2 * Q[0]
+    D2 = Q[2] - 2 * a * Q[1] + x2 * Q[0]
     with np.errstate(divide="ignore", invalid="ignore"):
         mean = D0 / C0
         # Line: u = c0 + c1 (v - v_i).
@@ -215,3 +227,10 @@ def gradient(f: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
     out[0] = (f[1] - f[0]) / dx[0]
     out[-1] = (f[-1] - f[-2]) / dx[-1]
     return out
+
+
+def nan_to_zero(values) -> np.ndarray:
+    """np.nan_to_num(values, nan=0.0) as float64, without its cost when all are finite (the
+    usual case: a frame asks for it a few dozen times)."""
+    a = np.asarray(values, dtype=np.float64)
+    return a if np.isfinite(a).all() else np.nan_to_num(a, nan=0.0)

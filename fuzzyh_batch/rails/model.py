@@ -22,6 +22,7 @@ as 1 / distance, as the row does), which fixes a plane up to scale:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -171,7 +172,7 @@ class TrackModel:
         e.g. above its vanishing point, or where the width would fall to nothing), through
         ``samples`` points spaced evenly in log distance."""
         v = np.asarray(v, dtype=np.float64)
-        t = np.geomspace(t_min, t_max, samples)
+        t = _log_spaced(t_min, t_max, samples)
         xl, xr, w = self.plane_rails(t)
         ok = w > 0
         out = []
@@ -192,6 +193,14 @@ class TrackModel:
             res[(v < vv.min()) | (v > vv.max())] = np.nan
             out.append(res)
         return out[0], out[1]
+
+
+@functools.lru_cache(maxsize=16)
+def _log_spaced(t_min: float, t_max: float, samples: int) -> np.ndarray:
+    """np.geomspace, computed once per range (the same few ranges every frame)."""
+    t = np.geomspace(t_min, t_max, samples)
+    t.flags.writeable = False
+    return t
 
 
 # How far beyond the farthest fitted distance the track is extrapolated: a camera 2-3 m high

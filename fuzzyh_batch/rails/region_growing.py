@@ -33,7 +33,15 @@ from fuzzyh_batch.rails.checks import (
 )
 from fuzzyh_batch.rails.common import RidgeFinderParams, ground_reach, rails_with_extrapolation, sign_options
 from fuzzyh_batch.rails.curve import RailCurve
-from fuzzyh_batch.rails.fit import extent_from_bottom, median, robust_line, robust_smooth, sharpen_end, trim_sparse_top
+from fuzzyh_batch.rails.fit import (
+    extent_from_bottom,
+    median,
+    nan_to_zero,
+    robust_line,
+    robust_smooth,
+    sharpen_end,
+    trim_sparse_top,
+)
 from fuzzyh_batch.rails.marks_rails import check_image_size, load_rail_marks, rails_from_marks
 from fuzzyh_batch.rails.model import GroundMap
 from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, RidgeHits, search_band, working_image
@@ -321,7 +329,7 @@ class RailTracker:
         return _Measured(v, np.where(inliers, hits.u, np.nan), inliers, fit, hits.strength, hits.measured_rows(), True)
 
     def _max_gap(self, gauge: np.ndarray) -> np.ndarray:
-        return np.maximum(6.0, self.p.max_gap_gauges * np.nan_to_num(gauge, nan=0.0))
+        return np.maximum(6.0, self.p.max_gap_gauges * nan_to_zero(gauge))
 
     def _follow(
         self, image, pred_l: RailCurve, pred_r: RailCurve, sign: float, max_shift: float,
