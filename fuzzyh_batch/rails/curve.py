@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fuzzyh_batch.rails.fit import polyfit
+
 
 @dataclass(slots=True)
 class RailCurve:
@@ -65,7 +67,7 @@ class RailCurve:
                 line = (uu[0] if len(uu) else np.nan, None, None)
             else:
                 # The curve is already a smooth fit: plain least squares continues it.
-                b, a = np.polynomial.polynomial.polyfit(vv - vv[0], uu, 1)[::-1]
+                b, a = polyfit(vv - vv[0], uu, 1, low_first=True)[::-1]
                 line = (a, b, vv[0])
             self._end_lines[(first, stop)] = line
         a, b, v_first = line

@@ -234,3 +234,29 @@ def nan_to_zero(values) -> np.ndarray:
     usual case: a frame asks for it a few dozen times)."""
     a = np.asarray(values, dtype=np.float64)
     return a if np.isfinite(a).all() else np.nan_to_num(a, nan=0.0)
+
+
+_EPS = float(np.finfo(np.float64).eps)
+
+
+def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> np.ndarray:
+    """np.polyfit(x, y, deg) (highest power first), or with ``low_first``
+    np.polynomial.polynomial.polyfit(x, y, deg) (lowest first): the same least squares on
+    the same scaled matrix, so the same numbers, without their checks and wrapping (most of
+    the cost of a fit to a dozen points, which a frame does dozens of times)."""
+    x = np.asarray(x, dtype=np.float64) + 0.0
+    y = np.asarray(y, dtype=np.float64) + 0.0
+    if low_first:  # as numpy.polynomial: polyvander, column norms along its rows
+        powers = np.empty((deg + 1, len(x)))
+        powers[0] = x * 0 + 1
+        for k in range(1, deg + 1):
+            powers[k] = x if k == 1 else powers[k - 1] * x
+        scale = np.sqrt(np.square(powers).sum(1))
+        scale[scale == 0] = 1
+        c = np.linalg.lstsq(powers.T / scale, y, len(x) * _EPS)[0]
+        return (c.T / scale).T
+    lhs = np.vander(x, deg + 1)
+    scale = np.sqrt((lhs * lhs).sum(axis=0))
+    lhs /= scale
+    c = np.linalg.lstsq(lhs, y, len(x) * _EPS)[0]
+    return (c.T / scale).T

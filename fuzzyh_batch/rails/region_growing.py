@@ -37,6 +37,7 @@ from fuzzyh_batch.rails.fit import (
     extent_from_bottom,
     median,
     nan_to_zero,
+    polyfit,
     robust_line,
     robust_smooth,
     sharpen_end,
@@ -518,7 +519,7 @@ class RailTracker:
             resid = np.abs(uu - (line[0] + line[1] * vv))
             keep = resid <= max(3.0 * 1.4826 * median(resid), 1.0)
             if keep.sum() >= 10:
-                return np.polyfit(vv[keep] - vv[0], uu[keep], 2) @ _shift_matrix(vv[0])
+                return polyfit(vv[keep] - vv[0], uu[keep], 2) @ _shift_matrix(vv[0])
         return np.array([0.0, line[1], line[0]])
 
     def _grow_chunk(self, image, r: _Measured, curve, other_curve, searched_top: int, chunk: int, sign: float):
