@@ -167,14 +167,15 @@ def robust_line(x: np.ndarray, y: np.ndarray, min_points: int = 4) -> tuple[floa
     """Least-squares line y = a + b x after dropping points beyond 3 robust sigmas of a first
     fit; None with too few points."""
     ok = np.isfinite(x) & np.isfinite(y)
-    if ok.sum() < min_points or np.ptp(x[ok]) <= 0:
-        return None
     x, y = x[ok], y[ok]
+    if len(x) < min_points or x.max() - x.min() <= 0:
+        return None
     a, b = _line(x, y)
     resid = np.abs(y - (a + b * x))
     keep = resid <= max(3.0 * 1.4826 * median(resid), 0.5)
-    if keep.sum() >= min_points and np.ptp(x[keep]) > 0:
-        a, b = _line(x[keep], y[keep])
+    x, y = x[keep], y[keep]
+    if len(x) >= min_points and x.max() - x.min() > 0:
+        a, b = _line(x, y)
     return a, b
 
 

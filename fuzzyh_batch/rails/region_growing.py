@@ -456,25 +456,36 @@ class RailTracker:
                 top = self._hit_top(r)
                 if top is not None and top - r.v[0] > start_within:
                     rails[k] = r.from_row(int(top) - 1)
+        # A rail that did not grow in a pass (it waits for the other, or has ended) keeps its
+        # top and its curve: computed again only for a rail that changed.
+        known: list[tuple] = [(None, None), (None, None)]  # per rail: (rail, its top hit)
+        curve_of: list[tuple] = [(None, 0, None), (None, 0, None)]  # per rail: (rail, count, curve)
         for _ in range(200):  # bounded: each pass moves up at least 2 rows
             if not any(active):
                 break
-            tops = [self._hit_top(r) for r in rails]
+            for k, r in enumerate(rails):
+                if known[k][0] is not r:
+                    known[k] = (r, self._hit_top(r))
+            tops = [known[0][1], known[1][1]]
             if None in tops:
                 break
             # Cheap test first: a rail that ended well below the searched rows is done.
+            g = abs(float(_first_finite(rails[1].fit) - _first_finite(rails[0].fit)))
             for k, r in enumerate(rails):
-                g = abs(float(_fill(rails[1].fit)[0] - _fill(rails[0].fit)[0])) if active[k] else 0.0
                 if active[k] and tops[k] - r.v[0] > self._max_gap(np.array([g]))[0] + 2:
                     active[k] = False
             if not any(active):
                 break
             # Each rail's curve through its top hits, once per pass (the costly part).
-            curves = [self._top_curve(r, count=max(16, 3 * chunk)) for r in rails]
+            count = max(16, 3 * chunk)
+            for k, r in enumerate(rails):
+                if curve_of[k][0] is not r or curve_of[k][1] != count:
+                    curve_of[k] = (r, count, self._top_curve(r, count=count))
+            curves = [curve_of[0][2], curve_of[1][2]]
             if any(c is None for c in curves):
                 break
             v_top = max(tops)
-            gauge_top = float(np.polyval(curves[1], v_top) - np.polyval(curves[0], v_top))
+            gauge_top = _polyval(curves[1], v_top) - _polyval(curves[0], v_top)
             if gauge_top < self.p.min_gauge_px:
                 break
             chunk = int(np.clip(round(0.3 * gauge_top), 2, 16))
@@ -530,7 +541,7 @@ class RailTracker:
         context = 6
         v = np.arange(new_top, searched_top + context, dtype=np.float64)
         u_pred = np.polyval(curve, v)
-        if abs(np.polyval(np.polyder(curve), new_top)) > MAX_SLOPE:
+        if abs(_polyval(np.polyder(curve), new_top)) > MAX_SLOPE:
             return None  # the rail turns too flat to be followed row by row
         gauge = np.abs(np.polyval(other_curve, v) - u_pred)
         if gauge[0] < self.p.min_gauge_px or u_pred[0] < 0 or u_pred[0] > image.shape[1] - 1:
@@ -692,6 +703,21 @@ def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, ...]:
     measured = np.zeros(len(v), dtype=bool)
     measured[idx] = m.measured
     return u, f, strength, fit, measured
+
+
+def _first_finite(u: np.ndarray) -> float:
+    """``_fill(u)[0]``: the first finite value (NaN when there is none)."""
+    ok = np.flatnonzero(np.isfinite(u))
+    return float(u[ok[0]]) if ok.size else float("nan")
+
+
+def _polyval(p: np.ndarray, x: float) -> float:
+    """np.polyval at one point: the same Horner steps in floats, without its array overhead."""
+    x = float(x)
+    y = 0.0
+    for c in p.tolist():
+        y = y * x + c
+    return y
 
 
 def _fill(u: np.ndarray) -> np.ndarray:
