@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fuzzyh_batch.rails.curve import RailCurve
-from fuzzyh_batch.rails.fit import median, polyfit, robust_smooth
+from fuzzyh_batch.rails.fit import gradient, median, polyfit, robust_smooth
 
 
 def reaches_towards_vanishing_point(left: RailCurve, right: RailCurve, fraction: float = 0.25) -> bool:
@@ -50,7 +50,7 @@ def gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: floa
     that: the gauge grows going up (by more than 0.3 px or 5 %), or steps away from its
     own smooth course (a local fit over a gauge's worth of rows) by more than 20 % (and
     1.5 px). Both rails end below the lowest such row."""
-    slope = 0.5 * (np.gradient(ul) + np.gradient(ur)) if len(v) > 1 else np.zeros(len(v))
+    slope = 0.5 * (gradient(ul) + gradient(ur)) if len(v) > 1 else np.zeros(len(v))
     gauge = (ur - ul) / np.sqrt(1.0 + slope * slope)
     reliable = gauge >= reliable_px
     if reliable.sum() < 20 or reliable.all():
@@ -126,7 +126,7 @@ def continue_hidden_rail(
     # Going up from the hidden rail's end: the gauge must keep shrinking (a little noise
     # aside) and stay wide enough to tell the rails apart.
     below = np.minimum.accumulate(np.concatenate([[abs(uh - us)], gauge[::-1]]))[:-1][::-1]
-    steep = np.abs(np.gradient(u_seen)) > max_slope if len(rows) > 1 else np.zeros(len(rows), dtype=bool)
+    steep = np.abs(gradient(u_seen)) > max_slope if len(rows) > 1 else np.zeros(len(rows), dtype=bool)
     bad = (gauge < min_gauge_px) | (gauge > below + np.maximum(0.3, 0.05 * below)) | steep
     bad_rows = np.flatnonzero(bad)
     first_ok = int(bad_rows[-1]) + 1 if bad_rows.size else 0

@@ -203,9 +203,9 @@ def sharpen_end(found: np.ndarray, strength: np.ndarray, top: int, blur_rows: in
     return int(top + strong[0]) if strong.size else min(lo, n)
 
 
-def gradient(f: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
-    """np.gradient of a 1-D float array (at least 2 values), on unit spacing or on the
-    coordinates ``x``: the same numbers, the same arithmetic, without its generic overhead
+def gradient(f: np.ndarray, x: np.ndarray | None = None, step: float = 1.0) -> np.ndarray:
+    """np.gradient of a 1-D float array (at least 2 values), on the coordinates ``x`` or
+    ``step`` apart: the same numbers, the same arithmetic, without its generic overhead
     (a frame takes a few dozen gradients of a few hundred values)."""
     f = np.asarray(f, dtype=np.float64)
     out = np.empty_like(f)
@@ -213,8 +213,6 @@ def gradient(f: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
         dx = np.diff(np.asarray(x, dtype=np.float64))
         if (dx == dx[0]).all():
             x, step = None, dx[0]  # np.gradient's shortcut for even spacing
-    else:
-        step = 1.0
     if x is None:
         out[1:-1] = (f[2:] - f[:-2]) / (2.0 * step)
         out[0] = (f[1] - f[0]) / step

@@ -30,7 +30,7 @@ import numpy as np
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.calibration.homography import fit_least_squares
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.rails.fit import median, robust_line
+from fuzzyh_batch.rails.fit import gradient, median, robust_line
 
 MIN_FIT_ROWS = 10  # rows of found rails a model needs
 MAX_SLOPE = 30.0  # |du/dv| of a model rail beyond which the track is not extrapolated
@@ -273,7 +273,7 @@ def extrapolate(
         # Where a curve turns the rails flatter than MAX_SLOPE px per row, a fraction of a
         # row (a foot point's precision) spans the whole track and then some: no farther.
         with np.errstate(invalid="ignore"):
-            flat = (np.abs(np.gradient(ml, step)) > MAX_SLOPE) | (np.abs(np.gradient(mr, step)) > MAX_SLOPE)
+            flat = (np.abs(gradient(ml, step=step)) > MAX_SLOPE) | (np.abs(gradient(mr, step=step)) > MAX_SLOPE)
         ok &= ~flat
     stop = np.flatnonzero(~ok)
     n = int(stop[0]) if stop.size else len(rows)

@@ -35,6 +35,7 @@ from fuzzyh_batch.rails.common import RidgeFinderParams, ground_reach, rails_wit
 from fuzzyh_batch.rails.curve import RailCurve
 from fuzzyh_batch.rails.fit import (
     extent_from_bottom,
+    gradient,
     median,
     nan_to_zero,
     polyfit,
@@ -221,7 +222,7 @@ class RailTracker:
                 continue
             v, u = rail.v[:n], rail.u[:n]
             gauge = np.abs(rails[1 - k].at(v) - u)
-            slope = np.gradient(u) if n > 1 else np.zeros(n)
+            slope = gradient(u) if n > 1 else np.zeros(n)
             usable = (gauge <= CONFIRM_GAUGE_PX) & (np.abs(slope) <= 1.0)
             if usable.any():  # else nothing to confirm: the unsure rows are left out
                 checks.append((k, margin, v, u, gauge, slope, usable))
@@ -591,7 +592,7 @@ class RailTracker:
             if top >= len(v) or hit_rows.size == 0:
                 return None
             bottom = int(hit_rows[-1])
-            slope = np.abs(np.gradient(_fill(m.fit[top : bottom + 1]))) if bottom > top else np.zeros(1)
+            slope = np.abs(gradient(_fill(m.fit[top : bottom + 1]))) if bottom > top else np.zeros(1)
             steep = np.flatnonzero(slope > MAX_SLOPE)
             if steep.size:
                 top = int(top + steep[-1] + 1)
