@@ -41,3 +41,16 @@ def test_no_continuation_where_the_ratio_misses_the_hidden_rail():
     assert continue_hidden_rail(seen, hidden, min_gauge_px=3.0, max_ratio_error_px=50.0) is not None
     # The seen rail must reach above the hidden one's end.
     assert continue_hidden_rail(rail(220.0, 260), hidden, min_gauge_px=3.0) is None
+
+
+def test_a_curve_continues_along_the_lines_through_its_end_rows():
+    bent = rail(220.0, 150, bend=lambda v: 1e-4 * (v - 150.0) ** 2)
+    top_line = np.polyfit(bent.v[:12], bent.u[:12], 1)
+    bottom_line = np.polyfit(bent.v[-12:], bent.u[-12:], 1)
+    above, below = np.array([120.0, 149.0]), np.array([401.0, 430.0])
+    for _ in range(2):  # asked again, the same (the lines are kept with the curve)
+        np.testing.assert_allclose(bent.at(above), np.polyval(top_line, above), atol=1e-9)
+        np.testing.assert_allclose(bent.at(below), np.polyval(bottom_line, below), atol=1e-9)
+    np.testing.assert_array_equal(bent.at(np.array([150.0, 300.0])), bent.u[[0, 150]])
+    short = RailCurve(10, np.array([5.0]))
+    np.testing.assert_array_equal(short.at(np.array([5.0, 10.0, 20.0])), [5.0, 5.0, 5.0])

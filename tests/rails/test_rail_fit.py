@@ -2,7 +2,17 @@
 
 import numpy as np
 
-from fuzzyh_batch.rails.fit import extent_from_bottom, local_fit, robust_line, robust_smooth, sharpen_end, trim_sparse_top
+from fuzzyh_batch.rails.fit import (
+    extent_from_bottom,
+    gradient,
+    local_fit,
+    nan_to_zero,
+    polyfit,
+    robust_line,
+    robust_smooth,
+    sharpen_end,
+    trim_sparse_top,
+)
 
 
 def test_local_fit_is_exact_on_a_parabola_even_at_the_ends():
@@ -75,3 +85,48 @@ def test_robust_line():
     a, b = robust_line(x, y)
     assert abs(a - 3.0) < 1e-9 and abs(b - 0.5) < 1e-9
     assert robust_line(x[:2], y[:2]) is None
+
+
+def test_gradient_gives_numpys_numbers_on_any_spacing():
+    rng = np.random.default_rng(4)
+    for n in (2, 3, 40):
+        f = rng.normal(size=n) * 50.0
+        uneven = np.cumsum(rng.integers(1, 5, n)).astype(np.float64)
+        assert np.array_equal(gradient(f), np.gradient(f))
+        assert np.array_equal(gradient(f, step=0.5), np.gradient(f, 0.5))
+        assert np.array_equal(gradient(f, np.arange(n, dtype=np.float64) + 7.0), np.gradient(f, np.arange(n) + 7.0))
+        assert np.array_equal(gradient(f, uneven), np.gradient(f, uneven))
+
+
+def test_polyfit_gives_numpys_coefficients():
+    rng = np.random.default_rng(5)
+    for n, deg in ((3, 1), (12, 1), (16, 2), (40, 2)):
+        x = np.sort(rng.random(n) * 300.0)
+        y = 200.0 + 0.3 * x + rng.normal(size=n)
+        assert np.array_equal(polyfit(x, y, deg), np.polyfit(x, y, deg))
+        assert np.array_equal(polyfit(x, y, deg, low_first=True), np.polynomial.polynomial.polyfit(x, y, deg))
+    # a line is recovered, highest power first or last
+    x = np.arange(10.0)
+    assert np.allclose(polyfit(x, 3.0 + 2.0 * x, 1), [2.0, 3.0])
+    assert np.allclose(polyfit(x, 3.0 + 2.0 * x, 1, low_first=True), [3.0, 2.0])
+
+
+def test_local_fit_with_uneven_weights_matches_a_direct_weighted_fit():
+    # The window sums come from one cumulative sum: checked against a parabola fitted to
+    # each window directly.
+    rng = np.random.default_rng(6)
+    v = np.arange(60, dtype=np.float64) + 100.0
+    u = 0.002 * (v - 120.0) ** 2 + rng.normal(size=60)
+    w = rng.random(60) + 0.5
+    fit, weight = local_fit(v, u, w, np.full(60, 8.0))
+    for i in (8, 20, 51):  # windows inside the rows, where the parabola is used
+        lo, hi = max(i - 8, 0), min(i + 9, 60)
+        c = np.polyfit(v[lo:hi] - v[i], u[lo:hi], 2, w=np.sqrt(w[lo:hi]))
+        assert abs(fit[i] - c[-1]) < 1e-8
+        assert abs(weight[i] - w[lo:hi].sum()) < 1e-9
+
+
+def test_nan_to_zero():
+    assert np.array_equal(nan_to_zero([1.0, np.nan, 3.0]), [1.0, 0.0, 3.0])
+    finite = np.array([1.0, 2.0])
+    assert nan_to_zero(finite) is finite  # nothing to replace: no copy

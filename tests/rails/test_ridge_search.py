@@ -76,3 +76,22 @@ def test_no_hit_beside_a_warm_blob():
 
 def test_scale_follows_rail_width():
     assert list(scale_index(np.array([0.2, 2.6, 4.2, 20.0]))) == [0, 1, 2, 3]
+
+
+def test_rows_searched_on_their_own_give_the_same_hits_in_any_order():
+    """Without smoothing along the rail, rows of several rails (of different widths, so
+    different scales, in no order) searched in one go give each row's own hit."""
+    line = lambda v: 70.0 + 0.3 * v  # noqa: E731
+    img = working_image(_line_image(line, width_px=2.0))
+    v = np.arange(20, 60, dtype=float)
+    widths = np.where(v < 40, 1.0, 7.0)  # two scales
+    alone = [
+        search_band(img, v[part], line(v[part]) + 0.6, np.full(part.sum(), 3.0), widths[part], 1.0, 3.0, along=False, slope=np.full(part.sum(), 0.3))
+        for part in (v < 40, v >= 40)
+    ]
+    order = np.r_[np.flatnonzero(v >= 40), np.flatnonzero(v < 40)]  # the wider rows first
+    mixed = search_band(img, v[order], line(v[order]) + 0.6, np.full(len(v), 3.0), widths[order], 1.0, 3.0, along=False, slope=np.full(len(v), 0.3))
+    expected_u = np.r_[alone[1].u, alone[0].u]
+    assert mixed.found.sum() > 30
+    np.testing.assert_array_equal(mixed.u, expected_u)
+    np.testing.assert_array_equal(mixed.strength, np.r_[alone[1].strength, alone[0].strength])
