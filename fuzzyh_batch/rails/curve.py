@@ -17,8 +17,9 @@ class RailCurve:
     u: np.ndarray
     end_margin: int = 0  # rows at the top not to report (the measurement there is unsure)
     derived_rows: int = 0  # rows at the top where this rail is hidden and follows the other one
-    # The lines through its end rows (see ``at``), by (first, last + 1) row index: fitted
-    # once per curve (``u`` is never changed in place; a finder asks ``at`` a dozen times).
+    # The lines through its end rows (see ``at``), by (first, last + 1) image row: fitted
+    # once (a finder asks ``at`` a dozen times a frame) and shared with the parts ``below``
+    # cuts from it, which hold the same u on those rows (``u`` is never changed in place).
     _end_lines: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -60,7 +61,8 @@ class RailCurve:
         return out
 
     def _end_line(self, first: int, stop: int, v: np.ndarray) -> np.ndarray:
-        line = self._end_lines.get((first, stop))
+        key = (self.v0 + first, self.v0 + stop)
+        line = self._end_lines.get(key)
         if line is None:
             vv, uu = self.v[first:stop], self.u[first:stop]
             if len(vv) < 2:
@@ -69,7 +71,7 @@ class RailCurve:
                 # The curve is already a smooth fit: plain least squares continues it.
                 b, a = polyfit(vv - vv[0], uu, 1, low_first=True)[::-1]
                 line = (a, b, vv[0])
-            self._end_lines[(first, stop)] = line
+            self._end_lines[key] = line
         a, b, v_first = line
         if b is None:
             return np.full(len(v), a)
@@ -80,7 +82,7 @@ class RailCurve:
         start = max(v_top - self.v0, 0)
         if start >= len(self.u):
             return None
-        return RailCurve(self.v0 + start, self.u[start:], self.end_margin, max(self.derived_rows - start, 0))
+        return RailCurve(self.v0 + start, self.u[start:], self.end_margin, max(self.derived_rows - start, 0), self._end_lines)
 
     def polyline(self, step: int = 1) -> np.ndarray:
         """(K, 2) points (u, v), every ``step`` rows plus the last row."""
