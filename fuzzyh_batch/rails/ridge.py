@@ -119,8 +119,13 @@ def sample_band(
     stretch = np.sqrt(1.0 + slope * slope)
     nu, nv = 1.0 / stretch, -slope / stretch
     offsets = np.arange(-half, half + 1, dtype=np.float64)
-    map_x = (u_pred[:, None] + offsets[None, :] * nu[:, None]).astype(np.float32)
-    map_y = (v[:, None] + offsets[None, :] * nv[:, None]).astype(np.float32)
+    # u_pred + offset * nu, as float32 maps (products and sums in place: the same numbers).
+    map_x = np.multiply.outer(nu, offsets)
+    map_x += u_pred[:, None]
+    map_x = map_x.astype(np.float32)
+    map_y = np.multiply.outer(nv, offsets)
+    map_y += v[:, None]
+    map_y = map_y.astype(np.float32)
     band = cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     h, w = image.shape[:2]
     inside = (map_x >= 0) & (map_x <= w - 1) & (map_y >= 0) & (map_y <= h - 1)
