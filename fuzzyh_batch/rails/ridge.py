@@ -260,15 +260,15 @@ def _ground_level(smooth: np.ndarray, half: int, ground_px: np.ndarray | None) -
     reach = np.minimum(np.maximum(np.rint(np.asarray(ground_px, dtype=np.float64)), 3), half)
     reach = reach[:, None] if reach.ndim == 1 else np.broadcast_to(reach, (len(smooth),))[:, None]
     outside = np.abs(np.arange(2 * half + 1) - half)[None, :] > reach
-    padded = np.where(outside, _padding(half), smooth)
+    padded = np.where(outside, _padding(half), smooth)  # float32, as the band: the same middle value
     middle = half  # the band is 2 half + 1 wide: the median is the middle value (np.median's, cheaper)
-    return np.partition(padded, middle, axis=1)[:, middle]
+    return np.partition(padded, middle, axis=1)[:, middle].astype(np.float64)
 
 
 @functools.lru_cache(maxsize=64)
 def _padding(half: int) -> np.ndarray:
     """-inf left of the band's centre, +inf from it on (see _ground_level)."""
-    padding = np.where(np.arange(2 * half + 1) < half, -np.inf, np.inf)
+    padding = np.where(np.arange(2 * half + 1) < half, -np.inf, np.inf).astype(np.float32)
     padding.flags.writeable = False
     return padding
 
