@@ -25,27 +25,39 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
     uu = np.where(w > 0, u, 0.0)
     x = v - v[0]  # small numbers keep the sums well conditioned
 
-    def window_sums(values):
-        c = np.zeros(n + 1)
-        np.cumsum(values, out=c[1:])
-        return c[hi] - c[lo]
-
     idx = np.arange(n)
     h = np.rint(half_window).astype(np.int64)
-    lo = np.clip(idx - h, 0, n)
-    hi = np.clip(idx + h + 1, 0, n)
-    R = [window_sums(w * x**k) for k in range(5)]
-    Q = [window_sums(w * uu * x**k) for k in range(3)]
+    lo = np.minimum(np.maximum(idx - h, 0), n)
+    hi = np.minimum(np.maximum(idx + h + 1, 0), n)
+    # Powers of x: whole numbers (consecutive rows), so exact however they are computed.
+    x2 = x * x
+    x3, x4 = x2 * x, x2 * x2
+    # The window sums of w x^k (k = 0..4) and w u x^k (k = 0..2), all from one cumulative
+    # sum (row by row, as separate ones would add).
+    wu = w * uu
+    terms = np.empty((8, n))
+    terms[0] = w
+    np.multiply(w, x, out=terms[1])
+    np.multiply(w, x2, out=terms[2])
+    np.multiply(w, x3, out=terms[3])
+    np.multiply(w, x4, out=terms[4])
+    terms[5] = wu
+    np.multiply(wu, x, out=terms[6])
+    np.multiply(wu, x2, out=terms[7])
+    c = np.zeros((8, n + 1))
+    np.cumsum(terms, axis=1, out=c[:, 1:])
+    sums = c[:, hi] - c[:, lo]
+    R, Q = sums[:5], sums[5:]
     # Moments about row i itself (binomial expansion of (x - a)^k).
     a = x
     C0 = R[0]
     C1 = R[1] - a * R[0]
-    C2 = R[2] - 2 * a * R[1] + a**2 * R[0]
-    C3 = R[3] - 3 * a * R[2] + 3 * a**2 * R[1] - a**3 * R[0]
-    C4 = R[4] - 4 * a * R[3] + 6 * a**2 * R[2] - 4 * a**3 * R[1] + a**4 * R[0]
+    C2 = R[2] - 2 * a * R[1] + x2 * R[0]
+    C3 = R[3] - 3 * a * R[2] + 3 * x2 * R[1] - x3 * R[0]
+    C4 = R[4] - 4 * a * R[3] + 6 * x2 * R[2] - 4 * x3 * R[1] + x4 * R[0]
     D0 = Q[0]
     D1 = Q[1] - a * Q[0]
-    D2 = Q[2] - 2 * a * Q[1] + a**2 * Q[0]
+    D2 = Q[2] - 2 * a * Q[1] + x2 * Q[0]
     with np.errstate(divide="ignore", invalid="ignore"):
         mean = D0 / C0
         # Line: u = c0 + c1 (v - v_i).
@@ -155,14 +167,15 @@ def robust_line(x: np.ndarray, y: np.ndarray, min_points: int = 4) -> tuple[floa
     """Least-squares line y = a + b x after dropping points beyond 3 robust sigmas of a first
     fit; None with too few points."""
     ok = np.isfinite(x) & np.isfinite(y)
-    if ok.sum() < min_points or np.ptp(x[ok]) <= 0:
-        return None
     x, y = x[ok], y[ok]
+    if len(x) < min_points or x.max() - x.min() <= 0:
+        return None
     a, b = _line(x, y)
     resid = np.abs(y - (a + b * x))
     keep = resid <= max(3.0 * 1.4826 * median(resid), 0.5)
-    if keep.sum() >= min_points and np.ptp(x[keep]) > 0:
-        a, b = _line(x[keep], y[keep])
+    x, y = x[keep], y[keep]
+    if len(x) >= min_points and x.max() - x.min() > 0:
+        a, b = _line(x, y)
     return a, b
 
 
@@ -188,3 +201,61 @@ def sharpen_end(found: np.ndarray, strength: np.ndarray, top: int, blur_rows: in
     half = 0.5 * float(median(plateau))
     strong = np.flatnonzero(found[top:lo] & (strength[top:lo] >= half))
     return int(top + strong[0]) if strong.size else min(lo, n)
+
+
+def gradient(f: np.ndarray, x: np.ndarray | None = None, step: float = 1.0) -> np.ndarray:
+    """np.gradient of a 1-D float array (at least 2 values), on the coordinates ``x`` or
+    ``step`` apart: the same numbers, the same arithmetic, without its generic overhead
+    (a frame takes a few dozen gradients of a few hundred values)."""
+    f = np.asarray(f, dtype=np.float64)
+    out = np.empty_like(f)
+    if x is not None:
+        dx = np.diff(np.asarray(x, dtype=np.float64))
+        if (dx == dx[0]).all():
+            x, step = None, dx[0]  # np.gradient's shortcut for even spacing
+    if x is None:
+        out[1:-1] = (f[2:] - f[:-2]) / (2.0 * step)
+        out[0] = (f[1] - f[0]) / step
+        out[-1] = (f[-1] - f[-2]) / step
+        return out
+    dx1, dx2 = dx[:-1], dx[1:]
+    a = -(dx2) / (dx1 * (dx1 + dx2))
+    b = (dx2 - dx1) / (dx1 * dx2)
+    c = dx1 / (dx2 * (dx1 + dx2))
+    out[1:-1] = a * f[:-2] + b * f[1:-1] + c * f[2:]
+    out[0] = (f[1] - f[0]) / dx[0]
+    out[-1] = (f[-1] - f[-2]) / dx[-1]
+    return out
+
+
+def nan_to_zero(values) -> np.ndarray:
+    """np.nan_to_num(values, nan=0.0) as float64, without its cost when all are finite (the
+    usual case: a frame asks for it a few dozen times)."""
+    a = np.asarray(values, dtype=np.float64)
+    return a if np.isfinite(a).all() else np.nan_to_num(a, nan=0.0)
+
+
+_EPS = float(np.finfo(np.float64).eps)
+
+
+def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> np.ndarray:
+    """np.polyfit(x, y, deg) (highest power first), or with ``low_first``
+    np.polynomial.polynomial.polyfit(x, y, deg) (lowest first): the same least squares on
+    the same scaled matrix, so the same numbers, without their checks and wrapping (most of
+    the cost of a fit to a dozen points, which a frame does dozens of times)."""
+    x = np.asarray(x, dtype=np.float64) + 0.0
+    y = np.asarray(y, dtype=np.float64) + 0.0
+    if low_first:  # as numpy.polynomial: polyvander, column norms along its rows
+        powers = np.empty((deg + 1, len(x)))
+        powers[0] = x * 0 + 1
+        for k in range(1, deg + 1):
+            powers[k] = x if k == 1 else powers[k - 1] * x
+        scale = np.sqrt(np.square(powers).sum(1))
+        scale[scale == 0] = 1
+        c = np.linalg.lstsq(powers.T / scale, y, len(x) * _EPS)[0]
+        return (c.T / scale).T
+    lhs = np.vander(x, deg + 1)
+    scale = np.sqrt((lhs * lhs).sum(axis=0))
+    lhs /= scale
+    c = np.linalg.lstsq(lhs, y, len(x) * _EPS)[0]
+    return (c.T / scale).T

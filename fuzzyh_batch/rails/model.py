@@ -22,6 +22,7 @@ as 1 / distance, as the row does), which fixes a plane up to scale:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +30,7 @@ import numpy as np
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.calibration.homography import fit_least_squares
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.rails.fit import median, robust_line
+from fuzzyh_batch.rails.fit import gradient, median, robust_line
 
 MIN_FIT_ROWS = 10  # rows of found rails a model needs
 MAX_SLOPE = 30.0  # |du/dv| of a model rail beyond which the track is not extrapolated
@@ -171,7 +172,7 @@ class TrackModel:
         e.g. above its vanishing point, or where the width would fall to nothing), through
         ``samples`` points spaced evenly in log distance."""
         v = np.asarray(v, dtype=np.float64)
-        t = np.geomspace(t_min, t_max, samples)
+        t = _log_spaced(t_min, t_max, samples)
         xl, xr, w = self.plane_rails(t)
         ok = w > 0
         out = []
@@ -192,6 +193,14 @@ class TrackModel:
             res[(v < vv.min()) | (v > vv.max())] = np.nan
             out.append(res)
         return out[0], out[1]
+
+
+@functools.lru_cache(maxsize=16)
+def _log_spaced(t_min: float, t_max: float, samples: int) -> np.ndarray:
+    """np.geomspace, computed once per range (the same few ranges every frame)."""
+    t = np.geomspace(t_min, t_max, samples)
+    t.flags.writeable = False
+    return t
 
 
 # How far beyond the farthest fitted distance the track is extrapolated: a camera 2-3 m high
@@ -264,7 +273,7 @@ def extrapolate(
         # Where a curve turns the rails flatter than MAX_SLOPE px per row, a fraction of a
         # row (a foot point's precision) spans the whole track and then some: no farther.
         with np.errstate(invalid="ignore"):
-            flat = (np.abs(np.gradient(ml, step)) > MAX_SLOPE) | (np.abs(np.gradient(mr, step)) > MAX_SLOPE)
+            flat = (np.abs(gradient(ml, step=step)) > MAX_SLOPE) | (np.abs(gradient(mr, step=step)) > MAX_SLOPE)
         ok &= ~flat
     stop = np.flatnonzero(~ok)
     n = int(stop[0]) if stop.size else len(rows)

@@ -33,7 +33,17 @@ from fuzzyh_batch.rails.checks import (
 )
 from fuzzyh_batch.rails.common import RidgeFinderParams, ground_reach, rails_with_extrapolation, sign_options
 from fuzzyh_batch.rails.curve import RailCurve
-from fuzzyh_batch.rails.fit import extent_from_bottom, median, robust_line, robust_smooth, sharpen_end, trim_sparse_top
+from fuzzyh_batch.rails.fit import (
+    extent_from_bottom,
+    gradient,
+    median,
+    nan_to_zero,
+    polyfit,
+    robust_line,
+    robust_smooth,
+    sharpen_end,
+    trim_sparse_top,
+)
 from fuzzyh_batch.rails.marks_rails import check_image_size, load_rail_marks, rails_from_marks
 from fuzzyh_batch.rails.model import GroundMap
 from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, RidgeHits, search_band, working_image
@@ -212,7 +222,7 @@ class RailTracker:
                 continue
             v, u = rail.v[:n], rail.u[:n]
             gauge = np.abs(rails[1 - k].at(v) - u)
-            slope = np.gradient(u) if n > 1 else np.zeros(n)
+            slope = gradient(u) if n > 1 else np.zeros(n)
             usable = (gauge <= CONFIRM_GAUGE_PX) & (np.abs(slope) <= 1.0)
             if usable.any():  # else nothing to confirm: the unsure rows are left out
                 checks.append((k, margin, v, u, gauge, slope, usable))
@@ -321,7 +331,7 @@ class RailTracker:
         return _Measured(v, np.where(inliers, hits.u, np.nan), inliers, fit, hits.strength, hits.measured_rows(), True)
 
     def _max_gap(self, gauge: np.ndarray) -> np.ndarray:
-        return np.maximum(6.0, self.p.max_gap_gauges * np.nan_to_num(gauge, nan=0.0))
+        return np.maximum(6.0, self.p.max_gap_gauges * nan_to_zero(gauge))
 
     def _follow(
         self, image, pred_l: RailCurve, pred_r: RailCurve, sign: float, max_shift: float,
@@ -447,25 +457,36 @@ class RailTracker:
                 top = self._hit_top(r)
                 if top is not None and top - r.v[0] > start_within:
                     rails[k] = r.from_row(int(top) - 1)
+        # A rail that did not grow in a pass (it waits for the other, or has ended) keeps its
+        # top and its curve: computed again only for a rail that changed.
+        known: list[tuple] = [(None, None), (None, None)]  # per rail: (rail, its top hit)
+        curve_of: list[tuple] = [(None, 0, None), (None, 0, None)]  # per rail: (rail, count, curve)
         for _ in range(200):  # bounded: each pass moves up at least 2 rows
             if not any(active):
                 break
-            tops = [self._hit_top(r) for r in rails]
+            for k, r in enumerate(rails):
+                if known[k][0] is not r:
+                    known[k] = (r, self._hit_top(r))
+            tops = [known[0][1], known[1][1]]
             if None in tops:
                 break
             # Cheap test first: a rail that ended well below the searched rows is done.
+            g = abs(float(_first_finite(rails[1].fit) - _first_finite(rails[0].fit)))
             for k, r in enumerate(rails):
-                g = abs(float(_fill(rails[1].fit)[0] - _fill(rails[0].fit)[0])) if active[k] else 0.0
                 if active[k] and tops[k] - r.v[0] > self._max_gap(np.array([g]))[0] + 2:
                     active[k] = False
             if not any(active):
                 break
             # Each rail's curve through its top hits, once per pass (the costly part).
-            curves = [self._top_curve(r, count=max(16, 3 * chunk)) for r in rails]
+            count = max(16, 3 * chunk)
+            for k, r in enumerate(rails):
+                if curve_of[k][0] is not r or curve_of[k][1] != count:
+                    curve_of[k] = (r, count, self._top_curve(r, count=count))
+            curves = [curve_of[0][2], curve_of[1][2]]
             if any(c is None for c in curves):
                 break
             v_top = max(tops)
-            gauge_top = float(np.polyval(curves[1], v_top) - np.polyval(curves[0], v_top))
+            gauge_top = _polyval(curves[1], v_top) - _polyval(curves[0], v_top)
             if gauge_top < self.p.min_gauge_px:
                 break
             chunk = int(np.clip(round(0.3 * gauge_top), 2, 16))
@@ -510,7 +531,7 @@ class RailTracker:
             resid = np.abs(uu - (line[0] + line[1] * vv))
             keep = resid <= max(3.0 * 1.4826 * median(resid), 1.0)
             if keep.sum() >= 10:
-                return np.polyfit(vv[keep] - vv[0], uu[keep], 2) @ _shift_matrix(vv[0])
+                return polyfit(vv[keep] - vv[0], uu[keep], 2) @ _shift_matrix(vv[0])
         return np.array([0.0, line[1], line[0]])
 
     def _grow_chunk(self, image, r: _Measured, curve, other_curve, searched_top: int, chunk: int, sign: float):
@@ -521,7 +542,7 @@ class RailTracker:
         context = 6
         v = np.arange(new_top, searched_top + context, dtype=np.float64)
         u_pred = np.polyval(curve, v)
-        if abs(np.polyval(np.polyder(curve), new_top)) > MAX_SLOPE:
+        if abs(_polyval(np.polyder(curve), new_top)) > MAX_SLOPE:
             return None  # the rail turns too flat to be followed row by row
         gauge = np.abs(np.polyval(other_curve, v) - u_pred)
         if gauge[0] < self.p.min_gauge_px or u_pred[0] < 0 or u_pred[0] > image.shape[1] - 1:
@@ -571,7 +592,7 @@ class RailTracker:
             if top >= len(v) or hit_rows.size == 0:
                 return None
             bottom = int(hit_rows[-1])
-            slope = np.abs(np.gradient(_fill(m.fit[top : bottom + 1]))) if bottom > top else np.zeros(1)
+            slope = np.abs(gradient(_fill(m.fit[top : bottom + 1]))) if bottom > top else np.zeros(1)
             steep = np.flatnonzero(slope > MAX_SLOPE)
             if steep.size:
                 top = int(top + steep[-1] + 1)
@@ -683,6 +704,21 @@ def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, ...]:
     measured = np.zeros(len(v), dtype=bool)
     measured[idx] = m.measured
     return u, f, strength, fit, measured
+
+
+def _first_finite(u: np.ndarray) -> float:
+    """``_fill(u)[0]``: the first finite value (NaN when there is none)."""
+    ok = np.flatnonzero(np.isfinite(u))
+    return float(u[ok[0]]) if ok.size else float("nan")
+
+
+def _polyval(p: np.ndarray, x: float) -> float:
+    """np.polyval at one point: the same Horner steps in floats, without its array overhead."""
+    x = float(x)
+    y = 0.0
+    for c in p.tolist():
+        y = y * x + c
+    return y
 
 
 def _fill(u: np.ndarray) -> np.ndarray:
