@@ -28,7 +28,7 @@ PIPELINE_ARG = click.argument("pipeline", type=click.Path(dir_okay=False, path_t
 @click.option("--loop", "loop", type=click.Choice(LOOPS), default=DEFAULT_LOOP, show_default=True,
               help="Frame loop (same results in each): rails-process runs the rail finder in a process of its own beside the rest (Linux); "
                    "threaded decodes ahead and detects on threads of their own; plain runs one step at a time; "
-                   "auto: rails-process with a rail finder, else threaded, or plain when the recordings running at once leave fewer than two cores each.")
+                   "auto: rails-process with a rail finder in a process running no other thread, else threaded, or plain when the recordings running at once leave fewer than two cores each.")
 @click.pass_context
 def run(ctx, pipeline, inputs, output, overrides, jobs, resume, executor, scheduler, loop):
     """Run PIPELINE over its recordings: one CSV row per object per frame, every estimator side

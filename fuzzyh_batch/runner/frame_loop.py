@@ -25,8 +25,10 @@ Two loops run the same steps and give the same results byte for byte:
   still gets the rails of the previous frame; the finder's counts come back when the
   recording ends, and a finder that fails or dies fails the recording as
   ``rails (...)`` after the frames before. Linux only (``fork``).
-- ``auto`` (the default): ``rails-process`` when the pipeline has a rail finder and Linux can
-  fork, else threaded; plain when the recordings running at once on this machine leave fewer
+- ``auto`` (the default): ``rails-process`` when the pipeline has a rail finder, Linux can
+  fork and this process runs no other Python thread (a fork copies only the forking thread:
+  a lock another thread holds at that moment, a Dask worker's event loop writing to stderr
+  say, stays held in the child for good), else threaded; plain when the recordings running at once on this machine leave fewer
   than two cores each (``--jobs 2`` on two cores): then processes already fill the cores and
   more lanes would only add hand-overs.
 
@@ -211,15 +213,17 @@ class _FrameSteps:
                 raise StageFailure(cfg, exc) from exc
 
 
-def choose_loop(loop: str, recordings_at_once: int = 1, has_rails: bool = True) -> str:
+def choose_loop(loop: str, recordings_at_once: int = 1, has_rails: bool = True, threads: int | None = None) -> str:
     """The loop that ``loop`` means with this many recordings running at once on this machine,
-    for a pipeline with or without a rail finder."""
+    for a pipeline with or without a rail finder, in a process running ``threads`` Python
+    threads (default: as many as run now)."""
     if loop != "auto":
         return loop
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     if cores < 2 * max(1, recordings_at_once):
         return "plain"
-    return "rails-process" if has_rails and can_fork() else "threaded"
+    alone = (threading.active_count() if threads is None else threads) == 1
+    return "rails-process" if has_rails and can_fork() and alone else "threaded"
 
 
 def can_fork() -> bool:

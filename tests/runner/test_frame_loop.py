@@ -142,10 +142,25 @@ def test_auto_puts_the_rail_finder_in_a_process_when_each_recording_has_two_core
     from fuzzyh_batch.runner.frame_loop import choose_loop
 
     monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0, 1}, raising=False)
-    assert choose_loop("auto", 1, has_rails=True) == "rails-process"
-    assert choose_loop("auto", 1, has_rails=False) == "threaded"
-    assert choose_loop("auto", 2, has_rails=True) == "plain"
+    assert choose_loop("auto", 1, has_rails=True, threads=1) == "rails-process"
+    assert choose_loop("auto", 1, has_rails=False, threads=1) == "threaded"
+    assert choose_loop("auto", 2, has_rails=True, threads=1) == "plain"
     assert choose_loop("threaded", 2, has_rails=True) == "threaded"
+
+
+def test_auto_does_not_fork_from_a_process_running_other_threads(monkeypatch):
+    from fuzzyh_batch.runner.frame_loop import choose_loop
+
+    monkeypatch.setattr("os.sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    release = threading.Event()
+    other = threading.Thread(target=release.wait)
+    other.start()
+    try:
+        assert choose_loop("auto", 1, has_rails=True) == "threaded"
+        assert choose_loop("rails-process", 1, has_rails=True) == "rails-process"  # asked for by name: as asked
+    finally:
+        release.set()
+        other.join()
 
 
 def _frames(n: int, alive: list[int], peak: list[int]):
