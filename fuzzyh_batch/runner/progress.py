@@ -12,16 +12,22 @@ from collections import deque
 from tqdm import tqdm
 
 
+class _Bar(tqdm):
+    # No monitor thread (tqdm's default starts one): `auto` forks the rail finder's process
+    # only from a process running no other thread (frame_loop.choose_loop).
+    monitor_interval = 0
+
+
 def progress_enabled(quiet: bool) -> bool:
     return not quiet and sys.stderr.isatty()
 
 
 def batch_bar(total: int, enabled: bool):
-    return tqdm(total=total, desc="recordings", unit="rec", disable=not enabled, position=0, leave=True, file=sys.stderr)
+    return _Bar(total=total, desc="recordings", unit="rec", disable=not enabled, position=0, leave=True, file=sys.stderr)
 
 
 def recording_bar(name: str, total: int | None, enabled: bool):
-    return tqdm(total=total, desc=name[:30], unit="frame", disable=not enabled, position=1, leave=False, file=sys.stderr)
+    return _Bar(total=total, desc=name[:30], unit="frame", disable=not enabled, position=1, leave=False, file=sys.stderr)
 
 
 class BatchProgress:

@@ -19,3 +19,22 @@ def test_frames_per_second_is_over_every_worker_and_the_last_ten_seconds(monkeyp
         now[0] += 0.5
         bar.frames(30)
     assert bar.rate() == "60 frames/s"
+
+
+
+def test_the_progress_bars_start_no_thread():
+    # The default frame loop forks only from a process without other threads; tqdm's monitor
+    # thread would be one. A fresh interpreter: another test's bars may have started it here.
+    import subprocess
+    import sys
+
+    code = (
+        "import threading\n"
+        "from fuzzyh_batch.runner import progress\n"
+        "with progress.batch_bar(3, True) as b, progress.recording_bar('r', 10, True) as r:\n"
+        "    r.update(5); b.update(1)\n"
+        "    print(threading.active_count())\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "1"
