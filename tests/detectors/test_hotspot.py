@@ -150,6 +150,39 @@ def test_calibration_cuts_a_blob_too_tall_for_one_person(tmp_path):
     np.testing.assert_allclose(boxes, [[299.5, 247.5, 305.5, 265.5], [298.5, 265.5, 306.5, 300.5]], atol=1.0)
 
 
+def test_calibration_keeps_a_person_with_cooler_narrower_legs_whole(tmp_path):
+    # Legs at about the extent level leave a narrow row just below the body; what lies below
+    # it is far shorter than a person standing there (17.5 px with the feet at row 200):
+    # legs, not a nearer person, so the box reaches the feet.
+    img = np.random.default_rng(5).normal(60, 0.5, (480, 640))
+    img[:150] -= 30
+    add_person(img, 300, 183, 305, 193, 40)  # head and body
+    img[193:201, 301:304] += 24  # legs, feet at row 200
+    img[194, [301, 303]] -= 6  # only the middle column reaches the extent level in this row
+    image = np.clip(img, 0, 255).astype(np.uint8)
+    plain = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, image), None)
+    bounded = HotspotDetector(HotspotParams(calibration=_marks_file(tmp_path))).detect(Frame("t", 0, 0, image), None)
+    assert len(plain) == 2  # without calibration the narrow row is a cut
+    assert len(bounded) == 1
+    np.testing.assert_allclose(bounded.xyxy[0], [299.5, 182.5, 304.5, 200.5], atol=0.1)
+
+
+@pytest.mark.parametrize("leg_contrast", [40, 18])
+def test_calibration_still_splits_people_one_behind_the_other(tmp_path, leg_contrast):
+    # The far person's feet on the near one's head. The near one is a whole person below the
+    # narrow row, also when its legs are cooler than the extent level (they still belong to its blob).
+    img = np.random.default_rng(2).normal(60, 1.5, (480, 640))
+    img[:150] -= 30
+    add_person(img, 300, 248, 306, 266, 40)  # far person, feet at row 265
+    img[266:270, 302:304] += 40  # near person's head and neck
+    img[270:286, 298:308] += 40  # body
+    img[286:301, 299:307] += leg_contrast  # legs, feet at row 300 (35 px expected)
+    image = np.clip(img, 0, 255).astype(np.uint8)
+    dets = HotspotDetector(HotspotParams(calibration=_marks_file(tmp_path))).detect(Frame("t", 0, 0, image), None)
+    boxes = dets.xyxy[np.argsort(dets.xyxy[:, 1])]
+    np.testing.assert_allclose(boxes, [[299.5, 247.5, 305.5, 265.5], [297.5, 265.5, 307.5, 300.5]], atol=0.1)
+
+
 def test_the_foot_row_is_found_to_a_fraction_of_a_pixel():
     # A blob whose bottom edge is at row 240.8 (pixel centres at integers): row 240 is 80 %
     # covered, as the feet of a far person cover a row in part.

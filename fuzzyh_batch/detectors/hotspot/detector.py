@@ -423,6 +423,7 @@ class HotspotDetector:
         # Per-blob reductions at once over each run (blob k is run k).
         peak = np.maximum.reduceat(smoothed, starts)
         raw_peak = np.maximum.reduceat(raw, starts)
+        grown_bottom = ys[ends - 1]  # each blob's bottom row before the extent level (its cooler legs included)
         # Every candidate keeps at least its raw peak pixel, so there is still one run per candidate.
         strong = raw >= np.repeat(extent * raw_peak, ends - starts)
         ends = np.cumsum(np.add.reduceat(strong, starts, dtype=np.intp))
@@ -430,7 +431,7 @@ class HotspotDetector:
         xs, ys = xs[strong], ys[strong]
         peak = peak.astype(np.float64)
         if self.params.split_ratio > 0:
-            starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale)
+            starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom)
         # Each blob's pixels are in raster order: its first is on its top row, its last on its bottom row.
         box = np.stack(
             [np.minimum.reduceat(xs, starts), ys[starts], np.maximum.reduceat(xs, starts), ys[ends - 1]], axis=1
@@ -517,13 +518,16 @@ class HotspotDetector:
                 return False
         return True
 
-    def _split_stacked(self, starts, ends, peak, xs, ys, origin, scale):
+    def _split_stacked(self, starts, ends, peak, xs, ys, origin, scale, grown_bottom):
         """Split blobs that are people standing one behind the other (the far one's feet
         touching the near one's head in the image) at the narrowest row between them: a row
         at most ``split_ratio`` as wide as the widest rows above and below it, with at least
         a third of the blob on each side (a single person's neck leaves only the head above).
         With calibration, a blob without such a row but ``stack_ratio`` times taller than a
-        person at its bottom row is cut where the person standing there ends."""
+        person at its bottom row is cut where the person standing there ends; and a narrow row
+        is not cut at when what lies below it, down to the blob's ``grown_bottom`` row (its
+        pixels under the extent level included), is less than 1 / ``stack_ratio`` of a person
+        standing there: that is one person's cooler, narrower legs, not a nearer person."""
         top = ys[starts]  # pixels in raster order
         heights = ys[ends - 1] - top + 1
         tall = heights >= 2 * max(self.params.min_height_px, 4)
@@ -538,7 +542,8 @@ class HotspotDetector:
         for i in tall:
             a, b = runs[i]
             parts = _split_rows(
-                xs[a:b], ys[a:b], self.params.split_ratio, 2, self._person_height(origin, scale), self.params.stack_ratio
+                xs[a:b], ys[a:b], self.params.split_ratio, 2, self._person_height(origin, scale), self.params.stack_ratio,
+                int(grown_bottom[i]),
             )
             if len(parts) > 1:
                 untouched[i] = False
@@ -726,14 +731,18 @@ def _narrowest_row(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np
     return rel.min(axis=1)
 
 
-def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person_height=None, too_tall: float = 1.35):
+def _split_rows(
+    xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person_height=None, too_tall: float = 1.35, grown_bottom: int = -1
+):
     """The pixels of one blob, split at its narrowest qualifying row or, failing that, where a
-    person standing at its bottom row ends (see _split_stacked)."""
+    person standing at its bottom row ends (see _split_stacked). ``grown_bottom``: the row the
+    blob's cooler pixels reach down to (default: its bottom row)."""
     y0 = int(ys.min())
     widths = np.bincount(ys - y0).astype(np.float64)
     h = len(widths)
     if depth <= 0 or h < 8:
         return [(xs, ys)]
+    grown_bottom = max(grown_bottom, y0 + h - 1)
     above = np.maximum.accumulate(widths)  # widest row at or above each row
     below = np.maximum.accumulate(widths[::-1])[::-1]  # widest row at or below each row
     rows = np.arange(h)
@@ -742,6 +751,12 @@ def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person
     rel = np.full(h, np.inf)
     rel[1:] = widths[1:] / np.minimum(above[:-1], below[1:])
     rel[~ok] = np.inf
+    if person_height is not None:
+        # A row with less than 1 / too_tall of a person standing at the blob's bottom below
+        # it is a person's waist above cooler, narrower legs, not a nearer person's neck.
+        expected = person_height(grown_bottom)
+        if expected > 0:
+            rel[too_tall * (grown_bottom - (y0 + rows) + 1) < expected] = np.inf
     r = int(np.argmin(rel))
     if rel[r] > ratio:
         if person_height is None:
@@ -755,7 +770,7 @@ def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person
             return [(xs, ys)]  # what would be the near person is not upright: not two people
     upper = ys < y0 + r  # the narrow row (the near person's neck) goes with the near person
     return _split_rows(xs[upper], ys[upper], ratio, depth - 1, person_height, too_tall) + _split_rows(
-        xs[~upper], ys[~upper], ratio, depth - 1, person_height, too_tall
+        xs[~upper], ys[~upper], ratio, depth - 1, person_height, too_tall, grown_bottom
     )
 
 
