@@ -196,6 +196,30 @@ def test_the_foot_row_is_found_to_a_fraction_of_a_pixel():
     np.testing.assert_allclose(dets.foot_points[0], [302.0, 240.3], atol=0.05)
 
 
+def test_the_box_reaches_the_feet_through_leg_rows_under_the_extent_level():
+    # A small person whose lower legs are just under half its peak contrast: the box is taken
+    # down through them (rows nearly as warm as its bottom row in its columns) to the feet.
+    img = np.random.default_rng(6).normal(60, 0.5, (480, 640))
+    img[:150] -= 30
+    add_person(img, 300, 220, 304, 230, 50)  # head and body
+    img[230:232, 301:303] += 27  # upper legs, above the extent level
+    img[232:234, 301:303] += 23  # lower legs, under it; feet at row 233
+    dets = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, img.astype(np.float32)), None)
+    assert len(dets) == 1
+    np.testing.assert_allclose(dets.xyxy[0], [299.5, 219.5, 303.5, 233.5], atol=0.15)
+
+
+def test_noise_below_the_feet_does_not_lead_the_box_on():
+    # Warm noise pixels in the blob's fringe under the feet are no leg rows.
+    img = np.random.default_rng(7).normal(60, 0.5, (480, 640))
+    img[:150] -= 30
+    add_person(img, 300, 220, 304, 234, 50)
+    img[234:236, 300] += 22  # warm pixels (under the extent level) under one corner
+    dets = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, img.astype(np.float32)), None)
+    assert len(dets) == 1
+    assert dets.xyxy[0, 3] == pytest.approx(233.5, abs=0.15)
+
+
 def test_calibration_drops_blobs_of_the_wrong_height_for_their_row(tmp_path):
     right = (100, 183, 107, 201)  # 18 px tall, feet at row 200: a person there
     too_tall = (400, 148, 412, 201)  # 53 px tall at the same row: three times a person

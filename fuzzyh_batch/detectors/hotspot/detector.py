@@ -40,6 +40,7 @@ from fuzzyh_batch.types import Detections, Frame, Rails
 
 CORE_FRACTION = 0.15  # a core holds at least this fraction of the blob's largest core (a head or an arm less)
 UPRIGHT = 1.5  # least height / width of a person cut from a blob by the calibration
+LEG_ROW_LEVEL = 0.6  # on the frame, a row below a box is a leg row with this fraction of the contrast of the box's bottom row
 MIN_SPLIT_AREA = 16  # blobs smaller than this (pixels) hold one person at most
 MAX_PARTS = 16  # most people one blob is split into
 ROI_MARGIN = 16  # pixels around the seeds in which blobs are first looked for (4x more while one reaches beyond)
@@ -437,9 +438,12 @@ class HotspotDetector:
             [np.minimum.reduceat(xs, starts), ys[starts], np.maximum.reduceat(xs, starts), ys[ends - 1]], axis=1
         ).astype(np.float64)
         area = (ends - starts).astype(np.float64)
-        if coarse:  # large people only: far ones are blurred to one temperature, and noise would lead a fringe on
-            box[:, 3], legs = _down_the_legs(box, labels, labels[ys[starts], xs[starts]])
-            area = area + legs
+        # Down the legs: on the halved images (large people, far ones blurred to one
+        # temperature) through the blob's rows; on the frame, where the blob's noise fringe
+        # would lead the box on, through leg rows only (a small person's lower legs just under
+        # the extent level otherwise leave the foot row to be found from a torso row).
+        box[:, 3], legs = _down_the_legs(box, labels, labels[ys[starts], xs[starts]], None if coarse else tophat)
+        area = area + legs
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
         return box, area, peak, _head_width(xs, ys, starts, ends)
 
@@ -673,12 +677,14 @@ def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.nda
     return (counts * in_top).sum(axis=1) / in_top.sum(axis=1) / np.maximum(counts.max(axis=1), 1)
 
 
-def _down_the_legs(box: np.ndarray, labels: np.ndarray, component: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _down_the_legs(box: np.ndarray, labels: np.ndarray, component: np.ndarray, contrast=None) -> tuple[np.ndarray, np.ndarray]:
     """The bottom pixel row of each box taken down through the rows below it that hold pixels
     of the same blob within the box's columns (down to a part cut from the same blob below
     it), and how many such pixels that adds: a near
     person's legs and feet are often much cooler than the face and fall below the extent
-    level, but they are where the distance is measured."""
+    level, but they are where the distance is measured. With ``contrast`` (the unsmoothed
+    contrast image), each such row must also sum to at least LEG_ROW_LEVEL of the box's bottom
+    row over the box's columns: a leg row, not a noise pixel of the blob's fringe."""
     bottom = box[:, 3].copy()
     added = np.zeros(len(box))
     for i, (x1, y1, x2, y2) in enumerate(box.astype(int)):
@@ -688,6 +694,9 @@ def _down_the_legs(box: np.ndarray, labels: np.ndarray, component: np.ndarray) -
             depth = min(depth, int(box[below, 1].min()) - y2 - 1)
         strip = labels[y2 + 1 : y2 + 1 + depth, x1 : x2 + 1] == component[i]
         rows = strip.any(axis=1)
+        if contrast is not None:
+            sums = contrast[y2 : y2 + 1 + depth, x1 : x2 + 1].sum(axis=1, dtype=np.float64)
+            rows &= sums[1 : 1 + len(rows)] >= LEG_ROW_LEVEL * sums[0]
         n = len(rows) if rows.all() else int(np.argmin(rows))
         bottom[i] = y2 + n
         added[i] = strip[:n].sum()
