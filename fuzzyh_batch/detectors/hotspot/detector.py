@@ -687,7 +687,9 @@ def _down_the_legs(box: np.ndarray, labels: np.ndarray, component: np.ndarray, c
     row over the box's columns: a leg row, not a noise pixel of the blob's fringe."""
     bottom = box[:, 3].copy()
     added = np.zeros(len(box))
-    for i, (x1, y1, x2, y2) in enumerate(box.astype(int)):
+    pixels = box.astype(int)
+    for i in _leg_row_below(pixels, labels, component, contrast):
+        x1, y1, x2, y2 = pixels[i]
         depth = y2 - y1 + 1  # the legs are about as long as the rest of a person
         below = (component == component[i]) & (box[:, 1] > y2)  # a nearer person cut from the same blob
         if below.any():
@@ -701,6 +703,24 @@ def _down_the_legs(box: np.ndarray, labels: np.ndarray, component: np.ndarray, c
         bottom[i] = y2 + n
         added[i] = strip[:n].sum()
     return bottom, added
+
+
+def _leg_row_below(pixels: np.ndarray, labels: np.ndarray, component: np.ndarray, contrast) -> np.ndarray:
+    """The boxes (first and last pixel columns and rows) that _down_the_legs may take down
+    one row at least, for all at once: those with a pixel of their blob in the row just below,
+    within their columns (and, with ``contrast``, that row a leg row). Most are not, and are
+    then left out of its loop."""
+    x1, y2 = pixels[:, 0], pixels[:, 3]
+    inside = y2 + 1 < labels.shape[0]
+    k = np.arange(int((pixels[:, 2] - x1).max()) + 1 if len(pixels) else 0)
+    cols = np.minimum(x1[:, None] + k, labels.shape[1] - 1)
+    in_box = k[None, :] <= (pixels[:, 2] - x1)[:, None]
+    row = np.minimum(y2 + 1, labels.shape[0] - 1)[:, None]
+    candidate = inside & ((labels[row, cols] == component[:, None]) & in_box).any(axis=1)
+    if contrast is not None:
+        sums = [(contrast[r, cols].astype(np.float64) * in_box).sum(axis=1) for r in (y2[:, None], row)]
+        candidate &= sums[1] >= LEG_ROW_LEVEL * sums[0]
+    return np.flatnonzero(candidate)
 
 
 def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:
