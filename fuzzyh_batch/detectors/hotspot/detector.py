@@ -40,6 +40,7 @@ from fuzzyh_batch.types import Detections, Frame, Rails
 
 CORE_FRACTION = 0.15  # a core holds at least this fraction of the blob's largest core (a head or an arm less)
 UPRIGHT = 1.5  # least height / width of a person cut from a blob by the calibration
+LEG_ROW_LEVEL = 0.6  # on the frame, a row below a box is a leg row with this fraction of the contrast of the box's bottom row
 MIN_SPLIT_AREA = 16  # blobs smaller than this (pixels) hold one person at most
 MAX_PARTS = 16  # most people one blob is split into
 ROI_MARGIN = 16  # pixels around the seeds in which blobs are first looked for (4x more while one reaches beyond)
@@ -423,6 +424,7 @@ class HotspotDetector:
         # Per-blob reductions at once over each run (blob k is run k).
         peak = np.maximum.reduceat(smoothed, starts)
         raw_peak = np.maximum.reduceat(raw, starts)
+        grown_bottom = ys[ends - 1]  # each blob's bottom row before the extent level (its cooler legs included)
         # Every candidate keeps at least its raw peak pixel, so there is still one run per candidate.
         strong = raw >= np.repeat(extent * raw_peak, ends - starts)
         ends = np.cumsum(np.add.reduceat(strong, starts, dtype=np.intp))
@@ -430,15 +432,18 @@ class HotspotDetector:
         xs, ys = xs[strong], ys[strong]
         peak = peak.astype(np.float64)
         if self.params.split_ratio > 0:
-            starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale)
+            starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom)
         # Each blob's pixels are in raster order: its first is on its top row, its last on its bottom row.
         box = np.stack(
             [np.minimum.reduceat(xs, starts), ys[starts], np.maximum.reduceat(xs, starts), ys[ends - 1]], axis=1
         ).astype(np.float64)
         area = (ends - starts).astype(np.float64)
-        if coarse:  # large people only: far ones are blurred to one temperature, and noise would lead a fringe on
-            box[:, 3], legs = _down_the_legs(box, labels, labels[ys[starts], xs[starts]])
-            area = area + legs
+        # Down the legs: on the halved images (large people, far ones blurred to one
+        # temperature) through the blob's rows; on the frame, where the blob's noise fringe
+        # would lead the box on, through leg rows only (a small person's lower legs just under
+        # the extent level otherwise leave the foot row to be found from a torso row).
+        box[:, 3], legs = _down_the_legs(box, labels, labels[ys[starts], xs[starts]], None if coarse else tophat)
+        area = area + legs
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
         return box, area, peak, _head_width(xs, ys, starts, ends)
 
@@ -517,13 +522,16 @@ class HotspotDetector:
                 return False
         return True
 
-    def _split_stacked(self, starts, ends, peak, xs, ys, origin, scale):
+    def _split_stacked(self, starts, ends, peak, xs, ys, origin, scale, grown_bottom):
         """Split blobs that are people standing one behind the other (the far one's feet
         touching the near one's head in the image) at the narrowest row between them: a row
         at most ``split_ratio`` as wide as the widest rows above and below it, with at least
         a third of the blob on each side (a single person's neck leaves only the head above).
         With calibration, a blob without such a row but ``stack_ratio`` times taller than a
-        person at its bottom row is cut where the person standing there ends."""
+        person at its bottom row is cut where the person standing there ends; and a narrow row
+        is not cut at when what lies below it, down to the blob's ``grown_bottom`` row (its
+        pixels under the extent level included), is less than 1 / ``stack_ratio`` of a person
+        standing there: that is one person's cooler, narrower legs, not a nearer person."""
         top = ys[starts]  # pixels in raster order
         heights = ys[ends - 1] - top + 1
         tall = heights >= 2 * max(self.params.min_height_px, 4)
@@ -538,7 +546,8 @@ class HotspotDetector:
         for i in tall:
             a, b = runs[i]
             parts = _split_rows(
-                xs[a:b], ys[a:b], self.params.split_ratio, 2, self._person_height(origin, scale), self.params.stack_ratio
+                xs[a:b], ys[a:b], self.params.split_ratio, 2, self._person_height(origin, scale), self.params.stack_ratio,
+                int(grown_bottom[i]),
             )
             if len(parts) > 1:
                 untouched[i] = False
@@ -668,25 +677,50 @@ def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.nda
     return (counts * in_top).sum(axis=1) / in_top.sum(axis=1) / np.maximum(counts.max(axis=1), 1)
 
 
-def _down_the_legs(box: np.ndarray, labels: np.ndarray, component: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _down_the_legs(box: np.ndarray, labels: np.ndarray, component: np.ndarray, contrast=None) -> tuple[np.ndarray, np.ndarray]:
     """The bottom pixel row of each box taken down through the rows below it that hold pixels
     of the same blob within the box's columns (down to a part cut from the same blob below
     it), and how many such pixels that adds: a near
     person's legs and feet are often much cooler than the face and fall below the extent
-    level, but they are where the distance is measured."""
+    level, but they are where the distance is measured. With ``contrast`` (the unsmoothed
+    contrast image), each such row must also sum to at least LEG_ROW_LEVEL of the box's bottom
+    row over the box's columns: a leg row, not a noise pixel of the blob's fringe."""
     bottom = box[:, 3].copy()
     added = np.zeros(len(box))
-    for i, (x1, y1, x2, y2) in enumerate(box.astype(int)):
+    pixels = box.astype(int)
+    for i in _leg_row_below(pixels, labels, component, contrast):
+        x1, y1, x2, y2 = pixels[i]
         depth = y2 - y1 + 1  # the legs are about as long as the rest of a person
         below = (component == component[i]) & (box[:, 1] > y2)  # a nearer person cut from the same blob
         if below.any():
             depth = min(depth, int(box[below, 1].min()) - y2 - 1)
         strip = labels[y2 + 1 : y2 + 1 + depth, x1 : x2 + 1] == component[i]
         rows = strip.any(axis=1)
+        if contrast is not None:
+            sums = contrast[y2 : y2 + 1 + depth, x1 : x2 + 1].sum(axis=1, dtype=np.float64)
+            rows &= sums[1 : 1 + len(rows)] >= LEG_ROW_LEVEL * sums[0]
         n = len(rows) if rows.all() else int(np.argmin(rows))
         bottom[i] = y2 + n
         added[i] = strip[:n].sum()
     return bottom, added
+
+
+def _leg_row_below(pixels: np.ndarray, labels: np.ndarray, component: np.ndarray, contrast) -> np.ndarray:
+    """The boxes (first and last pixel columns and rows) that _down_the_legs may take down
+    one row at least, for all at once: those with a pixel of their blob in the row just below,
+    within their columns (and, with ``contrast``, that row a leg row). Most are not, and are
+    then left out of its loop."""
+    x1, y2 = pixels[:, 0], pixels[:, 3]
+    inside = y2 + 1 < labels.shape[0]
+    k = np.arange(int((pixels[:, 2] - x1).max()) + 1 if len(pixels) else 0)
+    cols = np.minimum(x1[:, None] + k, labels.shape[1] - 1)
+    in_box = k[None, :] <= (pixels[:, 2] - x1)[:, None]
+    row = np.minimum(y2 + 1, labels.shape[0] - 1)[:, None]
+    candidate = inside & ((labels[row, cols] == component[:, None]) & in_box).any(axis=1)
+    if contrast is not None:
+        sums = [(contrast[r, cols].astype(np.float64) * in_box).sum(axis=1) for r in (y2[:, None], row)]
+        candidate &= sums[1] >= LEG_ROW_LEVEL * sums[0]
+    return np.flatnonzero(candidate)
 
 
 def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:
@@ -726,14 +760,18 @@ def _narrowest_row(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np
     return rel.min(axis=1)
 
 
-def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person_height=None, too_tall: float = 1.35):
+def _split_rows(
+    xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person_height=None, too_tall: float = 1.35, grown_bottom: int = -1
+):
     """The pixels of one blob, split at its narrowest qualifying row or, failing that, where a
-    person standing at its bottom row ends (see _split_stacked)."""
+    person standing at its bottom row ends (see _split_stacked). ``grown_bottom``: the row the
+    blob's cooler pixels reach down to (default: its bottom row)."""
     y0 = int(ys.min())
     widths = np.bincount(ys - y0).astype(np.float64)
     h = len(widths)
     if depth <= 0 or h < 8:
         return [(xs, ys)]
+    grown_bottom = max(grown_bottom, y0 + h - 1)
     above = np.maximum.accumulate(widths)  # widest row at or above each row
     below = np.maximum.accumulate(widths[::-1])[::-1]  # widest row at or below each row
     rows = np.arange(h)
@@ -742,6 +780,12 @@ def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person
     rel = np.full(h, np.inf)
     rel[1:] = widths[1:] / np.minimum(above[:-1], below[1:])
     rel[~ok] = np.inf
+    if person_height is not None:
+        # A row with less than 1 / too_tall of a person standing at the blob's bottom below
+        # it is a person's waist above cooler, narrower legs, not a nearer person's neck.
+        expected = person_height(grown_bottom)
+        if expected > 0:
+            rel[too_tall * (grown_bottom - (y0 + rows) + 1) < expected] = np.inf
     r = int(np.argmin(rel))
     if rel[r] > ratio:
         if person_height is None:
@@ -755,7 +799,7 @@ def _split_rows(xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person
             return [(xs, ys)]  # what would be the near person is not upright: not two people
     upper = ys < y0 + r  # the narrow row (the near person's neck) goes with the near person
     return _split_rows(xs[upper], ys[upper], ratio, depth - 1, person_height, too_tall) + _split_rows(
-        xs[~upper], ys[~upper], ratio, depth - 1, person_height, too_tall
+        xs[~upper], ys[~upper], ratio, depth - 1, person_height, too_tall, grown_bottom
     )
 
 
