@@ -110,30 +110,50 @@ def test_a_rail_finder_killed_in_its_process_fails_that_recording_only_after_the
 
 class _DiesAfterFrame:
     """Rails that kill their own process a moment after returning those of frame ``at``: it
-    dies waiting for the next frame, not while finding rails."""
+    dies waiting for the next frame, not while finding rails. Its process id goes to
+    ``pid_file``."""
 
-    def __init__(self, at: int):
+    def __init__(self, at: int, pid_file: Path):
         self.at = at
+        self.pid_file = pid_file
 
     def find(self, frame):
         if frame.index == self.at:
+            self.pid_file.write_text(str(os.getpid()))
             threading.Timer(0.05, os.kill, (os.getpid(), signal.SIGKILL)).start()
         return None
 
 
-def test_a_finder_process_dying_between_frames_fails_the_recording_rather_than_hanging(test_plugins):
+def _wait_until_dead(pid_file: Path, timeout_s: float = 30.0) -> None:
+    """Until the process named in ``pid_file`` has ended (gone, or a zombie not yet reaped)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if pid_file.exists() and pid_file.read_text():
+            try:
+                state = Path(f"/proc/{pid_file.read_text()}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            except FileNotFoundError:
+                return
+            if state in ("Z", "X"):
+                return
+        time.sleep(0.01)
+    raise AssertionError("the finder's process did not end")
+
+
+def test_a_finder_process_dying_between_frames_fails_the_recording_rather_than_hanging(test_plugins, tmp_path):
     from dataclasses import replace
 
-    def slow_after_two():
+    pid_file = tmp_path / "finder.pid"
+
+    def after_the_finder_died():
         for i in range(5):
             if i == 3:
-                time.sleep(0.5)  # the finder's process is gone before frame 3 is sent
+                _wait_until_dead(pid_file)  # the finder's process is gone before frame 3 is sent
             yield Frame("r", i, i, np.zeros((8, 8), np.uint8))
 
     writer = _Count()
-    stages = replace(_stages(writer), rails=(_rails_config(), _DiesAfterFrame(2)))
+    stages = replace(_stages(writer), rails=(_rails_config(), _DiesAfterFrame(2, pid_file)))
     with pytest.raises(StageFailure) as info:
-        run_frames(stages, slow_after_two(), FrameCounter(), "rails-process")
+        run_frames(stages, after_the_finder_died(), FrameCounter(), "rails-process")
     assert info.value.stage.kind == "rails" and "killed by signal 9" in str(info.value.error)
     assert writer.frames == [0, 1, 2]
 
