@@ -748,16 +748,24 @@ def _narrowest_row(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np
     run = np.repeat(np.arange(len(starts)), ends - starts)
     tall = int(heights.max())
     widths = np.bincount(run * tall + (ys - top[run]), minlength=len(starts) * tall).reshape(len(starts), tall).astype(np.float64)
-    above = np.maximum.accumulate(widths, axis=1)
-    below = np.maximum.accumulate(widths[:, ::-1], axis=1)[:, ::-1]  # rows past a blob's bottom are empty
-    rows = np.arange(tall)[None, :]
-    h = heights[:, None]
+    return _cut_ratios(widths, heights).min(axis=1)
+
+
+def _cut_ratios(widths: np.ndarray, heights: np.ndarray) -> np.ndarray:
+    """Per blob (a row of ``widths``: pixels in each of its rows from the top, zero past its
+    ``heights`` rows), each row's width relative to the widest rows above and below it where
+    _split_rows may cut (at least a third of the blob on each side, not the top row), inf
+    elsewhere."""
+    above = np.maximum.accumulate(widths, axis=1)  # widest row at or above each row
+    below = np.maximum.accumulate(widths[:, ::-1], axis=1)[:, ::-1]  # at or below (rows past a blob's bottom are empty)
+    rows = np.arange(widths.shape[1])[None, :]
+    h = np.asarray(heights)[:, None]
     ok = (rows >= h / 3) & (rows <= h - h / 3) & (rows >= 1)
     rel = np.full(widths.shape, np.inf)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):  # (rows past a blob's bottom: 0 / 0, not ok anyway)
         rel[:, 1:] = widths[:, 1:] / np.minimum(above[:, :-1], below[:, 1:])
     rel[~ok] = np.inf
-    return rel.min(axis=1)
+    return rel
 
 
 def _split_rows(
@@ -772,14 +780,8 @@ def _split_rows(
     if depth <= 0 or h < 8:
         return [(xs, ys)]
     grown_bottom = max(grown_bottom, y0 + h - 1)
-    above = np.maximum.accumulate(widths)  # widest row at or above each row
-    below = np.maximum.accumulate(widths[::-1])[::-1]  # widest row at or below each row
+    rel = _cut_ratios(widths[None, :], (h,))[0]
     rows = np.arange(h)
-    ok = (rows >= h / 3) & (rows <= h - h / 3)
-    ok[0] = False
-    rel = np.full(h, np.inf)
-    rel[1:] = widths[1:] / np.minimum(above[:-1], below[1:])
-    rel[~ok] = np.inf
     if person_height is not None:
         # A row with less than 1 / too_tall of a person standing at the blob's bottom below
         # it is a person's waist above cooler, narrower legs, not a nearer person's neck.
