@@ -29,8 +29,8 @@ Two loops run the same steps and give the same results byte for byte:
   fork and this process runs no other Python thread (a fork copies only the forking thread:
   a lock another thread holds at that moment, a Dask worker's event loop writing to stderr
   say, stays held in the child for good), else threaded; plain when the recordings running
-  at once on this machine leave fewer than two cores each (``--jobs 2`` on two cores): then processes already fill the cores and
-  more lanes would only add hand-overs.
+  at once on this machine leave fewer than two cores each (``--jobs 2`` on two cores): then
+  processes already fill the cores and more lanes would only add hand-overs.
 
 A failing stage is raised as :class:`StageFailure` (which stage, what it raised) after every
 earlier frame has been written, so that both loops leave the same partial outputs.
