@@ -51,6 +51,7 @@ from multiprocessing import Pipe
 from multiprocessing.connection import Connection
 from typing import Any, Callable, Iterable
 
+import cv2
 import numpy as np
 
 from fuzzyh_batch.errors import FuzzyhError
@@ -390,6 +391,18 @@ _CHILD_EXIT_WAIT_S = 10.0  # for the finder's process to finish its frame in han
 
 
 def _rails_process(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCounter, depth: int = QUEUE_DEPTH) -> None:
+    # Each process is one lane of a core's work: OpenCV's own worker threads would only take
+    # CPU from the other lane (its filters' CPU time was twice their wall time), so OpenCV
+    # runs single-threaded in both (the child inherits the setting) while the loop runs.
+    opencv_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        _rails_process_lanes(stages, frames, counter, depth)
+    finally:
+        cv2.setNumThreads(opencv_threads)
+
+
+def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCounter, depth: int) -> None:
     steps = _FrameSteps(stages)
     frames_in, frames_out = Pipe(duplex=False)
     rails_in, rails_out = Pipe(duplex=False)
