@@ -20,11 +20,12 @@ Two loops run the same steps and give the same results byte for byte:
   and this thread detects, measures the pitch on the rails that come back, estimates and
   writes (the pitch meter here: it balances the two processes' work). The rail finder and
   the detector are mostly Python and small NumPy calls that hold the GIL, so threads cannot run
-  them at once; two processes can. Frames go to the finder and its rails come back through
-  pipes, pickled whole, so it computes exactly what it computes in this process. The detector
-  still gets the rails of the previous frame; the finder's counts come back when the
-  recording ends, and a finder that fails or dies fails the recording as
-  ``rails (...)`` after the frames before. Linux only (``fork``).
+  them at once; two processes can. Frames go to the finder (their pixels through memory both
+  processes share, the rest pickled) and its rails come back through pipes, so it computes
+  exactly what it computes in this process. OpenCV runs single-threaded in both processes:
+  each is one core's lane. The detector still gets the rails of the previous frame; the
+  finder's counts come back when the recording ends, and a finder that fails or dies fails
+  the recording as ``rails (...)`` after the frames before. Linux only (``fork``).
 - ``auto`` (the default): ``rails-process`` when the pipeline has a rail finder, Linux can
   fork and this process runs no other Python thread (a fork copies only the forking thread:
   a lock another thread holds at that moment, a Dask worker's event loop writing to stderr
@@ -38,6 +39,8 @@ earlier frame has been written, so that both loops leave the same partial output
 
 from __future__ import annotations
 
+import math
+import mmap
 import os
 import pickle
 import queue
@@ -406,6 +409,7 @@ def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], count
     steps = _FrameSteps(stages)
     frames_in, frames_out = Pipe(duplex=False)
     rails_in, rails_out = Pipe(duplex=False)
+    ring = _FrameRing(depth + 2)  # frames sent and not yet answered: those queued here, and two
     pid = os.fork()  # before any thread of this loop starts: the child has this thread only
     if pid == 0:
         status = 1
@@ -413,7 +417,7 @@ def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], count
             frames_out.close()
             rails_in.close()
             signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the parent, which ends this
-            _serve_rails(steps, frames_in, rails_out)
+            _serve_rails(steps, ring, frames_in, rails_out)
             status = 0
         finally:
             os._exit(status)  # no atexit handlers, no flushing of the parent's buffered files
@@ -427,8 +431,10 @@ def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], count
         item: Any = _END
         try:
             for frame in frames:
+                if not ring.reserve(lanes.stop):  # a slot frees as the rails of a frame come back
+                    return
                 try:
-                    frames_out.send(frame)  # blocks while the finder is a frame ahead: its pace
+                    frames_out.send(ring.put(frame))
                 except OSError:  # the finder's process has ended, maybe between two frames
                     item = _FINDER_ENDED  # the main thread asks it why
                     return
@@ -459,6 +465,7 @@ def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], count
             except StageFailure as failure:
                 detector_failure = failure
             rails = finder.rails()  # a failure of the rails comes first, as in the plain loop
+            ring.release()  # the finder has taken that frame out of its slot
             if detector_failure is not None:
                 raise detector_failure
             steps.pitch(frame, rails)  # here: it balances the two processes' work better
@@ -469,20 +476,22 @@ def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], count
         lanes.stop.set()
         finder.close()
         lanes.close()
+        ring.close()
         sys.setswitchinterval(previous_interval)
 
 
-def _serve_rails(steps: _FrameSteps, frames_in: Connection, rails_out: Connection) -> None:
+def _serve_rails(steps: _FrameSteps, ring: "_FrameRing", frames_in: Connection, rails_out: Connection) -> None:
     """The finder's process: the rails of every frame sent, in order, until the end or a
     failure; then what the finder counted."""
     try:
         while True:
             try:
-                frame = frames_in.recv()
+                sent = frames_in.recv()
             except EOFError:  # the parent has stopped
                 break
-            if frame is None:
+            if sent is None:
                 break
+            frame = ring.take(sent)
             try:
                 rails_out.send(("rails", steps.find_rails(frame)))
             except StageFailure as failure:
@@ -493,6 +502,99 @@ def _serve_rails(steps: _FrameSteps, frames_in: Connection, rails_out: Connectio
             rails_out.send(("counts", read_counts(steps._rails[1])))
         except OSError:
             pass
+
+
+@dataclass(frozen=True)
+class _InSlot:
+    """Where an array of a frame lies in the ring's shared memory."""
+
+    offset: int
+    shape: tuple[int, ...]
+    dtype: str
+
+
+@dataclass(frozen=True)
+class _SharedFrame:
+    """A frame on its way to the finder: its arrays (``image``, ``raw``: an :class:`_InSlot`
+    or None) in a slot of the ring, the rest of it pickled with this."""
+
+    frame: Frame
+
+
+class _FrameRing:
+    """Frames' pixels from this process to the finder's through memory both share (mapped
+    before the fork), ``slots`` frames at most in flight: pickling a frame whole through a
+    pipe cost both processes 0.4-0.7 ms of CPU a frame (copies, and a pipe holds 64 KiB: a
+    context switch per piece), a copy into a slot and out of it about 0.03 ms. The finder
+    copies each frame out of its slot at once, so it owns its arrays as it did when they came
+    pickled; a slot is reserved by the reader thread before it writes a frame there and
+    released by the main thread when that frame's rails have come back (frames are answered in
+    the order sent, so slots are used and freed in turn). A frame whose arrays do not fit in a
+    slot, or are not plain C-contiguous arrays, goes through the pipe whole, as before."""
+
+    SLOT_BYTES = 16 * 2**20  # address space only: pages are memory once a frame touches them
+
+    def __init__(self, slots: int):
+        self.slots = slots
+        self._memory = mmap.mmap(-1, slots * self.SLOT_BYTES)  # anonymous and MAP_SHARED: the child shares it
+        self._free = threading.Semaphore(slots)
+        self._next = 0
+
+    def reserve(self, stop: threading.Event) -> bool:
+        """Waits for a free slot (the next in turn); False when ``stop`` is set first."""
+        while not stop.is_set():
+            if self._free.acquire(timeout=0.1):
+                return True
+        return False
+
+    def release(self) -> None:
+        self._free.release()
+
+    def put(self, frame: Frame) -> Frame | _SharedFrame:
+        """``frame`` into the slot reserved last: what to send the finder for it."""
+        offset = (self._next % self.slots) * self.SLOT_BYTES
+        self._next += 1
+        arrays = [a for a in (frame.image, frame.raw) if a is not None]
+        if not all(type(a) is np.ndarray and a.flags.c_contiguous and not a.dtype.hasobject for a in arrays):
+            return frame
+        if sum(_aligned(a.nbytes) for a in arrays) > self.SLOT_BYTES:
+            return frame
+        placed = []
+        for array in (frame.image, frame.raw):
+            if array is None:
+                placed.append(None)
+                continue
+            self._view(offset, array.shape, array.dtype)[...] = array
+            placed.append(_InSlot(offset, array.shape, array.dtype.str))
+            offset += _aligned(array.nbytes)
+        image, raw = placed
+        return _SharedFrame(Frame(frame.recording, frame.index, frame.timestamp_ns, image, raw, frame.source_name))
+
+    def take(self, sent: Frame | _SharedFrame) -> Frame:
+        """The frame that :meth:`put` sent, its arrays copied out of the slot (in the finder)."""
+        if not isinstance(sent, _SharedFrame):
+            return sent
+        frame = sent.frame
+        frame.image = self._copy(frame.image)
+        frame.raw = self._copy(frame.raw)
+        return frame
+
+    def _copy(self, where: _InSlot | None) -> np.ndarray | None:
+        return None if where is None else self._view(where.offset, where.shape, np.dtype(where.dtype)).copy()
+
+    def _view(self, offset: int, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
+        count = math.prod(shape)
+        return np.frombuffer(self._memory, dtype=dtype, count=count, offset=offset).reshape(shape)
+
+    def close(self) -> None:
+        try:
+            self._memory.close()
+        except BufferError:  # a view of it still alive (in a traceback): unmapped when that goes
+            pass
+
+
+def _aligned(nbytes: int) -> int:
+    return -(-nbytes // 64) * 64
 
 
 def _portable(error: BaseException) -> BaseException:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import gc
+import hashlib
 import os
 import signal
 import threading
@@ -285,6 +286,53 @@ class _FixedRails:
         from fuzzyh_batch.types import Rails
 
         return Rails(np.array([[2.0, 0.0], [1.0, 7.0]]), np.array([[5.0, 0.0], [6.0, 7.0]]))
+
+
+def _frame_key(frame: Frame) -> float:
+    """A digest of everything a frame carries, as a float that holds it exactly."""
+    digest = hashlib.sha1(repr((frame.recording, frame.index, frame.timestamp_ns, frame.source_name)).encode())
+    for array in (frame.image, frame.raw):
+        digest.update(b"-" if array is None else repr((array.shape, array.dtype.str)).encode() + array.tobytes())
+    return float(int.from_bytes(digest.digest()[:6], "big"))
+
+
+class _KeyRails:
+    """Rails whose left rail's column is the digest of the frame the finder got."""
+
+    def find(self, frame):
+        from fuzzyh_batch.types import Rails
+
+        key = _frame_key(frame)
+        return Rails(np.array([[key, 0.0], [key, 7.0]]), np.array([[key + 5, 0.0], [key + 5, 7.0]]))
+
+
+class _Keys:
+    def __init__(self):
+        self.keys = []
+
+    def write(self, result):
+        self.keys.append(float(result.rails.left[0, 0]))
+
+
+def test_the_rail_finders_process_gets_every_frame_whole_whatever_its_arrays(test_plugins):
+    """Grey, colour, 16-bit with a raw frame, a strided view, one larger than a shared slot:
+    the finder in its process sees each as the recording's process has it."""
+    from dataclasses import replace
+
+    rng = np.random.default_rng(3)
+    colour = rng.integers(0, 255, (40, 30, 3), dtype=np.uint8)
+    frames = [
+        Frame("r", 0, 10, rng.integers(0, 255, (48, 64), dtype=np.uint8)),
+        Frame("r", 1, 20, colour),
+        Frame("r", 2, 30, rng.integers(0, 255, (48, 64), dtype=np.uint8), rng.integers(0, 65535, (48, 64), dtype=np.uint16), "f2.png"),
+        Frame("r", 3, 40, colour[:, ::2, 1]),  # not contiguous
+        Frame("r", 4, 50, np.full((4200, 4100), 7, np.uint8)),  # over 16 MiB
+        *(Frame("r", i, 10 * i, rng.integers(0, 255, (48, 64), dtype=np.uint8)) for i in range(5, 30)),  # slots reused
+    ]
+    writer = _Keys()
+    stages = replace(_stages(writer), rails=(_rails_config(), _KeyRails()))
+    run_frames(stages, iter(frames), FrameCounter(), "rails-process")
+    assert writer.keys == [_frame_key(f) for f in frames]
 
 
 @pytest.mark.parametrize("loop", ["plain", *PARALLEL_LOOPS])
