@@ -16,9 +16,12 @@ Two loops run the same steps and give the same results byte for byte:
   frame, as in the plain loop; the tracker runs on this thread, in frame order. Memory stays
   bounded by the queues' depth.
 - ``rails-process``: the rail finder runs in a process of its own, forked from this one when
-  the recording starts, a frame or two ahead of the rest; the reader decodes ahead on a thread,
+  the recording starts, a few frames ahead of the rest; the reader decodes ahead on a thread,
   and this thread detects, measures the pitch on the rails that come back, estimates and
-  writes (the pitch meter here: it balances the two processes' work). The rail finder and
+  writes. After the first frames (``PITCH_HANDOVER_FRAME``) the pitch meter, with its state,
+  moves to the finder's process when, by the CPU time both processes took a frame, that
+  makes the busier one lighter (:func:`pitch_goes_to_finder`); it then sets the pitch on the
+  rails before they come back, and its counts come back at the end. The rail finder and
   the detector are mostly Python and small NumPy calls that hold the GIL, so threads cannot run
   them at once; two processes can. Frames go to the finder (their pixels through memory both
   processes share, the rest pickled) and its rails come back through pipes, so it computes
@@ -49,6 +52,7 @@ import sys
 import threading
 import time
 import traceback
+from collections import Counter
 from dataclasses import dataclass, field
 from multiprocessing import Pipe
 from multiprocessing.connection import Connection
@@ -162,11 +166,15 @@ class _FrameSteps:
     def pitch(self, frame: Frame, rails: Rails | None) -> Rails | None:
         """``rails`` with the pitch meter's estimate set on them, when it runs."""
         if self._pitch is not None and self._find is not None:  # on the rail finder's rails, whichever finder it is
-            try:
-                self._pitch.frame(frame, rails)
-            except Exception as exc:
-                raise StageFailure(MOTION_STAGE, exc) from exc
+            self.measure_pitch(self._pitch, frame, rails)
         return rails
+
+    @staticmethod
+    def measure_pitch(meter: Any, frame: Frame, rails: Rails | None) -> None:
+        try:
+            meter.frame(frame, rails)
+        except Exception as exc:
+            raise StageFailure(MOTION_STAGE, exc) from exc
 
     def detect(self, frame: Frame, previous_rails: Rails | None) -> Detections:
         """The detector on ``frame``, hinted with the rails of the last frame that had any
@@ -391,6 +399,18 @@ def _threaded(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCo
 
 _FINDER_ENDED = object()  # the reader could not send a frame: the finder's process has ended
 _CHILD_EXIT_WAIT_S = 10.0  # for the finder's process to finish its frame in hand, send its counts and end
+# The pitch meter runs in this process for the first frames; after PITCH_HANDOVER_FRAME of
+# them it moves to the finder's when that makes the busier process lighter, judged on the CPU
+# both took a frame from frame PITCH_MEASURED_FROM on (the first frames warm caches up).
+PITCH_MEASURED_FROM = 8
+PITCH_HANDOVER_FRAME = 40
+
+
+def pitch_goes_to_finder(here_ms: float, finder_ms: float, pitch_ms: float) -> bool:
+    """Whether moving the pitch meter (``pitch_ms`` of CPU a frame) from this process
+    (``here_ms`` a frame, the meter included) to the finder's (``finder_ms``) makes the busier
+    of the two lighter, which is what sets the frames per second."""
+    return max(here_ms - pitch_ms, finder_ms + pitch_ms) < max(here_ms, finder_ms)
 
 
 def _rails_process(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCounter, depth: int = QUEUE_DEPTH) -> None:
@@ -409,6 +429,8 @@ def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], count
     steps = _FrameSteps(stages)
     frames_in, frames_out = Pipe(duplex=False)
     rails_in, rails_out = Pipe(duplex=False)
+    pitch_in, pitch_out = Pipe(duplex=False)  # the pitch meter, or None, once, at the handover
+    hands_over = stages.pitch is not None and stages.rails is not None
     ring = _FrameRing(depth + 2)  # frames sent and not yet answered: those queued here, and two
     pid = os.fork()  # before any thread of this loop starts: the child has this thread only
     if pid == 0:
@@ -416,13 +438,15 @@ def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], count
         try:
             frames_out.close()
             rails_in.close()
+            pitch_out.close()
             signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the parent, which ends this
-            _serve_rails(steps, ring, frames_in, rails_out)
+            _serve_rails(steps, ring, frames_in, rails_out, pitch_in if hands_over else None)
             status = 0
         finally:
             os._exit(status)  # no atexit handlers, no flushing of the parent's buffered files
     frames_in.close()
     rails_out.close()
+    pitch_in.close()
     finder = _FinderProcess(pid, rails_in, stages)
     lanes = _Lanes()
     to_main = queue.Queue(depth)
@@ -453,6 +477,9 @@ def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], count
     previous_interval = sys.getswitchinterval()
     sys.setswitchinterval(min(previous_interval, THREADED_SWITCH_INTERVAL_S))
     previous: Rails | None = None
+    pitch_here = True  # the pitch meter runs in this process (until it is handed over)
+    pitch_s = here_s = 0.0  # CPU since PITCH_MEASURED_FROM: the pitch meter's, this process's
+    sent = 0  # frames done here
     try:
         lanes.start("reader", read)
         for frame in lanes.frames(to_main):
@@ -468,21 +495,49 @@ def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], count
             ring.release()  # the finder has taken that frame out of its slot
             if detector_failure is not None:
                 raise detector_failure
-            steps.pitch(frame, rails)  # here: it balances the two processes' work better
+            if pitch_here:
+                started = time.thread_time()
+                steps.pitch(frame, rails)
+                pitch_s += time.thread_time() - started
             previous = rails
             steps.write(steps.estimate(frame, dets, rails))
             counter.add(len(dets))
+            sent += 1
+            if hands_over and sent == PITCH_MEASURED_FROM:
+                pitch_s, here_s = 0.0, time.process_time()
+                finder.cpu_from = finder.cpu_s
+            elif hands_over and sent == PITCH_HANDOVER_FRAME:
+                ms = 1000 / (PITCH_HANDOVER_FRAME - PITCH_MEASURED_FROM)  # a frame, of seconds over them all
+                here_ms, finder_ms = ms * (time.process_time() - here_s), ms * (finder.cpu_s - finder.cpu_from)
+                pitch_here = not pitch_goes_to_finder(here_ms, finder_ms, ms * pitch_s)
+                _send_or_lose(pitch_out, None if pitch_here else stages.pitch)  # its state after this frame
+                finder.pitch_moved = not pitch_here
     finally:
         lanes.stop.set()
+        pitch_out.close()  # a finder waiting for the pitch meter stops
         finder.close()
         lanes.close()
         ring.close()
         sys.setswitchinterval(previous_interval)
 
 
-def _serve_rails(steps: _FrameSteps, ring: "_FrameRing", frames_in: Connection, rails_out: Connection) -> None:
-    """The finder's process: the rails of every frame sent, in order, until the end or a
-    failure; then what the finder counted."""
+def _send_or_lose(conn: Connection, message: Any) -> None:
+    """Sends unless the other end has gone (its rails say why, the next time they are asked)."""
+    try:
+        conn.send(message)
+    except OSError:
+        pass
+
+
+def _serve_rails(
+    steps: _FrameSteps, ring: "_FrameRing", frames_in: Connection, rails_out: Connection, pitch_in: Connection | None
+) -> None:
+    """The finder's process: the rails of every frame sent, in order, with this process's CPU
+    time so far, until the end or a failure; then what the finder counted. With ``pitch_in``,
+    the parent's pitch meter (its state after frame PITCH_HANDOVER_FRAME - 1) or None comes
+    from there before the rails of that frame go back; given, it measures the pitch here on."""
+    pitch = None
+    done = 0
     try:
         while True:
             try:
@@ -493,13 +548,21 @@ def _serve_rails(steps: _FrameSteps, ring: "_FrameRing", frames_in: Connection, 
                 break
             frame = ring.take(sent)
             try:
-                rails_out.send(("rails", steps.find_rails(frame)))
+                rails = steps.find_rails(frame)
+                if pitch_in is not None and done == PITCH_HANDOVER_FRAME:
+                    pitch = pitch_in.recv()  # EOFError: the parent has stopped
+                if pitch is not None:
+                    steps.measure_pitch(pitch, frame, rails)
             except StageFailure as failure:
-                rails_out.send(("failed", _portable(failure.error)))
+                rails_out.send(("failed", failure.stage is MOTION_STAGE, _portable(failure.error)))
                 break
+            except EOFError:
+                break
+            rails_out.send(("rails", rails, time.process_time()))
+            done += 1
     finally:
         try:
-            rails_out.send(("counts", read_counts(steps._rails[1])))
+            rails_out.send(("counts", read_counts(steps._rails[1]), None if pitch is None else pitch.counts))
         except OSError:
             pass
 
@@ -618,6 +681,8 @@ class _FinderProcess:
         self.pid: int | None = pid
         self.conn = conn
         self.stages = stages
+        self.cpu_s = self.cpu_from = 0.0  # the process's CPU time at the last rails, and at a mark
+        self.pitch_moved = False  # the pitch meter runs there: its counts come back at the end
 
     def rails(self) -> Rails | None:
         try:
@@ -626,9 +691,10 @@ class _FinderProcess:
             error = RuntimeError(f"the rail finder's process ended without a result ({self._reap(grace_s=1.0)})")
             raise StageFailure(self.stages.rails[0], error) from None
         if message[0] == "rails":
+            self.cpu_s = message[2]
             return message[1]
         if message[0] == "failed":
-            raise StageFailure(self.stages.rails[0], message[1])
+            raise StageFailure(MOTION_STAGE if message[1] else self.stages.rails[0], message[2])
         raise RuntimeError(f"unexpected message from the rail finder's process: {message[0]!r}")
 
     def close(self) -> None:
@@ -650,9 +716,11 @@ class _FinderProcess:
             self._reap(grace_s=1.0)
         self.conn.close()
 
-    def _adopt_counts(self, finder_counts: dict | None) -> None:
+    def _adopt_counts(self, finder_counts: dict | None, pitch_counts: Counter | None) -> None:
         if finder_counts is not None:
             self.stages.counted_elsewhere[id(self.stages.rails[1])] = finder_counts
+        if pitch_counts is not None:  # the meter's tally from where it ran last: every frame's
+            self.stages.pitch.counts = pitch_counts
 
     def _reap(self, grace_s: float) -> str:
         """Waits up to ``grace_s`` for the process to end, then kills it; how it ended."""

@@ -253,8 +253,25 @@ def test_a_reader_breaking_mid_recording_is_raised_after_the_frames_before_it(lo
     assert writer.frames == [0, 1, 2, 3, 4]
 
 
+def _pitch_handed_over_at(monkeypatch, frame: int) -> None:
+    """The rails-process loop moves the pitch meter to the finder's process after ``frame``
+    frames, whatever the CPU times."""
+    monkeypatch.setattr("fuzzyh_batch.runner.frame_loop.PITCH_MEASURED_FROM", 1)
+    monkeypatch.setattr("fuzzyh_batch.runner.frame_loop.PITCH_HANDOVER_FRAME", frame)
+    monkeypatch.setattr("fuzzyh_batch.runner.frame_loop.pitch_goes_to_finder", lambda *ms: True)
+
+
+def test_the_pitch_meter_moves_to_the_busier_lane_only_when_that_lightens_the_busiest():
+    from fuzzyh_batch.runner.frame_loop import pitch_goes_to_finder
+
+    assert pitch_goes_to_finder(here_ms=10.0, finder_ms=5.0, pitch_ms=2.5)  # 10 -> 7.5
+    assert not pitch_goes_to_finder(here_ms=10.0, finder_ms=12.0, pitch_ms=2.5)  # the finder is the busier
+    assert not pitch_goes_to_finder(here_ms=10.0, finder_ms=8.0, pitch_ms=2.5)  # 10 -> 10.5
+
+
 @pytest.mark.e2e
-def test_paper_site_with_its_real_stages_is_byte_identical_in_both_loops(tmp_path):
+@pytest.mark.parametrize("pitch_moves", [False, True])
+def test_paper_site_with_its_real_stages_is_byte_identical_in_both_loops(tmp_path, monkeypatch, pitch_moves):
     """pipelines/paper-site.yaml's stages on rendered paper-site footage: hot-spot with its
     rails hint, region-growing following the rails of the last frame, the five estimators and
     the ground tracker (stateful all)."""
@@ -269,12 +286,15 @@ def test_paper_site_with_its_real_stages_is_byte_identical_in_both_loops(tmp_pat
         if "calibration" in stage:
             stage["calibration"] = "cal.yaml"
     (tmp_path / "p.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    for loop in ("plain", *PARALLEL_LOOPS):
-        assert run_with(loop, tmp_path / "p.yaml", tmp_path / loop).exit_code == 0
+    if pitch_moves:  # the rails-process loop's pitch meter moves to the finder's process mid-recording
+        _pitch_handed_over_at(monkeypatch, 5)
+    entries = {loop: run_with(loop, tmp_path / "p.yaml", tmp_path / loop).entries[0] for loop in ("plain", *PARALLEL_LOOPS)}
+    assert all(e["status"] == "ok" for e in entries.values())
     plain = (tmp_path / "plain" / "paper-site.csv").read_bytes()
     assert plain.count(b"\n") > 12 * 4  # five people a frame or so: rows to compare
     for loop in PARALLEL_LOOPS:
         assert (tmp_path / loop / "paper-site.csv").read_bytes() == plain
+        assert entries[loop]["pitch"] == entries["plain"]["pitch"] and sum(entries[loop]["pitch"].values()) == 12
 
 
 def _rails_config():
@@ -335,11 +355,16 @@ def test_the_rail_finders_process_gets_every_frame_whole_whatever_its_arrays(tes
     assert writer.keys == [_frame_key(f) for f in frames]
 
 
-@pytest.mark.parametrize("loop", ["plain", *PARALLEL_LOOPS])
-def test_the_pitch_meter_runs_with_the_rails_and_a_failure_names_the_motion_section(loop, test_plugins):
+@pytest.mark.parametrize("loop", ["plain", *PARALLEL_LOOPS, "rails-process, the pitch meter moved"])
+def test_the_pitch_meter_runs_with_the_rails_and_a_failure_names_the_motion_section(loop, test_plugins, monkeypatch):
     """The runner's pitch meter sees each frame's rails before the estimators; a calibration
-    for other frames fails the recording as ``motion: ...`` after the frames before it."""
+    for other frames fails the recording as ``motion: ...`` after the frames before it, also
+    where the meter has moved to the finder's process (its counts come back)."""
     from dataclasses import replace
+
+    if loop.endswith("moved"):
+        loop = "rails-process"
+        _pitch_handed_over_at(monkeypatch, 2)
 
     from fuzzyh_batch.motion import GaugeLaw, MotionParams, RailPitch
 
