@@ -98,10 +98,13 @@ class RailGaugeEstimator:
         """Gauge at each row: the frame's rails where the finder found them at that row (not
         where it extrapolated them; they moved with the picture), else the marks' at the row
         corrected for the frame's pitch (NaN if neither)."""
-        g = self.found_gauge_px(v, rails)
-        if self.mark_gauge is not None:
-            g = np.where(np.isnan(g), self.mark_gauge(v - frame_offset(rails, self.compensate)), g)
-        return g
+        return self._or_marks(self.found_gauge_px(v, rails), v, rails)
+
+    def _or_marks(self, found: np.ndarray, v: np.ndarray, rails: Rails | None) -> np.ndarray:
+        """``found`` (the found rails' gauge), the marks' where it is NaN."""
+        if self.mark_gauge is None:
+            return found
+        return np.where(np.isnan(found), self.mark_gauge(v - frame_offset(rails, self.compensate)), found)
 
     def found_gauge_px(self, v: np.ndarray, rails: Rails | None) -> np.ndarray:
         """Gauge measured on the frame's found rails at each row (NaN where they were not found)."""
@@ -116,8 +119,9 @@ class RailGaugeEstimator:
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
         v = detections.foot_points[:, 1]
-        g = self.gauge_px(v, rails)
-        measured = int(np.isfinite(self.found_gauge_px(v, rails)).sum()) if len(v) else 0
+        found = self.found_gauge_px(v, rails)  # once: taking the found part of the rails is most of the work
+        g = self._or_marks(found, v, rails)
+        measured = int(np.isfinite(found).sum()) if len(v) else 0
         known = int(np.isfinite(g).sum())
         self._counts["gauge_from_rails"] += measured
         self._counts["gauge_from_marks"] += known - measured
