@@ -16,15 +16,19 @@ Two loops run the same steps and give the same results byte for byte:
   frame, as in the plain loop; the tracker runs on this thread, in frame order. Memory stays
   bounded by the queues' depth.
 - ``rails-process``: the rail finder runs in a process of its own, forked from this one when
-  the recording starts, a frame or two ahead of the rest; the reader decodes ahead on a thread,
+  the recording starts, a few frames ahead of the rest; the reader decodes ahead on a thread,
   and this thread detects, measures the pitch on the rails that come back, estimates and
-  writes (the pitch meter here: it balances the two processes' work). The rail finder and
+  writes. After the first frames (``PITCH_HANDOVER_FRAME``) the pitch meter, with its state,
+  moves to the finder's process when, by the CPU time both processes took a frame, that
+  makes the busier one lighter (:func:`pitch_goes_to_finder`); it then sets the pitch on the
+  rails before they come back, and its counts come back at the end. The rail finder and
   the detector are mostly Python and small NumPy calls that hold the GIL, so threads cannot run
-  them at once; two processes can. Frames go to the finder and its rails come back through
-  pipes, pickled whole, so it computes exactly what it computes in this process. The detector
-  still gets the rails of the previous frame; the finder's counts come back when the
-  recording ends, and a finder that fails or dies fails the recording as
-  ``rails (...)`` after the frames before. Linux only (``fork``).
+  them at once; two processes can. Frames go to the finder (their pixels through memory both
+  processes share, the rest pickled) and its rails come back through pipes, so it computes
+  exactly what it computes in this process. OpenCV runs single-threaded in both processes:
+  each is one core's lane. The detector still gets the rails of the previous frame; the
+  finder's counts come back when the recording ends, and a finder that fails or dies fails
+  the recording as ``rails (...)`` after the frames before. Linux only (``fork``).
 - ``auto`` (the default): ``rails-process`` when the pipeline has a rail finder, Linux can
   fork and this process runs no other Python thread (a fork copies only the forking thread:
   a lock another thread holds at that moment, a Dask worker's event loop writing to stderr
@@ -38,6 +42,8 @@ earlier frame has been written, so that both loops leave the same partial output
 
 from __future__ import annotations
 
+import math
+import mmap
 import os
 import pickle
 import queue
@@ -46,11 +52,13 @@ import sys
 import threading
 import time
 import traceback
+from collections import Counter
 from dataclasses import dataclass, field
 from multiprocessing import Pipe
 from multiprocessing.connection import Connection
 from typing import Any, Callable, Iterable
 
+import cv2
 import numpy as np
 
 from fuzzyh_batch.errors import FuzzyhError
@@ -158,11 +166,15 @@ class _FrameSteps:
     def pitch(self, frame: Frame, rails: Rails | None) -> Rails | None:
         """``rails`` with the pitch meter's estimate set on them, when it runs."""
         if self._pitch is not None and self._find is not None:  # on the rail finder's rails, whichever finder it is
-            try:
-                self._pitch.frame(frame, rails)
-            except Exception as exc:
-                raise StageFailure(MOTION_STAGE, exc) from exc
+            self.measure_pitch(self._pitch, frame, rails)
         return rails
+
+    @staticmethod
+    def measure_pitch(meter: Any, frame: Frame, rails: Rails | None) -> None:
+        try:
+            meter.frame(frame, rails)
+        except Exception as exc:
+            raise StageFailure(MOTION_STAGE, exc) from exc
 
     def detect(self, frame: Frame, previous_rails: Rails | None) -> Detections:
         """The detector on ``frame``, hinted with the rails of the last frame that had any
@@ -387,25 +399,54 @@ def _threaded(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCo
 
 _FINDER_ENDED = object()  # the reader could not send a frame: the finder's process has ended
 _CHILD_EXIT_WAIT_S = 10.0  # for the finder's process to finish its frame in hand, send its counts and end
+# The pitch meter runs in this process for the first frames; after PITCH_HANDOVER_FRAME of
+# them it moves to the finder's when that makes the busier process lighter, judged on the CPU
+# both took a frame from frame PITCH_MEASURED_FROM on (the first frames warm caches up).
+PITCH_MEASURED_FROM = 8
+PITCH_HANDOVER_FRAME = 40
+
+
+def pitch_goes_to_finder(here_ms: float, finder_ms: float, pitch_ms: float) -> bool:
+    """Whether moving the pitch meter (``pitch_ms`` of CPU a frame) from this process
+    (``here_ms`` a frame, the meter included) to the finder's (``finder_ms``) makes the busier
+    of the two lighter, which is what sets the frames per second."""
+    return max(here_ms - pitch_ms, finder_ms + pitch_ms) < max(here_ms, finder_ms)
 
 
 def _rails_process(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCounter, depth: int = QUEUE_DEPTH) -> None:
+    # Each process is one lane of a core's work: OpenCV's own worker threads would only take
+    # CPU from the other lane (its filters' CPU time was twice their wall time), so OpenCV
+    # runs single-threaded in both (the child inherits the setting) while the loop runs.
+    opencv_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        _rails_process_lanes(stages, frames, counter, depth)
+    finally:
+        cv2.setNumThreads(opencv_threads)
+
+
+def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCounter, depth: int) -> None:
     steps = _FrameSteps(stages)
     frames_in, frames_out = Pipe(duplex=False)
     rails_in, rails_out = Pipe(duplex=False)
+    pitch_in, pitch_out = Pipe(duplex=False)  # the pitch meter, or None, once, at the handover
+    hands_over = stages.pitch is not None and stages.rails is not None
+    ring = _FrameRing(depth + 2)  # frames sent and not yet answered: those queued here, and two
     pid = os.fork()  # before any thread of this loop starts: the child has this thread only
     if pid == 0:
         status = 1
         try:
             frames_out.close()
             rails_in.close()
+            pitch_out.close()
             signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the parent, which ends this
-            _serve_rails(steps, frames_in, rails_out)
+            _serve_rails(steps, ring, frames_in, rails_out, pitch_in if hands_over else None)
             status = 0
         finally:
             os._exit(status)  # no atexit handlers, no flushing of the parent's buffered files
     frames_in.close()
     rails_out.close()
+    pitch_in.close()
     finder = _FinderProcess(pid, rails_in, stages)
     lanes = _Lanes()
     to_main = queue.Queue(depth)
@@ -414,8 +455,10 @@ def _rails_process(stages: RecordingStages, frames: Iterable[Frame], counter: Fr
         item: Any = _END
         try:
             for frame in frames:
+                if not ring.reserve(lanes.stop):  # a slot frees as the rails of a frame come back
+                    return
                 try:
-                    frames_out.send(frame)  # blocks while the finder is a frame ahead: its pace
+                    frames_out.send(ring.put(frame))
                 except OSError:  # the finder's process has ended, maybe between two frames
                     item = _FINDER_ENDED  # the main thread asks it why
                     return
@@ -434,6 +477,9 @@ def _rails_process(stages: RecordingStages, frames: Iterable[Frame], counter: Fr
     previous_interval = sys.getswitchinterval()
     sys.setswitchinterval(min(previous_interval, THREADED_SWITCH_INTERVAL_S))
     previous: Rails | None = None
+    pitch_here = True  # the pitch meter runs in this process (until it is handed over)
+    pitch_s = here_s = 0.0  # CPU since PITCH_MEASURED_FROM: the pitch meter's, this process's
+    sent = 0  # frames done here
     try:
         lanes.start("reader", read)
         for frame in lanes.frames(to_main):
@@ -446,40 +492,172 @@ def _rails_process(stages: RecordingStages, frames: Iterable[Frame], counter: Fr
             except StageFailure as failure:
                 detector_failure = failure
             rails = finder.rails()  # a failure of the rails comes first, as in the plain loop
+            ring.release()  # the finder has taken that frame out of its slot
             if detector_failure is not None:
                 raise detector_failure
-            steps.pitch(frame, rails)  # here: it balances the two processes' work better
+            if pitch_here:
+                started = time.thread_time()
+                steps.pitch(frame, rails)
+                pitch_s += time.thread_time() - started
             previous = rails
             steps.write(steps.estimate(frame, dets, rails))
             counter.add(len(dets))
+            sent += 1
+            if hands_over and sent == PITCH_MEASURED_FROM:
+                pitch_s, here_s = 0.0, time.process_time()
+                finder.cpu_from = finder.cpu_s
+            elif hands_over and sent == PITCH_HANDOVER_FRAME:
+                ms = 1000 / (PITCH_HANDOVER_FRAME - PITCH_MEASURED_FROM)  # a frame, of seconds over them all
+                here_ms, finder_ms = ms * (time.process_time() - here_s), ms * (finder.cpu_s - finder.cpu_from)
+                pitch_here = not pitch_goes_to_finder(here_ms, finder_ms, ms * pitch_s)
+                _send_or_lose(pitch_out, None if pitch_here else stages.pitch)  # its state after this frame
+                finder.pitch_moved = not pitch_here
     finally:
         lanes.stop.set()
+        pitch_out.close()  # a finder waiting for the pitch meter stops
         finder.close()
         lanes.close()
+        ring.close()
         sys.setswitchinterval(previous_interval)
 
 
-def _serve_rails(steps: _FrameSteps, frames_in: Connection, rails_out: Connection) -> None:
-    """The finder's process: the rails of every frame sent, in order, until the end or a
-    failure; then what the finder counted."""
+def _send_or_lose(conn: Connection, message: Any) -> None:
+    """Sends unless the other end has gone (its rails say why, the next time they are asked)."""
+    try:
+        conn.send(message)
+    except OSError:
+        pass
+
+
+def _serve_rails(
+    steps: _FrameSteps, ring: "_FrameRing", frames_in: Connection, rails_out: Connection, pitch_in: Connection | None
+) -> None:
+    """The finder's process: the rails of every frame sent, in order, with this process's CPU
+    time so far, until the end or a failure; then what the finder counted. With ``pitch_in``,
+    the parent's pitch meter (its state after frame PITCH_HANDOVER_FRAME - 1) or None comes
+    from there before the rails of that frame go back; given, it measures the pitch here on."""
+    pitch = None
+    done = 0
     try:
         while True:
             try:
-                frame = frames_in.recv()
+                sent = frames_in.recv()
             except EOFError:  # the parent has stopped
                 break
-            if frame is None:
+            if sent is None:
                 break
+            frame = ring.take(sent)
             try:
-                rails_out.send(("rails", steps.find_rails(frame)))
+                rails = steps.find_rails(frame)
+                if pitch_in is not None and done == PITCH_HANDOVER_FRAME:
+                    pitch = pitch_in.recv()  # EOFError: the parent has stopped
+                if pitch is not None:
+                    steps.measure_pitch(pitch, frame, rails)
             except StageFailure as failure:
-                rails_out.send(("failed", _portable(failure.error)))
+                rails_out.send(("failed", failure.stage is MOTION_STAGE, _portable(failure.error)))
                 break
+            except EOFError:
+                break
+            rails_out.send(("rails", rails, time.process_time()))
+            done += 1
     finally:
         try:
-            rails_out.send(("counts", read_counts(steps._rails[1])))
+            rails_out.send(("counts", read_counts(steps._rails[1]), None if pitch is None else pitch.counts))
         except OSError:
             pass
+
+
+@dataclass(frozen=True)
+class _InSlot:
+    """Where an array of a frame lies in the ring's shared memory."""
+
+    offset: int
+    shape: tuple[int, ...]
+    dtype: str
+
+
+@dataclass(frozen=True)
+class _SharedFrame:
+    """A frame on its way to the finder: its arrays (``image``, ``raw``: an :class:`_InSlot`
+    or None) in a slot of the ring, the rest of it pickled with this."""
+
+    frame: Frame
+
+
+class _FrameRing:
+    """Frames' pixels from this process to the finder's through memory both share (mapped
+    before the fork), ``slots`` frames at most in flight: pickling a frame whole through a
+    pipe cost both processes 0.4-0.7 ms of CPU a frame (copies, and a pipe holds 64 KiB: a
+    context switch per piece), a copy into a slot and out of it about 0.03 ms. The finder
+    copies each frame out of its slot at once, so it owns its arrays as it did when they came
+    pickled; a slot is reserved by the reader thread before it writes a frame there and
+    released by the main thread when that frame's rails have come back (frames are answered in
+    the order sent, so slots are used and freed in turn). A frame whose arrays do not fit in a
+    slot, or are not plain C-contiguous arrays, goes through the pipe whole, as before."""
+
+    SLOT_BYTES = 16 * 2**20  # address space only: pages are memory once a frame touches them
+
+    def __init__(self, slots: int):
+        self.slots = slots
+        self._memory = mmap.mmap(-1, slots * self.SLOT_BYTES)  # anonymous and MAP_SHARED: the child shares it
+        self._free = threading.Semaphore(slots)
+        self._next = 0
+
+    def reserve(self, stop: threading.Event) -> bool:
+        """Waits for a free slot (the next in turn); False when ``stop`` is set first."""
+        while not stop.is_set():
+            if self._free.acquire(timeout=0.1):
+                return True
+        return False
+
+    def release(self) -> None:
+        self._free.release()
+
+    def put(self, frame: Frame) -> Frame | _SharedFrame:
+        """``frame`` into the slot reserved last: what to send the finder for it."""
+        offset = (self._next % self.slots) * self.SLOT_BYTES
+        self._next += 1
+        arrays = [a for a in (frame.image, frame.raw) if a is not None]
+        if not all(type(a) is np.ndarray and a.flags.c_contiguous and not a.dtype.hasobject for a in arrays):
+            return frame
+        if sum(_aligned(a.nbytes) for a in arrays) > self.SLOT_BYTES:
+            return frame
+        placed = []
+        for array in (frame.image, frame.raw):
+            if array is None:
+                placed.append(None)
+                continue
+            self._view(offset, array.shape, array.dtype)[...] = array
+            placed.append(_InSlot(offset, array.shape, array.dtype.str))
+            offset += _aligned(array.nbytes)
+        image, raw = placed
+        return _SharedFrame(Frame(frame.recording, frame.index, frame.timestamp_ns, image, raw, frame.source_name))
+
+    def take(self, sent: Frame | _SharedFrame) -> Frame:
+        """The frame that :meth:`put` sent, its arrays copied out of the slot (in the finder)."""
+        if not isinstance(sent, _SharedFrame):
+            return sent
+        frame = sent.frame
+        frame.image = self._copy(frame.image)
+        frame.raw = self._copy(frame.raw)
+        return frame
+
+    def _copy(self, where: _InSlot | None) -> np.ndarray | None:
+        return None if where is None else self._view(where.offset, where.shape, np.dtype(where.dtype)).copy()
+
+    def _view(self, offset: int, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
+        count = math.prod(shape)
+        return np.frombuffer(self._memory, dtype=dtype, count=count, offset=offset).reshape(shape)
+
+    def close(self) -> None:
+        try:
+            self._memory.close()
+        except BufferError:  # a view of it still alive (in a traceback): unmapped when that goes
+            pass
+
+
+def _aligned(nbytes: int) -> int:
+    return -(-nbytes // 64) * 64
 
 
 def _portable(error: BaseException) -> BaseException:
@@ -503,6 +681,8 @@ class _FinderProcess:
         self.pid: int | None = pid
         self.conn = conn
         self.stages = stages
+        self.cpu_s = self.cpu_from = 0.0  # the process's CPU time at the last rails, and at a mark
+        self.pitch_moved = False  # the pitch meter runs there: its counts come back at the end
 
     def rails(self) -> Rails | None:
         try:
@@ -511,9 +691,10 @@ class _FinderProcess:
             error = RuntimeError(f"the rail finder's process ended without a result ({self._reap(grace_s=1.0)})")
             raise StageFailure(self.stages.rails[0], error) from None
         if message[0] == "rails":
+            self.cpu_s = message[2]
             return message[1]
         if message[0] == "failed":
-            raise StageFailure(self.stages.rails[0], message[1])
+            raise StageFailure(MOTION_STAGE if message[1] else self.stages.rails[0], message[2])
         raise RuntimeError(f"unexpected message from the rail finder's process: {message[0]!r}")
 
     def close(self) -> None:
@@ -535,9 +716,11 @@ class _FinderProcess:
             self._reap(grace_s=1.0)
         self.conn.close()
 
-    def _adopt_counts(self, finder_counts: dict | None) -> None:
+    def _adopt_counts(self, finder_counts: dict | None, pitch_counts: Counter | None) -> None:
         if finder_counts is not None:
             self.stages.counted_elsewhere[id(self.stages.rails[1])] = finder_counts
+        if pitch_counts is not None:  # the meter's tally from where it ran last: every frame's
+            self.stages.pitch.counts = pitch_counts
 
     def _reap(self, grace_s: float) -> str:
         """Waits up to ``grace_s`` for the process to end, then kills it; how it ended."""
