@@ -2,7 +2,7 @@
 
 A factory registered through a hook (see :mod:`fuzzyh_batch.hookspecs`) returns an object with
 these methods. The runner builds fresh stage instances for every recording, so a stage may keep
-state (a tracker, the rails of the previous frame) in plain attributes.
+state (a tracker, the last rails found) in plain attributes.
 """
 
 from __future__ import annotations
@@ -45,7 +45,8 @@ class Reader(Protocol):
 @runtime_checkable
 class Detector(Protocol):
     def detect(self, frame: Frame, rails_hint: Rails | None) -> Detections:
-        """Objects in the frame. ``rails_hint`` is the rails of the previous frame, if any."""
+        """Objects in the frame. ``rails_hint`` is the frame's rails (with the camera's pitch
+        offset when it is measured), else the last frame's that had any; None before any."""
 
 
 @runtime_checkable

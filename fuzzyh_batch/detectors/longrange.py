@@ -31,7 +31,7 @@ Box = tuple[int, int, int, int]  # x0, y0, x1, y1 in frame pixels, x1/y1 exclusi
 class LongRangeParams(StageParams):
     mode: Literal["off", "rails", "calibration", "tiles"] = Field(
         "off",
-        description="where to look closer: off; rails = around the far part of the previous frame's rails "
+        description="where to look closer: off; rails = around the far part of the frame's rails (the last found) "
         "(the calibration marks until rails are found, if given); calibration = around the far part of the "
         "rails given by the calibration marks; tiles = a grid of tiles over a band of rows",
     )

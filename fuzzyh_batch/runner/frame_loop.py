@@ -12,8 +12,9 @@ Two loops run the same steps and give the same results byte for byte:
   rails, runs the estimators and writes. The detector of frame i+1 (OpenCV filters,
   onnxruntime inference: work that releases the GIL) thus overlaps the estimators and writers
   of frame i and the rail finder of frame i+1, and decoding overlaps everything. Each stage
-  sees every frame in order and from one thread; the detector gets the rails of the previous
-  frame, as in the plain loop; the tracker runs on this thread, in frame order. Memory stays
+  sees every frame in order and from one thread; the detector gets the frame's own rails, as
+  in the plain loop (so this thread finds frame i+1's rails while the detector works on frame
+  i); the tracker runs on this thread, in frame order. Memory stays
   bounded by the queues' depth.
 - ``rails-process``: the rail finder runs in a process of its own, forked from this one when
   the recording starts, a few frames ahead of the rest; the reader decodes ahead on a thread,
@@ -26,9 +27,10 @@ Two loops run the same steps and give the same results byte for byte:
   them at once; two processes can. Frames go to the finder (their pixels through memory both
   processes share, the rest pickled) and its rails come back through pipes, so it computes
   exactly what it computes in this process. OpenCV runs single-threaded in both processes:
-  each is one core's lane. The detector still gets the rails of the previous frame; the
-  finder's counts come back when the recording ends, and a finder that fails or dies fails
-  the recording as ``rails (...)`` after the frames before. Linux only (``fork``).
+  each is one core's lane. The detector gets the frame's own rails, as in the plain loop:
+  this thread detects on frame i while the finder works on frame i+1. The finder's counts
+  come back when the recording ends, and a finder that fails or dies fails the recording as
+  ``rails (...)`` after the frames before. Linux only (``fork``).
 - ``auto`` (the default): ``rails-process`` when the pipeline has a rail finder, Linux can
   fork and this process runs no other Python thread (a fork copies only the forking thread:
   a lock another thread holds at that moment, a Dask worker's event loop writing to stderr
@@ -146,7 +148,7 @@ class _FrameSteps:
         self._pitch = stages.pitch
         self._detector_cfg, detector = stages.detector
         self._detect = detector.detect
-        self._last_rails: Rails | None = None  # the latest rails found before this frame
+        self._last_rails: Rails | None = None  # the latest rails found, up to this frame
         self._estimators = [(cfg, cfg.name, est.estimate) for cfg, est in stages.estimators]
         self._tracker = stages.tracker
         self._writers = [(cfg, w.write) for cfg, w in stages.writers]
@@ -176,11 +178,11 @@ class _FrameSteps:
         except Exception as exc:
             raise StageFailure(MOTION_STAGE, exc) from exc
 
-    def detect(self, frame: Frame, previous_rails: Rails | None) -> Detections:
-        """The detector on ``frame``, hinted with the rails of the last frame that had any
-        (``previous_rails``: those of the frame before this one)."""
-        if previous_rails is not None:
-            self._last_rails = previous_rails
+    def detect(self, frame: Frame, rails: Rails | None) -> Detections:
+        """The detector on ``frame``, hinted with its own ``rails`` (their camera pitch
+        included), or when it has none with those of the last frame that had any."""
+        if rails is not None:
+            self._last_rails = rails
         try:
             return self._detect(frame, self._last_rails)
         except Exception as exc:
@@ -267,7 +269,6 @@ def run_frames(stages: RecordingStages, frames: Iterable[Frame], counter: FrameC
 def _plain(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCounter) -> None:
     steps = _FrameSteps(stages)
     iterator = iter(frames)
-    previous: Rails | None = None
     while True:
         try:
             frame = next(iterator)
@@ -276,8 +277,7 @@ def _plain(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCount
         except Exception as exc:
             raise StageFailure(stages.reader, exc) from exc
         rails = steps.rails(frame)
-        dets = steps.detect(frame, previous)
-        previous = rails
+        dets = steps.detect(frame, rails)
         steps.write(steps.estimate(frame, dets, rails))
         counter.add(len(dets))
 
@@ -360,36 +360,54 @@ def _threaded(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCo
         lanes.put(to_main, item)
 
     def detect() -> None:
-        first = True
         while True:
             frame = lanes.get(to_detector)
             if frame is _END or isinstance(frame, _Failed):
                 return
-            previous = None if first else lanes.get(hints)  # the rails of the frame before
-            if previous is _END:
+            rails = lanes.get(hints)  # this frame's
+            if rails is _END:
                 return
-            first = False
             try:
-                dets: Any = steps.detect(frame, previous)
+                dets: Any = steps.detect(frame, rails)
             except StageFailure as exc:
                 lanes.put(detections, _Failed(exc))
                 return
             if not lanes.put(detections, dets):
                 return
 
+    def finish(frame: Frame, rails: Rails | None) -> None:
+        dets = lanes.get(detections)
+        if isinstance(dets, _Failed):
+            raise dets.error
+        steps.write(steps.estimate(frame, dets, rails))
+        counter.add(len(dets))
+
+    # This thread finds the rails of frame i+1 while the detector works on frame i, with
+    # frame i's rails; frame i is then estimated and written. A failure of the reader or
+    # the finder on frame i+1 comes after frame i is written, as in the plain loop.
     previous_interval = sys.getswitchinterval()
     sys.setswitchinterval(min(previous_interval, THREADED_SWITCH_INTERVAL_S))
+    pending: tuple[Frame, Rails | None] | None = None
     try:
         lanes.start("reader", read)
         lanes.start("detector", detect)
-        for frame in lanes.frames(to_main):
-            rails = steps.rails(frame)
+        incoming = iter(lanes.frames(to_main))
+        while True:
+            try:
+                frame = next(incoming)
+                rails = steps.rails(frame)
+            except StopIteration:
+                break
+            except StageFailure:
+                if pending is not None:
+                    finish(*pending)
+                raise
             lanes.put(hints, rails)
-            dets = lanes.get(detections)
-            if isinstance(dets, _Failed):
-                raise dets.error
-            steps.write(steps.estimate(frame, dets, rails))
-            counter.add(len(dets))
+            if pending is not None:
+                finish(*pending)
+            pending = frame, rails
+        if pending is not None:
+            finish(*pending)
     finally:
         lanes.close()
         sys.setswitchinterval(previous_interval)
@@ -476,7 +494,6 @@ def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], count
 
     previous_interval = sys.getswitchinterval()
     sys.setswitchinterval(min(previous_interval, THREADED_SWITCH_INTERVAL_S))
-    previous: Rails | None = None
     pitch_here = True  # the pitch meter runs in this process (until it is handed over)
     pitch_s = here_s = 0.0  # CPU since PITCH_MEASURED_FROM: the pitch meter's, this process's
     sent = 0  # frames done here
@@ -486,20 +503,16 @@ def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], count
             if frame is _FINDER_ENDED:
                 finder.rails()  # raises: how the process ended, or what it said last
                 raise RuntimeError("the rail finder's process stopped taking frames")
-            detector_failure = None
-            try:
-                dets = steps.detect(frame, previous)  # while the finder works on this frame's rails
-            except StageFailure as failure:
-                detector_failure = failure
+            # This frame's rails; the finder goes on to the next frame's while this thread
+            # measures the pitch (unless the finder has taken the meter over), detects,
+            # estimates and writes.
             rails = finder.rails()  # a failure of the rails comes first, as in the plain loop
             ring.release()  # the finder has taken that frame out of its slot
-            if detector_failure is not None:
-                raise detector_failure
             if pitch_here:
                 started = time.thread_time()
                 steps.pitch(frame, rails)
                 pitch_s += time.thread_time() - started
-            previous = rails
+            dets = steps.detect(frame, rails)
             steps.write(steps.estimate(frame, dets, rails))
             counter.add(len(dets))
             sent += 1

@@ -60,8 +60,8 @@ def test_parallel_loops_give_the_plain_loops_csv_and_stages_see_frames_in_order(
     assert [int(r["frame"]) for r in rows] == list(range(20))
     for row in rows:
         i = int(row["frame"])
-        # the hint is the last rails found before this frame (frames 2, 5, 8, ... have none)
-        hint = max((j for j in range(i) if j % 3 != 2), default=-1)
+        # the hint is the frame's own rails, else the last found (frames 2, 5, 8, ... have none)
+        hint = max(j for j in range(i + 1) if j % 3 != 2)
         assert float(row["score"]) == round(1.0 / (3.0 + hint), 4)
         assert row["on_track"] == ("" if i % 3 == 2 else "1")
 
