@@ -70,7 +70,7 @@ def score_frames(renderer, detector, frames, *, min_height=8.0, rails_hint=False
     score = Score()
     for i in frames:
         truth = renderer.truth(i)
-        dets = detector.detect(renderer.frame(i), renderer.rails(i) if rails_hint else None)
+        dets = detector.detect(renderer.frame(i), _hint(renderer, i) if rails_hint else None)
         tb = np.array([t.box for t in truth], dtype=np.float64).reshape(-1, 4)
         heights = np.array([t.height_px for t in truth])
         scored = visible_fraction(truth) >= MIN_VISIBLE if len(truth) else np.zeros(0, bool)
@@ -129,7 +129,7 @@ def foot_row_errors(renderer, detector, frames, *, min_height=8.0, rails_hint=Fa
         truth = renderer.truth(i)
         if not truth:
             continue
-        dets = detector.detect(renderer.frame(i), renderer.rails(i) if rails_hint else None)
+        dets = detector.detect(renderer.frame(i), _hint(renderer, i) if rails_hint else None)
         tb = np.array([t.box for t in truth], dtype=np.float64).reshape(-1, 4)
         clear = visible_fraction(truth) >= 1.0 - 1e-9
         clear &= np.array([not (t.truncated or t.occluded) and t.height_px >= min_height for t in truth])
@@ -170,3 +170,12 @@ def score_labelled(truth: np.ndarray, required: np.ndarray, found: np.ndarray, i
     else:
         ignored = np.zeros(len(found), dtype=bool)
     return PhotoScore(int((hit & ~optional).sum()), int((~optional).sum()), int((~matched & ~ignored).sum()))
+
+
+def _hint(renderer, index: int):
+    """The rails hint the runner gives a detector: the frame's rails (here the true ones) with
+    the camera's pitch offset on them (here the truth's; the runner's is measured)."""
+    rails = renderer.rails(index)
+    if rails is not None:
+        rails.pitch_offset_px = renderer.pitch_offset_px(index)
+    return rails

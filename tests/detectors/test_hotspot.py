@@ -1,5 +1,5 @@
 """The hotspot detector: warm blobs on noisy backgrounds, 8/16-bit, colour, polarity, the
-calibration height bound, parameter errors, and recall/precision on the synthetic scenarios."""
+calibration height bound (and its camera pitch), parameter errors, and recall/precision on the synthetic scenarios."""
 
 from __future__ import annotations
 
@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from fuzzyh_batch.calibration.marks import RailMark, RailMarks
+from fuzzyh_batch.calibration.marks import RailMark, RailMarks, load_track_marks
 from fuzzyh_batch.detectors.hotspot import HotspotDetector, HotspotParams
+from fuzzyh_batch.detectors.track import rails_from_marks
 from fuzzyh_batch.plugins import get_registry
 from fuzzyh_batch.report.matching import iou_matrix
 from fuzzyh_batch.synth import Renderer, load_scenario
@@ -326,3 +327,23 @@ def test_long_range_finds_people_under_eight_pixels(far_site, score):
     # One frame has the crossing person touching another in the crop: two poor boxes.
     assert closer.precision >= 0.9 and rails.precision >= 0.9
     assert closer.recall >= plain.recall
+
+
+def test_calibration_bound_follows_the_frames_camera_pitch(tmp_path):
+    # approach, frame 559: the train's camera has pitched so that the scene stands 9 px higher
+    # than calibrated; its five people at 690-800 m are 8-12 px tall, 13-16 px below the
+    # horizon, where 9 px of pitch halve the calibration's height. With the frame's offset on
+    # the rails hint (as the runner passes it) each is one box of their height, feet to head.
+    renderer = Renderer(load_scenario("approach"))
+    marks = tmp_path / "marks.yaml"
+    renderer.marks().save(marks)
+    hint = rails_from_marks(load_track_marks(marks))
+    hint.pitch_offset_px = renderer.pitch_offset_px(559)
+    assert hint.pitch_offset_px < -8
+    dets = HotspotDetector(HotspotParams(calibration=marks)).detect(renderer.frame(559), hint)
+    truth = np.array([t.box for t in renderer.truth(559)])
+    assert len(dets) == len(truth) == 5
+    dets_by_u, truth_by_u = dets.xyxy[np.argsort(dets.xyxy[:, 0])], truth[np.argsort(truth[:, 0])]
+    np.testing.assert_allclose(dets_by_u[:, 3], truth_by_u[:, 3], atol=0.5)  # the feet
+    heights = lambda b: b[:, 3] - b[:, 1]  # noqa: E731
+    np.testing.assert_allclose(heights(dets_by_u), heights(truth_by_u), rtol=0.2)

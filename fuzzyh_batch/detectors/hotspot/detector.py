@@ -208,6 +208,7 @@ class HotspotDetector:
         self.long_range = LongRange(p.long_range, lr_marks)
         self._kernel_sets: dict[float, _Kernels] = {}
         self._work = Workspace()
+        self._pitch_px = 0.0  # this frame's camera pitch offset (its rails hint's), for the calibration bound
 
     def _kernels(self, scale: float) -> "_Kernels":
         """The filter windows for an image enlarged ``scale`` times. The smoothing and the
@@ -232,6 +233,10 @@ class HotspotDetector:
         image = frame.raw if self.params.use_raw and frame.raw is not None else frame.image
         grey = self._grey(image, frame)
         floor = self.params.min_contrast * _robust_range(grey)
+        # A moving train's camera pitches by a few pixels from frame to frame; the calibration's
+        # person height at a row holds at that row less the frame's offset, when the rails carry it.
+        offset = rails_hint.pitch_offset_px if rails_hint is not None else None
+        self._pitch_px = 0.0 if offset is None else float(offset)
 
         def detect_array(array: np.ndarray, origin: tuple[float, float], scale: float) -> Detections:
             return self.detect_array(array, origin, scale, floor)
@@ -570,7 +575,7 @@ class HotspotDetector:
 
         def height(y: int) -> float:
             v = origin[1] + (y + 1.0) / scale - 0.5  # the bottom edge of that row, frame pixels
-            return float(self.profile.height_px(v, p.person_height_m)) * scale
+            return float(self.profile.height_px(v - self._pitch_px, p.person_height_m)) * scale
 
         return height
 
@@ -601,7 +606,7 @@ class HotspotDetector:
         ]
         ok = np.ones(len(xyxy), dtype=bool)
         if self.profile is not None:
-            expected = self.profile.height_px(xyxy[:, 3], p.person_height_m)
+            expected = self.profile.height_px(xyxy[:, 3] - self._pitch_px, p.person_height_m)
             ratio = np.maximum(xyxy[:, 3] - xyxy[:, 1], 1e-9) / np.maximum(expected, 1e-9)
             ok = (ratio >= p.height_range[0]) & (ratio <= p.height_range[1])
             shape_terms.append(np.exp(-0.5 * (np.log(ratio) / HEIGHT_SPREAD) ** 2))
