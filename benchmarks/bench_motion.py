@@ -21,8 +21,13 @@ each (no detector, no estimator) and compares every frame's estimate with the tr
 error over the frames with an estimate, how many frames had none and why, and the frames where
 the estimate is more than 0.3 px off.
 
-Last line: ``pitch_rms_px=<worst over the runs with vibration> fuzzyh_median_pct=<worst>
-fuzzyh_max_pct=<worst>``.
+The pitch truth is the vanishing row of the track under the camera (camera.csv); where a
+gradient change lies between the camera and the near rails the estimate is that of the track
+ahead, which the people ahead stand on, so the RMS against the track AHEAD_M ahead is printed
+beside it.
+
+Last line: ``pitch_rms_px=<worst over the runs with vibration> pitch_rms_ahead_px=<worst>
+fuzzyh_median_pct=<worst> fuzzyh_max_pct=<worst>``.
 """
 
 from __future__ import annotations
@@ -90,7 +95,7 @@ def pipeline(scenario_path: Path, calibration: Path, out: Path):
     return build_pipeline(data, source="bench_motion", base_dir=out.parent)
 
 
-def score(run_dir: Path, truth_path: Path) -> dict:
+def score(run_dir: Path, truth_path: Path, renderer: Renderer) -> dict:
     run, truth = load_run(run_dir), load_truth(truth_path)
     dets = run.detections
     matches = match(dets, truth)
@@ -102,12 +107,13 @@ def score(run_dir: Path, truth_path: Path) -> dict:
         pct = 100.0 * np.abs(est - true_d[use]) / true_d[use]
         ok = np.isfinite(pct)
         out[name] = (float(np.median(pct[ok])), float(pct[ok].max()), int(ok.sum())) if ok.any() else (np.nan, np.nan, 0)
-    out["pitch"] = pitch_error(run_dir, truth_path.with_name("camera.csv"))
+    out["pitch"] = pitch_error(run_dir, truth_path.with_name("camera.csv"), renderer)
     return out
 
 
-def pitch_error(run_dir: Path, camera_csv: Path) -> tuple[float, int, int]:
-    """(RMS error px over frames with an estimate, frames with one, frames with detections)."""
+def pitch_error(run_dir: Path, camera_csv: Path, renderer: Renderer) -> tuple[float, int, int, float]:
+    """(RMS error px over frames with an estimate, frames with one, frames with detections,
+    RMS error against the track AHEAD_M ahead, what the near rails show: see pitch_only)."""
     truth = {}
     with open(camera_csv, newline="") as f:
         for row in csv.DictReader(f):
@@ -117,11 +123,12 @@ def pitch_error(run_dir: Path, camera_csv: Path) -> tuple[float, int, int]:
         with open(path, newline="") as f:
             for row in csv.DictReader(f):
                 estimate[int(row["frame"])] = row["pitch_offset_px"]
-    known = [(float(v), truth[k]) for k, v in estimate.items() if v != ""]
+    known = [(float(v), truth[k], offset_of_track_ahead(renderer, k, AHEAD_M)) for k, v in estimate.items() if v != ""]
     if not known:
-        return float("nan"), 0, len(estimate)
-    e = np.array([a - b for a, b in known])
-    return float(np.sqrt(np.mean(e**2))), len(known), len(estimate)
+        return float("nan"), 0, len(estimate), float("nan")
+    e = np.array([(a - b, a - c) for a, b, c in known])
+    rms, rms_ahead = np.sqrt(np.mean(e**2, axis=0))
+    return float(rms), len(known), len(estimate), float(rms_ahead)
 
 
 def run_variant(name: str, scenario, folder: Path) -> dict:
@@ -133,7 +140,7 @@ def run_variant(name: str, scenario, folder: Path) -> dict:
     truth = write_truth(renderer, folder)
     out = folder / "run"
     run_batch(pipeline(write_scenario(scenario, folder), calibration, out))
-    return score(out, truth)
+    return score(out, truth, renderer)
 
 
 def table(scenario_name: str, shaken: dict, still: dict | None) -> list[str]:
@@ -161,8 +168,11 @@ def table(scenario_name: str, shaken: dict, still: dict | None) -> list[str]:
     for label, result in (("vibration", shaken), ("still", still)):
         if result is None:
             continue
-        rms, known, frames = result["pitch"]
-        lines.append(f"\npitch estimate, {label}: RMS error {rms:.3f} px over {known} of {frames} frames with detections")
+        rms, known, frames, rms_ahead = result["pitch"]
+        lines.append(
+            f"\npitch estimate, {label}: RMS error {rms:.3f} px over {known} of {frames} frames with detections "
+            f"(against the track {AHEAD_M:g} m ahead: {rms_ahead:.3f} px)"
+        )
     return lines
 
 
@@ -235,6 +245,7 @@ def main() -> None:
             still = None if args.no_still else run_variant(f"{name}-still", scenario.with_overrides(camera=STILL), root / f"{name}-still")
             print("\n".join(table(name, shaken, still)) + "\n", flush=True)
             worst["pitch_rms_px"] = max(worst["pitch_rms_px"], shaken["pitch"][0])
+            worst["pitch_rms_ahead_px"] = max(worst["pitch_rms_ahead_px"], shaken["pitch"][3])
             worst["fuzzyh_median_pct"] = max(worst["fuzzyh_median_pct"], shaken["fuzzyh.rails"][0])
             worst["fuzzyh_max_pct"] = max(worst["fuzzyh_max_pct"], shaken["fuzzyh.rails"][1])
     print(" ".join(f"{k}={v:.3f}" for k, v in worst.items()))
