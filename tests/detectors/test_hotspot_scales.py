@@ -37,9 +37,10 @@ def test_street_photo_both_people_found_and_nothing_else():
     assert score.false <= 1, dets.xyxy.round(1)
 
 
-@pytest.mark.xfail(strict=True, reason="a crowd: person 1 touches the others and the bench with no cooler gap; "
-                   "the line-opening background takes the row of warm bodies for background (docs/detectors.md, Limits)")
 def test_lab_photo_the_half_visible_person_is_found():
+    # A crowd (FLIR i60, rainbow): five people touching each other behind a bench, only the
+    # left one at least half visible (head to knees, 198 px). The levels see heads, an arm
+    # and legs under the bench; the crowd level puts him together.
     score, dets = _photo_score("lab_people_flir.jpg")
     assert score.found == score.required and score.false <= 1, (score, dets.xyxy.round(1))
 

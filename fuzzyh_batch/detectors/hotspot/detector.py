@@ -29,7 +29,14 @@ from pydantic import Field, model_validator
 
 from fuzzyh_batch.detectors.boxes import to_frame
 from fuzzyh_batch.detectors.hotspot.foot import FootContext, refine_bottoms
-from fuzzyh_batch.detectors.hotspot.levels import COARSE_SMALLEST_PX, LEVEL_FILL, halve, level_count, merge_levels
+from fuzzyh_batch.detectors.hotspot.levels import (
+    COARSE_SMALLEST_PX,
+    LEVEL_FILL,
+    assemble_fragments,
+    halve,
+    level_count,
+    merge_levels,
+)
 from fuzzyh_batch.detectors.hotspot.workspace import Workspace
 from fuzzyh_batch.detectors.longrange import LongRange, LongRangeParams
 from fuzzyh_batch.detectors.track import MarksFile, TrackProfile, load_track_marks
@@ -178,6 +185,14 @@ class HotspotParams(StageParams):
         description="with calibration: a blob this many times taller than a person at its bottom row is two people "
         "one behind the other, cut where the near one ends (factor)",
     )
+    crowds: bool = Field(
+        True,
+        description="when large people are in view, search the coarsest image again for people touching each other "
+        "in a row, whose fragments the levels found (see docs/detectors.md, Crowds)",
+    )
+    crowd_extent_level: float = Field(
+        0.3, gt=0, lt=1, description="crowd search: a box spans its part's pixels with at least this fraction of its peak contrast"
+    )
     label: str = Field("person", min_length=1, description="label given to every detection")
     long_range: LongRangeParams = Field(
         default_factory=LongRangeParams,
@@ -260,7 +275,24 @@ class HotspotDetector:
             if k + 1 == count or tallest < 2 * COARSE_SMALLEST_PX:
                 break
             image = halve(image)
-        return merge_levels(found)
+        merged = merge_levels(found)
+        if p.crowds and k > 0:  # large people in view: look for those touching each other in a row
+            merged = assemble_fragments(merged, self._crowd_search(image, k, floor, coarse_floor, band))
+        return merged
+
+    def _crowd_search(self, image: np.ndarray, k: int, floor: float, coarse_floor: float, band) -> Detections:
+        """The crowd level: the coarsest image searched (level ``k``) again, for people who
+        touch each other in a row (a group, a crowd behind a bench). The horizontal opening
+        takes such a row for background and the levels see only heads and limbs; here the
+        background is the vertical opening alone (what is above and below them), a blob holding
+        several warm cores is split between them along paths inside it, and a box spans the
+        pixels above ``crowd_extent_level`` of its part's peak (a body is about half as warm
+        as the face). What it finds counts only where it puts together fragments that the
+        levels found (levels.assemble_fragments)."""
+        p = self.params
+        return self._search(
+            image, (0.0, 0.0), 0.5**k, floor, 1.0, band, p.crowd_extent_level, p.coarse_local_level, True, coarse_floor, crowd=True
+        )[0]
 
     def _grey(self, image: np.ndarray, frame: Frame) -> np.ndarray:
         p = self.params
@@ -304,14 +336,15 @@ class HotspotDetector:
         return self._search(grey, origin, scale, floor, kernel_scale, band, extent, local_level, coarse)[0]
 
     def _search(
-        self, grey, origin, scale, floor, kernel_scale, band, extent, local_level, coarse, seed_floor=None
+        self, grey, origin, scale, floor, kernel_scale, band, extent, local_level, coarse, seed_floor=None, crowd=False
     ) -> tuple[Detections, float]:
         """detect_array's work; also the height of the tallest candidate blob (pixels of
         ``grey``). ``seed_floor`` (default ``floor``) raises only the peak a blob needs, not
-        the level it grows down to (a large person's legs are cooler than the face)."""
+        the level it grows down to (a large person's legs are cooler than the face).
+        ``crowd``: the crowd level's background and split (see _crowd_search)."""
         p = self.params
         kernels = self._kernels(scale if kernel_scale is None else kernel_scale)
-        tophat = self._tophat(grey, kernels)
+        tophat = self._tophat(grey, kernels, crowd)
         contrast, unit = self._smoothed(tophat, kernels.smooth)
         sigma, offset = self._noise(contrast, unit)
         # Seeds need threshold_sigma and the contrast floor; growing needs grow_sigma and the
@@ -328,7 +361,7 @@ class HotspotDetector:
         # off, is taller than its blob), up to the height that decides on the next level.
         found = self._blobs(
             tophat, contrast, points, labels, candidate, origin, scale, p.extent_level if extent is None else extent, coarse,
-            min(band[0], 2 * COARSE_SMALLEST_PX),
+            min(band[0], 2 * COARSE_SMALLEST_PX), crowd,
         )
         if found is None:
             return Detections(), 0.0
@@ -389,7 +422,7 @@ class HotspotDetector:
         points = np.zeros((0, 2), dtype=np.int32) if points is None else points.reshape(-1, 2) + np.array([x0, y0], dtype=np.int32)
         return labels, candidate, points
 
-    def _blobs(self, tophat, contrast, points, labels, candidate, origin, scale, extent, coarse=False, min_rows=0):
+    def _blobs(self, tophat, contrast, points, labels, candidate, origin, scale, extent, coarse=False, min_rows=0, crowd=False):
         """Box, area and peak smoothed contrast of each candidate blob. The box spans the
         blob's pixels whose contrast in the unsmoothed image reaches ``extent_level`` of the
         blob's peak: the smoothing and the low grow threshold would otherwise widen small
@@ -416,7 +449,7 @@ class HotspotDetector:
         smoothed = contrast[ys, xs].astype(np.float32)
         raw = tophat[ys, xs].astype(np.float32)
         if self.params.core_level < 1:
-            parts = self._split_side_by_side(xs, ys, lab, raw, starts, ends)
+            parts = self._split_side_by_side(xs, ys, lab, raw, starts, ends, crowd)
             if parts is not None:  # some blob was split: its parts' pixels go together, each in raster order
                 order = np.argsort(parts, kind="stable")
                 xs, ys, smoothed, raw = xs[order], ys[order], smoothed[order], raw[order]
@@ -431,7 +464,7 @@ class HotspotDetector:
         starts = np.r_[0, ends[:-1]]
         xs, ys = xs[strong], ys[strong]
         peak = peak.astype(np.float64)
-        if self.params.split_ratio > 0:
+        if self.params.split_ratio > 0 and not crowd:  # the crowd level puts fragments together, it does not cut
             starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom)
         # Each blob's pixels are in raster order: its first is on its top row, its last on its bottom row.
         box = np.stack(
@@ -447,7 +480,7 @@ class HotspotDetector:
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
         return box, area, peak, _head_width(xs, ys, starts, ends)
 
-    def _split_side_by_side(self, xs, ys, lab, value, starts, ends):
+    def _split_side_by_side(self, xs, ys, lab, value, starts, ends, crowd=False):
         """Labels that split blobs holding several people side by side. The cores of a blob
         are its parts above ``core_level`` of its peak (unsmoothed contrast, which keeps the
         valleys between people) at least ``CORE_FRACTION`` of its largest core; cores sharing
@@ -455,7 +488,12 @@ class HotspotDetector:
         behind the other (left to _split_stacked) and are grouped. Every blob pixel goes to
         the group of its nearest core. The split is kept only if every part is upright
         (height / width at least 1.2) and at least a quarter as tall as the blob. The pixels come
-        sorted by blob (runs ``starts:ends``); None when no blob is split."""
+        sorted by blob (runs ``starts:ends``); None when no blob is split.
+
+        ``crowd`` (the crowd level, see _crowd_search): a pixel goes to the group of the core
+        nearest along paths inside the blob (people touching in a row, arms and legs reached
+        through the body they belong to), and every split is kept: each part is judged as a
+        person on its own by the shape filters."""
         new = None
         for i in self._several_cores(xs, ys, value, starts, ends):
             idx = slice(starts[i], ends[i])
@@ -472,6 +510,12 @@ class HotspotDetector:
                 continue
             group = _column_groups(stats[big, cv2.CC_STAT_LEFT], stats[big, cv2.CC_STAT_WIDTH])
             if group.max() == 0:
+                continue
+            if crowd:
+                part = _geodesic_parts(px - x0, py - y0, shape, core_labels, big, group)
+                if new is None:
+                    new = lab.astype(np.int64) * MAX_PARTS
+                new[idx] += part
                 continue
             not_big = np.full(n, 255, dtype=np.uint8)
             not_big[big] = 0
@@ -610,16 +654,22 @@ class HotspotDetector:
         ok &= score >= p.min_score
         return Detections(xyxy[ok], score[ok], np.full(int(ok.sum()), p.label, dtype=object))
 
-    def _tophat(self, grey: np.ndarray, kernels: "_Kernels") -> np.ndarray:
+    def _tophat(self, grey: np.ndarray, kernels: "_Kernels", crowd: bool = False) -> np.ndarray:
         """Contrast above the background. The background is the larger of two grey openings,
         by a horizontal line wider than a person and by a vertical line taller than one:
         what is left once every bright thing that fits neither line is removed. Long
         structures (a ballast bed, a horizon, ground texture streaks) stay in the background;
         a person does not. The image is extended by replication first so that the border
-        rows and columns get a fair background too."""
+        rows and columns get a fair background too.
+
+        ``crowd`` (the crowd level): the vertical opening alone, what is above and below a
+        warm region: a row of people touching each other fits the horizontal line and would
+        be taken for background."""
         work = self._work
-        wide = _line_opening(grey, kernels.wide.shape[1], 1, work, "wide")
         tall = _line_opening(grey, kernels.tall.shape[0], 0, work, "tall")
+        if crowd:
+            return cv2.subtract(grey, tall, dst=work.array("tophat", grey.shape, grey.dtype))
+        wide = _line_opening(grey, kernels.wide.shape[1], 1, work, "wide")
         background = cv2.max(wide, tall, dst=wide)  # wide is scratch
         return cv2.subtract(grey, background, dst=work.array("tophat", grey.shape, grey.dtype))
 
@@ -739,6 +789,27 @@ def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:
     present = np.zeros(n, dtype=bool)
     present[group] = True
     return (np.cumsum(present) - 1)[group]  # 0, 1, ... in the order of the smallest indices
+
+
+def _geodesic_parts(cols: np.ndarray, rows: np.ndarray, shape: tuple[int, int], core_labels, big, group) -> np.ndarray:
+    """Per pixel of a blob (``cols``, ``rows`` in a box of ``shape``), the group (1, 2, ...)
+    of the core (``core_labels`` in ``big``, their groups ``group``) nearest to it along paths
+    inside the blob: the cores' groups grown a pixel at a time over the blob (ties to the
+    higher group). A limb hanging down from a body goes with that body even when another
+    person's core is nearer in a straight line."""
+    to_group = np.zeros(int(core_labels.max()) + 1, dtype=np.uint8)
+    to_group[big] = group + 1
+    parts = to_group[core_labels]
+    outside = np.ones(shape, dtype=np.uint8)
+    outside[rows, cols] = 0
+    kernel = np.ones((3, 3), dtype=np.uint8)
+    for _ in range(shape[0] * shape[1]):
+        grown = cv2.dilate(parts, kernel)
+        grown[outside > 0] = 0
+        if np.array_equal(grown, parts):
+            break
+        parts = np.where(parts > 0, parts, grown)
+    return parts[rows, cols].astype(np.int64)
 
 
 def _narrowest_row(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np.ndarray, heights: np.ndarray) -> np.ndarray:

@@ -26,6 +26,7 @@ INSIDE = 0.6  # a finer box with this fraction of its area inside a coarser one 
 FULL_HEIGHT = 0.7  # ... and is a person (not a head or a torso) when at least this fraction as tall
 COVERED = 0.5  # ... or when several finer ones together cover this fraction of it (people one behind the other)
 SPAN = 0.85  # ... and reach from top to bottom over this fraction of its height
+FRAGMENT = 0.5  # a detection less than this fraction as tall as a crowd-level person beside it, head lower, is a part of someone
 
 
 def level_count(max_height_px: float, largest_px: float, image_height: int, smallest_px: float) -> int:
@@ -58,27 +59,63 @@ def merge_levels(per_level: list[Detections]) -> Detections:
         if len(kept) == 0 or len(finer) == 0:
             kept = Detections.concatenate([kept, finer])
             continue
-        inside = _inside_fraction(finer.xyxy, kept.xyxy)  # finer x kept
-        owner = np.argmax(inside, axis=1)
-        belongs = inside[np.arange(len(finer)), owner] >= INSIDE
-        fine_h = finer.xyxy[:, 3] - finer.xyxy[:, 1]
-        fine_area = fine_h * (finer.xyxy[:, 2] - finer.xyxy[:, 0])
-        coarse_h = kept.xyxy[:, 3] - kept.xyxy[:, 1]
-        coarse_area = coarse_h * (kept.xyxy[:, 2] - kept.xyxy[:, 0])
-        tall = belongs & (fine_h >= FULL_HEIGHT * coarse_h[owner])
-        parts = np.bincount(owner[belongs], minlength=len(kept))
-        covered = np.bincount(owner[belongs], weights=fine_area[belongs], minlength=len(kept)) / np.maximum(coarse_area, 1e-9)
-        top = np.full(len(kept), np.inf)
-        np.minimum.at(top, owner[belongs], finer.xyxy[belongs, 1])
-        bottom = np.full(len(kept), -np.inf)
-        np.maximum.at(bottom, owner[belongs], finer.xyxy[belongs, 3])
-        # Several people one behind the other reach from the coarse box's top to its bottom
-        # (the near one's feet); a head and a torso stop short of the (cooler) legs.
-        stacked = (parts >= 2) & (covered >= COVERED) & (bottom - top >= SPAN * coarse_h)
-        replaced = (np.bincount(owner[tall], minlength=len(kept)) > 0) | stacked
-        take = ~belongs | tall | (belongs & stacked[owner])
+        replaced, take, _, _ = _finer_in_coarser(finer, kept)
         kept = Detections.concatenate([kept[np.flatnonzero(~replaced)], finer[np.flatnonzero(take)]])
     return kept
+
+
+def assemble_fragments(found: Detections, crowd: Detections) -> Detections:
+    """The crowd level's people (``crowd``) added to what the levels ``found`` where each
+    puts together fragments: it holds at least two of the found detections (mostly inside
+    it, as in merge_levels) and none that is a person of its own (nearly as tall, or people
+    one behind the other). Those fragments are dropped, and so is a found detection beside
+    it that is less than FRAGMENT as tall with its top below the middle of the person:
+    with the camera at least as high as people's heads (a train's), someone whose head is
+    lower in the image stands nearer and is taller, so a short warm thing there is a part of
+    someone (legs seen under a bench, a hand), not a person standing there."""
+    if len(found) == 0 or len(crowd) == 0:
+        return found
+    replaced, take, belongs, owner = _finer_in_coarser(found, crowd)
+    fragments = np.bincount(owner[belongs & ~take], minlength=len(crowd))
+    people = ~replaced & (fragments >= 2)
+    if not people.any():
+        return found
+    drop = belongs & people[owner]
+    p = crowd.xyxy[people]
+    f = found.xyxy
+    height = p[:, 3] - p[:, 1]
+    gap = np.maximum(p[None, :, 0] - f[:, None, 2], f[:, None, 0] - p[None, :, 2])  # found x people, < 0: overlapping columns
+    below = f[:, None, 1] > 0.5 * (p[None, :, 1] + p[None, :, 3])
+    short = (f[:, 3] - f[:, 1])[:, None] < FRAGMENT * height[None, :]
+    drop |= (below & short & (gap < height[None, :])).any(axis=1)
+    return Detections.concatenate([crowd[np.flatnonzero(people)], found[np.flatnonzero(~drop)]])
+
+
+def _finer_in_coarser(finer: Detections, coarse: Detections):
+    """How ``finer`` detections relate to ``coarse`` ones (both not empty): which coarse
+    ones they replace (a finer one nearly as tall lies in it, or several one behind the
+    other), which finer ones are kept (not fragments), which lie mostly inside a coarse one
+    (``belongs``) and in which (``owner``)."""
+    inside = _inside_fraction(finer.xyxy, coarse.xyxy)  # finer x coarse
+    owner = np.argmax(inside, axis=1)
+    belongs = inside[np.arange(len(finer)), owner] >= INSIDE
+    fine_h = finer.xyxy[:, 3] - finer.xyxy[:, 1]
+    fine_area = fine_h * (finer.xyxy[:, 2] - finer.xyxy[:, 0])
+    coarse_h = coarse.xyxy[:, 3] - coarse.xyxy[:, 1]
+    coarse_area = coarse_h * (coarse.xyxy[:, 2] - coarse.xyxy[:, 0])
+    tall = belongs & (fine_h >= FULL_HEIGHT * coarse_h[owner])
+    parts = np.bincount(owner[belongs], minlength=len(coarse))
+    covered = np.bincount(owner[belongs], weights=fine_area[belongs], minlength=len(coarse)) / np.maximum(coarse_area, 1e-9)
+    top = np.full(len(coarse), np.inf)
+    np.minimum.at(top, owner[belongs], finer.xyxy[belongs, 1])
+    bottom = np.full(len(coarse), -np.inf)
+    np.maximum.at(bottom, owner[belongs], finer.xyxy[belongs, 3])
+    # Several people one behind the other reach from the coarse box's top to its bottom
+    # (the near one's feet); a head and a torso stop short of the (cooler) legs.
+    stacked = (parts >= 2) & (covered >= COVERED) & (bottom - top >= SPAN * coarse_h)
+    replaced = (np.bincount(owner[tall], minlength=len(coarse)) > 0) | stacked
+    take = ~belongs | tall | (belongs & stacked[owner])
+    return replaced, take, belongs, owner
 
 
 def _inside_fraction(a: np.ndarray, b: np.ndarray) -> np.ndarray:
