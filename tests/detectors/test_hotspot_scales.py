@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from fuzzyh_batch.detectors.hotspot import HotspotDetector, HotspotParams
-from fuzzyh_batch.detectors.hotspot.levels import merge_levels
+from fuzzyh_batch.detectors.hotspot.levels import assemble_fragments, merge_levels
 from fuzzyh_batch.detectors.scoring import foot_row_errors, score_labelled
 from fuzzyh_batch.report.matching import iou_matrix
 from fuzzyh_batch.synth import Renderer, load_scenario
@@ -103,6 +103,41 @@ def test_finer_levels_replace_the_coarse_box_only_when_they_are_people():
     assert sorted(merge_levels([stacked, coarse]).xyxy.tolist()) == sorted(stacked.xyxy.tolist())
     assert merge_levels([sharper, coarse]).xyxy.tolist() == sharper.xyxy.tolist()
     assert len(merge_levels([Detections.concatenate([fragments, far_away]), coarse])) == 2
+
+
+def test_people_touching_each_other_in_a_row_are_one_detection_each():
+    # Four people 150 px tall whose arms overlap (a body in front hides the one behind: the
+    # warmer of the two, no sum). The row of bodies fits the horizontal background line, so
+    # the levels see only the heads and shoulders; the crowd level sees each one whole.
+    rng = np.random.default_rng(5)
+    img = rng.normal(50, 2.0, (480, 640))
+    img[:60] -= 25
+    people = np.zeros_like(img)
+    columns = [120, 160, 200, 240]
+    for x in columns:
+        one = np.zeros_like(img)
+        _person(one, x, 430, 150, face=110, body=80, legs=70)
+        people = np.maximum(people, one)
+    image = cv2.GaussianBlur(np.clip(img + people, 0, 255).astype(np.uint8), (0, 0), 0.7)
+    dets = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, image), None)
+    truth = np.array([[x - 0.5 * 0.29 * 150, 280, x + 0.5 * 0.29 * 150, 430] for x in columns])
+    assert len(dets) == len(columns), dets.xyxy.round(1)
+    assert (iou_matrix(truth, dets.xyxy).max(axis=1) >= 0.7).all(), dets.xyxy.round(1)
+    alone = HotspotDetector(HotspotParams(crowds=False)).detect(Frame("t", 0, 0, image), None)
+    assert (iou_matrix(truth, alone.xyxy).max(axis=1) < 0.5).all()  # what the levels alone see: heads and shoulders
+
+
+def test_the_crowd_level_replaces_only_fragments():
+    crowd = Detections([[100, 100, 140, 300]], [0.5], ["person"])  # a person 200 px tall
+    arm_and_head = Detections([[100, 200, 110, 260], [110, 100, 130, 130]], [0.8, 0.8], ["person", "person"])
+    person = Detections([[102, 100, 138, 250]], [0.9], ["person"])  # the levels' own person, the ground below left out
+    leg_beside = Detections([[150, 260, 160, 290]], [0.7], ["person"])  # head far lower than the person's: a part of someone
+    far_beside = Detections([[150, 90, 154, 102]], [0.7], ["person"])  # higher in the image: a person farther away
+    assert assemble_fragments(arm_and_head, crowd).xyxy.tolist() == crowd.xyxy.tolist()
+    assert assemble_fragments(person, crowd).xyxy.tolist() == person.xyxy.tolist()
+    kept = assemble_fragments(Detections.concatenate([arm_and_head, leg_beside, far_beside]), crowd)
+    assert sorted(kept.xyxy.tolist()) == sorted(crowd.xyxy.tolist() + far_beside.xyxy.tolist())
+    assert assemble_fragments(Detections(), crowd).xyxy.tolist() == crowd.xyxy.tolist()
 
 
 @pytest.mark.parametrize("name", ["paper-site", "angled-camera"])

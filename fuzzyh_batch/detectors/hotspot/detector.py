@@ -511,22 +511,13 @@ class HotspotDetector:
             group = _column_groups(stats[big, cv2.CC_STAT_LEFT], stats[big, cv2.CC_STAT_WIDTH])
             if group.max() == 0:
                 continue
+            nearest = _nearest_group(n, core_labels, stats, big, group)
             if crowd:
-                part = _geodesic_parts(px - x0, py - y0, shape, core_labels, big, group)
                 if new is None:
                     new = lab.astype(np.int64) * MAX_PARTS
-                new[idx] += part
+                new[idx] += _geodesic_parts(px - x0, py - y0, core_labels, big, group, nearest)
                 continue
-            not_big = np.full(n, 255, dtype=np.uint8)
-            not_big[big] = 0
-            _, nearest = cv2.distanceTransformWithLabels(not_big[core_labels], cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
-            # nearest numbers the cores its own way: map each of its labels, read at the core's
-            # first pixel (raster order: on its top row, the leftmost there), to a group
-            top = stats[big, cv2.CC_STAT_TOP]
-            first = np.argmax(core_labels[top] == big[:, None], axis=1)
-            to_group = np.zeros(int(nearest.max()) + 1, dtype=np.int64)
-            to_group[nearest[top, first]] = group + 1
-            part = to_group[nearest[py - y0, px - x0]]
+            part = nearest[py - y0, px - x0]
             if part.min() >= 1 and self._upright_parts(px, py, part, shape[0]):
                 if new is None:
                     new = lab.astype(np.int64) * MAX_PARTS
@@ -791,24 +782,43 @@ def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:
     return (np.cumsum(present) - 1)[group]  # 0, 1, ... in the order of the smallest indices
 
 
-def _geodesic_parts(cols: np.ndarray, rows: np.ndarray, shape: tuple[int, int], core_labels, big, group) -> np.ndarray:
-    """Per pixel of a blob (``cols``, ``rows`` in a box of ``shape``), the group (1, 2, ...)
-    of the core (``core_labels`` in ``big``, their groups ``group``) nearest to it along paths
-    inside the blob: the cores' groups grown a pixel at a time over the blob (ties to the
-    higher group). A limb hanging down from a body goes with that body even when another
-    person's core is nearer in a straight line."""
+def _nearest_group(n: int, core_labels: np.ndarray, stats: np.ndarray, big: np.ndarray, group: np.ndarray) -> np.ndarray:
+    """Per pixel of a blob's box, the group (1, 2, ...) of the nearest of the cores ``big``
+    (labels of ``core_labels``, ``n`` of them with the background; their groups ``group``)."""
+    not_big = np.full(n, 255, dtype=np.uint8)
+    not_big[big] = 0
+    _, nearest = cv2.distanceTransformWithLabels(not_big[core_labels], cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
+    # nearest numbers the cores its own way: map each of its labels, read at the core's
+    # first pixel (raster order: on its top row, the leftmost there), to a group
+    top = stats[big, cv2.CC_STAT_TOP]
+    first = np.argmax(core_labels[top] == big[:, None], axis=1)
+    to_group = np.zeros(int(nearest.max()) + 1, dtype=np.int64)
+    to_group[nearest[top, first]] = group + 1
+    return to_group[nearest]
+
+
+def _geodesic_parts(cols: np.ndarray, rows: np.ndarray, core_labels, big, group, nearest) -> np.ndarray:
+    """Per pixel of a blob (``cols``, ``rows`` in the box of ``core_labels``), the group
+    (1, 2, ...) of the core (``big``, their groups ``group``) nearest to it along paths inside
+    the blob: the cores' groups grown a pixel at a time over the blob, a pixel reached by two
+    at once going to its ``nearest`` group in a straight line where that is one of them. A
+    limb hanging from a body goes with that body even when another person's core is nearer
+    in a straight line."""
     to_group = np.zeros(int(core_labels.max()) + 1, dtype=np.uint8)
     to_group[big] = group + 1
     parts = to_group[core_labels]
-    outside = np.ones(shape, dtype=np.uint8)
-    outside[rows, cols] = 0
+    inside = np.zeros(parts.shape, dtype=bool)
+    inside[rows, cols] = True
+    nearest = nearest.astype(np.uint8)
     kernel = np.ones((3, 3), dtype=np.uint8)
-    for _ in range(shape[0] * shape[1]):
-        grown = cv2.dilate(parts, kernel)
-        grown[outside > 0] = 0
-        if np.array_equal(grown, parts):
+    for _ in range(parts.size):
+        highest = cv2.dilate(parts, kernel)
+        lowest = 255 - cv2.dilate(np.where(parts > 0, 255 - parts, 0).astype(np.uint8), kernel)  # 255 where no group is near
+        reached = inside & (parts == 0) & (highest > 0)
+        if not reached.any():
             break
-        parts = np.where(parts > 0, parts, grown)
+        tie = (highest != lowest) & ((nearest == highest) | (nearest == lowest))
+        parts = np.where(reached, np.where(tie, nearest, highest), parts).astype(np.uint8)
     return parts[rows, cols].astype(np.int64)
 
 

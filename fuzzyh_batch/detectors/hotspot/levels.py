@@ -26,7 +26,7 @@ INSIDE = 0.6  # a finer box with this fraction of its area inside a coarser one 
 FULL_HEIGHT = 0.7  # ... and is a person (not a head or a torso) when at least this fraction as tall
 COVERED = 0.5  # ... or when several finer ones together cover this fraction of it (people one behind the other)
 SPAN = 0.85  # ... and reach from top to bottom over this fraction of its height
-FRAGMENT = 0.5  # a detection less than this fraction as tall as a crowd-level person beside it, head lower, is a part of someone
+FRAGMENT = 0.5  # a detection less than this fraction as tall as a crowd-level person, inside it or beside it with its head lower, is a part of someone
 
 
 def level_count(max_height_px: float, largest_px: float, image_height: int, smallest_px: float) -> int:
@@ -65,28 +65,32 @@ def merge_levels(per_level: list[Detections]) -> Detections:
 
 
 def assemble_fragments(found: Detections, crowd: Detections) -> Detections:
-    """The crowd level's people (``crowd``) added to what the levels ``found`` where each
-    puts together fragments: it holds at least two of the found detections (mostly inside
-    it, as in merge_levels) and none that is a person of its own (nearly as tall, or people
-    one behind the other). Those fragments are dropped, and so is a found detection beside
-    it that is less than FRAGMENT as tall with its top below the middle of the person:
-    with the camera at least as high as people's heads (a train's), someone whose head is
-    lower in the image stands nearer and is taller, so a short warm thing there is a part of
-    someone (legs seen under a bench, a hand), not a person standing there."""
-    if len(found) == 0 or len(crowd) == 0:
+    """The crowd level's people (``crowd``) added to what the levels ``found``, where the
+    levels saw no more of them than fragments: each found detection mostly inside one (as in
+    merge_levels) less than FRAGMENT as tall, and not several one behind the other. Those
+    fragments are dropped, and so is a found detection beside such a person that is less
+    than FRAGMENT as tall with its top below the middle of the person: with the camera at
+    least as high as people's heads (a train's), someone whose head is lower in the image
+    stands nearer and is taller, so a short warm thing there is a part of someone (legs seen
+    under a bench, a hand), not a person standing there. Where the levels found a person
+    (FRAGMENT as tall or more), it is kept and the crowd level's box is not: the levels' finer
+    background separates a person from the warm ground under the feet."""
+    if len(crowd) == 0:
         return found
-    replaced, take, belongs, owner = _finer_in_coarser(found, crowd)
-    fragments = np.bincount(owner[belongs & ~take], minlength=len(crowd))
-    people = ~replaced & (fragments >= 2)
+    if len(found) == 0:
+        return crowd
+    replaced, _, belongs, owner = _finer_in_coarser(found, crowd)
+    f, c = found.xyxy, crowd.xyxy
+    f_height, c_height = f[:, 3] - f[:, 1], c[:, 3] - c[:, 1]
+    whole = belongs & (f_height >= FRAGMENT * c_height[owner])
+    people = ~replaced & (np.bincount(owner[whole], minlength=len(crowd)) == 0)
     if not people.any():
         return found
     drop = belongs & people[owner]
-    p = crowd.xyxy[people]
-    f = found.xyxy
-    height = p[:, 3] - p[:, 1]
+    p, height = c[people], c_height[people]
     gap = np.maximum(p[None, :, 0] - f[:, None, 2], f[:, None, 0] - p[None, :, 2])  # found x people, < 0: overlapping columns
     below = f[:, None, 1] > 0.5 * (p[None, :, 1] + p[None, :, 3])
-    short = (f[:, 3] - f[:, 1])[:, None] < FRAGMENT * height[None, :]
+    short = f_height[:, None] < FRAGMENT * height[None, :]
     drop |= (below & short & (gap < height[None, :])).any(axis=1)
     return Detections.concatenate([crowd[np.flatnonzero(people)], found[np.flatnonzero(~drop)]])
 
