@@ -137,6 +137,8 @@ def test_the_crowd_level_replaces_only_fragments():
     assert assemble_fragments(person, crowd).xyxy.tolist() == person.xyxy.tolist()
     kept = assemble_fragments(Detections.concatenate([arm_and_head, leg_beside, far_beside]), crowd)
     assert sorted(kept.xyxy.tolist()) == sorted(crowd.xyxy.tolist() + far_beside.xyxy.tolist())
+    legs_below = Detections([[105, 320, 120, 350]], [0.7], ["person"])  # under a bench, in its columns: its legs
+    assert assemble_fragments(Detections.concatenate([arm_and_head, legs_below]), crowd).xyxy.tolist() == [[100, 100, 140, 350]]
     assert assemble_fragments(Detections(), crowd).xyxy.tolist() == crowd.xyxy.tolist()
 
 

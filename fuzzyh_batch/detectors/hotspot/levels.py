@@ -87,12 +87,19 @@ def assemble_fragments(found: Detections, crowd: Detections) -> Detections:
     if not people.any():
         return found
     drop = belongs & people[owner]
-    p, height = c[people], c_height[people]
+    assembled = crowd[np.flatnonzero(people)]
+    p = assembled.xyxy
+    height = p[:, 3] - p[:, 1]
     gap = np.maximum(p[None, :, 0] - f[:, None, 2], f[:, None, 0] - p[None, :, 2])  # found x people, < 0: overlapping columns
-    below = f[:, None, 1] > 0.5 * (p[None, :, 1] + p[None, :, 3])
-    short = f_height[:, None] < FRAGMENT * height[None, :]
-    drop |= (below & short & (gap < height[None, :])).any(axis=1)
-    return Detections.concatenate([crowd[np.flatnonzero(people)], found[np.flatnonzero(~drop)]])
+    part = (f[:, None, 1] > 0.5 * (p[None, :, 1] + p[None, :, 3])) & (f_height[:, None] < FRAGMENT * height[None, :])
+    part &= gap < height[None, :]
+    # The legs under a bench or a fence: parts below the person, within its columns and
+    # less than half its height under it, take its box down to them.
+    legs = part & (gap < 0) & (f[:, None, 1] - p[None, :, 3] < 0.5 * height[None, :]) & (f[:, None, 3] > p[None, :, 3])
+    if legs.any():
+        p[:, 3] = np.maximum(p[:, 3], np.where(legs, f[:, None, 3], -np.inf).max(axis=0))
+    drop |= part.any(axis=1)
+    return Detections.concatenate([assembled, found[np.flatnonzero(~drop)]])
 
 
 def _finer_in_coarser(finer: Detections, coarse: Detections):
