@@ -15,6 +15,11 @@ Per frame (all vectorised OpenCV/numpy; docs/detectors.md has the details):
 6. box = the blob's pixels at extent_level of its peak; filters on height, area, aspect and
    fill, and optionally on the height a person has at that row (calibration marks);
 7. score = sqrt(s_contrast * s_shape) in [0, 1].
+
+Steps 2-7 run on the frame and, for large people, on its halvings (levels.py); where people
+touch each other in a row, the coarsest image searched once more as the crowd level (the
+vertical opening alone as background, blobs split along paths inside them), which replaces
+the fragments the levels found of them.
 """
 
 from __future__ import annotations
@@ -188,7 +193,7 @@ class HotspotParams(StageParams):
     crowds: bool = Field(
         True,
         description="when large people are in view, search the coarsest image again for people touching each other "
-        "in a row, whose fragments the levels found (see docs/detectors.md, Crowds)",
+        "in a row, of whom the levels found only fragments (see docs/detectors.md, Crowds)",
     )
     crowd_extent_level: float = Field(
         0.3, gt=0, lt=1, description="crowd search: a box spans its part's pixels with at least this fraction of its peak contrast"
@@ -287,8 +292,8 @@ class HotspotDetector:
         background is the vertical opening alone (what is above and below them), a blob holding
         several warm cores is split between them along paths inside it, and a box spans the
         pixels above ``crowd_extent_level`` of its part's peak (a body is about half as warm
-        as the face). What it finds counts only where it puts together fragments that the
-        levels found (levels.assemble_fragments)."""
+        as the face). What it finds counts only where the levels saw no more of it than
+        fragments (levels.assemble_fragments)."""
         p = self.params
         return self._search(
             image, (0.0, 0.0), 0.5**k, floor, 1.0, band, p.crowd_extent_level, p.coarse_local_level, True, coarse_floor, crowd=True

@@ -11,6 +11,11 @@ and on its halvings with the same lines in pixels of each: level k finds people 
 Across levels, a finer level's detection mostly inside a coarser one is either the same person
 (the boxes overlap well: the finer one is kept, its foot row is the more precise) or a fragment
 of it, a head or a torso (dropped).
+
+A row of people touching each other fits the horizontal background line on every level, so
+the levels see only their heads and limbs; the detector's crowd level looks at the coarsest
+image again without that line, and ``assemble_fragments`` puts its people in where the levels
+found only fragments of them.
 """
 
 from __future__ import annotations
