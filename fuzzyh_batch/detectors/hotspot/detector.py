@@ -270,7 +270,7 @@ class HotspotDetector:
             scale = 0.5**k
             band = (p.min_height_px if k == 0 else COARSE_SMALLEST_PX, min(largest, p.max_height_px * scale))
             local = p.local_level if k == 0 else p.coarse_local_level
-            dets, tallest = self._search(
+            dets, tallest, rejected = self._search(
                 image, (0.0, 0.0), scale, floor, 1.0, band, None, local, k > 0, None if k == 0 else coarse_floor
             )
             found.append(dets)
@@ -281,7 +281,9 @@ class HotspotDetector:
                 break
             image = halve(image)
         merged = merge_levels(found)
-        if p.crowds and k > 0:  # large people in view: look for those touching each other in a row
+        # Large people in view, and a warm region on the coarsest image that is no person: it
+        # may be people touching each other in a row, taken apart by the background.
+        if p.crowds and k > 0 and rejected > 0:
             merged = assemble_fragments(merged, self._crowd_search(image, k, floor, coarse_floor, band))
         return merged
 
@@ -342,9 +344,9 @@ class HotspotDetector:
 
     def _search(
         self, grey, origin, scale, floor, kernel_scale, band, extent, local_level, coarse, seed_floor=None, crowd=False
-    ) -> tuple[Detections, float]:
+    ) -> tuple[Detections, float, int]:
         """detect_array's work; also the height of the tallest candidate blob (pixels of
-        ``grey``). ``seed_floor`` (default ``floor``) raises only the peak a blob needs, not
+        ``grey``) and how many of the blobs measured are no detection. ``seed_floor`` (default ``floor``) raises only the peak a blob needs, not
         the level it grows down to (a large person's legs are cooler than the face).
         ``crowd``: the crowd level's background and split (see _crowd_search)."""
         p = self.params
@@ -359,7 +361,7 @@ class HotspotDetector:
         seeds = cv2.compare(contrast, _below(seed_level, contrast), cv2.CMP_GT, dst=self._work.array("seeds", contrast.shape, np.uint8))
         grown = self._grow(tophat, contrast, _below(grow_level, contrast), seeds, kernels, p.local_level if local_level is None else local_level)
         if grown is None:
-            return Detections(), 0.0
+            return Detections(), 0.0, 0
         labels, candidate, points = grown
         band = (p.min_height_px, p.max_height_px) if band is None else band
         # Blobs too short for a box that passes are not measured (no box, nor a part split
@@ -369,11 +371,12 @@ class HotspotDetector:
             min(band[0], 2 * COARSE_SMALLEST_PX), crowd,
         )
         if found is None:
-            return Detections(), 0.0
+            return Detections(), 0.0, 0
         box, area, peak, head = found
         feet = FootContext(grey, tophat, labels, candidate, sigma / unit * kernels.smooth)
         tallest = float((box[:, 3] - box[:, 1]).max()) if len(box) else 0.0
-        return self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band, coarse), tallest
+        dets = self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band, coarse)
+        return dets, tallest, len(box) - len(dets)
 
     def _grow(self, tophat, contrast, warm_level, seeds, kernels, local_level):
         """The blobs: connected pixels that are warm (``contrast`` above ``warm_level``) and at
