@@ -297,8 +297,13 @@ class HotspotDetector:
         as the face). What it finds counts only where the levels saw no more of it than
         fragments (levels.assemble_fragments)."""
         p = self.params
+        # Only people large on this image (twice the least the levels take here): without
+        # the horizontal line a small person melts into the warm ground under the feet, and
+        # the box that makes would pass for the person whose fragment the levels found
+        # (held-out approach seed 31, frame 890: a person 14 px tall at 609 m, boxed 28 px).
+        large = (2 * COARSE_SMALLEST_PX, band[1])
         return self._search(
-            image, (0.0, 0.0), 0.5**k, floor, 1.0, band, p.crowd_extent_level, p.coarse_local_level, True, coarse_floor, crowd=True
+            image, (0.0, 0.0), 0.5**k, floor, 1.0, large, p.crowd_extent_level, p.coarse_local_level, True, coarse_floor, crowd=True
         )[0]
 
     def _grey(self, image: np.ndarray, frame: Frame) -> np.ndarray:
