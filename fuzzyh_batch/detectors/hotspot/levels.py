@@ -11,6 +11,11 @@ and on its halvings with the same lines in pixels of each: level k finds people 
 Across levels, a finer level's detection mostly inside a coarser one is either the same person
 (the boxes overlap well: the finer one is kept, its foot row is the more precise) or a fragment
 of it, a head or a torso (dropped).
+
+A row of people touching each other fits the horizontal background line on every level, so
+the levels see only their heads and limbs; the detector's crowd level looks at the coarsest
+image again without that line, and ``assemble_fragments`` puts its people in where the levels
+found only fragments of them.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ INSIDE = 0.6  # a finer box with this fraction of its area inside a coarser one 
 FULL_HEIGHT = 0.7  # ... and is a person (not a head or a torso) when at least this fraction as tall
 COVERED = 0.5  # ... or when several finer ones together cover this fraction of it (people one behind the other)
 SPAN = 0.85  # ... and reach from top to bottom over this fraction of its height
+FRAGMENT = 0.5  # a detection less than this fraction as tall as a crowd-level person, inside it or beside it with its head lower, is a part of someone
 
 
 def level_count(max_height_px: float, largest_px: float, image_height: int, smallest_px: float) -> int:
@@ -58,27 +64,74 @@ def merge_levels(per_level: list[Detections]) -> Detections:
         if len(kept) == 0 or len(finer) == 0:
             kept = Detections.concatenate([kept, finer])
             continue
-        inside = _inside_fraction(finer.xyxy, kept.xyxy)  # finer x kept
-        owner = np.argmax(inside, axis=1)
-        belongs = inside[np.arange(len(finer)), owner] >= INSIDE
-        fine_h = finer.xyxy[:, 3] - finer.xyxy[:, 1]
-        fine_area = fine_h * (finer.xyxy[:, 2] - finer.xyxy[:, 0])
-        coarse_h = kept.xyxy[:, 3] - kept.xyxy[:, 1]
-        coarse_area = coarse_h * (kept.xyxy[:, 2] - kept.xyxy[:, 0])
-        tall = belongs & (fine_h >= FULL_HEIGHT * coarse_h[owner])
-        parts = np.bincount(owner[belongs], minlength=len(kept))
-        covered = np.bincount(owner[belongs], weights=fine_area[belongs], minlength=len(kept)) / np.maximum(coarse_area, 1e-9)
-        top = np.full(len(kept), np.inf)
-        np.minimum.at(top, owner[belongs], finer.xyxy[belongs, 1])
-        bottom = np.full(len(kept), -np.inf)
-        np.maximum.at(bottom, owner[belongs], finer.xyxy[belongs, 3])
-        # Several people one behind the other reach from the coarse box's top to its bottom
-        # (the near one's feet); a head and a torso stop short of the (cooler) legs.
-        stacked = (parts >= 2) & (covered >= COVERED) & (bottom - top >= SPAN * coarse_h)
-        replaced = (np.bincount(owner[tall], minlength=len(kept)) > 0) | stacked
-        take = ~belongs | tall | (belongs & stacked[owner])
+        replaced, take, _, _ = _finer_in_coarser(finer, kept)
         kept = Detections.concatenate([kept[np.flatnonzero(~replaced)], finer[np.flatnonzero(take)]])
     return kept
+
+
+def assemble_fragments(found: Detections, crowd: Detections) -> Detections:
+    """The crowd level's people (``crowd``) added to what the levels ``found``, where the
+    levels saw no more of them than fragments: each found detection mostly inside one (as in
+    merge_levels) less than FRAGMENT as tall, and not several one behind the other. Those
+    fragments are dropped, and so is a found detection beside such a person that is less
+    than FRAGMENT as tall with its top below the middle of the person: with the camera at
+    least as high as people's heads (a train's), someone whose head is lower in the image
+    stands nearer and is taller, so a short warm thing there is a part of someone (legs seen
+    under a bench, a hand), not a person standing there. Where the levels found a person
+    (FRAGMENT as tall or more), it is kept and the crowd level's box is not: the levels' finer
+    background separates a person from the warm ground under the feet."""
+    if len(crowd) == 0:
+        return found
+    if len(found) == 0:
+        return crowd
+    replaced, _, belongs, owner = _finer_in_coarser(found, crowd)
+    f, c = found.xyxy, crowd.xyxy
+    f_height, c_height = f[:, 3] - f[:, 1], c[:, 3] - c[:, 1]
+    whole = belongs & (f_height >= FRAGMENT * c_height[owner])
+    people = ~replaced & (np.bincount(owner[whole], minlength=len(crowd)) == 0)
+    if not people.any():
+        return found
+    drop = belongs & people[owner]
+    assembled = crowd[np.flatnonzero(people)]
+    p = assembled.xyxy
+    height = p[:, 3] - p[:, 1]
+    gap = np.maximum(p[None, :, 0] - f[:, None, 2], f[:, None, 0] - p[None, :, 2])  # found x people, < 0: overlapping columns
+    part = (f[:, None, 1] > 0.5 * (p[None, :, 1] + p[None, :, 3])) & (f_height[:, None] < FRAGMENT * height[None, :])
+    part &= gap < height[None, :]
+    # The legs under a bench or a fence: parts below the person, within its columns and
+    # less than half its height under it, take its box down to them.
+    legs = part & (gap < 0) & (f[:, None, 1] - p[None, :, 3] < 0.5 * height[None, :]) & (f[:, None, 3] > p[None, :, 3])
+    if legs.any():
+        p[:, 3] = np.maximum(p[:, 3], np.where(legs, f[:, None, 3], -np.inf).max(axis=0))
+    drop |= part.any(axis=1)
+    return Detections.concatenate([assembled, found[np.flatnonzero(~drop)]])
+
+
+def _finer_in_coarser(finer: Detections, coarse: Detections):
+    """How ``finer`` detections relate to ``coarse`` ones (both not empty): which coarse
+    ones they replace (a finer one nearly as tall lies in it, or several one behind the
+    other), which finer ones are kept (not fragments), which lie mostly inside a coarse one
+    (``belongs``) and in which (``owner``)."""
+    inside = _inside_fraction(finer.xyxy, coarse.xyxy)  # finer x coarse
+    owner = np.argmax(inside, axis=1)
+    belongs = inside[np.arange(len(finer)), owner] >= INSIDE
+    fine_h = finer.xyxy[:, 3] - finer.xyxy[:, 1]
+    fine_area = fine_h * (finer.xyxy[:, 2] - finer.xyxy[:, 0])
+    coarse_h = coarse.xyxy[:, 3] - coarse.xyxy[:, 1]
+    coarse_area = coarse_h * (coarse.xyxy[:, 2] - coarse.xyxy[:, 0])
+    tall = belongs & (fine_h >= FULL_HEIGHT * coarse_h[owner])
+    parts = np.bincount(owner[belongs], minlength=len(coarse))
+    covered = np.bincount(owner[belongs], weights=fine_area[belongs], minlength=len(coarse)) / np.maximum(coarse_area, 1e-9)
+    top = np.full(len(coarse), np.inf)
+    np.minimum.at(top, owner[belongs], finer.xyxy[belongs, 1])
+    bottom = np.full(len(coarse), -np.inf)
+    np.maximum.at(bottom, owner[belongs], finer.xyxy[belongs, 3])
+    # Several people one behind the other reach from the coarse box's top to its bottom
+    # (the near one's feet); a head and a torso stop short of the (cooler) legs.
+    stacked = (parts >= 2) & (covered >= COVERED) & (bottom - top >= SPAN * coarse_h)
+    replaced = (np.bincount(owner[tall], minlength=len(coarse)) > 0) | stacked
+    take = ~belongs | tall | (belongs & stacked[owner])
+    return replaced, take, belongs, owner
 
 
 def _inside_fraction(a: np.ndarray, b: np.ndarray) -> np.ndarray:
