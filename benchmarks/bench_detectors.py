@@ -20,8 +20,9 @@ hotspot on the frames of another shipped scenario (e.g. ``approach``, a moving t
 
 ``--recall`` prints instead how well ``hotspot`` does on every shipped synthetic scenario
 (recall and precision at IoU >= 0.5 for people at least 8 px tall, every 10th frame, with
-and without the calibration bound, see
-:mod:`fuzzyh_batch.detectors.scoring`) and what the long-range option adds for people under
+and without the calibration bound, see :mod:`fuzzyh_batch.detectors.scoring`; with it, the
+detector is hinted with the frame's rails and camera pitch, the true ones here, as the runner
+hints it with the ones it measures) and what the long-range option adds for people under
 8 px (the paper site seen through a shorter lens, fx 3000 px, 12 frames); last line
 ``small_recall_off=<a> small_recall_rails=<b> small_recall_calibration=<c>``.
 
@@ -84,8 +85,8 @@ def recall_report() -> None:
             frames = np.arange(0, renderer.frame_count, 10)
             marks = Path(folder) / f"{name}.marks.yaml"
             renderer.marks().save(marks)
-            for label, params in (("", HotspotParams()), (" + calibration", HotspotParams(calibration=marks))):
-                s = score_frames(renderer, HotspotDetector(params), frames)
+            for label, params, hint in (("", HotspotParams(), False), (" + calibration", HotspotParams(calibration=marks), True)):
+                s = score_frames(renderer, HotspotDetector(params), frames, rails_hint=hint)
                 print(
                     f"{name}{label}: recall {s.recall:.3f} precision {s.precision:.3f} "
                     f"({s.hits} hits, {s.misses} misses, {s.false} false)"
