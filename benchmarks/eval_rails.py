@@ -1,8 +1,9 @@
 """Rails to long range, end to end: issue 12's part-2 figures on the moving-train scenarios.
 
-Per scenario, the frames are played in order through the hotspot detector (with the last
-rails as its hint, as the runner does) and the region-growing finder, both built fresh and
-given the scenario's calibration marks (its mounting, as a user has it); each detection's foot
+Per scenario, the frames are played in order through the region-growing finder, the motion
+meter (the camera's pitch on the rails) and the hotspot detector hinted with those rails, as
+the runner does, the finder and detector built fresh and given the scenario's calibration marks
+(its mounting, as a user has it); each detection's foot
 point is tested with ``Rails.contains`` (found or extrapolated track) and paired with the
 true people (:mod:`fuzzyh_batch.rails.scoring`). Printed per scenario:
 
@@ -58,6 +59,7 @@ SETS = {"shipped": SHIPPED, "held-out": HELD_OUT}
 
 
 def evaluate(label: str, base: str, changes: dict, stride: int, duration: float | None) -> dict:
+    from fuzzyh_batch.motion import GaugeLaw, MotionParams, RailPitch
     from fuzzyh_batch.plugins import get_registry
     from fuzzyh_batch.rails.scoring import score_reach
     from fuzzyh_batch.synth import Renderer, load_scenario
@@ -77,8 +79,12 @@ def evaluate(label: str, base: str, changes: dict, stride: int, duration: float 
 
         detector = build("detector", "hotspot", calibration=str(marks))
         finder = build("rails", "region-growing", calibration=str(marks))
+        motion = MotionParams()
+        pitch = RailPitch(GaugeLaw.from_marks(renderer.marks(), motion.min_gauge_px), motion)
         started = time.perf_counter()
-        s = score_reach(renderer, finder, detector, range(0, renderer.frame_count, stride), clock=time.perf_counter)
+        s = score_reach(
+            renderer, finder, detector, range(0, renderer.frame_count, stride), clock=time.perf_counter, pitch=pitch
+        )
     reach = np.asarray(s.found_reach_m)
     return {
         "label": label,

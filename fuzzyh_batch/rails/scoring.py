@@ -70,12 +70,16 @@ def score_reach(
     beside_m: float = 4.0,
     error_limit_px: float = 1.0,
     clock=None,
+    pitch=None,
 ) -> ReachScore:
     """Run ``detector`` and ``finder`` over ``frames`` (in order; both keep state) of a
     synthetic recording and score them (see the module docstring). A frame's found rails
     count as reaching a distance only when their mean |u error| beyond ``far_m`` is at most
     ``error_limit_px`` (rails on the wrong edges reach nowhere). ``frame_of`` may alter each
-    frame (e.g. invert it); ``clock`` (e.g. ``time.perf_counter``) times the finder."""
+    frame (e.g. invert it); ``clock`` (e.g. ``time.perf_counter``) times the finder. As the
+    runner does, each frame's rails are found first and ``pitch`` (a motion meter,
+    :class:`fuzzyh_batch.motion.RailPitch`) sets the camera's pitch on them; the detector is
+    hinted with them (with the last rails found, in a frame without any)."""
     score = ReachScore()
     gauge_m = renderer.track.gauge_m
     config = MatchConfig()
@@ -84,13 +88,15 @@ def score_reach(
         frame = renderer.frame(i)
         if frame_of is not None:
             frame = frame_of(frame)
-        dets = detector.detect(frame, last_rails)
         t0 = clock() if clock is not None else 0.0
         rails = finder.find(frame)
         if clock is not None:
             score.frame_ms.append((clock() - t0) * 1e3)
+        if pitch is not None:
+            pitch.frame(frame, rails)
         if rails is not None:
             last_rails = rails
+        dets = detector.detect(frame, last_rails)
         score.frames += 1
         truth_rails = renderer.rails(i)
         reach = 0.0
