@@ -59,7 +59,7 @@ SETS = {"shipped": SHIPPED, "held-out": HELD_OUT}
 
 
 def evaluate(label: str, base: str, changes: dict, stride: int, duration: float | None) -> dict:
-    from fuzzyh_batch.motion import GaugeLaw, MotionParams, RailPitch
+    from fuzzyh_batch.motion import MotionParams, RailPitch
     from fuzzyh_batch.plugins import get_registry
     from fuzzyh_batch.rails.scoring import score_reach
     from fuzzyh_batch.synth import Renderer, load_scenario
@@ -79,8 +79,7 @@ def evaluate(label: str, base: str, changes: dict, stride: int, duration: float 
 
         detector = build("detector", "hotspot", calibration=str(marks))
         finder = build("rails", "region-growing", calibration=str(marks))
-        motion = MotionParams()
-        pitch = RailPitch(GaugeLaw.from_marks(renderer.marks(), motion.min_gauge_px), motion)
+        pitch = RailPitch.from_params(MotionParams(calibration=marks))  # as the runner builds it
         started = time.perf_counter()
         s = score_reach(
             renderer, finder, detector, range(0, renderer.frame_count, stride), clock=time.perf_counter, pitch=pitch

@@ -524,7 +524,6 @@ def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], count
                 here_ms, finder_ms = ms * (time.process_time() - here_s), ms * (finder.cpu_s - finder.cpu_from)
                 pitch_here = not pitch_goes_to_finder(here_ms, finder_ms, ms * pitch_s)
                 _send_or_lose(pitch_out, None if pitch_here else stages.pitch)  # its state after this frame
-                finder.pitch_moved = not pitch_here
     finally:
         lanes.stop.set()
         pitch_out.close()  # a finder waiting for the pitch meter stops
@@ -695,7 +694,6 @@ class _FinderProcess:
         self.conn = conn
         self.stages = stages
         self.cpu_s = self.cpu_from = 0.0  # the process's CPU time at the last rails, and at a mark
-        self.pitch_moved = False  # the pitch meter runs there: its counts come back at the end
 
     def rails(self) -> Rails | None:
         try:
