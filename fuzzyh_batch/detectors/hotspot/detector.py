@@ -401,9 +401,11 @@ class HotspotDetector:
         done in a window around the seeds, made larger until no candidate touches its inner
         edges (a blob reaching beyond it). That gives the candidates the whole image would,
         for a fraction of the cost; blobs without seeds elsewhere are not labelled."""
-        x, y, width, height = cv2.boundingRect(seeds)
-        if width == 0:
+        seed_points = cv2.findNonZero(seeds)  # few: faster than the bounding box of the whole mask
+        if seed_points is None:
             return None
+        seed_points = seed_points.reshape(-1, 2)
+        x, y, width, height = cv2.boundingRect(seed_points)
         rows, cols = contrast.shape
         close = 0 if kernels.close is None else kernels.close.shape[0] // 2
         reach = kernels.local.shape[0] // 2
@@ -425,8 +427,7 @@ class HotspotDetector:
             grow = grow[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0]
             count, window = cv2.connectedComponentsWithAlgorithm(grow, 8, cv2.CV_32S, cv2.CCL_GRANA)
             candidate = np.zeros(count, dtype=bool)
-            at = cv2.findNonZero(seeds[y : y + height, x : x + width]).reshape(-1, 2)
-            candidate[window[at[:, 1] + y - y0, at[:, 0] + x - x0]] = True
+            candidate[window[seed_points[:, 1] - y0, seed_points[:, 0] - x0]] = True
             candidate[0] = False  # label 0 is the background
             if whole:
                 break

@@ -159,13 +159,16 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
 
 
 def _dilated(mask: np.ndarray) -> np.ndarray:
-    """Each patch's mask (patches x rows x columns) grown by one pixel in the 8 directions
-    (the patches stacked into one image, a blank row between neighbours)."""
-    n, rows, cols = mask.shape
-    stacked = np.zeros((n, rows + 1, cols), dtype=np.uint8)
-    stacked[:, :rows] = mask
-    grown = cv2.dilate(stacked.reshape(n * (rows + 1), cols), np.ones((3, 3), np.uint8))
-    return grown.reshape(n, rows + 1, cols)[:, :rows] > 0
+    """Each patch's mask (patches x rows x columns) grown by one pixel in the 8 directions,
+    within the patch: a 3 x 3 maximum, done as a 3-wide one along the columns, then along
+    the rows (a few in-place ORs of the small patches, no stacking for an image filter)."""
+    across = mask.copy()
+    across[:, :, 1:] |= mask[:, :, :-1]
+    across[:, :, :-1] |= mask[:, :, 1:]
+    grown = across.copy()
+    grown[:, 1:] |= across[:, :-1]
+    grown[:, :-1] |= across[:, 1:]
+    return grown
 
 
 def _median_polish(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -181,10 +184,16 @@ def _median_polish(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, n
 
 
 def _masked_median(values: np.ndarray, mask: np.ndarray, axis: int) -> np.ndarray:
-    """Median along ``axis`` of the entries where ``mask`` is set (in float64); 0 where none is."""
+    """Median along ``axis`` (1 or 2) of the entries where ``mask`` is set (in float64); 0
+    where none is."""
     data = np.where(mask, values, np.inf)
     data.sort(axis=axis)  # the entries left out last
-    n = np.count_nonzero(mask, axis=axis)
-    middle = np.stack((np.maximum(n - 1, 0) // 2, np.minimum(n // 2, values.shape[axis] - 1)), axis=axis)
-    med = 0.5 * np.take_along_axis(data, middle, axis=axis).astype(np.float64).sum(axis=axis)
+    n = mask.sum(axis=axis)
+    low, high = np.maximum(n - 1, 0) // 2, np.minimum(n // 2, values.shape[axis] - 1)
+    # The two middle entries picked by plain indexing (take_along_axis costs more than the
+    # arithmetic at these sizes: a few patches of some hundred entries).
+    patch = np.arange(data.shape[0])[:, None]
+    other = np.arange(data.shape[3 - axis])[None, :]
+    pair = (data[patch, low, other], data[patch, high, other]) if axis == 1 else (data[patch, other, low], data[patch, other, high])
+    med = 0.5 * (pair[0].astype(np.float64) + pair[1])
     return np.where(n > 0, med, 0.0)
