@@ -169,26 +169,32 @@ def rail_centres(image: np.ndarray, rails: Rails, v: np.ndarray, rail_width_m: f
     x = start[:, None] + offsets[None, :]
     centre = np.where(inside, u, start)
 
+    x_low, x_high = x - 0.5, x + 0.5  # each pixel's edges
+
     def share(lo, hi):  # of each pixel inside [lo, hi] (per row)
-        return np.clip(np.minimum(x + 0.5, hi[:, None]) - np.maximum(x - 0.5, lo[:, None]), 0.0, 1.0)
+        part = np.minimum(x_high, hi[:, None])
+        part -= np.maximum(x_low, lo[:, None])
+        return np.minimum(np.maximum(part, 0.0, out=part), 1.0, out=part)
 
     # rows where a rail is not known (NaN) have an empty window: NaN through, dropped below
     with np.errstate(invalid="ignore", divide="ignore"):
         for _ in range(CENTROID_STEPS):
             lo, hi = centre - half, centre + half
             weight = share(lo, hi)
-            back = share(lo - BACKGROUND_GAP_PX - 2.0, lo - BACKGROUND_GAP_PX) + share(hi + BACKGROUND_GAP_PX, hi + BACKGROUND_GAP_PX + 2.0)
+            back = share(lo - BACKGROUND_GAP_PX - 2.0, lo - BACKGROUND_GAP_PX)
+            back += share(hi + BACKGROUND_GAP_PX, hi + BACKGROUND_GAP_PX + 2.0)
             # the background line, least squares over the pixels beyond the window (weighted)
             bw = back.sum(axis=1)
             xm = (back * x).sum(axis=1) / bw
-            level = (back * values).sum(axis=1) / bw
+            above = values - (back * values).sum(axis=1)[:, None] / bw[:, None]
             dx = x - xm[:, None]
-            slope = (back * dx * (values - level[:, None])).sum(axis=1) / (back * dx * dx).sum(axis=1)
-            profile = weight * (values - level[:, None] - slope[:, None] * dx)
+            back_dx = back * dx
+            slope = (back_dx * above).sum(axis=1) / (back_dx * dx).sum(axis=1)
+            profile = weight * (above - slope[:, None] * dx)
             total = profile.sum(axis=1)
             centre = centre + (profile * (x - centre[:, None])).sum(axis=1) / total
             centre = np.where(np.isfinite(centre), centre, start)
-    residual = values - level[:, None] - slope[:, None] * dx
+    residual = above - slope[:, None] * dx
     noise = np.sqrt((back * residual**2).sum(axis=1) / np.maximum(bw - 2.0, 1.0))
     clear = np.abs(total) > 4.0 * np.maximum(noise, 0.5) * np.sqrt(weight.sum(axis=1))
     ok = inside & clear & (np.abs(centre - u) <= 1.5)
