@@ -112,7 +112,7 @@ def decode_colour(bgr: np.ndarray, palette: str = "auto", stops=None, overlay_di
     resolution: at sharp edges it makes colours of no palette entry, which decode to stray
     hot or cold pixels), and pixels farther than ``overlay_distance`` RGB levels from every
     palette colour (text, logos, cursors drawn over the scene; 0 = keep them) are filled in
-    from their surroundings (OpenCV's Telea inpainting)."""
+    from their surroundings (:func:`fill_from_around`)."""
     if bgr.dtype != np.uint8 or bgr.ndim != 3 or bgr.shape[2] != 3:
         raise ValueError(f"false-colour decoding needs an 8-bit 3-channel image, got {bgr.dtype} {bgr.shape}")
     if stops is not None:
@@ -129,8 +129,34 @@ def decode_colour(bgr: np.ndarray, palette: str = "auto", stops=None, overlay_di
         overlay = (decoder.distance[cells] > overlay_distance).astype(np.uint8)
         if overlay.any():
             overlay = cv2.dilate(overlay, np.ones((3, 3), np.uint8))  # and the JPEG ringing around it
-            grey = cv2.inpaint(grey, overlay, 3, cv2.INPAINT_TELEA)
+            grey = fill_from_around(grey, overlay)
     return grey
+
+
+def fill_from_around(grey: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``grey`` (uint8) with the pixels where ``mask`` is non-zero filled in from outside,
+    a ring at a time: each pixel next to known ones (3 x 3) gets their mean, then counts as
+    known. Every step is the same in every direction, so the fill of a mirrored or transposed
+    image is the mirrored or transposed fill (OpenCV's inpainting marches in scan order and is
+    not: on a mirrored photo it leaves grey levels up to 40 apart, enough to move a detector's
+    thresholds); and it is a tenth of its cost."""
+    grey = grey.copy()
+    known = cv2.compare(mask, 0, cv2.CMP_EQ) // 255
+    rows, cols = grey.shape
+    while True:
+        todo = cv2.findNonZero(1 - known)
+        if todo is None:
+            return grey
+        x, y, w, h = cv2.boundingRect(todo)  # the work in the box of what is left, one pixel around
+        x0, y0, x1, y1 = max(0, x - 1), max(0, y - 1), min(cols, x + w + 1), min(rows, y + h + 1)
+        g, k = grey[y0:y1, x0:x1], known[y0:y1, x0:x1]
+        sums = cv2.boxFilter(cv2.multiply(g, k), cv2.CV_16U, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
+        counts = cv2.boxFilter(k, cv2.CV_16U, (3, 3), normalize=False, borderType=cv2.BORDER_CONSTANT)
+        ring = (k == 0) & (counts > 0)
+        if not ring.any():  # nothing known at all
+            return grey
+        g[ring] = cv2.divide(sums, np.maximum(counts, 1))[ring]
+        k[ring] = 1
 
 
 def choose_palette(bgr: np.ndarray) -> str:

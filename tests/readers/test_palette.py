@@ -65,6 +65,16 @@ def test_text_drawn_over_the_scene_is_filled_in():
     assert np.median(np.abs(decoded[on_text] - grey[on_text])) <= 8
 
 
+@pytest.mark.parametrize("name", ["street_two_people_flir.jpg", "lab_people_flir.jpg"])
+def test_decoding_a_mirrored_photo_gives_the_mirrored_temperatures(name):
+    # The fill of the text and the JPEG's off-palette pixels is the same in every direction:
+    # a detector then sees the same scene in the mirror image.
+    photo = cv2.imread(str(THERMAL / name))
+    decoded = decode_colour(photo)
+    np.testing.assert_array_equal(decode_colour(np.ascontiguousarray(photo[:, ::-1]))[:, ::-1], decoded)
+    np.testing.assert_array_equal(decode_colour(np.ascontiguousarray(photo[::-1]))[::-1], decoded)
+
+
 def test_the_real_flir_photos_are_told_apart():
     assert choose_palette(cv2.imread(str(THERMAL / "street_two_people_flir.jpg"))) == "rainbow-hc"
     assert choose_palette(cv2.imread(str(THERMAL / "lab_people_flir.jpg"))) == "rainbow"
