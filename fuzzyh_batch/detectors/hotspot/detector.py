@@ -56,8 +56,13 @@ LEG_ROW_LEVEL = 0.6  # on the frame, a row below a box is a leg row with this fr
 MIN_SPLIT_AREA = 16  # blobs smaller than this (pixels) hold one person at most
 MAX_PARTS = 16  # most people one blob is split into
 ROI_MARGIN = 16  # pixels around the seeds in which blobs are first looked for (4x more while one reaches beyond)
-NOISE_SAMPLE_STEP = 4  # estimate the noise on every 4th row and column: 16x fewer pixels
-RANGE_SAMPLE_STEP = 8  # the grey range from every 8th row and column (4800 pixels of 640x480)
+# The noise and the grey range are estimated on every n-th row and column, n such that the
+# sample holds at least this many pixels (n = 4 and 8 on 640x480): on a smaller image, or a
+# halving, a coarser grid leaves too few pixels for its tail percentiles, and the thresholds
+# then move with where the grid falls (on a 320x240 photo the 1st-99th percentile range of
+# 1200 pixels was 218 on it and 198 on its mirror image).
+NOISE_SAMPLE = 19200
+RANGE_SAMPLE = 4800
 TYPICAL_ASPECT = 2.5  # height / width of a standing person
 ASPECT_SPREAD = 0.6  # log-normal spread of the aspect prior
 HEIGHT_SPREAD = 0.35  # log-normal spread of the height prior (calibration)
@@ -698,7 +703,7 @@ class HotspotDetector:
         """Robust noise sigma and offset of the contrast image: its median, and the distance
         from the 15.87th percentile to the median (one sigma for normal noise; the lower half
         is untouched by warm objects)."""
-        sample = contrast[::NOISE_SAMPLE_STEP, ::NOISE_SAMPLE_STEP]
+        sample = _sample(contrast, NOISE_SAMPLE)
         n = sample.size
         low, offset = _order_statistics(sample, (int(n * 0.1587), n // 2))
         return max(offset - low, self.params.min_noise * unit), offset
@@ -907,10 +912,16 @@ def _split_rows(
 
 def _robust_range(grey: np.ndarray) -> float:
     """1st to 99th percentile of the grey levels (sampled), the scene's dynamic range."""
-    sample = grey[::RANGE_SAMPLE_STEP, ::RANGE_SAMPLE_STEP]
+    sample = _sample(grey, RANGE_SAMPLE)
     n = sample.size
     low, high = _order_statistics(sample, (n // 100, n - 1 - n // 100))
     return high - low
+
+
+def _sample(image: np.ndarray, least: int) -> np.ndarray:
+    """Every n-th row and column of ``image``, n the largest step that leaves ``least`` pixels."""
+    step = max(1, int(np.sqrt(image.shape[0] * image.shape[1] / least)))
+    return image[::step, ::step]
 
 
 def _order_statistics(sample: np.ndarray, ranks: tuple[int, ...]) -> list[float]:
