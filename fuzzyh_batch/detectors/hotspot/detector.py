@@ -175,7 +175,7 @@ class HotspotParams(StageParams):
         0.85,
         gt=0,
         le=1,
-        description="a large blob's top sixth (a head) is on average at most this fraction as wide as its widest row: "
+        description="a large blob's top sixth (a head) is at most this fraction as wide as its widest quarter of rows (medians): "
         "rejects windows, panels and colour scales, as wide at the top as anywhere",
     )
     max_fill: float = Field(0.95, gt=0, le=1, description="greatest blob area / box area of a large blob: a person is no rectangle")
@@ -730,16 +730,28 @@ def _runs(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """Per blob (pixel runs ``starts:ends``, each in raster order), the mean pixels per row of its top sixth over
-    the most in any row: about a third for a person's head, 1 for a rectangle."""
+    """Per blob (pixel runs ``starts:ends``, each in raster order), the median pixels per row of
+    its top sixth over the width of its widest quarter of rows (the least of them): about a
+    third for a person's head, 1 for a rectangle. Medians, not the mean and the widest row: a
+    person's shoulders and arms span about a third of the height, and a blob's first row
+    (its noise fringe) or one row a pixel wider is no part of its shape; on a narrow blob
+    one such row moved the measure by a fifth (a lit window's top sixth 0.81 of its widest
+    row, 0.92 of its widest quarter)."""
     run = np.repeat(np.arange(len(starts)), ends - starts)
     top = ys[starts]  # pixels in raster order
     height = ys[ends - 1] - top + 1
     row = ys - top[run]
     tall = int(height.max())
     counts = np.bincount(run * tall + row, minlength=len(starts) * tall).reshape(len(starts), tall)
-    in_top = np.arange(tall)[None, :] < np.maximum(1, np.round(height / 6.0))[:, None]
-    return (counts * in_top).sum(axis=1) / in_top.sum(axis=1) / np.maximum(counts.max(axis=1), 1)
+    rows = np.arange(tall)[None, :]
+    head_rows = np.maximum(1, np.round(height / 6.0)).astype(np.intp)
+    # The rows past a blob's bottom sort first (-1) and its head rows' others last (tall + 1).
+    head = np.sort(np.where(rows < head_rows[:, None], counts, tall + 1), axis=1)
+    body = np.sort(np.where(rows < height[:, None], counts, -1), axis=1)
+    picks = np.arange(len(starts))
+    head_median = 0.5 * (head[picks, (head_rows - 1) // 2] + head[picks, head_rows // 2])
+    widest_quarter = body[picks, tall - np.maximum(1, height // 4)]
+    return head_median / np.maximum(widest_quarter, 1)
 
 
 def _down_the_legs(box: np.ndarray, labels: np.ndarray, component: np.ndarray, contrast=None) -> tuple[np.ndarray, np.ndarray]:
