@@ -151,6 +151,21 @@ def test_calibration_cuts_a_blob_too_tall_for_one_person(tmp_path):
     np.testing.assert_allclose(boxes, [[299.5, 247.5, 305.5, 265.5], [298.5, 265.5, 306.5, 300.5]], atol=1.0)
 
 
+def test_a_coat_cooler_than_the_extent_level_does_not_cut_a_person_in_two():
+    # A warm face, a coat under half its contrast, warm hands and waist, cooler legs: the
+    # pixels above the extent level leave rows empty across the coat, but the blob is as wide
+    # there as above and below: one person, not a head and a "person" below it.
+    img = np.random.default_rng(7).normal(60, 1.0, (480, 640))
+    img[:150] -= 30
+    img[200:209, 301:306] += 60  # head
+    img[209:219, 298:309] += 20  # coat
+    img[219:236, 298:309] += 45  # waist and hands
+    img[236:255, 299:308] += 20  # legs
+    image = np.clip(img, 0, 255).astype(np.uint8)
+    dets = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, image), None)
+    np.testing.assert_allclose(dets.xyxy, [[297.5, 199.5, 307.5, 254.5]], atol=0.6)
+
+
 def test_calibration_keeps_a_person_with_cooler_narrower_legs_whole(tmp_path):
     # Legs at about the extent level leave a narrow row just below the body; what lies below
     # it is far shorter than a person standing there (17.5 px with the feet at row 200):
