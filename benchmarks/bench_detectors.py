@@ -32,6 +32,12 @@ frame: on each shipped scenario, and apart on held-out variants (other seeds, fo
 blur, noise and vibration; see ``HELD_OUT``) that no test tunes against; last line
 ``foot_mean_px=<worst |mean| over shipped> foot_rms_px=<worst rms over shipped>
 heldout_mean_px=<...> heldout_rms_px=<...>``.
+
+``--photos`` prints instead whether ``hotspot`` passes on the real FLIR photos of
+``tests/data/thermal`` (every person at least half visible found at IoU >= 0.5, at most one
+false detection; see :func:`fuzzyh_batch.detectors.scoring.score_labelled`) and on each of their
+variants (mirrored, resized 0.7-1.5 times; ``scoring.PHOTO_VARIANTS``); last line
+``photos_pass=<passed>/<total>``.
 """
 
 from __future__ import annotations
@@ -44,8 +50,12 @@ import numpy as np
 import tempfile
 from pathlib import Path
 
+import cv2
+import yaml
+
 from fuzzyh_batch.detectors.hotspot import HotspotDetector, HotspotParams
-from fuzzyh_batch.detectors.scoring import foot_row_errors, score_frames
+from fuzzyh_batch.detectors.scoring import PHOTO_VARIANTS, foot_row_errors, photo_variant, score_frames, score_labelled
+from fuzzyh_batch.types import Frame
 from fuzzyh_batch.detectors.yolo import YoloDetector, YoloParams
 from fuzzyh_batch.synth import Renderer, load_scenario
 from fuzzyh_batch.synth.scenario import shipped_scenarios
@@ -132,6 +142,23 @@ def foot_report(step: int = 10) -> None:
     )
 
 
+def photo_report() -> None:
+    folder = Path(__file__).resolve().parents[1] / "tests" / "data" / "thermal"
+    truth = yaml.safe_load((folder / "people_boxes.yaml").read_text())
+    passed = total = 0
+    for name, people in truth.items():
+        photo = cv2.imread(str(folder / name))
+        required = np.array([p["visible"] >= 0.5 for p in people])
+        for label, scale, mirrored in PHOTO_VARIANTS:
+            image, boxes = photo_variant(photo, [p["box"] for p in people], scale, mirrored)
+            dets = HotspotDetector(HotspotParams()).detect(Frame(name, 0, 0, image), None)
+            s = score_labelled(boxes, required, dets.xyxy)
+            ok = s.found == s.required and s.false <= 1
+            passed, total = passed + ok, total + 1
+            print(f"{name} {label}: {'pass' if ok else 'FAIL'} (found {s.found}/{s.required}, {s.false} false, {len(dets)} boxes)")
+    print(f"photos_pass={passed}/{total}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=200, help="frames for hotspot")
@@ -141,7 +168,11 @@ def main() -> None:
     parser.add_argument("--scenario", default="paper-site", help="shipped scenario whose frames are timed")
     parser.add_argument("--recall", action="store_true", help="print hotspot recall on the synthetic scenarios instead")
     parser.add_argument("--foot", action="store_true", help="print the hotspot foot-row error on the synthetic scenarios instead")
+    parser.add_argument("--photos", action="store_true", help="print hotspot pass/fail on the real photos and their variants instead")
     args = parser.parse_args()
+    if args.photos:
+        photo_report()
+        return
     if args.recall:
         recall_report()
         return

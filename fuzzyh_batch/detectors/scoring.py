@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from fuzzyh_batch.report.matching import iou_matrix
@@ -170,6 +171,35 @@ def score_labelled(truth: np.ndarray, required: np.ndarray, found: np.ndarray, i
     else:
         ignored = np.zeros(len(found), dtype=bool)
     return PhotoScore(int((hit & ~optional).sum()), int((~optional).sum()), int((~matched & ~ignored).sum()))
+
+
+# The real photos seen otherwise: mirrored left to right and taken nearer or farther (resized),
+# as (label, scale, mirrored). A detector that holds up on a photo should on these too.
+PHOTO_VARIANTS: tuple[tuple[str, float, bool], ...] = (
+    ("orig", 1.0, False),
+    ("mirror", 1.0, True),
+    ("0.7x", 0.7, False),
+    ("0.8x", 0.8, False),
+    ("0.9x", 0.9, False),
+    ("1.1x", 1.1, False),
+    ("1.25x", 1.25, False),
+    ("1.5x", 1.5, False),
+    ("mirror+1.1x", 1.1, True),
+)
+
+
+def photo_variant(image: np.ndarray, boxes: np.ndarray, scale: float, mirrored: bool) -> tuple[np.ndarray, np.ndarray]:
+    """``image`` mirrored left to right (if ``mirrored``), then resized ``scale`` times (area
+    averaging down, bilinear up), and its labelled ``boxes`` (N x 4) with it. Pixel centres are
+    at integers: a mirrored box edge x is W - 1 - x, a resized one (x + 0.5) * scale - 0.5."""
+    boxes = np.array(boxes, dtype=np.float64).reshape(-1, 4)
+    if mirrored:
+        image = np.ascontiguousarray(image[:, ::-1])
+        boxes[:, [0, 2]] = image.shape[1] - 1 - boxes[:, [2, 0]]
+    if scale != 1:
+        image = cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR)
+        boxes = (boxes + 0.5) * scale - 0.5
+    return image, boxes
 
 
 def _hint(renderer, index: int):

@@ -12,7 +12,7 @@ import yaml
 
 from fuzzyh_batch.detectors.hotspot import HotspotDetector, HotspotParams
 from fuzzyh_batch.detectors.hotspot.levels import assemble_fragments, merge_levels
-from fuzzyh_batch.detectors.scoring import foot_row_errors, score_labelled
+from fuzzyh_batch.detectors.scoring import foot_row_errors, photo_variant, score_labelled
 from fuzzyh_batch.report.matching import iou_matrix
 from fuzzyh_batch.synth import Renderer, load_scenario
 from fuzzyh_batch.types import Detections, Frame
@@ -21,11 +21,10 @@ THERMAL = Path(__file__).parents[1] / "data" / "thermal"
 TRUTH = yaml.safe_load((THERMAL / "people_boxes.yaml").read_text())
 
 
-def _photo_score(name: str):
+def _photo_score(name: str, scale: float = 1.0, mirrored: bool = False):
     people = TRUTH[name]
-    image = cv2.imread(str(THERMAL / name))
+    image, truth = photo_variant(cv2.imread(str(THERMAL / name)), [p["box"] for p in people], scale, mirrored)
     dets = HotspotDetector(HotspotParams()).detect(Frame(name, 0, 0, image), None)
-    truth = np.array([p["box"] for p in people], dtype=np.float64)
     return score_labelled(truth, np.array([p["visible"] >= 0.5 for p in people]), dets.xyxy), dets
 
 
@@ -35,6 +34,28 @@ def test_street_photo_both_people_found_and_nothing_else():
     score, dets = _photo_score("street_two_people_flir.jpg")
     assert score.found == score.required == 2, dets.xyxy.round(1)
     assert score.false <= 1, dets.xyxy.round(1)
+
+
+@pytest.mark.parametrize("scale, mirrored", [(0.7, False), (1.1, False), (1.25, False), (1.1, True)])
+def test_street_photo_taken_nearer_or_farther_or_mirrored(scale, mirrored):
+    # The same people 38-71 px tall: lit windows and the colour scale stay rejected as
+    # rectangles at every size (the head-width test's medians), a coat cooler than the face
+    # does not cut a person in two (0.7x). (0.8x, 0.9x and 1.5x still fail: docs/detectors.md.)
+    score, dets = _photo_score("street_two_people_flir.jpg", scale, mirrored)
+    assert score.found == score.required == 2, dets.xyxy.round(1)
+    assert score.false <= 1, dets.xyxy.round(1)
+
+
+@pytest.mark.parametrize("name", ["street_two_people_flir.jpg", "lab_people_flir.jpg"])
+def test_a_mirrored_photo_gives_the_mirrored_detections(name):
+    # Every step is the same in both directions: the colour decoding's fill, the noise and
+    # range samples, the blobs' splits. So the result does not hang on which way the scene faces.
+    photo = cv2.imread(str(THERMAL / name))
+    dets = HotspotDetector(HotspotParams()).detect(Frame(name, 0, 0, photo), None).xyxy
+    mirrored = HotspotDetector(HotspotParams()).detect(Frame(name, 0, 0, np.ascontiguousarray(photo[:, ::-1])), None).xyxy
+    mirrored[:, [0, 2]] = photo.shape[1] - 1 - mirrored[:, [2, 0]]
+    assert len(dets) == len(mirrored)
+    np.testing.assert_allclose(np.sort(mirrored, axis=0), np.sort(dets, axis=0), atol=0.01)
 
 
 def test_lab_photo_the_half_visible_person_is_found():
