@@ -482,16 +482,15 @@ class HotspotDetector:
         peak = np.maximum.reduceat(smoothed, starts)
         raw_peak = np.maximum.reduceat(raw, starts)
         grown_bottom = ys[ends - 1]  # each blob's bottom row before the extent level (its cooler legs included)
-        stacked_split = self.params.split_ratio > 0 and not crowd  # the crowd level puts fragments together, it does not cut
-        outline = (ys[starts], _row_widths(ys, starts, ends, ys[starts])) if stacked_split else None  # the whole blobs' rows
+        whole_blobs = (ys, starts, ends)  # the blobs' pixels before the extent level
         # Every candidate keeps at least its raw peak pixel, so there is still one run per candidate.
         strong = raw >= np.repeat(extent * raw_peak, ends - starts)
         ends = np.cumsum(np.add.reduceat(strong, starts, dtype=np.intp))
         starts = np.r_[0, ends[:-1]]
         xs, ys = xs[strong], ys[strong]
         peak = peak.astype(np.float64)
-        if stacked_split:
-            starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom, outline)
+        if self.params.split_ratio > 0 and not crowd:  # the crowd level puts fragments together, it does not cut
+            starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom, whole_blobs)
         # Each blob's pixels are in raster order: its first is on its top row, its last on its bottom row.
         box = np.stack(
             [np.minimum.reduceat(xs, starts), ys[starts], np.maximum.reduceat(xs, starts), ys[ends - 1]], axis=1
@@ -583,7 +582,7 @@ class HotspotDetector:
                 return False
         return True
 
-    def _split_stacked(self, starts, ends, peak, xs, ys, origin, scale, grown_bottom, outline):
+    def _split_stacked(self, starts, ends, peak, xs, ys, origin, scale, grown_bottom, whole_blobs):
         """Split blobs that are people standing one behind the other (the far one's feet
         touching the near one's head in the image) at the narrowest row between them: a row
         at most ``split_ratio`` as wide as the widest rows above and below it, with at least
@@ -595,8 +594,8 @@ class HotspotDetector:
         standing there: that is one person's cooler, narrower legs, not a nearer person.
 
         A row with no pixel above the extent level is a cut only if the whole blob narrows
-        there too (``outline``: each blob's top row and pixels per row before the extent
-        level): the blob is then held together by cooler pixels alone, as where people stand
+        there too (``whole_blobs``: the pixel rows, run starts and ends of the blobs before the
+        extent level, in the same order): the blob is then held together by cooler pixels alone, as where people stand
         one behind the other (the far one's feet on the near one's head), but also across a
         band of one person cooler than the extent level (a coat between a warm face and a
         warmer waist), where the blob is as wide as above and below (the street photo at 0.9
@@ -606,14 +605,18 @@ class HotspotDetector:
         top = ys[starts]  # pixels in raster order
         heights = ys[ends - 1] - top + 1
         tall = heights >= 2 * max(self.params.min_height_px, 4)
-        outline_top, outline_widths = outline
+        outline = None
         if self._person_height(origin, scale) is None:  # only a narrow row can split a blob
-            rows = np.minimum((top - outline_top)[:, None] + np.arange(int(heights.max()))[None, :], outline_widths.shape[1] - 1)
-            whole = np.where(rows - (top - outline_top)[:, None] < heights[:, None], np.take_along_axis(outline_widths, rows, axis=1), 0)
-            tall &= _cut_ratios(_row_widths(ys, starts, ends, top), heights, whole).min(axis=1) <= self.params.split_ratio
+            widths = _row_widths(ys, starts, ends, top)
+            rel = _cut_ratios(widths, heights)
+            if (rel == 0).any():  # a row without a pixel: judged by the whole blob
+                outline = _outline(whole_blobs)
+                rel = _cut_ratios(widths, heights, _aligned(outline, top, widths.shape[1]))
+            tall &= rel.min(axis=1) <= self.params.split_ratio
         tall = np.flatnonzero(tall)
         if len(tall) == 0:
             return starts, ends, peak, xs, ys
+        outline_top, outline_widths = _outline(whole_blobs) if outline is None else outline
         runs = [(int(a), int(b)) for a, b in zip(starts, ends)]
         pieces: list[tuple[np.ndarray, np.ndarray, float]] = []
         untouched = np.ones(len(starts), dtype=bool)
@@ -881,7 +884,21 @@ def _row_widths(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np.nd
     return np.bincount(run * tall + (ys - top[run]), minlength=len(starts) * tall).reshape(len(starts), tall).astype(np.float64)
 
 
-def _cut_ratios(widths: np.ndarray, heights, outline: np.ndarray) -> np.ndarray:
+def _outline(whole_blobs) -> tuple[np.ndarray, np.ndarray]:
+    """The top row and the pixels per row (blobs x rows) of blobs given as ``whole_blobs``
+    (their pixels' rows, the run starts and ends)."""
+    ys, starts, ends = whole_blobs
+    return ys[starts], _row_widths(ys, starts, ends, ys[starts])
+
+
+def _aligned(outline, top: np.ndarray, rows: int) -> np.ndarray:
+    """The ``outline`` widths in the ``rows`` rows from each blob's ``top`` (zero below its bottom)."""
+    outline_top, widths = outline
+    at = (top - outline_top)[:, None] + np.arange(rows)[None, :]
+    return np.where(at < widths.shape[1], np.take_along_axis(widths, np.minimum(at, widths.shape[1] - 1), axis=1), 0)
+
+
+def _cut_ratios(widths: np.ndarray, heights, outline: np.ndarray | None = None) -> np.ndarray:
     """Per blob (a row of ``widths``: pixels in each of its rows from the top, zero past its
     ``heights`` rows), each row's width relative to the widest rows above and below it where
     _split_rows may cut (at least a third of the blob on each side, not the top row), inf
@@ -891,7 +908,9 @@ def _cut_ratios(widths: np.ndarray, heights, outline: np.ndarray) -> np.ndarray:
     h = np.asarray(heights)[:, None]
     ok = (rows >= h / 3) & (rows <= h - h / 3) & (rows >= 1)
     rel = np.full(widths.shape, np.inf)
-    rel[:, 1:] = np.where(widths[:, 1:] > 0, _relative_widths(widths), _relative_widths(outline))
+    rel[:, 1:] = _relative_widths(widths)
+    if outline is not None:
+        rel[:, 1:] = np.where(widths[:, 1:] > 0, rel[:, 1:], _relative_widths(outline))
     rel[~ok] = np.inf
     return rel
 
@@ -924,8 +943,8 @@ def _split_rows(
     if depth <= 0 or h < 8:
         return [(xs, ys)]
     grown_bottom = max(grown_bottom, y0 + h - 1)
-    whole = widths if outline is None else outline[1][y0 - outline[0] : y0 - outline[0] + h]
-    rel = _cut_ratios(widths[None, :], (h,), whole[None, :])[0]
+    whole = None if outline is None or widths.all() else outline[1][None, y0 - outline[0] : y0 - outline[0] + h]
+    rel = _cut_ratios(widths[None, :], (h,), whole)[0]
     rows = np.arange(h)
     if person_height is not None:
         # A row with less than 1 / too_tall of a person standing at the blob's bottom below
