@@ -153,12 +153,13 @@ def test_calibration_cuts_a_blob_too_tall_for_one_person(tmp_path):
 
 def test_a_coat_cooler_than_the_extent_level_does_not_cut_a_person_in_two():
     # A warm face, a coat under half its contrast, warm hands and waist, cooler legs: the
-    # pixels above the extent level leave rows empty across the coat, but the blob is as wide
+    # pixels above the extent level fall apart across the coat, but the blob is as wide
     # there as above and below: one person, not a head and a "person" below it.
     img = np.random.default_rng(7).normal(60, 1.0, (480, 640))
     img[:150] -= 30
     img[200:209, 301:306] += 60  # head
     img[209:219, 298:309] += 20  # coat
+    img[213, 303] += 40  # a speck above the extent level in it, joined to neither part
     img[219:236, 298:309] += 45  # waist and hands
     img[236:255, 299:308] += 20  # legs
     image = np.clip(img, 0, 255).astype(np.uint8)

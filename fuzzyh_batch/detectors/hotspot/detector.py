@@ -593,30 +593,27 @@ class HotspotDetector:
         pixels under the extent level included), is less than 1 / ``stack_ratio`` of a person
         standing there: that is one person's cooler, narrower legs, not a nearer person.
 
-        A row with no pixel above the extent level is a cut only if the whole blob narrows
-        there too (``whole_blobs``: the pixel rows, run starts and ends of the blobs before the
-        extent level, in the same order): the blob is then held together by cooler pixels alone, as where people stand
-        one behind the other (the far one's feet on the near one's head), but also across a
-        band of one person cooler than the extent level (a coat between a warm face and a
-        warmer waist), where the blob is as wide as above and below (the street photo at 0.9
-        times: head and torso cut apart there, each a "person"). A row that keeps a pixel or
-        two above the extent level is judged by those, as before: at the junction of a far
-        person a few pixels tall and a near one the blob, blurred, hardly narrows."""
+        A row between separate parts of the pixels above the extent level (no 8-connected part
+        of them goes through it) is a cut only if the whole blob narrows there too
+        (``whole_blobs``: the pixel rows, run starts and ends of the blobs before the extent
+        level, in the same order): the blob is then held together by cooler pixels alone, as
+        where people stand one behind the other (the far one's feet on the near one's head),
+        but also across a band of one person cooler than the extent level (a coat between a
+        warm face and a warmer waist), where the blob is as wide as above and below (the street
+        photo at 0.7 and 0.9 times: head and torso cut apart there, each a "person"; a speck
+        above the extent level inside the band joins neither). A row that a part goes through
+        is judged by its pixels above the extent level, as before: at the junction of a far
+        person a few pixels tall and a near one the blurred blob hardly narrows, but a thread of
+        warm pixels joins the two."""
         top = ys[starts]  # pixels in raster order
         heights = ys[ends - 1] - top + 1
         tall = heights >= 2 * max(self.params.min_height_px, 4)
-        outline = None
-        if self._person_height(origin, scale) is None:  # only a narrow row can split a blob
-            widths = _row_widths(ys, starts, ends, top)
-            rel = _cut_ratios(widths, heights)
-            if (rel == 0).any():  # a row without a pixel: judged by the whole blob
-                outline = _outline(whole_blobs)
-                rel = _cut_ratios(widths, heights, _aligned(outline, top, widths.shape[1]))
-            tall &= rel.min(axis=1) <= self.params.split_ratio
+        if self._person_height(origin, scale) is None:  # only a narrow row can split a blob (_split_rows decides)
+            tall &= _cut_ratios(_row_widths(ys, starts, ends, top), heights).min(axis=1) <= self.params.split_ratio
         tall = np.flatnonzero(tall)
         if len(tall) == 0:
             return starts, ends, peak, xs, ys
-        outline_top, outline_widths = _outline(whole_blobs) if outline is None else outline
+        outline_top, outline_widths = _outline(whole_blobs)
         runs = [(int(a), int(b)) for a, b in zip(starts, ends)]
         pieces: list[tuple[np.ndarray, np.ndarray, float]] = []
         untouched = np.ones(len(starts), dtype=bool)
@@ -891,26 +888,34 @@ def _outline(whole_blobs) -> tuple[np.ndarray, np.ndarray]:
     return ys[starts], _row_widths(ys, starts, ends, ys[starts])
 
 
-def _aligned(outline, top: np.ndarray, rows: int) -> np.ndarray:
-    """The ``outline`` widths in the ``rows`` rows from each blob's ``top`` (zero below its bottom)."""
-    outline_top, widths = outline
-    at = (top - outline_top)[:, None] + np.arange(rows)[None, :]
-    return np.where(at < widths.shape[1], np.take_along_axis(widths, np.minimum(at, widths.shape[1] - 1), axis=1), 0)
+def _crossed_rows(xs: np.ndarray, ys: np.ndarray, y0: int, h: int) -> np.ndarray:
+    """Per row r of the pixels (``h`` rows from ``y0``), whether one of their 8-connected
+    parts has pixels both above r and in r or below: whether a cut at r goes through a part."""
+    x0 = int(xs.min())
+    mask = np.zeros((h, int(xs.max()) - x0 + 1), dtype=np.uint8)
+    mask[ys - y0, xs - x0] = 1
+    _, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    top, bottom = stats[1:, cv2.CC_STAT_TOP], stats[1:, cv2.CC_STAT_TOP] + stats[1:, cv2.CC_STAT_HEIGHT] - 1
+    through = np.zeros(h + 1, dtype=np.int64)
+    np.add.at(through, top + 1, 1)  # rows top + 1 .. bottom
+    np.add.at(through, bottom + 1, -1)
+    return np.cumsum(through)[:h] > 0
 
 
-def _cut_ratios(widths: np.ndarray, heights, outline: np.ndarray | None = None) -> np.ndarray:
+def _cut_ratios(widths: np.ndarray, heights, outline: np.ndarray | None = None, crossed: np.ndarray | None = None) -> np.ndarray:
     """Per blob (a row of ``widths``: pixels in each of its rows from the top, zero past its
     ``heights`` rows), each row's width relative to the widest rows above and below it where
     _split_rows may cut (at least a third of the blob on each side, not the top row), inf
-    elsewhere. In a row without a pixel (the blob held together there by its pixels under the
-    extent level only), the same of ``outline`` (the whole blob's widths in the same rows)."""
+    elsewhere. In a row that no part of the pixels goes through (not ``crossed``: the blob is
+    held together there by its pixels under the extent level only), the same of ``outline``
+    (the whole blob's widths in the same rows)."""
     rows = np.arange(widths.shape[1])[None, :]
     h = np.asarray(heights)[:, None]
     ok = (rows >= h / 3) & (rows <= h - h / 3) & (rows >= 1)
     rel = np.full(widths.shape, np.inf)
     rel[:, 1:] = _relative_widths(widths)
     if outline is not None:
-        rel[:, 1:] = np.where(widths[:, 1:] > 0, rel[:, 1:], _relative_widths(outline))
+        rel[:, 1:] = np.where(crossed[:, 1:], rel[:, 1:], _relative_widths(outline))
     rel[~ok] = np.inf
     return rel
 
@@ -943,8 +948,12 @@ def _split_rows(
     if depth <= 0 or h < 8:
         return [(xs, ys)]
     grown_bottom = max(grown_bottom, y0 + h - 1)
-    whole = None if outline is None or widths.all() else outline[1][None, y0 - outline[0] : y0 - outline[0] + h]
-    rel = _cut_ratios(widths[None, :], (h,), whole)[0]
+    rel = _cut_ratios(widths[None, :], (h,))[0]
+    if outline is not None and rel.min() <= ratio:  # a narrow row: through a part of the pixels, or between parts
+        crossed = _crossed_rows(xs, ys, y0, h)
+        if not crossed[rel <= ratio].all():
+            whole = outline[1][None, y0 - outline[0] : y0 - outline[0] + h]
+            rel = _cut_ratios(widths[None, :], (h,), whole, crossed[None, :])[0]
     rows = np.arange(h)
     if person_height is not None:
         # A row with less than 1 / too_tall of a person standing at the blob's bottom below
