@@ -237,6 +237,25 @@ def nan_to_zero(values) -> np.ndarray:
 
 _EPS = float(np.finfo(np.float64).eps)
 
+try:  # the gufunc np.linalg.lstsq calls, for lstsq below
+    from numpy.linalg import _umath_linalg
+except ImportError:  # pragma: no cover - a numpy without it: np.linalg.lstsq itself
+    _umath_linalg = None
+
+
+def lstsq(a: np.ndarray, b: np.ndarray, rcond: float | None = None) -> np.ndarray:
+    """np.linalg.lstsq(a, b, rcond)[0] for a float64 matrix and vector: the same LAPACK call,
+    without its type checks and error-state set-up (a frame fits a few dozen small systems).
+    Where that gives anything but finite numbers, np.linalg.lstsq itself (which raises)."""
+    if _umath_linalg is not None and a.dtype == np.float64 and b.dtype == np.float64 and a.ndim == 2 and b.ndim == 1:
+        m, n = a.shape
+        if m > 0 and n > 0 and m == len(b):
+            rc = _EPS * max(m, n) if rcond is None else rcond
+            x = _umath_linalg.lstsq(a, b[:, None], rc, signature="ddd->ddid")[0][:, 0]
+            if np.isfinite(x).all():
+                return x.copy()
+    return np.linalg.lstsq(a, b, rcond=rcond)[0]
+
 
 def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> np.ndarray:
     """np.polyfit(x, y, deg) (highest power first), or with ``low_first``
@@ -252,10 +271,10 @@ def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> 
             powers[k] = x if k == 1 else powers[k - 1] * x
         scale = np.sqrt(np.square(powers).sum(1))
         scale[scale == 0] = 1
-        c = np.linalg.lstsq(powers.T / scale, y, len(x) * _EPS)[0]
+        c = lstsq(powers.T / scale, y, len(x) * _EPS)
         return (c.T / scale).T
     lhs = np.vander(x, deg + 1)
     scale = np.sqrt((lhs * lhs).sum(axis=0))
     lhs /= scale
-    c = np.linalg.lstsq(lhs, y, len(x) * _EPS)[0]
+    c = lstsq(lhs, y, len(x) * _EPS)
     return (c.T / scale).T

@@ -30,7 +30,7 @@ import numpy as np
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.calibration.homography import fit_least_squares
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.rails.fit import gradient, median, robust_line
+from fuzzyh_batch.rails.fit import gradient, lstsq, median, robust_line
 
 MIN_FIT_ROWS = 10  # rows of found rails a model needs
 MAX_SLOPE = 30.0  # |du/dv| of a model rail beyond which the track is not extrapolated
@@ -146,7 +146,7 @@ class TrackModel:
             if keep.sum() < MIN_FIT_ROWS:
                 return None
             wts = px_per_m[keep]
-            coef, *_ = np.linalg.lstsq(design[keep] * wts[:, None], x[keep] * wts, rcond=None)
+            coef = lstsq(design[keep] * wts[:, None], x[keep] * wts)
             resid = np.abs(design @ coef - x) * px_per_m  # pixels
             limit = max(reject_px, 3.0 * 1.4826 * float(median(resid[keep])))
             new = resid <= limit
@@ -188,9 +188,9 @@ class TrackModel:
             falling = np.flatnonzero(np.diff(vv) >= 0)
             stop = int(falling[0]) + 1 if falling.size else len(vv)
             u, vv = u[:stop], vv[:stop]
-            order = np.argsort(vv)
-            res = np.interp(v, vv[order], u[order])
-            res[(v < vv.min()) | (v > vv.max())] = np.nan
+            # Rows strictly falling with distance up to ``stop``: ascending, they are reversed.
+            res = np.interp(v, vv[::-1], u[::-1])
+            res[(v < vv[-1]) | (v > vv[0])] = np.nan
             out.append(res)
         return out[0], out[1]
 

@@ -505,6 +505,11 @@ class RailTracker:
                 if grown is None:
                     active[k] = False
                     continue
+                if not grown.found[: searched_top - int(grown.v[0])].any():
+                    # Nothing found in the chunk: the top hit and the curve through the top
+                    # hits are those of the rail before it (the same hits), not computed again.
+                    known[k] = (grown, known[k][1])
+                    curve_of[k] = (grown, curve_of[k][1], curve_of[k][2])
                 rails[k] = grown
         return rails[0], rails[1]
 
