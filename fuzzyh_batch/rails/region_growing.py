@@ -498,10 +498,20 @@ class RailTracker:
                 hit_top = int(tops[k])
                 if active[1 - k] and searched_top < searched[1 - k] - chunk:
                     continue  # the other rail, behind, first: its curve up here would be a guess
-                if searched_top <= 0 or hit_top - searched_top > self._max_gap(np.array([gauge_top]))[0]:
+                max_gap = float(self._max_gap(np.array([gauge_top]))[0])
+                gap = hit_top - searched_top
+                if searched_top <= 0 or gap > max_gap:
                     active[k] = False
                     continue
-                grown = self._grow_chunk(image, r, curves[k], curves[1 - k], searched_top, chunk, sign)
+                rows = chunk
+                if gap >= chunk:
+                    # A chunk or more above the top hit without ridge (the end of the rails, or
+                    # something on them): the rest of the longest gap followed in one search
+                    # rather than chunk by chunk (most growing ends this way).
+                    rows = max(chunk, int(max_gap) + 1 - gap)
+                grown = self._grow_chunk(image, r, curves[k], curves[1 - k], searched_top, rows, sign)
+                if grown is None and rows > chunk:  # its top beyond where a rail is followed
+                    grown = self._grow_chunk(image, r, curves[k], curves[1 - k], searched_top, chunk, sign)
                 if grown is None:
                     active[k] = False
                     continue
