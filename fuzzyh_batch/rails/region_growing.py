@@ -127,7 +127,6 @@ class RailTracker:
         # Frames to wait before growing above the rails' top again, after a try that did not
         # get farther (the rails end there, or stay hidden): growing is the costly part.
         self._grow_wait = 0
-        self._grown_top = np.inf  # the rails' top after the last growing while following
         self._image: np.ndarray | None = None  # the frame being searched
         self._frames = 0
         # Starting afresh (seeds) is the costly step: while the rails stay lost (a tunnel, a
@@ -149,13 +148,8 @@ class RailTracker:
             self._grow_wait -= 1
             result = self._follow(image, *self.previous, self.sign, self.p.max_shift_px, grow=grow)
             if grow and result is not None:
-                # Growing again next frame only if this got farther than the last frame's
-                # rails and than the last growing did: the rails' top drifts a few rows from
-                # frame to frame (their far end is faint), and growing back to where it
-                # reached a few frames ago is no news.
-                top_before = min(min(c.top for c in self.previous), self._grown_top)
-                self._grown_top = min(c.top for c in result)
-                if self._grown_top >= top_before - 2:
+                top_before = min(c.top for c in self.previous)
+                if min(c.top for c in result) >= top_before - 2:
                     self._grow_wait = GROW_RETRY_FRAMES
         if result is None and self._acquire_wait > 0:
             self._acquire_wait -= 1  # lost for a while: starting afresh is tried less often
@@ -166,7 +160,6 @@ class RailTracker:
             self._acquire_wait = min(self._failures - 1, MAX_ACQUIRE_WAIT) if result is None else 0
         self.previous = result
         if result is None:
-            self._grown_top = np.inf
             return None
         # The state keeps the whole rails: trimming them again every frame would shorten them
         # frame by frame.
