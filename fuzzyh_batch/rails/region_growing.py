@@ -46,7 +46,7 @@ from fuzzyh_batch.rails.fit import (
 )
 from fuzzyh_batch.rails.marks_rails import check_image_size, load_rail_marks, rails_from_marks
 from fuzzyh_batch.rails.model import GroundMap
-from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, RidgeHits, search_band, working_image
+from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, Band, RidgeHits, search_band, search_bands, working_image
 from fuzzyh_batch.rails.seeds import find_seed_pairs
 from fuzzyh_batch.types import Frame, Rails
 
@@ -307,22 +307,29 @@ class RailTracker:
         return np.maximum(gauge_px, 0.0) * (self.p.rail_width_m / self.gauge_m)
 
     def _measure(self, image, v, u_pred, gauge, sign, search) -> RidgeHits:
-        return search_band(
-            image, v, u_pred, search, self._rail_width(gauge), sign, self.p.threshold_sigma, noise=self._noise,
-            ground_px=ground_reach(gauge),
-        )  # fmt: skip
+        return self._measure_all(image, [(v, u_pred, gauge, search)], sign)[0]
 
-    def _measure_rows(self, image, v, rows, u_pred, gauge, sign, search) -> RidgeHits:
-        """``_measure`` on the selected rows, as hits on all rows v (nothing on the others)."""
-        got = self._measure(image, v[rows], u_pred[rows], gauge[rows], sign, search[rows])
-        u = np.full(len(v), np.nan)
-        strength = np.zeros(len(v))
-        found = np.zeros(len(v), dtype=bool)
-        u[rows], strength[rows], found[rows] = got.u, got.strength, got.found
-        if not rows.all():  # rows skipped between measured ones: strength as on the nearest
-            idx = np.flatnonzero(rows)
-            strength = np.interp(np.arange(len(v)), idx, strength[idx])
-        return RidgeHits(v, u, strength, found, rows)
+    def _measure_all(self, image, bands, sign) -> list[RidgeHits]:
+        """``_measure`` of several rails' rows, ``bands`` of (v, u_pred, gauge, search), in
+        one search (the same hits)."""
+        bands = [Band(v, u, search, self._rail_width(g), ground_reach(g)) for v, u, g, search in bands]
+        return search_bands(image, bands, sign, self.p.threshold_sigma, noise=self._noise)
+
+    def _measure_rows(self, image, v, rows, preds, gauge, sign, search) -> list[RidgeHits]:
+        """``_measure`` of each rail predicted on rows v (``preds``, u per row) on the
+        selected rows, as hits on all rows v (nothing on the others)."""
+        got = self._measure_all(image, [(v[rows], u[rows], gauge[rows], search[rows]) for u in preds], sign)
+        out = []
+        for g in got:
+            u = np.full(len(v), np.nan)
+            strength = np.zeros(len(v))
+            found = np.zeros(len(v), dtype=bool)
+            u[rows], strength[rows], found[rows] = g.u, g.strength, g.found
+            if not rows.all():  # rows skipped between measured ones: strength as on the nearest
+                idx = np.flatnonzero(rows)
+                strength = np.interp(np.arange(len(v)), idx, strength[idx])
+            out.append(RidgeHits(v, u, strength, found, rows))
+        return out
 
     def _smooth(self, v, hits: RidgeHits, gauge) -> _Measured:
         half = np.clip(0.5 * gauge, 3.0, 50.0)
@@ -365,14 +372,14 @@ class RailTracker:
         if not look_above:  # a seed's few rows: every one of them
             rows[:] = True
         near = gauge >= 8.0
-        hits = [self._measure_rows(image, v, rows, u, gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0)) for u in (ul, ur)]
+        hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0))
         if near.sum() >= 8 and not all(self._on_target(hh, u, near & rows) for hh, u in zip(hits, (ul, ur))):
             # The frame moved more than the band allows: measure the shift with a wide search
             # on the near rows, then search again around the shifted prediction.
-            ul = ul + self._shift(image, v, ul, gauge, near, sign, max_shift)
-            ur = ur + self._shift(image, v, ur, gauge, near, sign, max_shift)
+            shift_l, shift_r = self._shift(image, v, (ul, ur), gauge, near, sign, max_shift)
+            ul, ur = ul + shift_l, ur + shift_r
             gauge = ur - ul
-            hits = [self._measure_rows(image, v, rows, u, gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0)) for u in (ul, ur)]
+            hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0))
         left, right = (self._smooth(v, hh, gauge) for hh in hits)
         if left.found.sum() < self.p.min_rows // 2 or right.found.sum() < self.p.min_rows // 2:
             return None
@@ -397,31 +404,34 @@ class RailTracker:
         or the last frame's rails (following): if that was off, the band was not straight
         along the rail, and smoothing along a band that ends there pulls the hits towards
         the prediction."""
-        out = []
         fits = []
         for m in (left, right):
             if np.isfinite(m.fit).all():  # nothing grown: the fit of the search holds
                 fits.append(m.fit)
             else:
                 fits.append(_fill(robust_smooth(m.v, m.u_hit, m.found, np.full(len(m.v), 6.0), 1.5)[0]))
+        searches = []  # (rail, its rows searched again), and the bands
+        bands = []
         for k, m in enumerate((left, right)):
             top = self._hit_top(m) if which[k] else None
             if top is None:
-                out.append(m)
                 continue
             other = (left, right)[1 - k]
             rows = np.flatnonzero((m.v >= top - 2) & (m.v <= top + REFINE_ROWS))
             if rows.size < 4:
-                out.append(m)
                 continue
             v = m.v[rows]
             u_pred = fits[k][rows]
             u_other = np.interp(v, other.v, fits[1 - k])
             gauge = np.abs(u_other - u_pred)
-            hits = self._measure(image, v, u_pred, gauge, sign, np.clip(0.2 * gauge, 1.0, 2.0))
+            searches.append((k, rows))
+            bands.append((v, u_pred, gauge, np.clip(0.2 * gauge, 1.0, 2.0)))
+        out = [left, right]
+        for (k, rows), hits in zip(searches, self._measure_all(image, bands, sign) if bands else []):
+            m = out[k]
             u_hit, found, strength, measured = m.u_hit.copy(), m.found.copy(), m.strength.copy(), m.measured.copy()
             u_hit[rows], found[rows], strength[rows], measured[rows] = hits.u, hits.found, hits.strength, True
-            out.append(_Measured(m.v, u_hit, found, m.fit, strength, measured))
+            out[k] = _Measured(m.v, u_hit, found, m.fit, strength, measured)
         return out[0], out[1]
 
     @staticmethod
@@ -433,15 +443,17 @@ class RailTracker:
             return False
         return abs(float(median(hits.u[ok] - u_pred[ok]))) < 0.75
 
-    def _shift(self, image, v, u_pred, gauge, rows, sign, max_shift) -> np.ndarray:
-        """The prediction's error on every row, as a line in v fitted to the near rows' hits."""
-        vv, uu, gg = v[rows][::3], u_pred[rows][::3], gauge[rows][::3]
-        hits = self._measure(image, vv, uu, gg, sign, np.clip(0.4 * gg, 2.0, max_shift))
-        fit = robust_line(vv[hits.found], (hits.u - uu)[hits.found], min_points=6)
-        if fit is None:
-            return np.zeros_like(v)
-        a, b = fit
-        return a + b * v
+    def _shift(self, image, v, preds, gauge, rows, sign, max_shift) -> list[np.ndarray]:
+        """Each prediction's error on every row (``preds``: u per row of each rail), as a line
+        in v fitted to the near rows' hits."""
+        vv, gg = v[rows][::3], gauge[rows][::3]
+        search = np.clip(0.4 * gg, 2.0, max_shift)
+        uus = [u[rows][::3] for u in preds]
+        out = []
+        for uu, hits in zip(uus, self._measure_all(image, [(vv, uu, gg, search) for uu in uus], sign)):
+            fit = robust_line(vv[hits.found], (hits.u - uu)[hits.found], min_points=6)
+            out.append(np.zeros_like(v) if fit is None else fit[0] + fit[1] * v)
+        return out
 
     # ------------------------------------------------------------------ growing upwards
 
@@ -498,6 +510,7 @@ class RailTracker:
                 break
             chunk = int(np.clip(round(0.3 * gauge_top), 2, 16))
             searched = [int(r.v[0]) for r in rails]
+            planned = []  # (rail index, searched top, its chunk's band): both searched in one go
             for k, r in enumerate(rails):
                 if not active[k]:
                     continue
@@ -516,12 +529,15 @@ class RailTracker:
                     # something on them): the rest of the longest gap followed in one search
                     # rather than chunk by chunk (most growing ends this way).
                     rows = max(chunk, int(max_gap) + 1 - gap)
-                grown = self._grow_chunk(image, r, curves[k], curves[1 - k], searched_top, rows, sign)
-                if grown is None and rows > chunk:  # its top beyond where a rail is followed
-                    grown = self._grow_chunk(image, r, curves[k], curves[1 - k], searched_top, chunk, sign)
-                if grown is None:
+                band = self._chunk_band(image, curves[k], curves[1 - k], searched_top, rows)
+                if band is None and rows > chunk:  # its top beyond where a rail is followed
+                    band = self._chunk_band(image, curves[k], curves[1 - k], searched_top, chunk)
+                if band is None:
                     active[k] = False
                     continue
+                planned.append((k, searched_top, band))
+            for (k, searched_top, band), hits in zip(planned, self._measure_all(image, [p[2] for p in planned], sign)):
+                grown = self._grown(rails[k], band, hits, searched_top)
                 if not grown.found[: searched_top - int(grown.v[0])].any():
                     # Nothing found in the chunk: the top hit and the curve through the top
                     # hits are those of the rail before it (the same hits), not computed again.
@@ -556,10 +572,11 @@ class RailTracker:
                 return polyfit(vv[keep] - vv[0], uu[keep], 2) @ _shift_matrix(vv[0])
         return np.array([0.0, line[1], line[0]])
 
-    def _grow_chunk(self, image, r: _Measured, curve, other_curve, searched_top: int, chunk: int, sign: float):
-        """Search ``chunk`` rows above ``searched_top`` along the rail's top curve (and the
-        other rail's, for the gauge); a few known rows below go along so that the smoothing
-        along the rail has context."""
+    def _chunk_band(self, image, curve, other_curve, searched_top: int, chunk: int):
+        """The band (v, u_pred, gauge, search) of ``chunk`` rows above ``searched_top`` along
+        the rail's top curve (and the other rail's, for the gauge); a few known rows below go
+        along so that the smoothing along the rail has context. None where the rail is not
+        followed there."""
         new_top = max(searched_top - chunk, 0)
         context = 6
         v = np.arange(new_top, searched_top + context, dtype=np.float64)
@@ -569,8 +586,12 @@ class RailTracker:
         gauge = np.abs(np.polyval(other_curve, v) - u_pred)
         if gauge[0] < self.p.min_gauge_px or u_pred[0] < 0 or u_pred[0] > image.shape[1] - 1:
             return None
-        hits = self._measure(image, v, u_pred, gauge, sign, np.clip(0.35 * gauge, 1.0, 4.0))
-        n_new = searched_top - new_top
+        return v, u_pred, gauge, np.clip(0.35 * gauge, 1.0, 4.0)
+
+    def _grown(self, r: _Measured, band, hits: RidgeHits, searched_top: int) -> _Measured:
+        """The rail with the new rows of its chunk's search (``band``, ``hits``) on top."""
+        v, gauge = band[0], band[2]
+        n_new = searched_top - int(v[0])
         keep = slice(0, n_new)
         found = hits.found[keep] & (gauge[keep] >= self.p.min_gauge_px)
         return _Measured(

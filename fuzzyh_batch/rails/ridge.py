@@ -163,63 +163,148 @@ def search_band(
     when None; given, ``v`` need not be one run of rows (with ``along=False``, several
     rails' rows searched at once).
     """
-    v = np.asarray(v, dtype=np.float64)
-    u_pred = np.asarray(u_pred, dtype=np.float64)
+    band = Band(v, u_pred, search_px, rail_width_px, ground_px, slope)
+    return search_bands(image, [band], sign, threshold, half, noise, along)[0]
+
+
+@dataclass(slots=True)
+class Band:
+    """One rail's rows to search: the per-row arguments of :func:`search_band`."""
+
+    v: np.ndarray
+    u_pred: np.ndarray
+    search_px: np.ndarray
+    rail_width_px: np.ndarray
+    ground_px: np.ndarray | None = None
+    slope: np.ndarray | None = None
+
+
+@dataclass(slots=True)
+class _Prepared:
+    """A band's rows on the rail's normal: slope, stretch, search reach, scale."""
+
+    v: np.ndarray
+    u_pred: np.ndarray
+    slope: np.ndarray
+    stretch: np.ndarray
+    search: np.ndarray
+    search_max: int
+    half: int
+    scales: np.ndarray
+    ground_px: np.ndarray | None
+
+
+def _prepare(b: Band, half: int | None) -> _Prepared:
+    v = np.asarray(b.v, dtype=np.float64)
+    u_pred = np.asarray(b.u_pred, dtype=np.float64)
     n = len(v)
+    slope = b.slope
     if slope is None:
         slope = gradient(u_pred, v) if n > 1 else np.zeros(n)
     stretch = np.sqrt(1.0 + slope * slope)
     # Search and widths across the rail (on its normal), from horizontal ones.
-    search = np.rint(np.asarray(search_px, dtype=np.float64) / stretch)
+    search = np.rint(np.asarray(b.search_px, dtype=np.float64) / stretch)
     np.maximum(search, 1, out=search)
     search = search.astype(np.int64)
     search_max = int(search.max())
     if half is None:
         half = search_max + _D2_REACH + 1
     np.minimum(search, half - 1, out=search)
+    scales = scale_index(np.asarray(b.rail_width_px, dtype=np.float64) / stretch)
+    ground = None if b.ground_px is None else np.asarray(b.ground_px, dtype=np.float64) / stretch
+    return _Prepared(v, u_pred, slope, stretch, search, search_max, half, scales, ground)
+
+
+def search_bands(
+    image: np.ndarray,
+    bands: list[Band],
+    sign: float,
+    threshold: float,
+    half: int | None = None,
+    noise: dict[int, float] | None = None,
+    along: bool = True,
+) -> list[RidgeHits]:
+    """:func:`search_band` on each of several rails' rows (``bands``, in order): the same
+    hits, the same noise levels measured (in the same order), fewer calls. Bands as wide as
+    each other are sampled and searched as one, each filtered along the rail on its own rows
+    only (a frame searches both rails in one go, where the cost of a search is mostly the
+    number of calls rather than of pixels)."""
+    noise = {} if noise is None else noise
+    prepared = [_prepare(b, half) for b in bands]
+    out: list[RidgeHits] = []
+    i = 0
+    while i < len(prepared):
+        j = i + 1
+        while (
+            j < len(prepared)
+            and prepared[j].half == prepared[i].half
+            and (prepared[j].ground_px is None) == (prepared[i].ground_px is None)
+        ):
+            j += 1
+        out += _search_prepared(image, prepared[i:j], sign, threshold, noise, along)
+        i = j
+    return out
+
+
+def _search_prepared(
+    image: np.ndarray, parts: list[_Prepared], sign: float, threshold: float, noise: dict[int, float], along: bool
+) -> list[RidgeHits]:
+    """The search of bands of one width, as one band (see search_bands)."""
+    if len(parts) == 1:
+        p = parts[0]
+        v, u_pred, slope, stretch, search, scales, ground_px = p.v, p.u_pred, p.slope, p.stretch, p.search, p.scales, p.ground_px
+    else:
+        cat = np.concatenate
+        v, u_pred, slope = cat([p.v for p in parts]), cat([p.u_pred for p in parts]), cat([p.slope for p in parts])
+        stretch, search, scales = cat([p.stretch for p in parts]), cat([p.search for p in parts]), cat([p.scales for p in parts])
+        ground_px = None if parts[0].ground_px is None else cat([p.ground_px for p in parts])
+    half = parts[0].half
+    n = len(v)
     width = 2 * half + 1
     band, inside = sample_band(image, v, u_pred, half, slope)
-    scales = scale_index(np.asarray(rail_width_px, dtype=np.float64) / stretch)
     response = np.empty_like(band)
     smooth = np.empty_like(band)
     # The smoothed band on either side of each pixel, 2 scales + 1 px away (for _rail_like).
     left_of, right_of = np.empty_like(band), np.empty_like(band)
     level_noise = np.empty(n)
-    noise = {} if noise is None else noise
-    for s, rows in _scale_blocks(scales):
-        # Filter only the rows of this scale (one block: the rail widens down the image),
-        # with the along-rail kernel's reach of context.
-        reach = len(_ALONG[s]) // 2 if along else 0
-        first, last = (rows.start, rows.stop - 1) if isinstance(rows, slice) else (rows[0], rows[-1])
-        lo, hi = max(first - reach, 0), min(last + reach + 1, n)
-        block = band[lo:hi]
-        r = ridge_filter(block, s, along)
-        # Noise of this scale, measured on the band away from the rail (a wide near rail's
-        # response fills much of the band): thresholds hold for any bit depth and gain.
-        sm = cv2.sepFilter2D(block, cv2.CV_32F, _NONE, _ALONG[s], borderType=cv2.BORDER_REFLECT) if along else block
-        key = s if along else _UNSMOOTHED + s
-        if key not in noise:
-            outer = np.abs(np.arange(width) - half) > search_max + int(np.ceil(2.0 * SCALES[s]))
-            if outer.sum() * len(r) < 60:
-                outer[:] = True
-            noise[key] = robust_sigma(r[:, outer])
-            # ... and of the smoothed image itself (from neighbouring pixels' differences).
-            noise[_LEVEL + key] = robust_sigma(np.diff(sm[:, outer], axis=1)) / np.sqrt(2.0)
-        own = slice(rows.start - lo, rows.stop - lo) if isinstance(rows, slice) else rows - lo
-        response[rows] = sign * r[own] / noise[key]
-        sm = sm[own]
-        smooth[rows] = sm
-        level_noise[rows] = noise[_LEVEL + key]
-        d = min(_SIDE_PX[s], width - 1)
-        left_of[rows, d:] = sm[:, : width - d]
-        left_of[rows, :d] = sm[:, :1]
-        right_of[rows, : width - d] = sm[:, d:]
-        right_of[rows, width - d :] = sm[:, -1:]
+    start = 0
+    for p in parts:
+        stop = start + len(p.v)
+        for s, rows in _scale_blocks(p.scales, start):
+            # Filter only the rows of this scale (one block: the rail widens down the image),
+            # with the along-rail kernel's reach of context, from this band's rows only.
+            reach = len(_ALONG[s]) // 2 if along else 0
+            first, last = (rows.start, rows.stop - 1) if isinstance(rows, slice) else (rows[0], rows[-1])
+            lo, hi = max(first - reach, start), min(last + reach + 1, stop)
+            block = band[lo:hi]
+            r = ridge_filter(block, s, along)
+            # Noise of this scale, measured on the band away from the rail (a wide near rail's
+            # response fills much of the band): thresholds hold for any bit depth and gain.
+            sm = cv2.sepFilter2D(block, cv2.CV_32F, _NONE, _ALONG[s], borderType=cv2.BORDER_REFLECT) if along else block
+            key = s if along else _UNSMOOTHED + s
+            if key not in noise:
+                outer = np.abs(np.arange(width) - half) > p.search_max + int(np.ceil(2.0 * SCALES[s]))
+                if outer.sum() * len(r) < 60:
+                    outer[:] = True
+                noise[key] = robust_sigma(r[:, outer])
+                # ... and of the smoothed image itself (from neighbouring pixels' differences).
+                noise[_LEVEL + key] = robust_sigma(np.diff(sm[:, outer], axis=1)) / np.sqrt(2.0)
+            own = slice(rows.start - lo, rows.stop - lo) if isinstance(rows, slice) else rows - lo
+            response[rows] = sign * r[own] / noise[key]
+            sm = sm[own]
+            smooth[rows] = sm
+            level_noise[rows] = noise[_LEVEL + key]
+            d = min(_SIDE_PX[s], width - 1)
+            left_of[rows, d:] = sm[:, : width - d]
+            left_of[rows, :d] = sm[:, :1]
+            right_of[rows, : width - d] = sm[:, d:]
+            right_of[rows, width - d :] = sm[:, -1:]
+        start = stop
     offset = np.abs(np.arange(width) - half)
     window = (offset[None, :] <= search[:, None]) & inside
     # The strongest rail-like ridge of each row's window (beside a warm person the
     # strongest ridge is the person's flank, the rail a weaker one next to it).
-    ground = _ground_level(smooth, half, None if ground_px is None else np.asarray(ground_px, dtype=np.float64) / stretch)
+    ground = _ground_level(smooth, half, ground_px)
     window &= _rail_like(smooth, left_of, right_of, sign, level_noise, ground)
     masked = np.where(window, response, -np.inf)
     best = masked.argmax(axis=1)
@@ -235,18 +320,28 @@ def search_band(
     u = u_pred + ((best - half) + delta) * stretch
     finite = np.isfinite(centre)
     found = local_max & (centre >= threshold) & finite
-    return RidgeHits(v=v, u=np.where(found, u, np.nan), strength=np.where(finite, centre, 0.0), found=found)
+    u = np.where(found, u, np.nan)
+    strength = np.where(finite, centre, 0.0)
+    if len(parts) == 1:
+        return [RidgeHits(v=v, u=u, strength=strength, found=found)]
+    out, start = [], 0
+    for p in parts:
+        k = slice(start, start + len(p.v))
+        out.append(RidgeHits(v=p.v, u=u[k], strength=strength[k], found=found[k]))
+        start = k.stop
+    return out
 
 
-def _scale_blocks(scales: np.ndarray):
+def _scale_blocks(scales: np.ndarray, offset: int = 0):
     """(scale index, rows) for each scale present: rows a slice where that scale's rows are
-    consecutive (the usual case, one block per scale), else an index array."""
+    consecutive (the usual case, one block per scale), else an index array; rows counted
+    from ``offset``."""
     n = len(scales)
     if n and (n == 1 or bool((scales[1:] >= scales[:-1]).all())):
         edges = np.flatnonzero(scales[1:] != scales[:-1]) + 1
         bounds = [0, *edges.tolist(), n]
-        return [(int(scales[a]), slice(a, b)) for a, b in zip(bounds[:-1], bounds[1:])]
-    return [(int(s), np.flatnonzero(scales == s)) for s in np.unique(scales)]
+        return [(int(scales[a]), slice(a + offset, b + offset)) for a, b in zip(bounds[:-1], bounds[1:])]
+    return [(int(s), np.flatnonzero(scales == s) + offset) for s in np.unique(scales)]
 
 
 def _ground_level(smooth: np.ndarray, half: int, ground_px: np.ndarray | None) -> np.ndarray:
