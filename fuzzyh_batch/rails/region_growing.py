@@ -385,25 +385,18 @@ class RailTracker:
             return None
         if grow:
             left, right = self._grow(image, left, right, sign, None if not look_above else LOOK_ABOVE_ROWS // 2)
-        # Grown rows, and those found above the last frame's top, followed an extrapolation:
-        # search them again around the fit, on the rail that has such rows. (Below, the band
-        # follows the last frame's fit, which was refined.)
-        if grow:
-            again = (True, True)
-        else:
-            again = (look_above and _found_above(left, pred_l.top), look_above and _found_above(right, pred_r.top))
-        if any(again):
-            left, right = self._refine_top(image, left, right, sign, again)
+        if grow or (look_above and (_found_above(left, pred_l.top) or _found_above(right, pred_r.top))):
+            # Grown rows, and those found above the last frame's top, followed an
+            # extrapolation: search them again around the fit. (Below, the band follows the
+            # last frame's fit, which was refined.)
+            left, right = self._refine_top(image, left, right, sign)
         return self._finish(left, right)
 
-    def _refine_top(
-        self, image, left: _Measured, right: _Measured, sign: float, which: tuple[bool, bool] = (True, True)
-    ) -> tuple[_Measured, _Measured]:
-        """Search the top rows of each rail (of those ``which`` says) again, in a band centred
-        on the fit through all its hits. There the band followed an extrapolation (growing)
-        or the last frame's rails (following): if that was off, the band was not straight
-        along the rail, and smoothing along a band that ends there pulls the hits towards
-        the prediction."""
+    def _refine_top(self, image, left: _Measured, right: _Measured, sign: float) -> tuple[_Measured, _Measured]:
+        """Search the top rows of each rail again, in a band centred on the fit through all
+        its hits. There the band followed an extrapolation (growing) or the last frame's
+        rails (following): if that was off, the band was not straight along the rail, and
+        smoothing along a band that ends there pulls the hits towards the prediction."""
         fits = []
         for m in (left, right):
             if np.isfinite(m.fit).all():  # nothing grown: the fit of the search holds
@@ -413,7 +406,7 @@ class RailTracker:
         searches = []  # (rail, its rows searched again), and the bands
         bands = []
         for k, m in enumerate((left, right)):
-            top = self._hit_top(m) if which[k] else None
+            top = self._hit_top(m)
             if top is None:
                 continue
             other = (left, right)[1 - k]
