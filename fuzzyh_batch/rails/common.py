@@ -10,7 +10,7 @@ from pydantic import Field
 
 from fuzzyh_batch.params import InputPath, StageParams
 from fuzzyh_batch.rails.fit import nan_to_zero
-from fuzzyh_batch.rails.model import FAR_PART, GroundMap, extrapolate, fit_far_models
+from fuzzyh_batch.rails.model import FAR_PART, GroundMap, extrapolate, fit_far_models, points
 from fuzzyh_batch.types import Rails
 
 # How the rails look against the ballast, whatever the palette: at night rails are usually
@@ -78,7 +78,7 @@ def rails_with_extrapolation(
     """The Rails of found rails, both known on rows v (ascending), continued beyond their top
     from the track model fitted to their far part (when ``params.extrapolate``), with
     ``found_top_row`` where the found rails end."""
-    left, right = np.stack([ul, v], axis=1), np.stack([ur, v], axis=1)
+    left, right = points(ul, v), points(ur, v)
     found_top = float(v[0])
     if params.extrapolate:
         top_u = (float(ul[0]), float(ur[0]))

@@ -180,7 +180,7 @@ def robust_line(x: np.ndarray, y: np.ndarray, min_points: int = 4) -> tuple[floa
 
 
 def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
-    mx, my = x.mean(), y.mean()
+    mx, my = x.sum() / len(x), y.sum() / len(y)  # np.mean's sum and division, without its overhead
     dx = x - mx
     b = float((dx * (y - my)).sum() / (dx * dx).sum())
     return float(my - b * mx), b
@@ -226,6 +226,15 @@ def gradient(f: np.ndarray, x: np.ndarray | None = None, step: float = 1.0) -> n
     out[0] = (f[1] - f[0]) / dx[0]
     out[-1] = (f[-1] - f[-2]) / dx[-1]
     return out
+
+
+def polyval_at(p: np.ndarray, x: float) -> float:
+    """np.polyval at one point: the same Horner steps in floats, without its array overhead."""
+    x = float(x)
+    y = 0.0
+    for c in p.tolist():
+        y = y * x + c
+    return y
 
 
 def nan_to_zero(values) -> np.ndarray:

@@ -30,7 +30,7 @@ import numpy as np
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.calibration.homography import fit_least_squares
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.rails.fit import gradient, lstsq, median, robust_line
+from fuzzyh_batch.rails.fit import gradient, lstsq, median, polyval_at, robust_line
 
 MIN_FIT_ROWS = 10  # rows of found rails a model needs
 MAX_SLOPE = 30.0  # |du/dv| of a model rail beyond which the track is not extrapolated
@@ -79,14 +79,24 @@ class GroundMap:
     def to_plane(self, u, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x, y, w): plane coordinates of image points, and the homogeneous scale (> 0 for
         points in front of the camera, on the plane's side of its horizon)."""
-        q = np.stack([np.asarray(u, np.float64), np.asarray(v, np.float64), np.ones(np.shape(u))], axis=-1) @ self.H_inv.T
+        q = _homogeneous(u, v) @ self.H_inv.T
         with np.errstate(divide="ignore", invalid="ignore"):
             return q[..., 0] / q[..., 2], q[..., 1] / q[..., 2], q[..., 2] * self._front
 
     def to_image(self, x, y) -> tuple[np.ndarray, np.ndarray]:
-        q = np.stack([np.asarray(x, np.float64), np.asarray(y, np.float64), np.ones(np.shape(x))], axis=-1) @ self.H.T
+        q = _homogeneous(x, y) @ self.H.T
         with np.errstate(divide="ignore", invalid="ignore"):
             return q[..., 0] / q[..., 2], q[..., 1] / q[..., 2]
+
+def _homogeneous(x, y) -> np.ndarray:
+    """(..., 3) points (x, y, 1), as np.stack([x, y, ones], axis=-1) builds them, cheaper."""
+    x = np.asarray(x, np.float64)
+    q = np.empty(x.shape + (3,))
+    q[..., 0] = x
+    q[..., 1] = y
+    q[..., 2] = 1.0
+    return q
+
 
 @dataclass(slots=True)
 class TrackModel:
@@ -135,10 +145,12 @@ class TrackModel:
         dc = CENTRE_DEGREE if span >= 1.5 else 1
         dw = WIDTH_DEGREE if span >= 1.3 else 0
         # Columns: centre terms, then width terms (times -+1/2 by side).
-        design = np.concatenate(
-            [np.stack([t**k for k in range(dc, -1, -1)], axis=1), 0.5 * side[:, None] * np.stack([t**k for k in range(dw, -1, -1)], axis=1)],
-            axis=1,
-        )
+        design = np.empty((len(t), dc + dw + 2))
+        for col, k in enumerate(range(dc, -1, -1)):
+            design[:, col] = t**k
+        half_side = 0.5 * side
+        for col, k in enumerate(range(dw, -1, -1), start=dc + 1):
+            design[:, col] = half_side * t**k
         px_per_m = g / gauge_m  # pixels per metre across the track at each point
         keep = np.ones(len(x), dtype=bool)
         coef = None
@@ -154,7 +166,7 @@ class TrackModel:
                 break
             keep = new
         centre, width = coef[: dc + 1], coef[dc + 1 :]
-        if np.polyval(width, 1.0) <= 0:
+        if polyval_at(width, 1.0) <= 0:
             return None
         return cls(ground, centre, width, y_ref, gauge_m)
 
@@ -280,4 +292,12 @@ def extrapolate(
     if n < 2:
         return None
     rows, ml, mr = rows[:n][::-1], ml[:n][::-1], mr[:n][::-1]
-    return np.stack([ml, rows], axis=1), np.stack([mr, rows], axis=1)
+    return points(ml, rows), points(mr, rows)
+
+
+def points(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(K, 2) points (u, v), as np.stack([u, v], axis=1) builds them, cheaper."""
+    out = np.empty((len(u), 2))
+    out[:, 0] = u
+    out[:, 1] = v
+    return out

@@ -39,6 +39,7 @@ from fuzzyh_batch.rails.fit import (
     median,
     nan_to_zero,
     polyfit,
+    polyval_at,
     robust_line,
     robust_smooth,
     sharpen_end,
@@ -498,7 +499,7 @@ class RailTracker:
             if any(c is None for c in curves):
                 break
             v_top = max(tops)
-            gauge_top = _polyval(curves[1], v_top) - _polyval(curves[0], v_top)
+            gauge_top = polyval_at(curves[1], v_top) - polyval_at(curves[0], v_top)
             if gauge_top < self.p.min_gauge_px:
                 break
             chunk = int(np.clip(round(0.3 * gauge_top), 2, 16))
@@ -574,7 +575,7 @@ class RailTracker:
         context = 6
         v = np.arange(new_top, searched_top + context, dtype=np.float64)
         u_pred = np.polyval(curve, v)
-        if abs(_polyval(np.polyder(curve), new_top)) > MAX_SLOPE:
+        if abs(polyval_at(np.polyder(curve), new_top)) > MAX_SLOPE:
             return None  # the rail turns too flat to be followed row by row
         gauge = np.abs(np.polyval(other_curve, v) - u_pred)
         if gauge[0] < self.p.min_gauge_px or u_pred[0] < 0 or u_pred[0] > image.shape[1] - 1:
@@ -746,15 +747,6 @@ def _first_finite(u: np.ndarray) -> float:
     """``_fill(u)[0]``: the first finite value (NaN when there is none)."""
     ok = np.flatnonzero(np.isfinite(u))
     return float(u[ok[0]]) if ok.size else float("nan")
-
-
-def _polyval(p: np.ndarray, x: float) -> float:
-    """np.polyval at one point: the same Horner steps in floats, without its array overhead."""
-    x = float(x)
-    y = 0.0
-    for c in p.tolist():
-        y = y * x + c
-    return y
 
 
 def _fill(u: np.ndarray) -> np.ndarray:
