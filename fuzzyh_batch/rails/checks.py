@@ -64,7 +64,7 @@ def gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: floa
     bad = ~reliable & (grows | steps)
     if not bad.any():
         return None
-    return int(v[np.flatnonzero(bad)[-1]] + 1)
+    return int(v[bad.nonzero()[0][-1]] + 1)
 
 
 END_ROWS = 3  # a rail's farthest rows left out where its course is measured
@@ -128,7 +128,7 @@ def continue_hidden_rail(
     below = np.minimum.accumulate(np.concatenate([[abs(uh - us)], gauge[::-1]]))[:-1][::-1]
     steep = np.abs(gradient(u_seen)) > max_slope if len(rows) > 1 else np.zeros(len(rows), dtype=bool)
     bad = (gauge < min_gauge_px) | (gauge > below + np.maximum(0.3, 0.05 * below)) | steep
-    bad_rows = np.flatnonzero(bad)
+    bad_rows = bad.nonzero()[0]
     first_ok = int(bad_rows[-1]) + 1 if bad_rows.size else 0
     if first_ok >= len(rows):
         return seen.below(top), hidden

@@ -9,7 +9,7 @@ import numpy as np
 from pydantic import Field
 
 from fuzzyh_batch.params import InputPath, StageParams
-from fuzzyh_batch.rails.fit import nan_to_zero
+from fuzzyh_batch.rails.fit import interp, nan_to_zero
 from fuzzyh_batch.rails.model import FAR_PART, GroundMap, extrapolate, fit_far_models, points
 from fuzzyh_batch.types import Rails
 
@@ -115,13 +115,13 @@ def _while_agreeing(
     if other is None:
         return None
     v = beyond[0][:, 1]
-    ol = np.interp(v, other[0][:, 1], other[0][:, 0], left=np.nan)
-    orr = np.interp(v, other[1][:, 1], other[1][:, 0], left=np.nan)
+    ol = interp(v, other[0][:, 1], other[0][:, 0], left=np.nan)
+    orr = interp(v, other[1][:, 1], other[1][:, 0], left=np.nan)
     gauge = beyond[1][:, 0] - beyond[0][:, 0]
     tol = np.maximum(AGREE_GAUGES * gauge, AGREE_PX)
     with np.errstate(invalid="ignore"):
         ok = (np.abs(ol - beyond[0][:, 0]) <= tol) & (np.abs(orr - beyond[1][:, 0]) <= tol)
-    bad = np.flatnonzero(~ok[::-1])  # from the found top up
+    bad = (~ok[::-1]).nonzero()[0]  # from the found top up
     n = int(bad[0]) if bad.size else len(v)
     if n < 2:
         return None

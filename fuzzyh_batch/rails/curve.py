@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fuzzyh_batch.rails.fit import polyfit
+from fuzzyh_batch.rails.fit import interp, polyfit
 
 
 @dataclass(slots=True)
@@ -40,7 +40,7 @@ class RailCurve:
         lo = int(np.ceil(pts[0, 1] if v_min is None else max(pts[0, 1], v_min)))
         hi = int(np.floor(pts[-1, 1] if v_max is None else min(pts[-1, 1], v_max)))
         v = np.arange(lo, hi + 1, dtype=np.float64)
-        return cls(lo, np.interp(v, pts[:, 1], pts[:, 0]))
+        return cls(lo, interp(v, pts[:, 1], pts[:, 0]))
 
     @classmethod
     def line(cls, u_at_v_ref: float, slope: float, v_ref: float, v_top: int, v_bottom: int) -> "RailCurve":
@@ -52,7 +52,7 @@ class RailCurve:
         ``end_rows`` rows outside."""
         v = np.asarray(v, dtype=np.float64)
         n = len(self.u)
-        out = np.interp(v, np.arange(self.v0, self.v0 + n, dtype=np.float64), self.u)
+        out = interp(v, np.arange(self.v0, self.v0 + n, dtype=np.float64), self.u)
         above, below = v < self.v0, v > self.v0 + n - 1
         if above.any():
             out[above] = self._end_line(0, min(end_rows, n), v[above])

@@ -112,7 +112,7 @@ def extent_from_bottom(found: np.ndarray, max_gap: np.ndarray | int) -> int:
     Rows are in ascending v (top of the image first), so "upwards" is decreasing index.
     """
     n = len(found)
-    hits = np.flatnonzero(found)
+    hits = found.nonzero()[0]
     if hits.size == 0:
         return n
     gap_limit = np.broadcast_to(np.asarray(max_gap), (n,))
@@ -123,7 +123,7 @@ def extent_from_bottom(found: np.ndarray, max_gap: np.ndarray | int) -> int:
     gaps[1:] = rev[:-1] - rev[1:] - 1
     gaps[0] = 0  # the rail may enter the image from a side above the bottom row
     too_long = gaps > gap_limit[rev]
-    broken = np.flatnonzero(too_long)
+    broken = too_long.nonzero()[0]
     return int(rev[broken[0] - 1]) if broken.size else int(rev[-1])
 
 
@@ -143,7 +143,7 @@ def trim_sparse_top(
     idx = np.arange(top, n)
     hi = np.minimum(idx + window, n)
     density = (hits[hi] - hits[idx]) / np.maximum(rows[hi] - rows[idx], 1)
-    good = np.flatnonzero(found[top:] & (density >= min_fraction))
+    good = (found[top:] & (density >= min_fraction)).nonzero()[0]
     return int(top + good[0]) if good.size else n
 
 
@@ -157,7 +157,8 @@ def median(values) -> np.floating:
     if n == 0:
         return np.float64(np.nan)
     k = n // 2
-    part = np.partition(a, (k - 1, k, n - 1) if n % 2 == 0 else (k, n - 1))
+    part = a.copy()  # np.partition's copy and partition, without its dispatch
+    part.partition((k - 1, k, n - 1) if n % 2 == 0 else (k, n - 1))
     if np.isnan(part[-1]):
         return part[-1]
     return part[k] if n % 2 else (part[k - 1] + part[k]) / 2
@@ -199,7 +200,7 @@ def sharpen_end(found: np.ndarray, strength: np.ndarray, top: int, blur_rows: in
     if plateau.size < 3:
         return top
     half = 0.5 * float(median(plateau))
-    strong = np.flatnonzero(found[top:lo] & (strength[top:lo] >= half))
+    strong = (found[top:lo] & (strength[top:lo] >= half)).nonzero()[0]
     return int(top + strong[0]) if strong.size else min(lo, n)
 
 
@@ -245,6 +246,18 @@ def nan_to_zero(values) -> np.ndarray:
 
 
 _EPS = float(np.finfo(np.float64).eps)
+
+try:  # what np.interp calls for real values, for interp below
+    from numpy._core.multiarray import interp as _compiled_interp
+except ImportError:  # pragma: no cover - another numpy layout: np.interp itself
+    _compiled_interp = np.interp
+
+
+def interp(x, xp, fp, left=None, right=None) -> np.ndarray:
+    """np.interp of real values: the same compiled function, without its dispatch (a frame
+    interpolates some thirty times)."""
+    return _compiled_interp(x, xp, fp, left, right)
+
 
 try:  # the gufunc np.linalg.lstsq calls, for lstsq below
     from numpy.linalg import _umath_linalg

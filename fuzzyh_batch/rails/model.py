@@ -30,7 +30,7 @@ import numpy as np
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.calibration.homography import fit_least_squares
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.rails.fit import gradient, lstsq, median, polyval_at, robust_line
+from fuzzyh_batch.rails.fit import gradient, interp, lstsq, median, polyval_at, robust_line
 
 MIN_FIT_ROWS = 10  # rows of found rails a model needs
 MAX_SLOPE = 30.0  # |du/dv| of a model rail beyond which the track is not extrapolated
@@ -197,11 +197,11 @@ class TrackModel:
             if len(vv) < 2:
                 out.append(np.full(len(v), np.nan))
                 continue
-            falling = np.flatnonzero(np.diff(vv) >= 0)
+            falling = (np.diff(vv) >= 0).nonzero()[0]
             stop = int(falling[0]) + 1 if falling.size else len(vv)
             u, vv = u[:stop], vv[:stop]
             # Rows strictly falling with distance up to ``stop``: ascending, they are reversed.
-            res = np.interp(v, vv[::-1], u[::-1])
+            res = interp(v, vv[::-1], u[::-1])
             res[(v < vv[-1]) | (v > vv[0])] = np.nan
             out.append(res)
         return out[0], out[1]
@@ -247,16 +247,16 @@ def fit_far_models(
     both = np.isfinite(ul) & np.isfinite(ur) & (ur > ul)
     if both.sum() < MIN_FIT_ROWS:
         return [None] * len(far_parts)
-    gauge = np.interp(v, v[both], (ur - ul)[both])  # across a hidden rail: from the rows around
-    top_gauge = float(gauge[np.flatnonzero(both)[0]])
+    gauge = interp(v, v[both], (ur - ul)[both])  # across a hidden rail: from the rows around
+    top_gauge = float(gauge[both.nonzero()[0][0]])
     own = GroundMap.from_rails(v[both], ul[both], ur[both], gauge_m)
     models = []
     for far_part in far_parts:
         far = (gauge <= max(far_part * top_gauge, top_gauge + 12.0)) & (np.isfinite(ul) | np.isfinite(ur))
         if (far & both).sum() < MIN_FIT_ROWS:  # a short far part: the top rows where both are known
             far = np.zeros(len(v), dtype=bool)
-            far[np.flatnonzero(both)[: 2 * MIN_FIT_ROWS]] = True
-            far[: np.flatnonzero(far)[-1]] = True
+            far[both.nonzero()[0][: 2 * MIN_FIT_ROWS]] = True
+            far[: far.nonzero()[0][-1]] = True
         fv, fl, fr, fg = v[far], ul[far], ur[far], gauge[far]
         model = TrackModel.fit(own, fv, fl, fr, fg, gauge_m) if own is not None else None
         if model is None and ground is not None:
@@ -287,7 +287,7 @@ def extrapolate(
         with np.errstate(invalid="ignore"):
             flat = (np.abs(gradient(ml, step=step)) > MAX_SLOPE) | (np.abs(gradient(mr, step=step)) > MAX_SLOPE)
         ok &= ~flat
-    stop = np.flatnonzero(~ok)
+    stop = (~ok).nonzero()[0]
     n = int(stop[0]) if stop.size else len(rows)
     if n < 2:
         return None

@@ -36,6 +36,7 @@ from fuzzyh_batch.rails.curve import RailCurve
 from fuzzyh_batch.rails.fit import (
     extent_from_bottom,
     gradient,
+    interp,
     median,
     nan_to_zero,
     polyfit,
@@ -112,7 +113,7 @@ class _Measured:
         if not ok.any():
             return None
         vv = self.v[top : bottom + 1]
-        return RailCurve(int(vv[0]), np.interp(vv, vv[ok], u[ok]))
+        return RailCurve(int(vv[0]), interp(vv, vv[ok], u[ok]))
 
 
 class RailTracker:
@@ -245,7 +246,7 @@ class RailTracker:
             pulled = found & usable & (off > 2.0 * CONFIRM_PX) & (strength >= 2.0 * self.p.threshold_sigma)
             pulled[:margin] = False
             if pulled.any():
-                tops[k] = rail.top + int(np.flatnonzero(pulled)[-1]) + 1
+                tops[k] = rail.top + int(pulled.nonzero()[0][-1]) + 1
                 continue
             if margin <= 0:
                 tops[k] = rail.top
@@ -254,7 +255,7 @@ class RailTracker:
             # From the bottom of the unsure rows up: the farthest confirmed row such that at
             # least three in four rows from it down are confirmed.
             below = np.cumsum(ok[::-1])[::-1] / np.arange(margin, 0, -1)
-            good = np.flatnonzero(ok & (below >= 0.75))
+            good = (ok & (below >= 0.75)).nonzero()[0]
             tops[k] = rail.top + (int(good[0]) if good.size else margin)
         return tops
 
@@ -327,8 +328,8 @@ class RailTracker:
             found = np.zeros(len(v), dtype=bool)
             u[rows], strength[rows], found[rows] = g.u, g.strength, g.found
             if not rows.all():  # rows skipped between measured ones: strength as on the nearest
-                idx = np.flatnonzero(rows)
-                strength = np.interp(np.arange(len(v)), idx, strength[idx])
+                idx = rows.nonzero()[0]
+                strength = interp(np.arange(len(v)), idx, strength[idx])
             out.append(RidgeHits(v, u, strength, found, rows))
         return out
 
@@ -360,7 +361,7 @@ class RailTracker:
         v = np.arange(v_top, h, dtype=np.float64)
         ul, ur = pred_l.at(v), pred_r.at(v)
         gauge = ur - ul
-        usable = np.flatnonzero(gauge >= self.p.min_gauge_px)
+        usable = (gauge >= self.p.min_gauge_px).nonzero()[0]
         if usable.size < self.p.min_rows // 2:
             return None
         first = usable[0]
@@ -411,12 +412,12 @@ class RailTracker:
             if top is None:
                 continue
             other = (left, right)[1 - k]
-            rows = np.flatnonzero((m.v >= top - 2) & (m.v <= top + REFINE_ROWS))
+            rows = ((m.v >= top - 2) & (m.v <= top + REFINE_ROWS)).nonzero()[0]
             if rows.size < 4:
                 continue
             v = m.v[rows]
             u_pred = fits[k][rows]
-            u_other = np.interp(v, other.v, fits[1 - k])
+            u_other = interp(v, other.v, fits[1 - k])
             gauge = np.abs(u_other - u_pred)
             searches.append((k, rows))
             bands.append((v, u_pred, gauge, np.clip(0.2 * gauge, 1.0, 2.0)))
@@ -543,7 +544,7 @@ class RailTracker:
     @staticmethod
     def _hit_top(r: _Measured) -> float | None:
         """Row of the topmost hit that is not isolated noise."""
-        idx = np.flatnonzero(r.found)
+        idx = r.found.nonzero()[0]
         if not idx.size:
             return None
         top = trim_sparse_top(r.found, int(idx[0]), measured=r.measured)
@@ -552,7 +553,7 @@ class RailTracker:
     def _top_curve(self, r: _Measured, count: int = 16) -> np.ndarray | None:
         """Polynomial u(v) through the rail's topmost hits, to extrapolate upwards: a
         parabola when the hits span enough rows (curves bend fast far away), else a line."""
-        idx = np.flatnonzero(r.found)[:count]
+        idx = r.found.nonzero()[0][:count]
         if idx.size < 3:
             return None
         vv, uu = r.v[idx], r.u_hit[idx]
@@ -625,12 +626,12 @@ class RailTracker:
             top = sharpen_end(m.found, strength, top)
             # Where a curve turns the rail flatter than MAX_SLOPE px per row, one row no
             # longer pins down u: the rail is reported up to there.
-            hit_rows = np.flatnonzero(m.found)
+            hit_rows = m.found.nonzero()[0]
             if top >= len(v) or hit_rows.size == 0:
                 return None
             bottom = int(hit_rows[-1])
             slope = np.abs(gradient(_fill(m.fit[top : bottom + 1]))) if bottom > top else np.zeros(1)
-            steep = np.flatnonzero(slope > MAX_SLOPE)
+            steep = (slope > MAX_SLOPE).nonzero()[0]
             if steep.size:
                 top = int(top + steep[-1] + 1)
             if bottom - top + 1 < self.p.min_rows:
@@ -705,7 +706,7 @@ def _while_strong(pair, strong: np.ndarray, v0: int, alone_below: int, window: i
     np.cumsum(strong, out=c[1:])
     idx = np.arange(lo, hi)
     dense = (c[np.minimum(idx + window, len(strong))] - c[idx]) >= 0.5 * window
-    weak = np.flatnonzero(~dense)
+    weak = (~dense).nonzero()[0]
     if not weak.size:
         return pair
     top = v0 + int(idx[weak[-1]]) + 1
@@ -745,7 +746,7 @@ def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, ...]:
 
 def _first_finite(u: np.ndarray) -> float:
     """``_fill(u)[0]``: the first finite value (NaN when there is none)."""
-    ok = np.flatnonzero(np.isfinite(u))
+    ok = (np.isfinite(u)).nonzero()[0]
     return float(u[ok[0]]) if ok.size else float("nan")
 
 
@@ -754,7 +755,7 @@ def _fill(u: np.ndarray) -> np.ndarray:
     if not ok.any():
         return u
     idx = np.arange(len(u))
-    return np.interp(idx, idx[ok], u[ok])
+    return interp(idx, idx[ok], u[ok])
 
 
 class RegionGrowingFinder:

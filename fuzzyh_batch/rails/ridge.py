@@ -338,10 +338,10 @@ def _scale_blocks(scales: np.ndarray, offset: int = 0):
     from ``offset``."""
     n = len(scales)
     if n and (n == 1 or bool((scales[1:] >= scales[:-1]).all())):
-        edges = np.flatnonzero(scales[1:] != scales[:-1]) + 1
+        edges = (scales[1:] != scales[:-1]).nonzero()[0] + 1
         bounds = [0, *edges.tolist(), n]
         return [(int(scales[a]), slice(a + offset, b + offset)) for a, b in zip(bounds[:-1], bounds[1:])]
-    return [(int(s), np.flatnonzero(scales == s) + offset) for s in np.unique(scales)]
+    return [(int(s), (scales == s).nonzero()[0] + offset) for s in np.unique(scales)]
 
 
 def _ground_level(smooth: np.ndarray, half: int, ground_px: np.ndarray | None) -> np.ndarray:
@@ -357,7 +357,8 @@ def _ground_level(smooth: np.ndarray, half: int, ground_px: np.ndarray | None) -
     outside = np.abs(np.arange(2 * half + 1) - half)[None, :] > reach
     padded = np.where(outside, _padding(half), smooth)  # float32, as the band: the same middle value
     middle = half  # the band is 2 half + 1 wide: the median is the middle value (np.median's, cheaper)
-    return np.partition(padded, middle, axis=1)[:, middle].astype(np.float64)
+    padded.partition(middle, axis=1)  # in place: padded is this function's own
+    return padded[:, middle].astype(np.float64)
 
 
 @functools.lru_cache(maxsize=64)
