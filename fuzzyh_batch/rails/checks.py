@@ -34,10 +34,14 @@ def obstacle_above(image: np.ndarray, rail: RailCurve, rows: int = 8, half_width
         return False
     below = image[top : top + rows, u - half_width - 6 : u + half_width + 7]
     ground = float(median(below))
-    on_rail = image[np.arange(top, top + rows), np.rint(rail.u[:rows]).astype(np.int64)]
-    contrast = max(float(median(np.abs(on_rail - ground))), float(np.std(below)))
     above = image[top - rows : top, u - half_width : u + half_width + 1]
-    return float(np.max(np.abs(above - ground))) > 3.0 * contrast
+    peak = float(np.max(np.abs(above - ground)))
+    spread = float(np.std(below))
+    if peak <= 3.0 * spread:  # the contrast is at least the spread: no need to measure the rail's
+        return False
+    on_rail = image[np.arange(top, top + rows), np.rint(rail.u[:rows]).astype(np.int64)]
+    contrast = max(float(median(np.abs(on_rail - ground))), spread)
+    return peak > 3.0 * contrast
 
 
 def gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: float = 12.0) -> int | None:

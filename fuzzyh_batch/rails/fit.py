@@ -19,6 +19,8 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
     is followed without bias; windows with too few hits fall back to a line or a mean.
 
     Returns the fitted u on every row, and the total weight used (0 -> no data, NaN fit).
+    ``u`` and ``weight`` may hold several rails on the same rows, one per row of a 2-D array
+    (each fitted on its own, the same numbers as one at a time).
     """
     n = len(v)
     w = np.where(weight > 0, weight, 0.0)
@@ -35,7 +37,7 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
     # The window sums of w x^k (k = 0..4) and w u x^k (k = 0..2), all from one cumulative
     # sum (row by row, as separate ones would add).
     wu = w * uu
-    terms = np.empty((8, n))
+    terms = np.empty((8,) + w.shape)
     terms[0] = w
     np.multiply(w, x, out=terms[1])
     np.multiply(w, x2, out=terms[2])
@@ -44,9 +46,9 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
     terms[5] = wu
     np.multiply(wu, x, out=terms[6])
     np.multiply(wu, x2, out=terms[7])
-    c = np.zeros((8, n + 1))
-    np.cumsum(terms, axis=1, out=c[:, 1:])
-    sums = c[:, hi] - c[:, lo]
+    c = np.zeros((8,) + w.shape[:-1] + (n + 1,))
+    np.cumsum(terms, axis=-1, out=c[..., 1:])
+    sums = c[..., hi] - c[..., lo]
     R, Q = sums[:5], sums[5:]
     # Moments about row i itself (binomial expansion of (x - a)^k).
     a = x
@@ -85,22 +87,32 @@ def robust_smooth(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Local fit with outlier rejection: hits farther than ``reject_px`` (or 3 robust
     sigmas, if larger) from a first fit are dropped and the fit repeated.
-    Returns (fit, inliers)."""
-    weight = found.astype(np.float64)
-    fit, _ = local_fit(v, u, weight, half_window)
+    Returns (fit, inliers). Several rails on the same rows (2-D ``u`` and ``found``, one
+    rail per row) are fitted together, each as on its own."""
+    if u.ndim == 1:
+        fit, inliers = robust_smooth(v, u[None], found[None], half_window, reject_px)
+        return fit[0], inliers[0]
+    fit, _ = local_fit(v, u, found.astype(np.float64), half_window)
     inliers = found.copy()
+    pending = list(range(len(u)))
     for _ in range(2):
-        resid = np.abs(u - fit)
-        ok = inliers & np.isfinite(resid)
-        if ok.sum() < 3:
+        again = []
+        for i in pending:
+            resid = np.abs(u[i] - fit[i])
+            ok = inliers[i] & np.isfinite(resid)
+            if ok.sum() < 3:
+                continue
+            sigma = 1.4826 * median(resid[ok])
+            limit = np.maximum(reject_px, 3.0 * sigma)
+            new = found[i] & np.isfinite(resid) & (resid <= limit)
+            if np.array_equal(new, inliers[i]):
+                continue
+            inliers[i] = new
+            again.append(i)
+        if not again:
             break
-        sigma = 1.4826 * median(resid[ok])
-        limit = np.maximum(reject_px, 3.0 * sigma)
-        new = found & np.isfinite(resid) & (resid <= limit)
-        if np.array_equal(new, inliers):
-            break
-        inliers = new
-        fit, _ = local_fit(v, u, inliers.astype(np.float64), half_window)
+        fit[again] = local_fit(v, u[again], inliers[again].astype(np.float64), half_window)[0]
+        pending = again
     return fit, inliers
 
 

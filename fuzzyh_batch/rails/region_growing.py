@@ -333,11 +333,16 @@ class RailTracker:
             out.append(RidgeHits(v, u, strength, found, rows))
         return out
 
-    def _smooth(self, v, hits: RidgeHits, gauge) -> _Measured:
+    def _smooth(self, v, hits: list[RidgeHits], gauge) -> list[_Measured]:
+        """The robust fit of each rail's hits on rows v (all fitted together)."""
         half = np.clip(0.5 * gauge, 3.0, 50.0)
         reject = np.clip(0.15 * gauge, 0.75, 3.0)
-        fit, inliers = robust_smooth(v, hits.u, hits.found, half, reject)
-        return _Measured(v, np.where(inliers, hits.u, np.nan), inliers, fit, hits.strength, hits.measured_rows(), True)
+        u = np.stack([h.u for h in hits])
+        fit, inliers = robust_smooth(v, u, np.stack([h.found for h in hits]), half, reject)
+        return [
+            _Measured(v, np.where(inliers[k], h.u, np.nan), inliers[k], fit[k], h.strength, h.measured_rows(), True)
+            for k, h in enumerate(hits)
+        ]
 
     def _max_gap(self, gauge: np.ndarray) -> np.ndarray:
         return np.maximum(6.0, self.p.max_gap_gauges * nan_to_zero(gauge))
@@ -382,7 +387,7 @@ class RailTracker:
             ul, ur = ul + shift_l, ur + shift_r
             gauge = ur - ul
             hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0))
-        left, right = (self._smooth(v, hh, gauge) for hh in hits)
+        left, right = self._smooth(v, hits, gauge)
         if left.found.sum() < self.p.min_rows // 2 or right.found.sum() < self.p.min_rows // 2:
             return None
         if grow:
@@ -615,12 +620,15 @@ class RailTracker:
             return None
         gauge = np.where(np.isfinite(gauge), gauge, 0.0)
         out, strong = [], []
-        for rail, u, f, strength, measured in ((left, ul, fl, sl, ml), (right, ur, fr, sr, mr)):
-            if rail.fitted and len(rail.v) == len(v):
-                m = rail  # nothing grown or searched again since the fit
-            else:
-                hits = RidgeHits(v, u, strength, f & (gauge >= self.p.min_gauge_px), measured)
-                m = self._smooth(v, hits, np.maximum(gauge, self.p.min_gauge_px))
+        rails = ((left, ul, fl, sl, ml), (right, ur, fr, sr, mr))
+        # A rail grown or searched again since its fit is fitted again (both together).
+        again = [k for k, (rail, *_) in enumerate(rails) if not (rail.fitted and len(rail.v) == len(v))]
+        smoothed = {}
+        if again:
+            hits = [RidgeHits(v, u, s, f & (gauge >= self.p.min_gauge_px), m) for _, u, f, s, m in (rails[k] for k in again)]
+            smoothed = dict(zip(again, self._smooth(v, hits, np.maximum(gauge, self.p.min_gauge_px))))
+        for k, (rail, u, f, strength, measured) in enumerate(rails):
+            m = smoothed.get(k, rail)
             top = extent_from_bottom(m.found, self._max_gap(gauge))
             top = trim_sparse_top(m.found, top, measured=measured)
             top = sharpen_end(m.found, strength, top)
