@@ -46,6 +46,24 @@ def test_robust_smooth_drops_a_cluster_of_wrong_hits():
     assert np.abs(fit - truth).max() < 0.3
 
 
+def test_rails_smoothed_together_get_each_its_own_fit():
+    """Two rails on the same rows (one with a cluster of wrong hits, so its rejection takes
+    another round, one with a gap) fitted together: the same numbers as one at a time."""
+    rng = np.random.default_rng(2)
+    v = np.arange(150, dtype=float)
+    u = np.stack([300 - 0.4 * v + rng.normal(0, 0.2, 150), 100 + 0.5 * v + 0.001 * v**2 + rng.normal(0, 0.2, 150)])
+    u[0, 60:66] += 5.0
+    found = np.ones((2, 150), bool)
+    found[1, 90:100] = False
+    half, reject = np.full(150, 10.0), np.full(150, 1.0)
+    fit, inliers = robust_smooth(v, u, found, half, reject)
+    for k in range(2):
+        alone_fit, alone_inliers = robust_smooth(v, u[k], found[k], half, reject)
+        np.testing.assert_array_equal(fit[k], alone_fit)
+        np.testing.assert_array_equal(inliers[k], alone_inliers)
+    assert not inliers[0, 60:66].any()
+
+
 def test_extent_stops_at_the_first_long_gap_from_the_bottom():
     found = np.zeros(100, bool)
     found[60:100] = True  # the rail, from the bottom up to row 60

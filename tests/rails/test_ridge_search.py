@@ -95,3 +95,33 @@ def test_rows_searched_on_their_own_give_the_same_hits_in_any_order():
     assert mixed.found.sum() > 30
     np.testing.assert_array_equal(mixed.u, expected_u)
     np.testing.assert_array_equal(mixed.strength, np.r_[alone[1].strength, alone[0].strength])
+
+
+def test_several_bands_searched_at_once_give_each_band_its_own_hits():
+    """Two rails of a track (the rows of each smoothed along it on its own, of several scales)
+    searched in one go, and a third band of another width: the hits and the noise levels
+    measured are those of one search per band, in the same order."""
+    from fuzzyh_batch.rails.ridge import Band, search_bands
+
+    left = lambda v: 40.0 + 0.3 * v  # noqa: E731
+    right = lambda v: 150.0 - 0.2 * v  # noqa: E731
+    img = working_image(np.maximum(_line_image(left, width_px=2.0), _line_image(right, width_px=2.0, seed=1)))
+    v = np.arange(10, 110, dtype=float)
+    widths = np.where(v < 50, 1.0, 7.0)
+    bands = [
+        Band(v, left(v) + 0.4, np.full(len(v), 3.0), widths, ground_px=np.full(len(v), 8.0)),
+        Band(v[::2], right(v[::2]) - 0.3, np.full(len(v[::2]), 3.0), widths[::2], ground_px=np.full(len(v[::2]), 8.0)),
+        Band(v[:30], left(v[:30]), np.full(30, 6.0), widths[:30], ground_px=np.full(30, 8.0)),  # wider: on its own
+    ]
+    alone_noise, together_noise = {}, {}
+    alone = [
+        search_band(img, b.v, b.u_pred, b.search_px, b.rail_width_px, 1.0, 3.0, noise=alone_noise, ground_px=b.ground_px)
+        for b in bands
+    ]
+    together = search_bands(img, bands, 1.0, 3.0, noise=together_noise)
+    assert all(a.found.mean() > 0.9 for a in alone)
+    for a, t in zip(alone, together):
+        np.testing.assert_array_equal(t.u, a.u)
+        np.testing.assert_array_equal(t.strength, a.strength)
+        np.testing.assert_array_equal(t.found, a.found)
+    assert together_noise == alone_noise
