@@ -523,27 +523,43 @@ class RailTracker:
                 if searched_top <= 0 or gap > max_gap:
                     active[k] = False
                     continue
-                rows = chunk
+                band = None
                 if gap >= chunk:
                     # A chunk or more above the top hit without ridge (the end of the rails, or
-                    # something on them): the rest of the longest gap followed in one search
-                    # rather than chunk by chunk (most growing ends this way).
-                    rows = max(chunk, int(max_gap) + 1 - gap)
-                band = self._chunk_band(image, curves[k], curves[1 - k], searched_top, rows)
-                if band is None and rows > chunk:  # its top beyond where a rail is followed
+                    # something on them): the rest of the longest gap searched at once. Where
+                    # nothing is there either, the rail ends as it would chunk by chunk (most
+                    # growing ends this way); else it grows on chunk by chunk from here.
+                    band = self._chunk_band(image, curves[k], curves[1 - k], searched_top, int(max_gap) + 1 - gap)
+                    if band is not None:
+                        band = (band, True)
+                if band is None:
                     band = self._chunk_band(image, curves[k], curves[1 - k], searched_top, chunk)
+                    band = None if band is None else (band, False)
                 if band is None:
                     active[k] = False
                     continue
                 planned.append((k, searched_top, band))
-            for (k, searched_top, band), hits in zip(planned, self._measure_all(image, [p[2] for p in planned], sign)):
-                grown = self._grown(rails[k], band, hits, searched_top)
-                if not grown.found[: searched_top - int(grown.v[0])].any():
-                    # Nothing found in the chunk: the top hit and the curve through the top
-                    # hits are those of the rail before it (the same hits), not computed again.
-                    known[k] = (grown, known[k][1])
-                    curve_of[k] = (grown, curve_of[k][1], curve_of[k][2])
-                rails[k] = grown
+            for _ in range(2):  # the gaps searched at once, then chunks where the ridge came back
+                again = []
+                bands = [p[2][0] for p in planned]
+                for (k, searched_top, (band, whole_gap)), hits in zip(planned, self._measure_all(image, bands, sign)):
+                    grown = self._grown(rails[k], band, hits, searched_top)
+                    if not grown.found[: searched_top - int(grown.v[0])].any():
+                        # Nothing found in the chunk: the top hit and the curve through the top
+                        # hits are those of the rail before it (the same hits), not computed again.
+                        known[k] = (grown, known[k][1])
+                        curve_of[k] = (grown, curve_of[k][1], curve_of[k][2])
+                    elif whole_gap:
+                        chunk_band = self._chunk_band(image, curves[k], curves[1 - k], searched_top, chunk)
+                        if chunk_band is None:
+                            active[k] = False
+                        else:
+                            again.append((k, searched_top, (chunk_band, False)))
+                        continue
+                    rails[k] = grown
+                if not again:
+                    break
+                planned = again
         return rails[0], rails[1]
 
     @staticmethod
