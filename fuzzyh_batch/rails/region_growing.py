@@ -404,12 +404,15 @@ class RailTracker:
         its hits. There the band followed an extrapolation (growing) or the last frame's
         rails (following): if that was off, the band was not straight along the rail, and
         smoothing along a band that ends there pulls the hits towards the prediction."""
-        fits = []
-        for m in (left, right):
-            if np.isfinite(m.fit).all():  # nothing grown: the fit of the search holds
-                fits.append(m.fit)
-            else:
-                fits.append(_fill(robust_smooth(m.v, m.u_hit, m.found, np.full(len(m.v), 6.0), 1.5)[0]))
+        fits = [m.fit for m in (left, right)]  # nothing grown: the fit of the search holds
+        again = [k for k, m in enumerate((left, right)) if not np.isfinite(m.fit).all()]
+        if len(again) == 2 and len(left.v) == len(right.v) and left.v[0] == right.v[0]:  # on the same rows: together
+            fit, _ = robust_smooth(left.v, np.stack([left.u_hit, right.u_hit]), np.stack([left.found, right.found]), np.full(len(left.v), 6.0), 1.5)
+            fits = [_fill(fit[0]), _fill(fit[1])]
+        else:
+            for k in again:
+                m = (left, right)[k]
+                fits[k] = _fill(robust_smooth(m.v, m.u_hit, m.found, np.full(len(m.v), 6.0), 1.5)[0])
         searches = []  # (rail, its rows searched again), and the bands
         bands = []
         for k, m in enumerate((left, right)):
