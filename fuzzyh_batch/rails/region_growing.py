@@ -757,6 +757,8 @@ def _shift_matrix(v0: float) -> np.ndarray:
 def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, ...]:
     """A rail's hits, hit mask, strengths, first fit and searched rows on the rows v (a
     superset of its own)."""
+    if len(m.v) == len(v) and m.v[0] == v[0]:  # its own rows: its own arrays (read, never written)
+        return m.u_hit, m.found, m.strength, m.fit, m.measured
     u = np.full(len(v), np.nan)
     f = np.zeros(len(v), dtype=bool)
     strength = np.zeros(len(v))
