@@ -34,10 +34,14 @@ def obstacle_above(image: np.ndarray, rail: RailCurve, rows: int = 8, half_width
         return False
     below = image[top : top + rows, u - half_width - 6 : u + half_width + 7]
     ground = float(median(below))
-    on_rail = image[np.arange(top, top + rows), np.rint(rail.u[:rows]).astype(np.int64)]
-    contrast = max(float(median(np.abs(on_rail - ground))), float(np.std(below)))
     above = image[top - rows : top, u - half_width : u + half_width + 1]
-    return float(np.max(np.abs(above - ground))) > 3.0 * contrast
+    peak = float(np.max(np.abs(above - ground)))
+    spread = float(np.std(below))
+    if peak <= 3.0 * spread:  # the contrast is at least the spread: no need to measure the rail's
+        return False
+    on_rail = image[np.arange(top, top + rows), np.rint(rail.u[:rows]).astype(np.int64)]
+    contrast = max(float(median(np.abs(on_rail - ground))), spread)
+    return peak > 3.0 * contrast
 
 
 def gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: float = 12.0) -> int | None:
@@ -64,7 +68,7 @@ def gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: floa
     bad = ~reliable & (grows | steps)
     if not bad.any():
         return None
-    return int(v[np.flatnonzero(bad)[-1]] + 1)
+    return int(v[bad.nonzero()[0][-1]] + 1)
 
 
 END_ROWS = 3  # a rail's farthest rows left out where its course is measured
@@ -128,7 +132,7 @@ def continue_hidden_rail(
     below = np.minimum.accumulate(np.concatenate([[abs(uh - us)], gauge[::-1]]))[:-1][::-1]
     steep = np.abs(gradient(u_seen)) > max_slope if len(rows) > 1 else np.zeros(len(rows), dtype=bool)
     bad = (gauge < min_gauge_px) | (gauge > below + np.maximum(0.3, 0.05 * below)) | steep
-    bad_rows = np.flatnonzero(bad)
+    bad_rows = bad.nonzero()[0]
     first_ok = int(bad_rows[-1]) + 1 if bad_rows.size else 0
     if first_ok >= len(rows):
         return seen.below(top), hidden

@@ -19,6 +19,8 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
     is followed without bias; windows with too few hits fall back to a line or a mean.
 
     Returns the fitted u on every row, and the total weight used (0 -> no data, NaN fit).
+    ``u`` and ``weight`` may hold several rails on the same rows, one per row of a 2-D array
+    (each fitted on its own, the same numbers as one at a time).
     """
     n = len(v)
     w = np.where(weight > 0, weight, 0.0)
@@ -35,7 +37,7 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
     # The window sums of w x^k (k = 0..4) and w u x^k (k = 0..2), all from one cumulative
     # sum (row by row, as separate ones would add).
     wu = w * uu
-    terms = np.empty((8, n))
+    terms = np.empty((8,) + w.shape)
     terms[0] = w
     np.multiply(w, x, out=terms[1])
     np.multiply(w, x2, out=terms[2])
@@ -44,9 +46,9 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
     terms[5] = wu
     np.multiply(wu, x, out=terms[6])
     np.multiply(wu, x2, out=terms[7])
-    c = np.zeros((8, n + 1))
-    np.cumsum(terms, axis=1, out=c[:, 1:])
-    sums = c[:, hi] - c[:, lo]
+    c = np.zeros((8,) + w.shape[:-1] + (n + 1,))
+    np.cumsum(terms, axis=-1, out=c[..., 1:])
+    sums = c[..., hi] - c[..., lo]
     R, Q = sums[:5], sums[5:]
     # Moments about row i itself (binomial expansion of (x - a)^k).
     a = x
@@ -85,22 +87,32 @@ def robust_smooth(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Local fit with outlier rejection: hits farther than ``reject_px`` (or 3 robust
     sigmas, if larger) from a first fit are dropped and the fit repeated.
-    Returns (fit, inliers)."""
-    weight = found.astype(np.float64)
-    fit, _ = local_fit(v, u, weight, half_window)
+    Returns (fit, inliers). Several rails on the same rows (2-D ``u`` and ``found``, one
+    rail per row) are fitted together, each as on its own."""
+    if u.ndim == 1:
+        fit, inliers = robust_smooth(v, u[None], found[None], half_window, reject_px)
+        return fit[0], inliers[0]
+    fit, _ = local_fit(v, u, found.astype(np.float64), half_window)
     inliers = found.copy()
+    pending = list(range(len(u)))
     for _ in range(2):
-        resid = np.abs(u - fit)
-        ok = inliers & np.isfinite(resid)
-        if ok.sum() < 3:
+        again = []
+        for i in pending:
+            resid = np.abs(u[i] - fit[i])
+            ok = inliers[i] & np.isfinite(resid)
+            if ok.sum() < 3:
+                continue
+            sigma = 1.4826 * median(resid[ok])
+            limit = np.maximum(reject_px, 3.0 * sigma)
+            new = found[i] & np.isfinite(resid) & (resid <= limit)
+            if np.array_equal(new, inliers[i]):
+                continue
+            inliers[i] = new
+            again.append(i)
+        if not again:
             break
-        sigma = 1.4826 * median(resid[ok])
-        limit = np.maximum(reject_px, 3.0 * sigma)
-        new = found & np.isfinite(resid) & (resid <= limit)
-        if np.array_equal(new, inliers):
-            break
-        inliers = new
-        fit, _ = local_fit(v, u, inliers.astype(np.float64), half_window)
+        fit[again] = local_fit(v, u[again], inliers[again].astype(np.float64), half_window)[0]
+        pending = again
     return fit, inliers
 
 
@@ -112,7 +124,7 @@ def extent_from_bottom(found: np.ndarray, max_gap: np.ndarray | int) -> int:
     Rows are in ascending v (top of the image first), so "upwards" is decreasing index.
     """
     n = len(found)
-    hits = np.flatnonzero(found)
+    hits = found.nonzero()[0]
     if hits.size == 0:
         return n
     gap_limit = np.broadcast_to(np.asarray(max_gap), (n,))
@@ -123,7 +135,7 @@ def extent_from_bottom(found: np.ndarray, max_gap: np.ndarray | int) -> int:
     gaps[1:] = rev[:-1] - rev[1:] - 1
     gaps[0] = 0  # the rail may enter the image from a side above the bottom row
     too_long = gaps > gap_limit[rev]
-    broken = np.flatnonzero(too_long)
+    broken = too_long.nonzero()[0]
     return int(rev[broken[0] - 1]) if broken.size else int(rev[-1])
 
 
@@ -143,7 +155,7 @@ def trim_sparse_top(
     idx = np.arange(top, n)
     hi = np.minimum(idx + window, n)
     density = (hits[hi] - hits[idx]) / np.maximum(rows[hi] - rows[idx], 1)
-    good = np.flatnonzero(found[top:] & (density >= min_fraction))
+    good = (found[top:] & (density >= min_fraction)).nonzero()[0]
     return int(top + good[0]) if good.size else n
 
 
@@ -157,7 +169,8 @@ def median(values) -> np.floating:
     if n == 0:
         return np.float64(np.nan)
     k = n // 2
-    part = np.partition(a, (k - 1, k, n - 1) if n % 2 == 0 else (k, n - 1))
+    part = a.copy()  # np.partition's copy and partition, without its dispatch
+    part.partition((k - 1, k, n - 1) if n % 2 == 0 else (k, n - 1))
     if np.isnan(part[-1]):
         return part[-1]
     return part[k] if n % 2 else (part[k - 1] + part[k]) / 2
@@ -180,7 +193,7 @@ def robust_line(x: np.ndarray, y: np.ndarray, min_points: int = 4) -> tuple[floa
 
 
 def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
-    mx, my = x.mean(), y.mean()
+    mx, my = x.sum() / len(x), y.sum() / len(y)  # np.mean's sum and division, without its overhead
     dx = x - mx
     b = float((dx * (y - my)).sum() / (dx * dx).sum())
     return float(my - b * mx), b
@@ -199,7 +212,7 @@ def sharpen_end(found: np.ndarray, strength: np.ndarray, top: int, blur_rows: in
     if plateau.size < 3:
         return top
     half = 0.5 * float(median(plateau))
-    strong = np.flatnonzero(found[top:lo] & (strength[top:lo] >= half))
+    strong = (found[top:lo] & (strength[top:lo] >= half)).nonzero()[0]
     return int(top + strong[0]) if strong.size else min(lo, n)
 
 
@@ -228,6 +241,15 @@ def gradient(f: np.ndarray, x: np.ndarray | None = None, step: float = 1.0) -> n
     return out
 
 
+def polyval_at(p: np.ndarray, x: float) -> float:
+    """np.polyval at one point: the same Horner steps in floats, without its array overhead."""
+    x = float(x)
+    y = 0.0
+    for c in p.tolist():
+        y = y * x + c
+    return y
+
+
 def nan_to_zero(values) -> np.ndarray:
     """np.nan_to_num(values, nan=0.0) as float64, without its cost when all are finite (the
     usual case: a frame asks for it a few dozen times)."""
@@ -236,6 +258,37 @@ def nan_to_zero(values) -> np.ndarray:
 
 
 _EPS = float(np.finfo(np.float64).eps)
+
+try:  # what np.interp calls for real values, for interp below
+    from numpy._core.multiarray import interp as _compiled_interp
+except ImportError:  # pragma: no cover - another numpy layout: np.interp itself
+    _compiled_interp = np.interp
+
+
+def interp(x, xp, fp, left=None, right=None) -> np.ndarray:
+    """np.interp of real values: the same compiled function, without its dispatch (a frame
+    interpolates some thirty times)."""
+    return _compiled_interp(x, xp, fp, left, right)
+
+
+try:  # the gufunc np.linalg.lstsq calls, for lstsq below
+    from numpy.linalg import _umath_linalg
+except ImportError:  # pragma: no cover - a numpy without it: np.linalg.lstsq itself
+    _umath_linalg = None
+
+
+def lstsq(a: np.ndarray, b: np.ndarray, rcond: float | None = None) -> np.ndarray:
+    """np.linalg.lstsq(a, b, rcond)[0] for a float64 matrix and vector: the same LAPACK call,
+    without its type checks and error-state set-up (a frame fits a few dozen small systems).
+    Where that gives anything but finite numbers, np.linalg.lstsq itself (which raises)."""
+    if _umath_linalg is not None and a.dtype == np.float64 and b.dtype == np.float64 and a.ndim == 2 and b.ndim == 1:
+        m, n = a.shape
+        if m > 0 and n > 0 and m == len(b):
+            rc = _EPS * max(m, n) if rcond is None else rcond
+            x = _umath_linalg.lstsq(a, b[:, None], rc, signature="ddd->ddid")[0][:, 0]
+            if np.isfinite(x).all():
+                return x.copy()
+    return np.linalg.lstsq(a, b, rcond=rcond)[0]
 
 
 def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> np.ndarray:
@@ -252,10 +305,10 @@ def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> 
             powers[k] = x if k == 1 else powers[k - 1] * x
         scale = np.sqrt(np.square(powers).sum(1))
         scale[scale == 0] = 1
-        c = np.linalg.lstsq(powers.T / scale, y, len(x) * _EPS)[0]
+        c = lstsq(powers.T / scale, y, len(x) * _EPS)
         return (c.T / scale).T
     lhs = np.vander(x, deg + 1)
     scale = np.sqrt((lhs * lhs).sum(axis=0))
     lhs /= scale
-    c = np.linalg.lstsq(lhs, y, len(x) * _EPS)[0]
+    c = lstsq(lhs, y, len(x) * _EPS)
     return (c.T / scale).T

@@ -30,7 +30,7 @@ import numpy as np
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.calibration.homography import fit_least_squares
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.rails.fit import gradient, median, robust_line
+from fuzzyh_batch.rails.fit import gradient, interp, lstsq, median, polyval_at, robust_line
 
 MIN_FIT_ROWS = 10  # rows of found rails a model needs
 MAX_SLOPE = 30.0  # |du/dv| of a model rail beyond which the track is not extrapolated
@@ -79,14 +79,24 @@ class GroundMap:
     def to_plane(self, u, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x, y, w): plane coordinates of image points, and the homogeneous scale (> 0 for
         points in front of the camera, on the plane's side of its horizon)."""
-        q = np.stack([np.asarray(u, np.float64), np.asarray(v, np.float64), np.ones(np.shape(u))], axis=-1) @ self.H_inv.T
+        q = _homogeneous(u, v) @ self.H_inv.T
         with np.errstate(divide="ignore", invalid="ignore"):
             return q[..., 0] / q[..., 2], q[..., 1] / q[..., 2], q[..., 2] * self._front
 
     def to_image(self, x, y) -> tuple[np.ndarray, np.ndarray]:
-        q = np.stack([np.asarray(x, np.float64), np.asarray(y, np.float64), np.ones(np.shape(x))], axis=-1) @ self.H.T
+        q = _homogeneous(x, y) @ self.H.T
         with np.errstate(divide="ignore", invalid="ignore"):
             return q[..., 0] / q[..., 2], q[..., 1] / q[..., 2]
+
+def _homogeneous(x, y) -> np.ndarray:
+    """(..., 3) points (x, y, 1), as np.stack([x, y, ones], axis=-1) builds them, cheaper."""
+    x = np.asarray(x, np.float64)
+    q = np.empty(x.shape + (3,))
+    q[..., 0] = x
+    q[..., 1] = y
+    q[..., 2] = 1.0
+    return q
+
 
 @dataclass(slots=True)
 class TrackModel:
@@ -135,10 +145,12 @@ class TrackModel:
         dc = CENTRE_DEGREE if span >= 1.5 else 1
         dw = WIDTH_DEGREE if span >= 1.3 else 0
         # Columns: centre terms, then width terms (times -+1/2 by side).
-        design = np.concatenate(
-            [np.stack([t**k for k in range(dc, -1, -1)], axis=1), 0.5 * side[:, None] * np.stack([t**k for k in range(dw, -1, -1)], axis=1)],
-            axis=1,
-        )
+        design = np.empty((len(t), dc + dw + 2))
+        for col, k in enumerate(range(dc, -1, -1)):
+            design[:, col] = t**k
+        half_side = 0.5 * side
+        for col, k in enumerate(range(dw, -1, -1), start=dc + 1):
+            design[:, col] = half_side * t**k
         px_per_m = g / gauge_m  # pixels per metre across the track at each point
         keep = np.ones(len(x), dtype=bool)
         coef = None
@@ -146,7 +158,7 @@ class TrackModel:
             if keep.sum() < MIN_FIT_ROWS:
                 return None
             wts = px_per_m[keep]
-            coef, *_ = np.linalg.lstsq(design[keep] * wts[:, None], x[keep] * wts, rcond=None)
+            coef = lstsq(design[keep] * wts[:, None], x[keep] * wts)
             resid = np.abs(design @ coef - x) * px_per_m  # pixels
             limit = max(reject_px, 3.0 * 1.4826 * float(median(resid[keep])))
             new = resid <= limit
@@ -154,7 +166,7 @@ class TrackModel:
                 break
             keep = new
         centre, width = coef[: dc + 1], coef[dc + 1 :]
-        if np.polyval(width, 1.0) <= 0:
+        if polyval_at(width, 1.0) <= 0:
             return None
         return cls(ground, centre, width, y_ref, gauge_m)
 
@@ -185,12 +197,12 @@ class TrackModel:
             if len(vv) < 2:
                 out.append(np.full(len(v), np.nan))
                 continue
-            falling = np.flatnonzero(np.diff(vv) >= 0)
+            falling = (np.diff(vv) >= 0).nonzero()[0]
             stop = int(falling[0]) + 1 if falling.size else len(vv)
             u, vv = u[:stop], vv[:stop]
-            order = np.argsort(vv)
-            res = np.interp(v, vv[order], u[order])
-            res[(v < vv.min()) | (v > vv.max())] = np.nan
+            # Rows strictly falling with distance up to ``stop``: ascending, they are reversed.
+            res = interp(v, vv[::-1], u[::-1])
+            res[(v < vv[-1]) | (v > vv[0])] = np.nan
             out.append(res)
         return out[0], out[1]
 
@@ -235,16 +247,16 @@ def fit_far_models(
     both = np.isfinite(ul) & np.isfinite(ur) & (ur > ul)
     if both.sum() < MIN_FIT_ROWS:
         return [None] * len(far_parts)
-    gauge = np.interp(v, v[both], (ur - ul)[both])  # across a hidden rail: from the rows around
-    top_gauge = float(gauge[np.flatnonzero(both)[0]])
+    gauge = interp(v, v[both], (ur - ul)[both])  # across a hidden rail: from the rows around
+    top_gauge = float(gauge[both.nonzero()[0][0]])
     own = GroundMap.from_rails(v[both], ul[both], ur[both], gauge_m)
     models = []
     for far_part in far_parts:
         far = (gauge <= max(far_part * top_gauge, top_gauge + 12.0)) & (np.isfinite(ul) | np.isfinite(ur))
         if (far & both).sum() < MIN_FIT_ROWS:  # a short far part: the top rows where both are known
             far = np.zeros(len(v), dtype=bool)
-            far[np.flatnonzero(both)[: 2 * MIN_FIT_ROWS]] = True
-            far[: np.flatnonzero(far)[-1]] = True
+            far[both.nonzero()[0][: 2 * MIN_FIT_ROWS]] = True
+            far[: far.nonzero()[0][-1]] = True
         fv, fl, fr, fg = v[far], ul[far], ur[far], gauge[far]
         model = TrackModel.fit(own, fv, fl, fr, fg, gauge_m) if own is not None else None
         if model is None and ground is not None:
@@ -275,9 +287,17 @@ def extrapolate(
         with np.errstate(invalid="ignore"):
             flat = (np.abs(gradient(ml, step=step)) > MAX_SLOPE) | (np.abs(gradient(mr, step=step)) > MAX_SLOPE)
         ok &= ~flat
-    stop = np.flatnonzero(~ok)
+    stop = (~ok).nonzero()[0]
     n = int(stop[0]) if stop.size else len(rows)
     if n < 2:
         return None
     rows, ml, mr = rows[:n][::-1], ml[:n][::-1], mr[:n][::-1]
-    return np.stack([ml, rows], axis=1), np.stack([mr, rows], axis=1)
+    return points(ml, rows), points(mr, rows)
+
+
+def points(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(K, 2) points (u, v), as np.stack([u, v], axis=1) builds them, cheaper."""
+    out = np.empty((len(u), 2))
+    out[:, 0] = u
+    out[:, 1] = v
+    return out

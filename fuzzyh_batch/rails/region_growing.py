@@ -36,9 +36,11 @@ from fuzzyh_batch.rails.curve import RailCurve
 from fuzzyh_batch.rails.fit import (
     extent_from_bottom,
     gradient,
+    interp,
     median,
     nan_to_zero,
     polyfit,
+    polyval_at,
     robust_line,
     robust_smooth,
     sharpen_end,
@@ -46,7 +48,7 @@ from fuzzyh_batch.rails.fit import (
 )
 from fuzzyh_batch.rails.marks_rails import check_image_size, load_rail_marks, rails_from_marks
 from fuzzyh_batch.rails.model import GroundMap
-from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, RidgeHits, search_band, working_image
+from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, Band, RidgeHits, search_band, search_bands, working_image
 from fuzzyh_batch.rails.seeds import find_seed_pairs
 from fuzzyh_batch.types import Frame, Rails
 
@@ -111,7 +113,7 @@ class _Measured:
         if not ok.any():
             return None
         vv = self.v[top : bottom + 1]
-        return RailCurve(int(vv[0]), np.interp(vv, vv[ok], u[ok]))
+        return RailCurve(int(vv[0]), interp(vv, vv[ok], u[ok]))
 
 
 class RailTracker:
@@ -244,7 +246,7 @@ class RailTracker:
             pulled = found & usable & (off > 2.0 * CONFIRM_PX) & (strength >= 2.0 * self.p.threshold_sigma)
             pulled[:margin] = False
             if pulled.any():
-                tops[k] = rail.top + int(np.flatnonzero(pulled)[-1]) + 1
+                tops[k] = rail.top + int(pulled.nonzero()[0][-1]) + 1
                 continue
             if margin <= 0:
                 tops[k] = rail.top
@@ -253,7 +255,7 @@ class RailTracker:
             # From the bottom of the unsure rows up: the farthest confirmed row such that at
             # least three in four rows from it down are confirmed.
             below = np.cumsum(ok[::-1])[::-1] / np.arange(margin, 0, -1)
-            good = np.flatnonzero(ok & (below >= 0.75))
+            good = (ok & (below >= 0.75)).nonzero()[0]
             tops[k] = rail.top + (int(good[0]) if good.size else margin)
         return tops
 
@@ -307,28 +309,40 @@ class RailTracker:
         return np.maximum(gauge_px, 0.0) * (self.p.rail_width_m / self.gauge_m)
 
     def _measure(self, image, v, u_pred, gauge, sign, search) -> RidgeHits:
-        return search_band(
-            image, v, u_pred, search, self._rail_width(gauge), sign, self.p.threshold_sigma, noise=self._noise,
-            ground_px=ground_reach(gauge),
-        )  # fmt: skip
+        return self._measure_all(image, [(v, u_pred, gauge, search)], sign)[0]
 
-    def _measure_rows(self, image, v, rows, u_pred, gauge, sign, search) -> RidgeHits:
-        """``_measure`` on the selected rows, as hits on all rows v (nothing on the others)."""
-        got = self._measure(image, v[rows], u_pred[rows], gauge[rows], sign, search[rows])
-        u = np.full(len(v), np.nan)
-        strength = np.zeros(len(v))
-        found = np.zeros(len(v), dtype=bool)
-        u[rows], strength[rows], found[rows] = got.u, got.strength, got.found
-        if not rows.all():  # rows skipped between measured ones: strength as on the nearest
-            idx = np.flatnonzero(rows)
-            strength = np.interp(np.arange(len(v)), idx, strength[idx])
-        return RidgeHits(v, u, strength, found, rows)
+    def _measure_all(self, image, bands, sign) -> list[RidgeHits]:
+        """``_measure`` of several rails' rows, ``bands`` of (v, u_pred, gauge, search), in
+        one search (the same hits)."""
+        bands = [Band(v, u, search, self._rail_width(g), ground_reach(g)) for v, u, g, search in bands]
+        return search_bands(image, bands, sign, self.p.threshold_sigma, noise=self._noise)
 
-    def _smooth(self, v, hits: RidgeHits, gauge) -> _Measured:
+    def _measure_rows(self, image, v, rows, preds, gauge, sign, search) -> list[RidgeHits]:
+        """``_measure`` of each rail predicted on rows v (``preds``, u per row) on the
+        selected rows, as hits on all rows v (nothing on the others)."""
+        got = self._measure_all(image, [(v[rows], u[rows], gauge[rows], search[rows]) for u in preds], sign)
+        out = []
+        for g in got:
+            u = np.full(len(v), np.nan)
+            strength = np.zeros(len(v))
+            found = np.zeros(len(v), dtype=bool)
+            u[rows], strength[rows], found[rows] = g.u, g.strength, g.found
+            if not rows.all():  # rows skipped between measured ones: strength as on the nearest
+                idx = rows.nonzero()[0]
+                strength = interp(np.arange(len(v)), idx, strength[idx])
+            out.append(RidgeHits(v, u, strength, found, rows))
+        return out
+
+    def _smooth(self, v, hits: list[RidgeHits], gauge) -> list[_Measured]:
+        """The robust fit of each rail's hits on rows v (all fitted together)."""
         half = np.clip(0.5 * gauge, 3.0, 50.0)
         reject = np.clip(0.15 * gauge, 0.75, 3.0)
-        fit, inliers = robust_smooth(v, hits.u, hits.found, half, reject)
-        return _Measured(v, np.where(inliers, hits.u, np.nan), inliers, fit, hits.strength, hits.measured_rows(), True)
+        u = np.stack([h.u for h in hits])
+        fit, inliers = robust_smooth(v, u, np.stack([h.found for h in hits]), half, reject)
+        return [
+            _Measured(v, np.where(inliers[k], h.u, np.nan), inliers[k], fit[k], h.strength, h.measured_rows(), True)
+            for k, h in enumerate(hits)
+        ]
 
     def _max_gap(self, gauge: np.ndarray) -> np.ndarray:
         return np.maximum(6.0, self.p.max_gap_gauges * nan_to_zero(gauge))
@@ -352,7 +366,7 @@ class RailTracker:
         v = np.arange(v_top, h, dtype=np.float64)
         ul, ur = pred_l.at(v), pred_r.at(v)
         gauge = ur - ul
-        usable = np.flatnonzero(gauge >= self.p.min_gauge_px)
+        usable = (gauge >= self.p.min_gauge_px).nonzero()[0]
         if usable.size < self.p.min_rows // 2:
             return None
         first = usable[0]
@@ -365,15 +379,15 @@ class RailTracker:
         if not look_above:  # a seed's few rows: every one of them
             rows[:] = True
         near = gauge >= 8.0
-        hits = [self._measure_rows(image, v, rows, u, gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0)) for u in (ul, ur)]
+        hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0))
         if near.sum() >= 8 and not all(self._on_target(hh, u, near & rows) for hh, u in zip(hits, (ul, ur))):
             # The frame moved more than the band allows: measure the shift with a wide search
             # on the near rows, then search again around the shifted prediction.
-            ul = ul + self._shift(image, v, ul, gauge, near, sign, max_shift)
-            ur = ur + self._shift(image, v, ur, gauge, near, sign, max_shift)
+            shift_l, shift_r = self._shift(image, v, (ul, ur), gauge, near, sign, max_shift)
+            ul, ur = ul + shift_l, ur + shift_r
             gauge = ur - ul
-            hits = [self._measure_rows(image, v, rows, u, gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0)) for u in (ul, ur)]
-        left, right = (self._smooth(v, hh, gauge) for hh in hits)
+            hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0))
+        left, right = self._smooth(v, hits, gauge)
         if left.found.sum() < self.p.min_rows // 2 or right.found.sum() < self.p.min_rows // 2:
             return None
         if grow:
@@ -390,31 +404,37 @@ class RailTracker:
         its hits. There the band followed an extrapolation (growing) or the last frame's
         rails (following): if that was off, the band was not straight along the rail, and
         smoothing along a band that ends there pulls the hits towards the prediction."""
-        out = []
-        fits = []
-        for m in (left, right):
-            if np.isfinite(m.fit).all():  # nothing grown: the fit of the search holds
-                fits.append(m.fit)
-            else:
-                fits.append(_fill(robust_smooth(m.v, m.u_hit, m.found, np.full(len(m.v), 6.0), 1.5)[0]))
+        fits = [m.fit for m in (left, right)]  # nothing grown: the fit of the search holds
+        again = [k for k, m in enumerate((left, right)) if not np.isfinite(m.fit).all()]
+        if len(again) == 2 and len(left.v) == len(right.v) and left.v[0] == right.v[0]:  # on the same rows: together
+            fit, _ = robust_smooth(left.v, np.stack([left.u_hit, right.u_hit]), np.stack([left.found, right.found]), np.full(len(left.v), 6.0), 1.5)
+            fits = [_fill(fit[0]), _fill(fit[1])]
+        else:
+            for k in again:
+                m = (left, right)[k]
+                fits[k] = _fill(robust_smooth(m.v, m.u_hit, m.found, np.full(len(m.v), 6.0), 1.5)[0])
+        searches = []  # (rail, its rows searched again), and the bands
+        bands = []
         for k, m in enumerate((left, right)):
             top = self._hit_top(m)
             if top is None:
-                out.append(m)
                 continue
             other = (left, right)[1 - k]
-            rows = np.flatnonzero((m.v >= top - 2) & (m.v <= top + REFINE_ROWS))
+            rows = ((m.v >= top - 2) & (m.v <= top + REFINE_ROWS)).nonzero()[0]
             if rows.size < 4:
-                out.append(m)
                 continue
             v = m.v[rows]
             u_pred = fits[k][rows]
-            u_other = np.interp(v, other.v, fits[1 - k])
+            u_other = interp(v, other.v, fits[1 - k])
             gauge = np.abs(u_other - u_pred)
-            hits = self._measure(image, v, u_pred, gauge, sign, np.clip(0.2 * gauge, 1.0, 2.0))
+            searches.append((k, rows))
+            bands.append((v, u_pred, gauge, np.clip(0.2 * gauge, 1.0, 2.0)))
+        out = [left, right]
+        for (k, rows), hits in zip(searches, self._measure_all(image, bands, sign) if bands else []):
+            m = out[k]
             u_hit, found, strength, measured = m.u_hit.copy(), m.found.copy(), m.strength.copy(), m.measured.copy()
             u_hit[rows], found[rows], strength[rows], measured[rows] = hits.u, hits.found, hits.strength, True
-            out.append(_Measured(m.v, u_hit, found, m.fit, strength, measured))
+            out[k] = _Measured(m.v, u_hit, found, m.fit, strength, measured)
         return out[0], out[1]
 
     @staticmethod
@@ -426,15 +446,17 @@ class RailTracker:
             return False
         return abs(float(median(hits.u[ok] - u_pred[ok]))) < 0.75
 
-    def _shift(self, image, v, u_pred, gauge, rows, sign, max_shift) -> np.ndarray:
-        """The prediction's error on every row, as a line in v fitted to the near rows' hits."""
-        vv, uu, gg = v[rows][::3], u_pred[rows][::3], gauge[rows][::3]
-        hits = self._measure(image, vv, uu, gg, sign, np.clip(0.4 * gg, 2.0, max_shift))
-        fit = robust_line(vv[hits.found], (hits.u - uu)[hits.found], min_points=6)
-        if fit is None:
-            return np.zeros_like(v)
-        a, b = fit
-        return a + b * v
+    def _shift(self, image, v, preds, gauge, rows, sign, max_shift) -> list[np.ndarray]:
+        """Each prediction's error on every row (``preds``: u per row of each rail), as a line
+        in v fitted to the near rows' hits."""
+        vv, gg = v[rows][::3], gauge[rows][::3]
+        search = np.clip(0.4 * gg, 2.0, max_shift)
+        uus = [u[rows][::3] for u in preds]
+        out = []
+        for uu, hits in zip(uus, self._measure_all(image, [(vv, uu, gg, search) for uu in uus], sign)):
+            fit = robust_line(vv[hits.found], (hits.u - uu)[hits.found], min_points=6)
+            out.append(np.zeros_like(v) if fit is None else fit[0] + fit[1] * v)
+        return out
 
     # ------------------------------------------------------------------ growing upwards
 
@@ -486,11 +508,12 @@ class RailTracker:
             if any(c is None for c in curves):
                 break
             v_top = max(tops)
-            gauge_top = _polyval(curves[1], v_top) - _polyval(curves[0], v_top)
+            gauge_top = polyval_at(curves[1], v_top) - polyval_at(curves[0], v_top)
             if gauge_top < self.p.min_gauge_px:
                 break
             chunk = int(np.clip(round(0.3 * gauge_top), 2, 16))
             searched = [int(r.v[0]) for r in rails]
+            planned = []  # (rail index, searched top, its chunk's band): both searched in one go
             for k, r in enumerate(rails):
                 if not active[k]:
                     continue
@@ -498,20 +521,54 @@ class RailTracker:
                 hit_top = int(tops[k])
                 if active[1 - k] and searched_top < searched[1 - k] - chunk:
                     continue  # the other rail, behind, first: its curve up here would be a guess
-                if searched_top <= 0 or hit_top - searched_top > self._max_gap(np.array([gauge_top]))[0]:
+                max_gap = float(self._max_gap(np.array([gauge_top]))[0])
+                gap = hit_top - searched_top
+                if searched_top <= 0 or gap > max_gap:
                     active[k] = False
                     continue
-                grown = self._grow_chunk(image, r, curves[k], curves[1 - k], searched_top, chunk, sign)
-                if grown is None:
+                band = None
+                if gap >= chunk:
+                    # A chunk or more above the top hit without ridge (the end of the rails, or
+                    # something on them): the rest of the longest gap searched at once. Where
+                    # nothing is there either, the rail ends as it would chunk by chunk (most
+                    # growing ends this way); else it grows on chunk by chunk from here.
+                    band = self._chunk_band(image, curves[k], curves[1 - k], searched_top, int(max_gap) + 1 - gap)
+                    if band is not None:
+                        band = (band, True)
+                if band is None:
+                    band = self._chunk_band(image, curves[k], curves[1 - k], searched_top, chunk)
+                    band = None if band is None else (band, False)
+                if band is None:
                     active[k] = False
                     continue
-                rails[k] = grown
+                planned.append((k, searched_top, band))
+            for _ in range(2):  # the gaps searched at once, then chunks where the ridge came back
+                again = []
+                bands = [p[2][0] for p in planned]
+                for (k, searched_top, (band, whole_gap)), hits in zip(planned, self._measure_all(image, bands, sign)):
+                    grown = self._grown(rails[k], band, hits, searched_top)
+                    if not grown.found[: searched_top - int(grown.v[0])].any():
+                        # Nothing found in the chunk: the top hit and the curve through the top
+                        # hits are those of the rail before it (the same hits), not computed again.
+                        known[k] = (grown, known[k][1])
+                        curve_of[k] = (grown, curve_of[k][1], curve_of[k][2])
+                    elif whole_gap:
+                        chunk_band = self._chunk_band(image, curves[k], curves[1 - k], searched_top, chunk)
+                        if chunk_band is None:
+                            active[k] = False
+                        else:
+                            again.append((k, searched_top, (chunk_band, False)))
+                        continue
+                    rails[k] = grown
+                if not again:
+                    break
+                planned = again
         return rails[0], rails[1]
 
     @staticmethod
     def _hit_top(r: _Measured) -> float | None:
         """Row of the topmost hit that is not isolated noise."""
-        idx = np.flatnonzero(r.found)
+        idx = r.found.nonzero()[0]
         if not idx.size:
             return None
         top = trim_sparse_top(r.found, int(idx[0]), measured=r.measured)
@@ -520,7 +577,7 @@ class RailTracker:
     def _top_curve(self, r: _Measured, count: int = 16) -> np.ndarray | None:
         """Polynomial u(v) through the rail's topmost hits, to extrapolate upwards: a
         parabola when the hits span enough rows (curves bend fast far away), else a line."""
-        idx = np.flatnonzero(r.found)[:count]
+        idx = r.found.nonzero()[0][:count]
         if idx.size < 3:
             return None
         vv, uu = r.v[idx], r.u_hit[idx]
@@ -534,21 +591,26 @@ class RailTracker:
                 return polyfit(vv[keep] - vv[0], uu[keep], 2) @ _shift_matrix(vv[0])
         return np.array([0.0, line[1], line[0]])
 
-    def _grow_chunk(self, image, r: _Measured, curve, other_curve, searched_top: int, chunk: int, sign: float):
-        """Search ``chunk`` rows above ``searched_top`` along the rail's top curve (and the
-        other rail's, for the gauge); a few known rows below go along so that the smoothing
-        along the rail has context."""
+    def _chunk_band(self, image, curve, other_curve, searched_top: int, chunk: int):
+        """The band (v, u_pred, gauge, search) of ``chunk`` rows above ``searched_top`` along
+        the rail's top curve (and the other rail's, for the gauge); a few known rows below go
+        along so that the smoothing along the rail has context. None where the rail is not
+        followed there."""
         new_top = max(searched_top - chunk, 0)
         context = 6
         v = np.arange(new_top, searched_top + context, dtype=np.float64)
         u_pred = np.polyval(curve, v)
-        if abs(_polyval(np.polyder(curve), new_top)) > MAX_SLOPE:
+        if abs(polyval_at(np.polyder(curve), new_top)) > MAX_SLOPE:
             return None  # the rail turns too flat to be followed row by row
         gauge = np.abs(np.polyval(other_curve, v) - u_pred)
         if gauge[0] < self.p.min_gauge_px or u_pred[0] < 0 or u_pred[0] > image.shape[1] - 1:
             return None
-        hits = self._measure(image, v, u_pred, gauge, sign, np.clip(0.35 * gauge, 1.0, 4.0))
-        n_new = searched_top - new_top
+        return v, u_pred, gauge, np.clip(0.35 * gauge, 1.0, 4.0)
+
+    def _grown(self, r: _Measured, band, hits: RidgeHits, searched_top: int) -> _Measured:
+        """The rail with the new rows of its chunk's search (``band``, ``hits``) on top."""
+        v, gauge = band[0], band[2]
+        n_new = searched_top - int(v[0])
         keep = slice(0, n_new)
         found = hits.found[keep] & (gauge[keep] >= self.p.min_gauge_px)
         return _Measured(
@@ -577,23 +639,26 @@ class RailTracker:
             return None
         gauge = np.where(np.isfinite(gauge), gauge, 0.0)
         out, strong = [], []
-        for rail, u, f, strength, measured in ((left, ul, fl, sl, ml), (right, ur, fr, sr, mr)):
-            if rail.fitted and len(rail.v) == len(v):
-                m = rail  # nothing grown or searched again since the fit
-            else:
-                hits = RidgeHits(v, u, strength, f & (gauge >= self.p.min_gauge_px), measured)
-                m = self._smooth(v, hits, np.maximum(gauge, self.p.min_gauge_px))
+        rails = ((left, ul, fl, sl, ml), (right, ur, fr, sr, mr))
+        # A rail grown or searched again since its fit is fitted again (both together).
+        again = [k for k, (rail, *_) in enumerate(rails) if not (rail.fitted and len(rail.v) == len(v))]
+        smoothed = {}
+        if again:
+            hits = [RidgeHits(v, u, s, f & (gauge >= self.p.min_gauge_px), m) for _, u, f, s, m in (rails[k] for k in again)]
+            smoothed = dict(zip(again, self._smooth(v, hits, np.maximum(gauge, self.p.min_gauge_px))))
+        for k, (rail, u, f, strength, measured) in enumerate(rails):
+            m = smoothed.get(k, rail)
             top = extent_from_bottom(m.found, self._max_gap(gauge))
             top = trim_sparse_top(m.found, top, measured=measured)
             top = sharpen_end(m.found, strength, top)
             # Where a curve turns the rail flatter than MAX_SLOPE px per row, one row no
             # longer pins down u: the rail is reported up to there.
-            hit_rows = np.flatnonzero(m.found)
+            hit_rows = m.found.nonzero()[0]
             if top >= len(v) or hit_rows.size == 0:
                 return None
             bottom = int(hit_rows[-1])
             slope = np.abs(gradient(_fill(m.fit[top : bottom + 1]))) if bottom > top else np.zeros(1)
-            steep = np.flatnonzero(slope > MAX_SLOPE)
+            steep = (slope > MAX_SLOPE).nonzero()[0]
             if steep.size:
                 top = int(top + steep[-1] + 1)
             if bottom - top + 1 < self.p.min_rows:
@@ -668,7 +733,7 @@ def _while_strong(pair, strong: np.ndarray, v0: int, alone_below: int, window: i
     np.cumsum(strong, out=c[1:])
     idx = np.arange(lo, hi)
     dense = (c[np.minimum(idx + window, len(strong))] - c[idx]) >= 0.5 * window
-    weak = np.flatnonzero(~dense)
+    weak = (~dense).nonzero()[0]
     if not weak.size:
         return pair
     top = v0 + int(idx[weak[-1]]) + 1
@@ -692,6 +757,8 @@ def _shift_matrix(v0: float) -> np.ndarray:
 def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, ...]:
     """A rail's hits, hit mask, strengths, first fit and searched rows on the rows v (a
     superset of its own)."""
+    if len(m.v) == len(v) and m.v[0] == v[0]:  # its own rows: its own arrays (read, never written)
+        return m.u_hit, m.found, m.strength, m.fit, m.measured
     u = np.full(len(v), np.nan)
     f = np.zeros(len(v), dtype=bool)
     strength = np.zeros(len(v))
@@ -708,17 +775,8 @@ def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, ...]:
 
 def _first_finite(u: np.ndarray) -> float:
     """``_fill(u)[0]``: the first finite value (NaN when there is none)."""
-    ok = np.flatnonzero(np.isfinite(u))
+    ok = (np.isfinite(u)).nonzero()[0]
     return float(u[ok[0]]) if ok.size else float("nan")
-
-
-def _polyval(p: np.ndarray, x: float) -> float:
-    """np.polyval at one point: the same Horner steps in floats, without its array overhead."""
-    x = float(x)
-    y = 0.0
-    for c in p.tolist():
-        y = y * x + c
-    return y
 
 
 def _fill(u: np.ndarray) -> np.ndarray:
@@ -726,7 +784,7 @@ def _fill(u: np.ndarray) -> np.ndarray:
     if not ok.any():
         return u
     idx = np.arange(len(u))
-    return np.interp(idx, idx[ok], u[ok])
+    return interp(idx, idx[ok], u[ok])
 
 
 class RegionGrowingFinder:
