@@ -151,6 +151,11 @@ def test_calibration_cuts_a_blob_too_tall_for_one_person(tmp_path):
     np.testing.assert_allclose(boxes, [[299.5, 247.5, 305.5, 265.5], [298.5, 265.5, 306.5, 300.5]], atol=1.0)
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="known limit: judging such rows by the whole blob lost far people stacked on near heads "
+    "(held-out paper-site f 4200 px: people under 8 px 106 -> 70 of 201), so the stacked split does not; see docs/detectors.md",
+)
 def test_a_coat_cooler_than_the_extent_level_does_not_cut_a_person_in_two():
     # A warm face, a coat under half its contrast, warm hands and waist, cooler legs: the
     # pixels above the extent level fall apart across the coat, but the blob is as wide

@@ -482,7 +482,6 @@ class HotspotDetector:
         peak = np.maximum.reduceat(smoothed, starts)
         raw_peak = np.maximum.reduceat(raw, starts)
         grown_bottom = ys[ends - 1]  # each blob's bottom row before the extent level (its cooler legs included)
-        whole_blobs = (ys, starts, ends)  # the blobs' pixels before the extent level
         # Every candidate keeps at least its raw peak pixel, so there is still one run per candidate.
         strong = raw >= np.repeat(extent * raw_peak, ends - starts)
         ends = np.cumsum(np.add.reduceat(strong, starts, dtype=np.intp))
@@ -490,7 +489,7 @@ class HotspotDetector:
         xs, ys = xs[strong], ys[strong]
         peak = peak.astype(np.float64)
         if self.params.split_ratio > 0 and not crowd:  # the crowd level puts fragments together, it does not cut
-            starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom, whole_blobs)
+            starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom)
         # Each blob's pixels are in raster order: its first is on its top row, its last on its bottom row.
         box = np.stack(
             [np.minimum.reduceat(xs, starts), ys[starts], np.maximum.reduceat(xs, starts), ys[ends - 1]], axis=1
@@ -582,7 +581,7 @@ class HotspotDetector:
                 return False
         return True
 
-    def _split_stacked(self, starts, ends, peak, xs, ys, origin, scale, grown_bottom, whole_blobs):
+    def _split_stacked(self, starts, ends, peak, xs, ys, origin, scale, grown_bottom):
         """Split blobs that are people standing one behind the other (the far one's feet
         touching the near one's head in the image) at the narrowest row between them: a row
         at most ``split_ratio`` as wide as the widest rows above and below it, with at least
@@ -591,29 +590,15 @@ class HotspotDetector:
         person at its bottom row is cut where the person standing there ends; and a narrow row
         is not cut at when what lies below it, down to the blob's ``grown_bottom`` row (its
         pixels under the extent level included), is less than 1 / ``stack_ratio`` of a person
-        standing there: that is one person's cooler, narrower legs, not a nearer person.
-
-        A row between separate parts of the pixels above the extent level (no 8-connected part
-        of them goes through it) is a cut only if the whole blob narrows there too
-        (``whole_blobs``: the pixel rows, run starts and ends of the blobs before the extent
-        level, in the same order): the blob is then held together by cooler pixels alone, as
-        where people stand one behind the other (the far one's feet on the near one's head),
-        but also across a band of one person cooler than the extent level (a coat between a
-        warm face and a warmer waist), where the blob is as wide as above and below (the street
-        photo at 0.7 and 0.9 times: head and torso cut apart there, each a "person"; a speck
-        above the extent level inside the band joins neither). A row that a part goes through
-        is judged by its pixels above the extent level, as before: at the junction of a far
-        person a few pixels tall and a near one the blurred blob hardly narrows, but a thread of
-        warm pixels joins the two."""
+        standing there: that is one person's cooler, narrower legs, not a nearer person."""
         top = ys[starts]  # pixels in raster order
         heights = ys[ends - 1] - top + 1
         tall = heights >= 2 * max(self.params.min_height_px, 4)
-        if self._person_height(origin, scale) is None:  # only a narrow row can split a blob (_split_rows decides)
-            tall &= _cut_ratios(_row_widths(ys, starts, ends, top), heights).min(axis=1) <= self.params.split_ratio
+        if self._person_height(origin, scale) is None:  # only a narrow row can split a blob
+            tall &= _narrowest_row(ys, starts, ends, top, heights) <= self.params.split_ratio
         tall = np.flatnonzero(tall)
         if len(tall) == 0:
             return starts, ends, peak, xs, ys
-        outline_top, outline_widths = _outline(whole_blobs)
         runs = [(int(a), int(b)) for a, b in zip(starts, ends)]
         pieces: list[tuple[np.ndarray, np.ndarray, float]] = []
         untouched = np.ones(len(starts), dtype=bool)
@@ -621,7 +606,7 @@ class HotspotDetector:
             a, b = runs[i]
             parts = _split_rows(
                 xs[a:b], ys[a:b], self.params.split_ratio, 2, self._person_height(origin, scale), self.params.stack_ratio,
-                int(grown_bottom[i]), (int(outline_top[i]), outline_widths[i]),
+                int(grown_bottom[i]),
             )
             if len(parts) > 1:
                 untouched[i] = False
@@ -873,75 +858,39 @@ def _geodesic_parts(cols: np.ndarray, rows: np.ndarray, core_labels, big, group,
     return parts[rows, cols].astype(np.int64)
 
 
-def _row_widths(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np.ndarray) -> np.ndarray:
-    """Per blob (pixel runs ``starts:ends``, top row ``top``), its pixels in each row from the
-    top (zero past its bottom), blobs x rows."""
+def _narrowest_row(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np.ndarray, heights: np.ndarray) -> np.ndarray:
+    """Per blob (pixel runs ``starts:ends``, top row ``top``, ``heights`` rows), the least
+    width of a row that _split_rows may cut at, relative to the widest rows above and below
+    it (inf where none): what its first cut is decided on, for all blobs at once."""
     run = np.repeat(np.arange(len(starts)), ends - starts)
-    tall = int((ys[ends - 1] - top).max()) + 1
-    return np.bincount(run * tall + (ys - top[run]), minlength=len(starts) * tall).reshape(len(starts), tall).astype(np.float64)
+    tall = int(heights.max())
+    widths = np.bincount(run * tall + (ys - top[run]), minlength=len(starts) * tall).reshape(len(starts), tall).astype(np.float64)
+    return _cut_ratios(widths, heights).min(axis=1)
 
 
-def _outline(whole_blobs) -> tuple[np.ndarray, np.ndarray]:
-    """The top row and the pixels per row (blobs x rows) of blobs given as ``whole_blobs``
-    (their pixels' rows, the run starts and ends)."""
-    ys, starts, ends = whole_blobs
-    return ys[starts], _row_widths(ys, starts, ends, ys[starts])
-
-
-def _crossed_rows(xs: np.ndarray, ys: np.ndarray, y0: int, h: int) -> np.ndarray:
-    """Per row r of the pixels (``h`` rows from ``y0``), whether one of their 8-connected
-    parts has pixels both above r and in r or below: whether a cut at r goes through a part."""
-    x0 = int(xs.min())
-    mask = np.zeros((h, int(xs.max()) - x0 + 1), dtype=np.uint8)
-    mask[ys - y0, xs - x0] = 1
-    _, _, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
-    top, bottom = stats[1:, cv2.CC_STAT_TOP], stats[1:, cv2.CC_STAT_TOP] + stats[1:, cv2.CC_STAT_HEIGHT] - 1
-    through = np.zeros(h + 1, dtype=np.int64)
-    np.add.at(through, top + 1, 1)  # rows top + 1 .. bottom
-    np.add.at(through, bottom + 1, -1)
-    return np.cumsum(through)[:h] > 0
-
-
-def _cut_ratios(widths: np.ndarray, heights, outline: np.ndarray | None = None, crossed: np.ndarray | None = None) -> np.ndarray:
+def _cut_ratios(widths: np.ndarray, heights: np.ndarray) -> np.ndarray:
     """Per blob (a row of ``widths``: pixels in each of its rows from the top, zero past its
     ``heights`` rows), each row's width relative to the widest rows above and below it where
     _split_rows may cut (at least a third of the blob on each side, not the top row), inf
-    elsewhere. In a row that no part of the pixels goes through (not ``crossed``: the blob is
-    held together there by its pixels under the extent level only), the same of ``outline``
-    (the whole blob's widths in the same rows)."""
+    elsewhere."""
+    above = np.maximum.accumulate(widths, axis=1)  # widest row at or above each row
+    below = np.maximum.accumulate(widths[:, ::-1], axis=1)[:, ::-1]  # at or below (rows past a blob's bottom are empty)
     rows = np.arange(widths.shape[1])[None, :]
     h = np.asarray(heights)[:, None]
     ok = (rows >= h / 3) & (rows <= h - h / 3) & (rows >= 1)
     rel = np.full(widths.shape, np.inf)
-    rel[:, 1:] = _relative_widths(widths)
-    if outline is not None:
-        rel[:, 1:] = np.where(crossed[:, 1:], rel[:, 1:], _relative_widths(outline))
+    with np.errstate(divide="ignore", invalid="ignore"):  # (rows past a blob's bottom: 0 / 0, not ok anyway)
+        rel[:, 1:] = widths[:, 1:] / np.minimum(above[:, :-1], below[:, 1:])
     rel[~ok] = np.inf
     return rel
 
 
-def _relative_widths(widths: np.ndarray) -> np.ndarray:
-    """Each row's width but the first relative to the widest rows above and below it."""
-    above = np.maximum.accumulate(widths, axis=1)  # widest row at or above each row
-    below = np.maximum.accumulate(widths[:, ::-1], axis=1)[:, ::-1]  # at or below (rows past a blob's bottom are empty)
-    with np.errstate(divide="ignore", invalid="ignore"):  # (rows past a blob's bottom: 0 / 0, never cut at)
-        return widths[:, 1:] / np.minimum(above[:, :-1], below[:, 1:])
-
-
 def _split_rows(
-    xs: np.ndarray,
-    ys: np.ndarray,
-    ratio: float,
-    depth: int,
-    person_height=None,
-    too_tall: float = 1.35,
-    grown_bottom: int = -1,
-    outline: tuple[int, np.ndarray] | None = None,
+    xs: np.ndarray, ys: np.ndarray, ratio: float, depth: int, person_height=None, too_tall: float = 1.35, grown_bottom: int = -1
 ):
     """The pixels of one blob, split at its narrowest qualifying row or, failing that, where a
     person standing at its bottom row ends (see _split_stacked). ``grown_bottom``: the row the
-    blob's cooler pixels reach down to (default: its bottom row); ``outline``: the whole
-    blob's top row and pixels per row from there (default: these pixels')."""
+    blob's cooler pixels reach down to (default: its bottom row)."""
     y0 = int(ys.min())
     widths = np.bincount(ys - y0).astype(np.float64)
     h = len(widths)
@@ -949,11 +898,6 @@ def _split_rows(
         return [(xs, ys)]
     grown_bottom = max(grown_bottom, y0 + h - 1)
     rel = _cut_ratios(widths[None, :], (h,))[0]
-    if outline is not None and rel.min() <= ratio:  # a narrow row: through a part of the pixels, or between parts
-        crossed = _crossed_rows(xs, ys, y0, h)
-        if not crossed[rel <= ratio].all():
-            whole = outline[1][None, y0 - outline[0] : y0 - outline[0] + h]
-            rel = _cut_ratios(widths[None, :], (h,), whole, crossed[None, :])[0]
     rows = np.arange(h)
     if person_height is not None:
         # A row with less than 1 / too_tall of a person standing at the blob's bottom below
@@ -973,8 +917,8 @@ def _split_rows(
         if r < 2 or not near.any() or expected < UPRIGHT * (int(xs[near].max()) - int(xs[near].min()) + 1):
             return [(xs, ys)]  # what would be the near person is not upright: not two people
     upper = ys < y0 + r  # the narrow row (the near person's neck) goes with the near person
-    return _split_rows(xs[upper], ys[upper], ratio, depth - 1, person_height, too_tall, -1, outline) + _split_rows(
-        xs[~upper], ys[~upper], ratio, depth - 1, person_height, too_tall, grown_bottom, outline
+    return _split_rows(xs[upper], ys[upper], ratio, depth - 1, person_height, too_tall) + _split_rows(
+        xs[~upper], ys[~upper], ratio, depth - 1, person_height, too_tall, grown_bottom
     )
 
 
