@@ -737,12 +737,10 @@ def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.nda
     (its noise fringe) or one row a pixel wider is no part of its shape; on a narrow blob
     one such row moved the measure by a fifth (a lit window's top sixth 0.81 of its widest
     row, 0.92 of its widest quarter)."""
-    run = np.repeat(np.arange(len(starts)), ends - starts)
     top = ys[starts]  # pixels in raster order
     height = ys[ends - 1] - top + 1
-    row = ys - top[run]
-    tall = int(height.max())
-    counts = np.bincount(run * tall + row, minlength=len(starts) * tall).reshape(len(starts), tall)
+    counts = _row_counts(ys, starts, ends, top, height)
+    tall = counts.shape[1]
     rows = np.arange(tall)[None, :]
     head_rows = np.maximum(1, np.round(height / 6.0)).astype(np.intp)
     # The rows past a blob's bottom sort first (-1) and its head rows' others last (tall + 1).
@@ -862,10 +860,15 @@ def _narrowest_row(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np
     """Per blob (pixel runs ``starts:ends``, top row ``top``, ``heights`` rows), the least
     width of a row that _split_rows may cut at, relative to the widest rows above and below
     it (inf where none): what its first cut is decided on, for all blobs at once."""
+    return _cut_ratios(_row_counts(ys, starts, ends, top, heights).astype(np.float64), heights).min(axis=1)
+
+
+def _row_counts(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np.ndarray, heights: np.ndarray) -> np.ndarray:
+    """Per blob (pixel runs ``starts:ends``, top row ``top``, ``heights`` rows), its pixels
+    in each row from the top, zero past its bottom: blobs x the tallest blob's rows."""
     run = np.repeat(np.arange(len(starts)), ends - starts)
     tall = int(heights.max())
-    widths = np.bincount(run * tall + (ys - top[run]), minlength=len(starts) * tall).reshape(len(starts), tall).astype(np.float64)
-    return _cut_ratios(widths, heights).min(axis=1)
+    return np.bincount(run * tall + (ys - top[run]), minlength=len(starts) * tall).reshape(len(starts), tall)
 
 
 def _cut_ratios(widths: np.ndarray, heights: np.ndarray) -> np.ndarray:
