@@ -88,6 +88,7 @@ class GroundMap:
         with np.errstate(divide="ignore", invalid="ignore"):
             return q[..., 0] / q[..., 2], q[..., 1] / q[..., 2]
 
+
 def _homogeneous(x, y) -> np.ndarray:
     """(..., 3) points (x, y, 1), as np.stack([x, y, ones], axis=-1) builds them, cheaper."""
     x = np.asarray(x, np.float64)

@@ -308,17 +308,14 @@ class RailTracker:
     def _rail_width(self, gauge_px: np.ndarray) -> np.ndarray:
         return np.maximum(gauge_px, 0.0) * (self.p.rail_width_m / self.gauge_m)
 
-    def _measure(self, image, v, u_pred, gauge, sign, search) -> RidgeHits:
-        return self._measure_all(image, [(v, u_pred, gauge, search)], sign)[0]
-
     def _measure_all(self, image, bands, sign) -> list[RidgeHits]:
-        """``_measure`` of several rails' rows, ``bands`` of (v, u_pred, gauge, search), in
-        one search (the same hits)."""
+        """The ridge hits of several rails' rows, ``bands`` of (v, u_pred, gauge, search),
+        in one search (the same hits as one search per rail)."""
         bands = [Band(v, u, search, self._rail_width(g), ground_reach(g)) for v, u, g, search in bands]
         return search_bands(image, bands, sign, self.p.threshold_sigma, noise=self._noise)
 
     def _measure_rows(self, image, v, rows, preds, gauge, sign, search) -> list[RidgeHits]:
-        """``_measure`` of each rail predicted on rows v (``preds``, u per row) on the
+        """``_measure_all`` of each rail predicted on rows v (``preds``, u per row) on the
         selected rows, as hits on all rows v (nothing on the others)."""
         got = self._measure_all(image, [(v[rows], u[rows], gauge[rows], search[rows]) for u in preds], sign)
         out = []
@@ -775,7 +772,7 @@ def _on_rows(m: _Measured, v: np.ndarray) -> tuple[np.ndarray, ...]:
 
 def _first_finite(u: np.ndarray) -> float:
     """``_fill(u)[0]``: the first finite value (NaN when there is none)."""
-    ok = (np.isfinite(u)).nonzero()[0]
+    ok = np.isfinite(u).nonzero()[0]
     return float(u[ok[0]]) if ok.size else float("nan")
 
 
