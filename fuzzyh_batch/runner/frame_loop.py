@@ -26,8 +26,7 @@ Two loops run the same steps and give the same results byte for byte:
   the detector are mostly Python and small NumPy calls that hold the GIL, so threads cannot run
   them at once; two processes can. Frames go to the finder (their pixels through memory both
   processes share, the rest pickled) and its rails come back through pipes, so it computes
-  exactly what it computes in this process. OpenCV runs single-threaded in both processes:
-  each is one core's lane. The detector gets the frame's own rails, as in the plain loop:
+  exactly what it computes in this process. The detector gets the frame's own rails, as in the plain loop:
   this thread detects on frame i while the finder works on frame i+1. The finder's counts
   come back when the recording ends, and a finder that fails or dies fails the recording as
   ``rails (...)`` after the frames before. Linux only (``fork``).
@@ -37,6 +36,8 @@ Two loops run the same steps and give the same results byte for byte:
   say, stays held in the child for good), else threaded; plain when the recordings running
   at once on this machine leave fewer than two cores each (``--jobs 2`` on two cores): then
   processes already fill the cores and more lanes would only add hand-overs.
+
+Every loop runs OpenCV single-threaded (:func:`single_threaded_opencv`).
 
 A failing stage is raised as :class:`StageFailure` (which stage, what it raised) after every
 earlier frame has been written, so that both loops leave the same partial outputs.
@@ -55,10 +56,11 @@ import threading
 import time
 import traceback
 from collections import Counter
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from multiprocessing import Pipe
 from multiprocessing.connection import Connection
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Iterator
 
 import cv2
 import numpy as np
@@ -250,6 +252,27 @@ def run_frames(stages: RecordingStages, frames: Iterable[Frame], counter: FrameC
     """Run every frame through the stages; raises :class:`StageFailure` on the first failure,
     after every earlier frame has been written."""
     loop = choose_loop(loop, has_rails=stages.rails is not None)
+    with single_threaded_opencv():
+        _run_loop(stages, frames, counter, loop)
+
+
+@contextmanager
+def single_threaded_opencv() -> Iterator[None]:
+    """OpenCV without its worker threads while a recording runs, in every loop. On 640x480
+    frames its parallel filters cost twice their wall time in CPU for no gain in speed: the
+    hot-spot detector alone took 2.3 ms a frame single-threaded against 2.7 with OpenCV's
+    threads on two cores, and the plain and threaded loops ran 0-23 % faster. Where lanes run at
+    once (the threaded loop's, the rail finder's process, which inherits the setting) the threads
+    would only take CPU from the other lane; ``--jobs`` is how a batch uses more cores."""
+    opencv_threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(opencv_threads)
+
+
+def _run_loop(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCounter, loop: str) -> None:
     if loop == "plain":
         _plain(stages, frames, counter)
     elif loop == "threaded":
@@ -432,18 +455,6 @@ def pitch_goes_to_finder(here_ms: float, finder_ms: float, pitch_ms: float) -> b
 
 
 def _rails_process(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCounter, depth: int = QUEUE_DEPTH) -> None:
-    # Each process is one lane of a core's work: OpenCV's own worker threads would only take
-    # CPU from the other lane (its filters' CPU time was twice their wall time), so OpenCV
-    # runs single-threaded in both (the child inherits the setting) while the loop runs.
-    opencv_threads = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
-        _rails_process_lanes(stages, frames, counter, depth)
-    finally:
-        cv2.setNumThreads(opencv_threads)
-
-
-def _rails_process_lanes(stages: RecordingStages, frames: Iterable[Frame], counter: FrameCounter, depth: int) -> None:
     steps = _FrameSteps(stages)
     frames_in, frames_out = Pipe(duplex=False)
     rails_in, rails_out = Pipe(duplex=False)

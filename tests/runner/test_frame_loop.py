@@ -377,3 +377,32 @@ def test_the_pitch_meter_runs_with_the_rails_and_a_failure_names_the_motion_sect
         run_frames(stages, frames, FrameCounter(), loop)
     assert info.value.stage.where == "motion" and "image_size [8, 8]" in str(info.value.error)
     assert writer.frames == [0, 1, 2] and sum(pitch.counts.values()) == 3  # each frame measured (a few_near_rows here)
+
+
+class _OpenCVThreads:
+    """A detector that notes how many threads OpenCV would use for each frame."""
+
+    def __init__(self):
+        self.seen = []
+
+    def detect(self, frame, hint):
+        import cv2
+
+        self.seen.append(cv2.getNumThreads())
+        return Detections([[1, 2, 3, 10]], [0.9], ["person"])
+
+
+@pytest.mark.parametrize("loop", ["plain", *PARALLEL_LOOPS])
+def test_every_loop_runs_opencv_single_threaded_and_gives_the_setting_back(loop, test_plugins):
+    import cv2
+    from dataclasses import replace
+
+    detector = _OpenCVThreads()
+    stages = replace(_stages(_Count()), detector=(_stages(_Count()).detector[0], detector), rails=(_rails_config(), _FixedRails()))
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(2)
+    try:
+        run_frames(stages, _frames(5, [0], [0]), FrameCounter(), loop)
+        assert detector.seen == [1] * 5 and cv2.getNumThreads() == 2
+    finally:
+        cv2.setNumThreads(before)
