@@ -175,7 +175,8 @@ def test_a_coat_cooler_than_the_extent_level_does_not_cut_a_person_in_two():
 def test_calibration_keeps_a_person_with_cooler_narrower_legs_whole(tmp_path):
     # Legs at about the extent level leave a narrow row just below the body; what lies below
     # it is far shorter than a person standing there (17.5 px with the feet at row 200):
-    # legs, not a nearer person, so the box reaches the feet.
+    # legs, not a nearer person, so the box reaches the feet. Without calibration the row
+    # is no cut either: less lies below it than above, and a nearer person is no shorter.
     img = np.random.default_rng(5).normal(60, 0.5, (480, 640))
     img[:150] -= 30
     add_person(img, 300, 183, 305, 193, 40)  # head and body
@@ -184,9 +185,9 @@ def test_calibration_keeps_a_person_with_cooler_narrower_legs_whole(tmp_path):
     image = np.clip(img, 0, 255).astype(np.uint8)
     plain = HotspotDetector(HotspotParams()).detect(Frame("t", 0, 0, image), None)
     bounded = HotspotDetector(HotspotParams(calibration=_marks_file(tmp_path))).detect(Frame("t", 0, 0, image), None)
-    assert len(plain) == 2  # without calibration the narrow row is a cut
-    assert len(bounded) == 1
-    np.testing.assert_allclose(bounded.xyxy[0], [299.5, 182.5, 304.5, 200.5], atol=0.1)
+    for dets in (plain, bounded):
+        assert len(dets) == 1
+        np.testing.assert_allclose(dets.xyxy[0], [299.5, 182.5, 304.5, 200.5], atol=0.1)
 
 
 @pytest.mark.parametrize("leg_contrast", [40, 18])

@@ -908,6 +908,12 @@ def _split_rows(
         expected = person_height(grown_bottom)
         if expected > 0:
             rel[too_tall * (grown_bottom - (y0 + rows) + 1) < expected] = np.inf
+    else:
+        # Without calibration, perspective: with the camera at least as high as people's heads,
+        # a person lower in the image stands nearer and is at least as tall, so a row with
+        # less below it (cooler pixels included) than above is no nearer person's neck but a
+        # cooler band of the one person (a coat between a warm face and warm hands).
+        rel[grown_bottom - (y0 + rows) + 1 < rows] = np.inf
     r = int(np.argmin(rel))
     if rel[r] > ratio:
         if person_height is None:
