@@ -17,9 +17,9 @@ Per frame (all vectorised OpenCV/numpy; docs/detectors.md has the details):
 7. score = sqrt(s_contrast * s_shape) in [0, 1].
 
 Steps 2-7 run on the frame and, for large people, on its halvings (levels.py); where people
-touch each other in a row, the coarsest image searched once more as the crowd level (the
-vertical opening alone as background, blobs split along paths inside them), which replaces
-the fragments the levels found of them.
+touch each other in a row, the coarsest halving holding a person-sized blob that is no person
+is searched once more as the crowd level (the vertical opening alone as background, blobs
+split along paths inside them), which replaces the fragments the levels found of them.
 """
 
 from __future__ import annotations
@@ -275,7 +275,7 @@ class HotspotDetector:
         coarse_floor = floor * p.coarse_min_contrast / p.min_contrast if p.min_contrast > 0 else 0.0
         largest = LEVEL_FILL * p.background_height_px
         count = level_count(p.max_height_px, largest, grey.shape[0], COARSE_SMALLEST_PX)
-        found, image = [], grey
+        found, image, crowd_level = [], grey, None
         for k in range(count):
             scale = 0.5**k
             band = (p.min_height_px if k == 0 else COARSE_SMALLEST_PX, min(largest, p.max_height_px * scale))
@@ -284,6 +284,8 @@ class HotspotDetector:
                 image, (0.0, 0.0), scale, floor, 1.0, band, None, local, k > 0, None if k == 0 else coarse_floor
             )
             found.append(dets)
+            if k > 0 and rejected > 0:
+                crowd_level = (image, k, band)
             # The next level takes people from COARSE_SMALLEST_PX of its pixels, twice as many
             # of this one's; such a person leaves a blob at least that tall here (its torso and
             # legs if not the whole of it). Without one, there is nothing to look for there.
@@ -291,14 +293,19 @@ class HotspotDetector:
                 break
             image = halve(image)
         merged = merge_levels(found)
-        # Large people in view, and a warm region on the coarsest image that is no person: it
-        # may be people touching each other in a row, taken apart by the background.
-        if p.crowds and k > 0 and rejected > 0:
+        # Large people in view, and a warm region of a person's size on a halved image that
+        # is no person: it may be people touching each other in a row, taken apart by the
+        # background. The crowd level is the coarsest image showing one (not merely the
+        # coarsest searched: whether a last, smaller halving is searched, and holds a
+        # rejected blob, turns on a few pixels of the tallest blob of the one before).
+        if p.crowds and crowd_level is not None:
+            image, k, band = crowd_level
             merged = assemble_fragments(merged, self._crowd_search(image, k, floor, coarse_floor, band))
         return merged
 
     def _crowd_search(self, image: np.ndarray, k: int, floor: float, coarse_floor: float, band) -> Detections:
-        """The crowd level: the coarsest image searched (level ``k``) again, for people who
+        """The crowd level: a halved image (level ``k``, the coarsest with a blob as tall as
+        its band takes that is no person) searched again, for people who
         touch each other in a row (a group, a crowd behind a bench). The horizontal opening
         takes such a row for background and the levels see only heads and limbs; here the
         background is the vertical opening alone (what is above and below them), a blob holding
@@ -361,7 +368,7 @@ class HotspotDetector:
         self, grey, origin, scale, floor, kernel_scale, band, extent, local_level, coarse, seed_floor=None, crowd=False
     ) -> tuple[Detections, float, int]:
         """detect_array's work; also the height of the tallest candidate blob (pixels of
-        ``grey``) and how many of the blobs measured are no detection. ``seed_floor`` (default ``floor``) raises only the peak a blob needs, not
+        ``grey``) and how many of the blobs measured as tall as ``band`` takes are no detection. ``seed_floor`` (default ``floor``) raises only the peak a blob needs, not
         the level it grows down to (a large person's legs are cooler than the face).
         ``crowd``: the crowd level's background and split (see _crowd_search)."""
         p = self.params
@@ -391,7 +398,7 @@ class HotspotDetector:
         feet = FootContext(grey, tophat, labels, candidate, sigma / unit * kernels.smooth)
         tallest = float((box[:, 3] - box[:, 1]).max()) if len(box) else 0.0
         dets = self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band, coarse)
-        return dets, tallest, len(box) - len(dets)
+        return dets, tallest, int(((box[:, 3] - box[:, 1]) >= band[0]).sum()) - len(dets)
 
     def _grow(self, tophat, contrast, warm_level, seeds, kernels, local_level):
         """The blobs: connected pixels that are warm (``contrast`` above ``warm_level``) and at

@@ -13,7 +13,7 @@ Across levels, a finer level's detection mostly inside a coarser one is either t
 of it, a head or a torso (dropped).
 
 A row of people touching each other fits the horizontal background line on every level, so
-the levels see only their heads and limbs; the detector's crowd level looks at the coarsest
+the levels see only their heads and limbs; the detector's crowd level looks at a halved
 image again without that line, and ``assemble_fragments`` puts its people in where the levels
 found only fragments of them.
 """
