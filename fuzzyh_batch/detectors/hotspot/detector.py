@@ -519,7 +519,8 @@ class HotspotDetector:
         behind the other (left to _split_stacked) and are grouped. Every blob pixel goes to
         the group of its nearest core. The split is kept only if every part is upright
         (height / width at least 1.2) and at least a quarter as tall as the blob. The pixels come
-        sorted by blob (runs ``starts:ends``); None when no blob is split.
+        sorted by blob (runs ``starts:ends``); None when no blob is split. The smaller cores
+        lying in the columns of one group's cores go with that group (see _with_small_cores).
 
         ``crowd`` (the crowd level, see _crowd_search): a pixel goes to the group of the core
         nearest along paths inside the blob (people touching in a row, arms and legs reached
@@ -542,13 +543,14 @@ class HotspotDetector:
             group = _column_groups(stats[big, cv2.CC_STAT_LEFT], stats[big, cv2.CC_STAT_WIDTH])
             if group.max() == 0:
                 continue
-            nearest = _nearest_group(n, core_labels, stats, big, group)
             if crowd:
+                nearest = _nearest_group(n, core_labels, stats, big, group)
                 if new is None:
                     new = lab.astype(np.int64) * MAX_PARTS
                 new[idx] += _geodesic_parts(px - x0, py - y0, core_labels, big, group, nearest)
                 continue
-            part = nearest[py - y0, px - x0]
+            seeds, seed_group = _with_small_cores(stats, big, group)
+            part = _nearest_group(n, core_labels, stats, seeds, seed_group)[py - y0, px - x0]
             if part.min() >= 1 and self._upright_parts(px, py, part, shape[0]):
                 if new is None:
                     new = lab.astype(np.int64) * MAX_PARTS
@@ -821,6 +823,25 @@ def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:
     present = np.zeros(n, dtype=bool)
     present[group] = True
     return (np.cumsum(present) - 1)[group]  # 0, 1, ... in the order of the smallest indices
+
+
+def _with_small_cores(stats: np.ndarray, big: np.ndarray, group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cores (labels) that anchor the split and their groups: the ``big`` ones (groups
+    ``group``) and each smaller core sharing more than half its columns with big cores of one
+    group only. Too small to be a person of their own (a head, an arm), such cores are still
+    part of the person in whose columns they lie: a torso with cores only at its hands would
+    otherwise hand its head to a neighbour whose core is nearer in a straight line."""
+    small = np.setdiff1d(np.arange(1, len(stats)), big)
+    if len(small) == 0:
+        return big, group
+    left, width = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_WIDTH]
+    right = left + width
+    overlap = np.minimum(right[small, None], right[None, big]) - np.maximum(left[small, None], left[None, big])
+    shares = overlap > 0.5 * np.minimum(width[small, None], width[None, big])  # small x big
+    groups = np.where(shares, group[None, :], -1)
+    first = groups.max(axis=1)
+    sole = (first >= 0) & (np.where(shares, group[None, :], first[:, None]) == first[:, None]).all(axis=1)
+    return np.r_[big, small[sole]], np.r_[group, first[sole]]
 
 
 def _nearest_group(n: int, core_labels: np.ndarray, stats: np.ndarray, big: np.ndarray, group: np.ndarray) -> np.ndarray:
