@@ -121,6 +121,9 @@ def test_finer_levels_replace_the_coarse_box_only_when_they_are_people():
     sharper = Detections([[101, 101, 119, 160]], [0.8], ["person"])
     far_away = Detections([[300, 100, 304, 110]], [0.7], ["person"])
     assert merge_levels([fragments, coarse]).xyxy.tolist() == coarse.xyxy.tolist()
+    # A head and a body cut apart at a cooler coat band: top to bottom, but the band's rows uncovered.
+    cut_at_a_coat = Detections([[104, 100, 114, 112], [102, 122, 118, 160]], [0.8, 0.8], ["person", "person"])
+    assert merge_levels([cut_at_a_coat, coarse]).xyxy.tolist() == coarse.xyxy.tolist()
     assert sorted(merge_levels([stacked, coarse]).xyxy.tolist()) == sorted(stacked.xyxy.tolist())
     assert merge_levels([sharper, coarse]).xyxy.tolist() == sharper.xyxy.tolist()
     assert len(merge_levels([Detections.concatenate([fragments, far_away]), coarse])) == 2

@@ -122,16 +122,24 @@ def _finer_in_coarser(finer: Detections, coarse: Detections):
     tall = belongs & (fine_h >= FULL_HEIGHT * coarse_h[owner])
     parts = np.bincount(owner[belongs], minlength=len(coarse))
     covered = np.bincount(owner[belongs], weights=fine_area[belongs], minlength=len(coarse)) / np.maximum(coarse_area, 1e-9)
-    top = np.full(len(coarse), np.inf)
-    np.minimum.at(top, owner[belongs], finer.xyxy[belongs, 1])
-    bottom = np.full(len(coarse), -np.inf)
-    np.maximum.at(bottom, owner[belongs], finer.xyxy[belongs, 3])
-    # Several people one behind the other reach from the coarse box's top to its bottom
-    # (the near one's feet); a head and a torso stop short of the (cooler) legs.
-    stacked = (parts >= 2) & (covered >= COVERED) & (bottom - top >= SPAN * coarse_h)
+    # Several people one behind the other cover the coarse box's rows from its top to its
+    # bottom (the near one's feet), each standing on the next one's head; a head and a torso
+    # stop short of the (cooler) legs, and pieces of one person cut apart at a cooler band
+    # (a coat) leave its rows uncovered.
+    stacked = (parts >= 2) & (covered >= COVERED)
+    for c in np.flatnonzero(stacked):
+        stacked[c] = _rows_covered(finer.xyxy[belongs & (owner == c)]) >= SPAN * coarse_h[c]
     replaced = (np.bincount(owner[tall], minlength=len(coarse)) > 0) | stacked
     take = ~belongs | tall | (belongs & stacked[owner])
     return replaced, take, belongs, owner
+
+
+def _rows_covered(boxes: np.ndarray) -> float:
+    """How many rows (pixels, the length of the union of their spans) ``boxes`` cover."""
+    order = np.argsort(boxes[:, 1])
+    top, bottom = boxes[order, 1], np.maximum.accumulate(boxes[order, 3])
+    starts = np.maximum(top, np.r_[-np.inf, bottom[:-1]])  # each span less what the ones above cover
+    return float(np.clip(bottom - starts, 0, None).sum())
 
 
 def _inside_fraction(a: np.ndarray, b: np.ndarray) -> np.ndarray:
