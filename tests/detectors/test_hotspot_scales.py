@@ -36,11 +36,13 @@ def test_street_photo_both_people_found_and_nothing_else():
     assert score.false <= 1, dets.xyxy.round(1)
 
 
-@pytest.mark.parametrize("scale, mirrored", [(1.1, False), (1.1, True), (1.0, True)])
-def test_street_photo_taken_nearer_or_mirrored(scale, mirrored):
-    # The same people 57-63 px tall: lit windows and the colour scale stay rejected as
-    # rectangles (the head-width test's medians). (0.7x-0.9x, 1.25x and 1.5x still fail:
-    # docs/detectors.md.)
+@pytest.mark.parametrize(
+    "scale, mirrored", [(0.7, False), (0.8, False), (0.9, False), (1.1, False), (1.25, False), (1.5, False), (1.1, True), (1.0, True)]
+)
+def test_street_photo_taken_nearer_farther_or_mirrored(scale, mirrored):
+    # The same people 38-82 px tall: lit windows and the colour scale stay rejected as
+    # rectangles (the head-width test's medians); the arms touching, each person's head goes
+    # with the body in whose columns it is; cooler coat bands cut neither person in two.
     score, dets = _photo_score("street_two_people_flir.jpg", scale, mirrored)
     assert score.found == score.required == 2, dets.xyxy.round(1)
     assert score.false <= 1, dets.xyxy.round(1)

@@ -394,10 +394,10 @@ class HotspotDetector:
         )
         if found is None:
             return Detections(), 0.0, 0
-        box, area, peak, head = found
+        box, area, body, peak, head = found
         feet = FootContext(grey, tophat, labels, candidate, sigma / unit * kernels.smooth)
         tallest = float((box[:, 3] - box[:, 1]).max()) if len(box) else 0.0
-        dets = self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band, coarse)
+        dets = self._select(box, area, body, (peak - offset) / sigma, head, origin, scale, feet, band, coarse)
         return dets, tallest, int(((box[:, 3] - box[:, 1]) >= band[0]).sum()) - len(dets)
 
     def _grow(self, tophat, contrast, warm_level, seeds, kernels, local_level):
@@ -454,10 +454,12 @@ class HotspotDetector:
         return labels, candidate, points
 
     def _blobs(self, tophat, contrast, points, labels, candidate, origin, scale, extent, coarse=False, min_rows=0, crowd=False):
-        """Box, area and peak smoothed contrast of each candidate blob. The box spans the
-        blob's pixels whose contrast in the unsmoothed image reaches ``extent_level`` of the
-        blob's peak: the smoothing and the low grow threshold would otherwise widen small
-        blobs by a pixel or two each side."""
+        """Box, area, body and peak smoothed contrast of each candidate blob. The box spans
+        the blob's pixels whose contrast in the unsmoothed image reaches ``extent_level`` of
+        the blob's peak: the smoothing and the low grow threshold would otherwise widen small
+        blobs by a pixel or two each side. The area counts those pixels (and the legs below
+        them); the body, which min_fill judges, on the halved images also the part's cooler
+        pixels inside the box (elsewhere it is the area)."""
         xs, ys = points[:, 0], points[:, 1]
         lab = labels[ys, xs]
         sel = candidate[lab]
@@ -489,6 +491,7 @@ class HotspotDetector:
         peak = np.maximum.reduceat(smoothed, starts)
         raw_peak = np.maximum.reduceat(raw, starts)
         grown_bottom = ys[ends - 1]  # each blob's bottom row before the extent level (its cooler legs included)
+        grown = (xs, ys, starts, ends)  # every part's pixels, its cooler ones included
         # Every candidate keeps at least its raw peak pixel, so there is still one run per candidate.
         strong = raw >= np.repeat(extent * raw_peak, ends - starts)
         ends = np.cumsum(np.add.reduceat(strong, starts, dtype=np.intp))
@@ -508,8 +511,12 @@ class HotspotDetector:
         # the extent level otherwise leave the foot row to be found from a torso row).
         box[:, 3], legs = _down_the_legs(box, labels, labels[ys[starts], xs[starts]], None if coarse else tophat)
         area = area + legs
+        # A large person's coat or trousers may be cooler than half the face, leaving bands
+        # under the extent level across the body: on the halved images (large people only,
+        # their noise averaged) the body that min_fill judges holds the part's cooler pixels too.
+        body = _part_pixels_inside(box, xs[starts], ys[starts], grown) if coarse else area
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
-        return box, area, peak, _head_width(xs, ys, starts, ends)
+        return box, area, body, peak, _head_width(xs, ys, starts, ends)
 
     def _split_side_by_side(self, xs, ys, lab, value, starts, ends, crowd=False):
         """Labels that split blobs holding several people side by side. The cores of a blob
@@ -642,8 +649,9 @@ class HotspotDetector:
 
         return height
 
-    def _select(self, box, area, peak_sigma, head, origin, scale, feet: FootContext, band, coarse=False) -> Detections:
-        """Shape filters (heights within ``band``, pixels of the image searched), the foot row
+    def _select(self, box, area, body, peak_sigma, head, origin, scale, feet: FootContext, band, coarse=False) -> Detections:
+        """Shape filters (heights within ``band``, pixels of the image searched; ``body`` for
+        min_fill, ``area`` for the rest, see _blobs), the foot row
         to a fraction of a pixel, calibration bound and score; boxes mapped to frame pixels."""
         p = self.params
         w = box[:, 2] - box[:, 0]  # boxes span whole pixels: w, h >= 1
@@ -651,7 +659,7 @@ class HotspotDetector:
         aspect = h / w
         fill = area / (w * h)
         keep = (h >= band[0]) & (h <= band[1]) & (area >= p.min_area_px)
-        keep &= (aspect >= p.min_aspect) & (aspect <= p.max_aspect) & (fill >= p.min_fill)
+        keep &= (aspect >= p.min_aspect) & (aspect <= p.max_aspect) & (body / (w * h) >= p.min_fill)
         # Shape needs resolution in the scene: frame pixels (an enlarged crop adds none); a
         # halved image holds large people only.
         large = h >= COARSE_SMALLEST_PX if coarse else h / max(scale, 1.0) >= p.shape_min_px
@@ -759,6 +767,25 @@ def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.nda
     head_median = 0.5 * (head[picks, (head_rows - 1) // 2] + head[picks, head_rows // 2])
     widest_quarter = body[picks, tall - np.maximum(1, height // 4)]
     return head_median / np.maximum(widest_quarter, 1)
+
+
+def _part_pixels_inside(box: np.ndarray, first_x: np.ndarray, first_y: np.ndarray, grown) -> np.ndarray:
+    """Per box (first and last pixel columns and rows), the pixels inside it of the part its
+    first pixel (``first_x``, ``first_y``) belongs to: ``grown`` holds every part's pixels
+    (x, y, and the runs ``starts:ends`` of each part)."""
+    xs, ys, starts, ends = grown
+    width = int(xs.max()) + 1
+    codes = ys.astype(np.int64) * width + xs
+    order = np.argsort(codes)
+    part_of = np.repeat(np.arange(len(starts)), ends - starts)[order]
+    parts = part_of[np.searchsorted(codes[order], first_y.astype(np.int64) * width + first_x)]
+    pixels = box.astype(int)
+    count = np.empty(len(box))
+    for i, k in enumerate(parts):
+        x, y = xs[starts[k] : ends[k]], ys[starts[k] : ends[k]]
+        x1, y1, x2, y2 = pixels[i]
+        count[i] = np.count_nonzero((x >= x1) & (x <= x2) & (y >= y1) & (y <= y2))
+    return count
 
 
 def _down_the_legs(box: np.ndarray, labels: np.ndarray, component: np.ndarray, contrast=None) -> tuple[np.ndarray, np.ndarray]:
