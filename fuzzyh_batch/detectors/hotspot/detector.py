@@ -499,7 +499,9 @@ class HotspotDetector:
         xs, ys = xs[strong], ys[strong]
         peak = peak.astype(np.float64)
         if self.params.split_ratio > 0 and not crowd:  # the crowd level puts fragments together, it does not cut
-            starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom)
+            starts, ends, peak, xs, ys, part = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom)
+        else:
+            part = np.arange(len(starts))
         # Each blob's pixels are in raster order: its first is on its top row, its last on its bottom row.
         box = np.stack(
             [np.minimum.reduceat(xs, starts), ys[starts], np.maximum.reduceat(xs, starts), ys[ends - 1]], axis=1
@@ -514,7 +516,7 @@ class HotspotDetector:
         # A large person's coat or trousers may be cooler than half the face, leaving bands
         # under the extent level across the body: on the halved images (large people only,
         # their noise averaged) the body that min_fill judges holds the part's cooler pixels too.
-        body = _part_pixels_inside(box, xs[starts], ys[starts], grown) if coarse else area
+        body = _part_pixels_inside(box, part, grown) if coarse else area
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
         return box, area, body, peak, _head_width(xs, ys, starts, ends)
 
@@ -606,7 +608,8 @@ class HotspotDetector:
         person at its bottom row is cut where the person standing there ends; and a narrow row
         is not cut at when what lies below it, down to the blob's ``grown_bottom`` row (its
         pixels under the extent level included), is less than 1 / ``stack_ratio`` of a person
-        standing there: that is one person's cooler, narrower legs, not a nearer person."""
+        standing there: that is one person's cooler, narrower legs, not a nearer person.
+        Also returns the blob (run) each new run was cut from."""
         top = ys[starts]  # pixels in raster order
         heights = ys[ends - 1] - top + 1
         tall = heights >= 2 * max(self.params.min_height_px, 4)
@@ -614,9 +617,9 @@ class HotspotDetector:
             tall &= _narrowest_row(ys, starts, ends, top, heights) <= self.params.split_ratio
         tall = np.flatnonzero(tall)
         if len(tall) == 0:
-            return starts, ends, peak, xs, ys
+            return starts, ends, peak, xs, ys, np.arange(len(starts))
         runs = [(int(a), int(b)) for a, b in zip(starts, ends)]
-        pieces: list[tuple[np.ndarray, np.ndarray, float]] = []
+        pieces: list[tuple[np.ndarray, np.ndarray, int]] = []
         untouched = np.ones(len(starts), dtype=bool)
         for i in tall:
             a, b = runs[i]
@@ -626,15 +629,15 @@ class HotspotDetector:
             )
             if len(parts) > 1:
                 untouched[i] = False
-                pieces += [(px, py, peak[i]) for px, py in parts]
+                pieces += [(px, py, i) for px, py in parts]
         if not pieces:
-            return starts, ends, peak, xs, ys
+            return starts, ends, peak, xs, ys, np.arange(len(starts))
         keep_x = [xs[a:b] for (a, b), u in zip(runs, untouched) if u] + [px for px, _, _ in pieces]
         keep_y = [ys[a:b] for (a, b), u in zip(runs, untouched) if u] + [py for _, py, _ in pieces]
         lengths = np.array([len(x) for x in keep_x])
         new_ends = np.cumsum(lengths)
-        new_peak = np.r_[peak[untouched], [pk for _, _, pk in pieces]]
-        return new_ends - lengths, new_ends, new_peak, np.concatenate(keep_x), np.concatenate(keep_y)
+        source = np.r_[np.flatnonzero(untouched), [i for _, _, i in pieces]].astype(np.intp)
+        return new_ends - lengths, new_ends, peak[source], np.concatenate(keep_x), np.concatenate(keep_y), source
 
     def _person_height(self, origin, scale):
         """Expected person height, pixels of the image being searched, for a blob whose
@@ -769,23 +772,18 @@ def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.nda
     return head_median / np.maximum(widest_quarter, 1)
 
 
-def _part_pixels_inside(box: np.ndarray, first_x: np.ndarray, first_y: np.ndarray, grown) -> np.ndarray:
-    """Per box (first and last pixel columns and rows), the pixels inside it of the part its
-    first pixel (``first_x``, ``first_y``) belongs to: ``grown`` holds every part's pixels
-    (x, y, and the runs ``starts:ends`` of each part)."""
+def _part_pixels_inside(box: np.ndarray, part: np.ndarray, grown) -> np.ndarray:
+    """Per box (first and last pixel columns and rows), the pixels inside it of the blob or
+    blob part ``part`` it was measured on: ``grown`` holds their pixels (x, y, and the runs
+    ``starts:ends`` of each), all at once (each box paired with its part's pixels)."""
     xs, ys, starts, ends = grown
-    width = int(xs.max()) + 1
-    codes = ys.astype(np.int64) * width + xs
-    order = np.argsort(codes)
-    part_of = np.repeat(np.arange(len(starts)), ends - starts)[order]
-    parts = part_of[np.searchsorted(codes[order], first_y.astype(np.int64) * width + first_x)]
-    pixels = box.astype(int)
-    count = np.empty(len(box))
-    for i, k in enumerate(parts):
-        x, y = xs[starts[k] : ends[k]], ys[starts[k] : ends[k]]
-        x1, y1, x2, y2 = pixels[i]
-        count[i] = np.count_nonzero((x >= x1) & (x <= x2) & (y >= y1) & (y <= y2))
-    return count
+    lengths = (ends - starts)[part]
+    box_of = np.repeat(np.arange(len(box)), lengths)
+    first = np.cumsum(lengths) - lengths
+    pixel = np.arange(int(lengths.sum())) + np.repeat(starts[part] - first, lengths)
+    x, y, b = xs[pixel], ys[pixel], box[box_of]
+    inside = (x >= b[:, 0]) & (x <= b[:, 2]) & (y >= b[:, 1]) & (y <= b[:, 3])
+    return np.bincount(box_of, weights=inside, minlength=len(box))
 
 
 def _down_the_legs(box: np.ndarray, labels: np.ndarray, component: np.ndarray, contrast=None) -> tuple[np.ndarray, np.ndarray]:
