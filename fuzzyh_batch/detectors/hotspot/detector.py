@@ -398,7 +398,8 @@ class HotspotDetector:
         feet = FootContext(grey, tophat, labels, candidate, sigma / unit * kernels.smooth)
         tallest = float((box[:, 3] - box[:, 1]).max()) if len(box) else 0.0
         dets = self._select(box, area, body, (peak - offset) / sigma, head, origin, scale, feet, band, coarse)
-        return dets, tallest, int(((box[:, 3] - box[:, 1]) >= band[0]).sum()) - len(dets)
+        # Every detection comes from a box as tall as the band takes: the rest of those are no person.
+        return dets, tallest, int(np.count_nonzero(box[:, 3] - box[:, 1] >= band[0])) - len(dets)
 
     def _grow(self, tophat, contrast, warm_level, seeds, kernels, local_level):
         """The blobs: connected pixels that are warm (``contrast`` above ``warm_level``) and at
@@ -501,7 +502,7 @@ class HotspotDetector:
         if self.params.split_ratio > 0 and not crowd:  # the crowd level puts fragments together, it does not cut
             starts, ends, peak, xs, ys, part = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom)
         else:
-            part = np.arange(len(starts))
+            part = None
         # Each blob's pixels are in raster order: its first is on its top row, its last on its bottom row.
         box = np.stack(
             [np.minimum.reduceat(xs, starts), ys[starts], np.maximum.reduceat(xs, starts), ys[ends - 1]], axis=1
@@ -516,7 +517,7 @@ class HotspotDetector:
         # A large person's coat or trousers may be cooler than half the face, leaving bands
         # under the extent level across the body: on the halved images (large people only,
         # their noise averaged) the body that min_fill judges holds the part's cooler pixels too.
-        body = _part_pixels_inside(box, part, grown) if coarse else area
+        body = _part_pixels_inside(box, np.arange(len(box)) if part is None else part, grown) if coarse else area
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
         return box, area, body, peak, _head_width(xs, ys, starts, ends)
 
@@ -609,7 +610,7 @@ class HotspotDetector:
         is not cut at when what lies below it, down to the blob's ``grown_bottom`` row (its
         pixels under the extent level included), is less than 1 / ``stack_ratio`` of a person
         standing there: that is one person's cooler, narrower legs, not a nearer person.
-        Also returns the blob (run) each new run was cut from."""
+        Also returns the blob (run) each new run was cut from (None: every run its own)."""
         top = ys[starts]  # pixels in raster order
         heights = ys[ends - 1] - top + 1
         tall = heights >= 2 * max(self.params.min_height_px, 4)
@@ -617,7 +618,7 @@ class HotspotDetector:
             tall &= _narrowest_row(ys, starts, ends, top, heights) <= self.params.split_ratio
         tall = np.flatnonzero(tall)
         if len(tall) == 0:
-            return starts, ends, peak, xs, ys, np.arange(len(starts))
+            return starts, ends, peak, xs, ys, None
         runs = [(int(a), int(b)) for a, b in zip(starts, ends)]
         pieces: list[tuple[np.ndarray, np.ndarray, int]] = []
         untouched = np.ones(len(starts), dtype=bool)
@@ -631,7 +632,7 @@ class HotspotDetector:
                 untouched[i] = False
                 pieces += [(px, py, i) for px, py in parts]
         if not pieces:
-            return starts, ends, peak, xs, ys, np.arange(len(starts))
+            return starts, ends, peak, xs, ys, None
         keep_x = [xs[a:b] for (a, b), u in zip(runs, untouched) if u] + [px for px, _, _ in pieces]
         keep_y = [ys[a:b] for (a, b), u in zip(runs, untouched) if u] + [py for _, py, _ in pieces]
         lengths = np.array([len(x) for x in keep_x])
@@ -662,7 +663,7 @@ class HotspotDetector:
         aspect = h / w
         fill = area / (w * h)
         keep = (h >= band[0]) & (h <= band[1]) & (area >= p.min_area_px)
-        keep &= (aspect >= p.min_aspect) & (aspect <= p.max_aspect) & (body / (w * h) >= p.min_fill)
+        keep &= (aspect >= p.min_aspect) & (aspect <= p.max_aspect) & ((fill if body is area else body / (w * h)) >= p.min_fill)
         # Shape needs resolution in the scene: frame pixels (an enlarged crop adds none); a
         # halved image holds large people only.
         large = h >= COARSE_SMALLEST_PX if coarse else h / max(scale, 1.0) >= p.shape_min_px
@@ -856,7 +857,10 @@ def _with_small_cores(stats: np.ndarray, big: np.ndarray, group: np.ndarray) -> 
     group only. Too small to be a person of their own (a head, an arm), such cores are still
     part of the person in whose columns they lie: a torso with cores only at its hands would
     otherwise hand its head to a neighbour whose core is nearer in a straight line."""
-    small = np.setdiff1d(np.arange(1, len(stats)), big)
+    is_small = np.ones(len(stats), dtype=bool)
+    is_small[0] = False  # the background
+    is_small[big] = False
+    small = np.flatnonzero(is_small)
     if len(small) == 0:
         return big, group
     left, width = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_WIDTH]
