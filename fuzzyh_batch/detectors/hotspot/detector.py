@@ -516,8 +516,14 @@ class HotspotDetector:
         area = area + legs
         # A large person's coat or trousers may be cooler than half the face, leaving bands
         # under the extent level across the body: on the halved images (large people only,
-        # their noise averaged) the body that min_fill judges holds the part's cooler pixels too.
-        body = _part_pixels_inside(box, np.arange(len(box)) if part is None else part, grown) if coarse else area
+        # their noise averaged) the body that min_fill judges holds the part's cooler pixels
+        # too (counted only where the pixels above the extent level fall short).
+        body = area
+        if coarse:
+            short = np.flatnonzero(area < self.params.min_fill * (box[:, 2] - box[:, 0] + 1) * (box[:, 3] - box[:, 1] + 1))
+            if len(short):
+                body = area.copy()
+                body[short] = _part_pixels_inside(box[short], short if part is None else part[short], grown)
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
         return box, area, body, peak, _head_width(xs, ys, starts, ends)
 
