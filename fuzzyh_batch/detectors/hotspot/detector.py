@@ -17,9 +17,9 @@ Per frame (all vectorised OpenCV/numpy; docs/detectors.md has the details):
 7. score = sqrt(s_contrast * s_shape) in [0, 1].
 
 Steps 2-7 run on the frame and, for large people, on its halvings (levels.py); where people
-touch each other in a row, the coarsest image searched once more as the crowd level (the
-vertical opening alone as background, blobs split along paths inside them), which replaces
-the fragments the levels found of them.
+touch each other in a row, the coarsest halving holding a person-sized blob that is no person
+is searched once more as the crowd level (the vertical opening alone as background, blobs
+split along paths inside them), which replaces the fragments the levels found of them.
 """
 
 from __future__ import annotations
@@ -275,7 +275,7 @@ class HotspotDetector:
         coarse_floor = floor * p.coarse_min_contrast / p.min_contrast if p.min_contrast > 0 else 0.0
         largest = LEVEL_FILL * p.background_height_px
         count = level_count(p.max_height_px, largest, grey.shape[0], COARSE_SMALLEST_PX)
-        found, image = [], grey
+        found, image, crowd_level = [], grey, None
         for k in range(count):
             scale = 0.5**k
             band = (p.min_height_px if k == 0 else COARSE_SMALLEST_PX, min(largest, p.max_height_px * scale))
@@ -284,6 +284,8 @@ class HotspotDetector:
                 image, (0.0, 0.0), scale, floor, 1.0, band, None, local, k > 0, None if k == 0 else coarse_floor
             )
             found.append(dets)
+            if k > 0 and rejected > 0:
+                crowd_level = (image, k, band)
             # The next level takes people from COARSE_SMALLEST_PX of its pixels, twice as many
             # of this one's; such a person leaves a blob at least that tall here (its torso and
             # legs if not the whole of it). Without one, there is nothing to look for there.
@@ -291,14 +293,19 @@ class HotspotDetector:
                 break
             image = halve(image)
         merged = merge_levels(found)
-        # Large people in view, and a warm region on the coarsest image that is no person: it
-        # may be people touching each other in a row, taken apart by the background.
-        if p.crowds and k > 0 and rejected > 0:
+        # Large people in view, and a warm region of a person's size on a halved image that
+        # is no person: it may be people touching each other in a row, taken apart by the
+        # background. The crowd level is the coarsest image showing one (not merely the
+        # coarsest searched: whether a last, smaller halving is searched, and holds a
+        # rejected blob, turns on a few pixels of the tallest blob of the one before).
+        if p.crowds and crowd_level is not None:
+            image, k, band = crowd_level
             merged = assemble_fragments(merged, self._crowd_search(image, k, floor, coarse_floor, band))
         return merged
 
     def _crowd_search(self, image: np.ndarray, k: int, floor: float, coarse_floor: float, band) -> Detections:
-        """The crowd level: the coarsest image searched (level ``k``) again, for people who
+        """The crowd level: a halved image (level ``k``, the coarsest with a blob as tall as
+        its band takes that is no person) searched again, for people who
         touch each other in a row (a group, a crowd behind a bench). The horizontal opening
         takes such a row for background and the levels see only heads and limbs; here the
         background is the vertical opening alone (what is above and below them), a blob holding
@@ -361,7 +368,7 @@ class HotspotDetector:
         self, grey, origin, scale, floor, kernel_scale, band, extent, local_level, coarse, seed_floor=None, crowd=False
     ) -> tuple[Detections, float, int]:
         """detect_array's work; also the height of the tallest candidate blob (pixels of
-        ``grey``) and how many of the blobs measured are no detection. ``seed_floor`` (default ``floor``) raises only the peak a blob needs, not
+        ``grey``) and how many of the blobs measured as tall as ``band`` takes are no detection. ``seed_floor`` (default ``floor``) raises only the peak a blob needs, not
         the level it grows down to (a large person's legs are cooler than the face).
         ``crowd``: the crowd level's background and split (see _crowd_search)."""
         p = self.params
@@ -387,11 +394,12 @@ class HotspotDetector:
         )
         if found is None:
             return Detections(), 0.0, 0
-        box, area, peak, head = found
+        box, area, body, peak, head = found
         feet = FootContext(grey, tophat, labels, candidate, sigma / unit * kernels.smooth)
         tallest = float((box[:, 3] - box[:, 1]).max()) if len(box) else 0.0
-        dets = self._select(box, area, (peak - offset) / sigma, head, origin, scale, feet, band, coarse)
-        return dets, tallest, len(box) - len(dets)
+        dets = self._select(box, area, body, (peak - offset) / sigma, head, origin, scale, feet, band, coarse)
+        # Every detection comes from a box as tall as the band takes: the rest of those are no person.
+        return dets, tallest, int(np.count_nonzero(box[:, 3] - box[:, 1] >= band[0])) - len(dets)
 
     def _grow(self, tophat, contrast, warm_level, seeds, kernels, local_level):
         """The blobs: connected pixels that are warm (``contrast`` above ``warm_level``) and at
@@ -447,10 +455,12 @@ class HotspotDetector:
         return labels, candidate, points
 
     def _blobs(self, tophat, contrast, points, labels, candidate, origin, scale, extent, coarse=False, min_rows=0, crowd=False):
-        """Box, area and peak smoothed contrast of each candidate blob. The box spans the
-        blob's pixels whose contrast in the unsmoothed image reaches ``extent_level`` of the
-        blob's peak: the smoothing and the low grow threshold would otherwise widen small
-        blobs by a pixel or two each side."""
+        """Box, area, body and peak smoothed contrast of each candidate blob. The box spans
+        the blob's pixels whose contrast in the unsmoothed image reaches ``extent_level`` of
+        the blob's peak: the smoothing and the low grow threshold would otherwise widen small
+        blobs by a pixel or two each side. The area counts those pixels (and the legs below
+        them); the body, which min_fill judges, on the halved images also the part's cooler
+        pixels inside the box (elsewhere it is the area)."""
         xs, ys = points[:, 0], points[:, 1]
         lab = labels[ys, xs]
         sel = candidate[lab]
@@ -482,6 +492,7 @@ class HotspotDetector:
         peak = np.maximum.reduceat(smoothed, starts)
         raw_peak = np.maximum.reduceat(raw, starts)
         grown_bottom = ys[ends - 1]  # each blob's bottom row before the extent level (its cooler legs included)
+        grown = (xs, ys, starts, ends)  # every part's pixels, its cooler ones included
         # Every candidate keeps at least its raw peak pixel, so there is still one run per candidate.
         strong = raw >= np.repeat(extent * raw_peak, ends - starts)
         ends = np.cumsum(np.add.reduceat(strong, starts, dtype=np.intp))
@@ -489,7 +500,9 @@ class HotspotDetector:
         xs, ys = xs[strong], ys[strong]
         peak = peak.astype(np.float64)
         if self.params.split_ratio > 0 and not crowd:  # the crowd level puts fragments together, it does not cut
-            starts, ends, peak, xs, ys = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom)
+            starts, ends, peak, xs, ys, part = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom)
+        else:
+            part = None
         # Each blob's pixels are in raster order: its first is on its top row, its last on its bottom row.
         box = np.stack(
             [np.minimum.reduceat(xs, starts), ys[starts], np.maximum.reduceat(xs, starts), ys[ends - 1]], axis=1
@@ -501,8 +514,18 @@ class HotspotDetector:
         # the extent level otherwise leave the foot row to be found from a torso row).
         box[:, 3], legs = _down_the_legs(box, labels, labels[ys[starts], xs[starts]], None if coarse else tophat)
         area = area + legs
+        # A large person's coat or trousers may be cooler than half the face, leaving bands
+        # under the extent level across the body: on the halved images (large people only,
+        # their noise averaged) the body that min_fill judges holds the part's cooler pixels
+        # too (counted only where the pixels above the extent level fall short).
+        body = area
+        if coarse:
+            short = np.flatnonzero(area < self.params.min_fill * (box[:, 2] - box[:, 0] + 1) * (box[:, 3] - box[:, 1] + 1))
+            if len(short):
+                body = area.copy()
+                body[short] = _part_pixels_inside(box[short], short if part is None else part[short], grown)
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
-        return box, area, peak, _head_width(xs, ys, starts, ends)
+        return box, area, body, peak, _head_width(xs, ys, starts, ends)
 
     def _split_side_by_side(self, xs, ys, lab, value, starts, ends, crowd=False):
         """Labels that split blobs holding several people side by side. The cores of a blob
@@ -512,7 +535,8 @@ class HotspotDetector:
         behind the other (left to _split_stacked) and are grouped. Every blob pixel goes to
         the group of its nearest core. The split is kept only if every part is upright
         (height / width at least 1.2) and at least a quarter as tall as the blob. The pixels come
-        sorted by blob (runs ``starts:ends``); None when no blob is split.
+        sorted by blob (runs ``starts:ends``); None when no blob is split. The smaller cores
+        lying in the columns of one group's cores go with that group (see _with_small_cores).
 
         ``crowd`` (the crowd level, see _crowd_search): a pixel goes to the group of the core
         nearest along paths inside the blob (people touching in a row, arms and legs reached
@@ -535,13 +559,14 @@ class HotspotDetector:
             group = _column_groups(stats[big, cv2.CC_STAT_LEFT], stats[big, cv2.CC_STAT_WIDTH])
             if group.max() == 0:
                 continue
-            nearest = _nearest_group(n, core_labels, stats, big, group)
             if crowd:
+                nearest = _nearest_group(n, core_labels, stats, big, group)
                 if new is None:
                     new = lab.astype(np.int64) * MAX_PARTS
                 new[idx] += _geodesic_parts(px - x0, py - y0, core_labels, big, group, nearest)
                 continue
-            part = nearest[py - y0, px - x0]
+            seeds, seed_group = _with_small_cores(stats, big, group)
+            part = _nearest_group(n, core_labels, stats, seeds, seed_group)[py - y0, px - x0]
             if part.min() >= 1 and self._upright_parts(px, py, part, shape[0]):
                 if new is None:
                     new = lab.astype(np.int64) * MAX_PARTS
@@ -590,7 +615,8 @@ class HotspotDetector:
         person at its bottom row is cut where the person standing there ends; and a narrow row
         is not cut at when what lies below it, down to the blob's ``grown_bottom`` row (its
         pixels under the extent level included), is less than 1 / ``stack_ratio`` of a person
-        standing there: that is one person's cooler, narrower legs, not a nearer person."""
+        standing there: that is one person's cooler, narrower legs, not a nearer person.
+        Also returns the blob (run) each new run was cut from (None: every run its own)."""
         top = ys[starts]  # pixels in raster order
         heights = ys[ends - 1] - top + 1
         tall = heights >= 2 * max(self.params.min_height_px, 4)
@@ -598,9 +624,9 @@ class HotspotDetector:
             tall &= _narrowest_row(ys, starts, ends, top, heights) <= self.params.split_ratio
         tall = np.flatnonzero(tall)
         if len(tall) == 0:
-            return starts, ends, peak, xs, ys
+            return starts, ends, peak, xs, ys, None
         runs = [(int(a), int(b)) for a, b in zip(starts, ends)]
-        pieces: list[tuple[np.ndarray, np.ndarray, float]] = []
+        pieces: list[tuple[np.ndarray, np.ndarray, int]] = []
         untouched = np.ones(len(starts), dtype=bool)
         for i in tall:
             a, b = runs[i]
@@ -610,15 +636,15 @@ class HotspotDetector:
             )
             if len(parts) > 1:
                 untouched[i] = False
-                pieces += [(px, py, peak[i]) for px, py in parts]
+                pieces += [(px, py, i) for px, py in parts]
         if not pieces:
-            return starts, ends, peak, xs, ys
+            return starts, ends, peak, xs, ys, None
         keep_x = [xs[a:b] for (a, b), u in zip(runs, untouched) if u] + [px for px, _, _ in pieces]
         keep_y = [ys[a:b] for (a, b), u in zip(runs, untouched) if u] + [py for _, py, _ in pieces]
         lengths = np.array([len(x) for x in keep_x])
         new_ends = np.cumsum(lengths)
-        new_peak = np.r_[peak[untouched], [pk for _, _, pk in pieces]]
-        return new_ends - lengths, new_ends, new_peak, np.concatenate(keep_x), np.concatenate(keep_y)
+        source = np.r_[np.flatnonzero(untouched), [i for _, _, i in pieces]].astype(np.intp)
+        return new_ends - lengths, new_ends, peak[source], np.concatenate(keep_x), np.concatenate(keep_y), source
 
     def _person_height(self, origin, scale):
         """Expected person height, pixels of the image being searched, for a blob whose
@@ -633,8 +659,9 @@ class HotspotDetector:
 
         return height
 
-    def _select(self, box, area, peak_sigma, head, origin, scale, feet: FootContext, band, coarse=False) -> Detections:
-        """Shape filters (heights within ``band``, pixels of the image searched), the foot row
+    def _select(self, box, area, body, peak_sigma, head, origin, scale, feet: FootContext, band, coarse=False) -> Detections:
+        """Shape filters (heights within ``band``, pixels of the image searched; ``body`` for
+        min_fill, ``area`` for the rest, see _blobs), the foot row
         to a fraction of a pixel, calibration bound and score; boxes mapped to frame pixels."""
         p = self.params
         w = box[:, 2] - box[:, 0]  # boxes span whole pixels: w, h >= 1
@@ -642,7 +669,7 @@ class HotspotDetector:
         aspect = h / w
         fill = area / (w * h)
         keep = (h >= band[0]) & (h <= band[1]) & (area >= p.min_area_px)
-        keep &= (aspect >= p.min_aspect) & (aspect <= p.max_aspect) & (fill >= p.min_fill)
+        keep &= (aspect >= p.min_aspect) & (aspect <= p.max_aspect) & ((fill if body is area else body / (w * h)) >= p.min_fill)
         # Shape needs resolution in the scene: frame pixels (an enlarged crop adds none); a
         # halved image holds large people only.
         large = h >= COARSE_SMALLEST_PX if coarse else h / max(scale, 1.0) >= p.shape_min_px
@@ -752,6 +779,20 @@ def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.nda
     return head_median / np.maximum(widest_quarter, 1)
 
 
+def _part_pixels_inside(box: np.ndarray, part: np.ndarray, grown) -> np.ndarray:
+    """Per box (first and last pixel columns and rows), the pixels inside it of the blob or
+    blob part ``part`` it was measured on: ``grown`` holds their pixels (x, y, and the runs
+    ``starts:ends`` of each), all at once (each box paired with its part's pixels)."""
+    xs, ys, starts, ends = grown
+    lengths = (ends - starts)[part]
+    box_of = np.repeat(np.arange(len(box)), lengths)
+    first = np.cumsum(lengths) - lengths
+    pixel = np.arange(int(lengths.sum())) + np.repeat(starts[part] - first, lengths)
+    x, y, b = xs[pixel], ys[pixel], box[box_of]
+    inside = (x >= b[:, 0]) & (x <= b[:, 2]) & (y >= b[:, 1]) & (y <= b[:, 3])
+    return np.bincount(box_of, weights=inside, minlength=len(box))
+
+
 def _down_the_legs(box: np.ndarray, labels: np.ndarray, component: np.ndarray, contrast=None) -> tuple[np.ndarray, np.ndarray]:
     """The bottom pixel row of each box taken down through the rows below it that hold pixels
     of the same blob within the box's columns (down to a part cut from the same blob below
@@ -814,6 +855,28 @@ def _column_groups(left: np.ndarray, width: np.ndarray) -> np.ndarray:
     present = np.zeros(n, dtype=bool)
     present[group] = True
     return (np.cumsum(present) - 1)[group]  # 0, 1, ... in the order of the smallest indices
+
+
+def _with_small_cores(stats: np.ndarray, big: np.ndarray, group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cores (labels) that anchor the split and their groups: the ``big`` ones (groups
+    ``group``) and each smaller core sharing more than half its columns with big cores of one
+    group only. Too small to be a person of their own (a head, an arm), such cores are still
+    part of the person in whose columns they lie: a torso with cores only at its hands would
+    otherwise hand its head to a neighbour whose core is nearer in a straight line."""
+    is_small = np.ones(len(stats), dtype=bool)
+    is_small[0] = False  # the background
+    is_small[big] = False
+    small = np.flatnonzero(is_small)
+    if len(small) == 0:
+        return big, group
+    left, width = stats[:, cv2.CC_STAT_LEFT], stats[:, cv2.CC_STAT_WIDTH]
+    right = left + width
+    overlap = np.minimum(right[small, None], right[None, big]) - np.maximum(left[small, None], left[None, big])
+    shares = overlap > 0.5 * np.minimum(width[small, None], width[None, big])  # small x big
+    groups = np.where(shares, group[None, :], -1)
+    first = groups.max(axis=1)
+    sole = (first >= 0) & (np.where(shares, group[None, :], first[:, None]) == first[:, None]).all(axis=1)
+    return np.r_[big, small[sole]], np.r_[group, first[sole]]
 
 
 def _nearest_group(n: int, core_labels: np.ndarray, stats: np.ndarray, big: np.ndarray, group: np.ndarray) -> np.ndarray:
@@ -908,6 +971,12 @@ def _split_rows(
         expected = person_height(grown_bottom)
         if expected > 0:
             rel[too_tall * (grown_bottom - (y0 + rows) + 1) < expected] = np.inf
+    else:
+        # Without calibration, perspective: with the camera at least as high as people's heads,
+        # a person lower in the image stands nearer and is at least as tall, so a row with
+        # less below it (cooler pixels included) than above is no nearer person's neck but a
+        # cooler band of the one person (a coat between a warm face and warm hands).
+        rel[grown_bottom - (y0 + rows) + 1 < rows] = np.inf
     r = int(np.argmin(rel))
     if rel[r] > ratio:
         if person_height is None:
