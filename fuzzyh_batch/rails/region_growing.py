@@ -60,6 +60,7 @@ REFINE_ROWS = 40  # rows below a rail's top searched again around the fit
 CONFIRM_PX = 0.35  # an unsure end row is confirmed by a hit this close to the curve, measured on its own
 CONFIRM_GAUGE_PX = 16.0  # ... where the rails are at most this far apart (far away, where a row is many metres)
 CHECK_ROWS = 12  # a rail's farthest rows checked that way
+EXTEND_ROWS = END_MARGIN_ROWS  # rows beyond a rail's (smoothed) end confirmed that way
 GROW_RETRY_FRAMES = 5
 NOISE_EVERY_FRAMES = 10
 MAX_ACQUIRE_WAIT = 7
@@ -172,13 +173,13 @@ class RailTracker:
 
     def _reported(self, rails: tuple[RailCurve, RailCurve]) -> tuple[RailCurve | None, RailCurve | None]:
         """The rails as reported: each without the unsure rows at its end (``end_margin``)
-        but for those confirmed on their own (:meth:`_confirmed_tops`); a rail hidden at its
+        but for those confirmed on their own (:meth:`_confirmed_ends`); a rail hidden at its
         end (``derived_rows``) ends where the one it follows does."""
-        tops = self._confirmed_tops(rails)
-        if tops[0] is None and tops[1] is None:
+        ends = self._confirmed_ends(rails)
+        if ends[0] is None and ends[1] is None:
             return None, None
-        tops = [t if t is not None else tops[1 - k] for k, t in enumerate(tops)]
-        out = [rails[0].below(tops[0]), rails[1].below(tops[1])]
+        tops = [e.top if e is not None else ends[1 - k].top for k, e in enumerate(ends)]
+        out = [(e if e is not None else rails[k]).below(tops[k]) for k, e in enumerate(ends)]
         if out[0] is None or out[1] is None:
             return out[0], out[1]
         # One rail confirmed farther than the other: the other follows it there, or it is
@@ -196,68 +197,86 @@ class RailTracker:
             break
         return out[0], out[1]
 
-    def _confirmed_tops(self, rails: tuple[RailCurve, RailCurve]) -> list[int | None]:
-        """Where each rail is reported to end (None for a rail hidden at its end), from a
+    def _confirmed_ends(self, rails: tuple[RailCurve, RailCurve]) -> list[RailCurve | None]:
+        """Each rail as reported to its end (None for a rail hidden at its end), from a
         search without smoothing along the rail over its farthest rows. Smoothing along the
         rail is what finds faint far rails, but it smears the rail's end a few rows further
-        and mixes a person just beyond or beside it into its last rows; a row measured on its
-        own is free of both. Far away (gauge at most CONFIRM_GAUGE_PX, where a row is many
-        metres of track) and where the rail runs steeper than 45 degrees (on a flatter rail a
-        small error across it is a large one along the row):
+        (and the half-strength end falls a row or two short of where the rail stops), and it
+        mixes a person just beyond or beside it into its last rows, pulling the curve there
+        towards them; a row measured on its own is free of both. Far away (gauge at most
+        CONFIRM_GAUGE_PX, where a row is many metres of track) and where the rail runs
+        steeper than 45 degrees (on a flatter rail a small error across it is a large one
+        along the row):
 
         * among the rows below the unsure ones (``end_margin``), one where the row on its own
           puts the rail well off the curve (more than 2 CONFIRM_PX, on a strong ridge) shows
           the curve pulled aside there: the rail is reported from below it;
-        * of the unsure rows, those confirmed from below (a hit within CONFIRM_PX of the
-          curve on three rows in four) are reported after all.
+        * the unsure rows, and up to EXTEND_ROWS rows beyond the curve's end, are measured
+          against the line of the curve just below the unsure rows (what the smoothing did
+          not pull), continued: those confirmed from below (a hit within CONFIRM_PX of the
+          line on three rows in four) are reported after all, on that line.
 
         Both rails' rows are searched in one go (rows measured on their own do not mix)."""
-        tops: list[int | None] = [None, None]
+        ends: list[RailCurve | None] = [None, None]
         checks = []
+        # A rail hidden at its end is confirmed up to where it was seen (the caller derives
+        # the rest from the other again, from the confirmed rows).
+        whole, rails = rails, tuple(r.below(r.top + r.derived_rows) if r.derived_rows > 0 else r for r in rails)
         for k, rail in enumerate(rails):
-            if rail.derived_rows > 0:
+            if rail is None:
                 continue
             margin = min(rail.end_margin, len(rail.u) - 1)
             n = min(max(margin, CHECK_ROWS), len(rail.u) - 1)
-            tops[k] = rail.top + max(margin, 0)
+            ends[k] = rail.below(rail.top + max(margin, 0))
             if n <= 0 or self._image is None or self.sign is None:
                 continue
-            v, u = rail.v[:n], rail.u[:n]
-            gauge = np.abs(rails[1 - k].at(v) - u)
-            slope = gradient(u) if n > 1 else np.zeros(n)
+            # The sure part's own line, continued over the unsure rows and beyond the end.
+            sure = ends[k] if margin > 0 and len(rail.u) - margin >= CHECK_ROWS else None
+            extra = min(EXTEND_ROWS, rail.top) if sure is not None else 0
+            v = np.arange(rail.top - extra, rail.top + n, dtype=np.float64)
+            u = rail.at(v)
+            if sure is not None:
+                u[: extra + margin] = sure.at(v[: extra + margin])
+            gauge = np.abs(whole[1 - k].at(v) - u)
+            slope = gradient(u) if len(v) > 1 else np.zeros(len(v))
             usable = (gauge <= CONFIRM_GAUGE_PX) & (np.abs(slope) <= 1.0)
             if usable.any():  # else nothing to confirm: the unsure rows are left out
-                checks.append((k, margin, v, u, gauge, slope, usable))
+                checks.append((k, margin, extra, v, u, gauge, slope, usable))
         if not checks:
-            return tops
+            return ends
         cat = lambda i: np.concatenate([c[i] for c in checks])  # noqa: E731
-        v, u, gauge, slope = cat(2), cat(3), cat(4), cat(5)
+        v, u, gauge, slope = cat(3), cat(4), cat(5), cat(6)
         hits = search_band(
             self._image, v, u, np.ones(len(v)), self._rail_width(gauge), self.sign, self.p.threshold_sigma,
             noise=self._noise, ground_px=ground_reach(gauge), along=False, slope=slope,
         )  # fmt: skip
         start = 0
-        for k, margin, vk, uk, _, _, usable in checks:
+        for k, margin, extra, vk, uk, _, _, usable in checks:
             part = slice(start, start + len(vk))
             start += len(vk)
             found, strength = hits.found[part], hits.strength[part]
             off = np.abs(hits.u[part] - uk)
             rail = rails[k]
+            unsure = extra + margin  # rows of vk beyond the sure part
             pulled = found & usable & (off > 2.0 * CONFIRM_PX) & (strength >= 2.0 * self.p.threshold_sigma)
-            pulled[:margin] = False
+            pulled[:unsure] = False
             if pulled.any():
-                tops[k] = rail.top + int(pulled.nonzero()[0][-1]) + 1
+                ends[k] = rail.below(int(vk[pulled.nonzero()[0][-1]]) + 1)
                 continue
-            if margin <= 0:
-                tops[k] = rail.top
+            if unsure <= 0:
+                ends[k] = rail
                 continue
-            ok = (found & usable & (off <= CONFIRM_PX))[:margin]
+            ok = (found & usable & (off <= CONFIRM_PX))[:unsure]
             # From the bottom of the unsure rows up: the farthest confirmed row such that at
-            # least three in four rows from it down are confirmed.
-            below = np.cumsum(ok[::-1])[::-1] / np.arange(margin, 0, -1)
+            # least three in four rows from it down are confirmed, of those that can be (a
+            # row too near to be checked is left to the rows around it).
+            checked = np.maximum(np.cumsum(usable[:unsure][::-1])[::-1], 1)
+            below = np.cumsum(ok[::-1])[::-1] / checked
             good = (ok & (below >= 0.75)).nonzero()[0]
-            tops[k] = rail.top + (int(good[0]) if good.size else margin)
-        return tops
+            if good.size:
+                first = int(good[0])
+                ends[k] = RailCurve(int(vk[first]), np.concatenate([uk[first:unsure], rail.u[margin:]]), rail.end_margin)
+        return ends
 
     def _acquire(self, image: np.ndarray) -> tuple[tuple[RailCurve, RailCurve] | None, float | None]:
         """Start afresh: from the calibration hint if there is one, else from seeds."""
