@@ -23,6 +23,7 @@ V_HORIZON = 121.5
 U0 = 320.0
 GAUGE = 1.435
 RAIL_WIDTH = 0.072
+PERSON_WARMER = 60.0
 
 
 @dataclass
@@ -37,6 +38,9 @@ class Scene:
     seed: int = 0
     dtype: type = np.uint8
     gain: float = 1.0  # counts per unit of the 8-bit scale (16-bit cameras have many counts)
+    # People standing on the ground, (distance m, lateral m of their centre), 0.5 m wide,
+    # 1.8 m tall, PERSON_WARMER counts warmer than the ground: they hide what is behind them.
+    people: tuple[tuple[float, float], ...] = ()
 
     def rail_u(self, v: np.ndarray, side: float) -> np.ndarray:
         y = FOCAL * CAM_HEIGHT / (v - V_HORIZON)
@@ -76,6 +80,11 @@ class Scene:
         img = cv2.GaussianBlur(img, (0, 0), 0.5)
         ground = self.ground + 8.0 * (np.arange(H)[:, None] / H) + cv2.GaussianBlur(rng.normal(0, 3.0, (H, W)), (0, 0), 3)
         out = ground + self.contrast * img + rng.normal(0, self.noise, (H, W))
+        for distance, lateral in self.people:
+            feet = self.row_of(distance)
+            u0, u1 = (U0 + self.yaw_px + FOCAL * (lateral + np.array([-0.25, 0.25]) - self.lateral_m) / distance)
+            rows = (np.arange(H) <= feet) & (np.arange(H) >= feet - FOCAL * 1.8 / distance)
+            out[np.ix_(rows, (j[0] >= u0) & (j[0] <= u1))] += PERSON_WARMER
         out = out * self.gain
         info = np.iinfo(self.dtype)
         return np.clip(np.rint(out), info.min, info.max).astype(self.dtype)

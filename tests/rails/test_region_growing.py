@@ -154,3 +154,21 @@ def test_finder_output_is_a_valid_rails(scene_factory):
     for poly in (rails.left, rails.right):
         assert np.all(np.diff(poly[:, 1]) > 0) and np.isfinite(poly).all()
     assert rails.bottom_row >= 470
+
+
+@pytest.mark.parametrize("distance_m", [600.0, 800.0, 900.0])
+def test_found_rails_reach_the_feet_of_people_standing_on_them(distance_m, scene_factory):
+    """Two people on the rails far away (a row is 10-25 m there) hide them from their feet
+    up. The found rails end within two rows of their feet (before, the unsure end rows,
+    smoothed together with the people, were left out: 3-15 rows short), never beyond them,
+    and on the rails up to there."""
+    # Each 0.6 m beside the centre line, 0.5 m wide: each hides its rail from the feet up.
+    scene = scene_factory(contrast=-20.0, noise=1.0, people=((distance_m, -0.6), (distance_m, 0.6)))  # rails 5-6 K colder
+    feet = scene.row_of(distance_m)
+    rails = finder().find(scene.frame())
+    assert rails is not None
+    assert feet - 0.5 <= rails.found_top_row <= feet + 2.0, (rails.found_top_row, feet)
+    found = rails.found()
+    v = np.arange(found.top_row, found.top_row + 6)
+    err = np.abs(np.stack(found.u_at(v)) - np.stack(scene.truth().u_at(v)))
+    assert err.max() < 0.35, err
