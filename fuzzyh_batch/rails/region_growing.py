@@ -61,6 +61,7 @@ CONFIRM_PX = 0.35  # an unsure end row is confirmed by a hit this close to the c
 CONFIRM_GAUGE_PX = 16.0  # ... where the rails are at most this far apart (far away, where a row is many metres)
 CHECK_ROWS = 12  # a rail's farthest rows checked that way
 EXTEND_ROWS = END_MARGIN_ROWS  # rows beyond a rail's (smoothed) end confirmed that way
+CONFIRM_SIGMA_FRACTION = 2.0 / 3.0  # of threshold_sigma: a hit that close to a sure prediction needs less strength
 GROW_RETRY_FRAMES = 5
 NOISE_EVERY_FRAMES = 10
 MAX_ACQUIRE_WAIT = 7
@@ -239,19 +240,21 @@ class RailTracker:
                 u[: extra + margin] = sure.at(v[: extra + margin])
             gauge = np.abs(whole[1 - k].at(v) - u)
             slope = gradient(u) if len(v) > 1 else np.zeros(len(v))
-            usable = (gauge <= CONFIRM_GAUGE_PX) & (np.abs(slope) <= 1.0)
+            # Steep by the curve too (where a curve bends, the line and the curve part).
+            steepest = np.maximum(np.abs(slope), np.abs(gradient(rail.at(v)))) if sure is not None else np.abs(slope)
+            usable = (gauge <= CONFIRM_GAUGE_PX) & (steepest <= 1.0)
             if usable.any():  # else nothing to confirm: the unsure rows are left out
-                checks.append((k, margin, extra, v, u, gauge, slope, usable))
+                checks.append((k, margin, extra, v, u, gauge, slope, usable, steepest <= 1.0))
         if not checks:
             return ends
         cat = lambda i: np.concatenate([c[i] for c in checks])  # noqa: E731
         v, u, gauge, slope = cat(3), cat(4), cat(5), cat(6)
         hits = search_band(
-            self._image, v, u, np.ones(len(v)), self._rail_width(gauge), self.sign, self.p.threshold_sigma,
+            self._image, v, u, np.ones(len(v)), self._rail_width(gauge), self.sign, CONFIRM_SIGMA_FRACTION * self.p.threshold_sigma,
             noise=self._noise, ground_px=ground_reach(gauge), along=False, slope=slope,
         )  # fmt: skip
         start = 0
-        for k, margin, extra, vk, uk, _, _, usable in checks:
+        for k, margin, extra, vk, uk, _, _, usable, steep_enough in checks:
             part = slice(start, start + len(vk))
             start += len(vk)
             found, strength = hits.found[part], hits.strength[part]
@@ -269,10 +272,12 @@ class RailTracker:
             ok = (found & usable & (off <= CONFIRM_PX))[:unsure]
             # From the bottom of the unsure rows up: the farthest confirmed row such that at
             # least three in four rows from it down are confirmed, of those that can be (a
-            # row too near to be checked is left to the rows around it).
-            checked = np.maximum(np.cumsum(usable[:unsure][::-1])[::-1], 1)
-            below = np.cumsum(ok[::-1])[::-1] / checked
-            good = (ok & (below >= 0.75)).nonzero()[0]
+            # row too near to be checked is left to the rows around it; one too flat is not:
+            # there the line may have left a curve).
+            counted = (usable | ~steep_enough)[:unsure]
+            checked = np.maximum(np.cumsum(counted[::-1])[::-1], 1)
+            confirmed = np.cumsum(ok[::-1])[::-1]
+            good = (ok & (confirmed >= 0.75 * checked) & (confirmed >= 3)).nonzero()[0]
             if good.size:
                 first = int(good[0])
                 ends[k] = RailCurve(int(vk[first]), np.concatenate([uk[first:unsure], rail.u[margin:]]), rail.end_margin)
