@@ -26,8 +26,8 @@ Two loops run the same steps and give the same results byte for byte:
   the detector are mostly Python and small NumPy calls that hold the GIL, so threads cannot run
   them at once; two processes can. Frames go to the finder (their pixels through memory both
   processes share, the rest pickled) and its rails come back through pipes, so it computes
-  exactly what it computes in this process. The detector gets the frame's own rails, as in the plain loop:
-  this thread detects on frame i while the finder works on frame i+1. The finder's counts
+  exactly what it computes in this process. The detector gets the frame's own rails, as in
+  the plain loop: this thread detects on frame i while the finder works on frame i+1. The finder's counts
   come back when the recording ends, and a finder that fails or dies fails the recording as
   ``rails (...)`` after the frames before. Linux only (``fork``).
 - ``auto`` (the default): ``rails-process`` when the pipeline has a rail finder, Linux can

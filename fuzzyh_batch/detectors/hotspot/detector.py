@@ -669,7 +669,7 @@ class HotspotDetector:
         aspect = h / w
         fill = area / (w * h)
         keep = (h >= band[0]) & (h <= band[1]) & (area >= p.min_area_px)
-        keep &= (aspect >= p.min_aspect) & (aspect <= p.max_aspect) & ((fill if body is area else body / (w * h)) >= p.min_fill)
+        keep &= (aspect >= p.min_aspect) & (aspect <= p.max_aspect) & (body / (w * h) >= p.min_fill)
         # Shape needs resolution in the scene: frame pixels (an enlarged crop adds none); a
         # halved image holds large people only.
         large = h >= COARSE_SMALLEST_PX if coarse else h / max(scale, 1.0) >= p.shape_min_px
