@@ -20,7 +20,7 @@ from typing import Any, Callable
 
 from fuzzyh_batch.errors import ExecutorError
 from fuzzyh_batch.pipeline.model import Pipeline
-from fuzzyh_batch.runner.frame_loop import DEFAULT_LOOP, choose_loop
+from fuzzyh_batch.runner.frame_loop import DEFAULT_LOOP, choose_loop, single_threaded_opencv
 from fuzzyh_batch.runner.progress import BatchProgress
 from fuzzyh_batch.runner.recording import RecordingRef, failure_entry, process_recording
 
@@ -79,6 +79,12 @@ class LocalProcesses(Executor):
         if self.jobs <= 1 or len(refs) <= 1:
             InProcess(self.loop).run(pipeline, refs, record, progress)
             return
+        # Workers forked from a process whose OpenCV runs worker threads could not make it
+        # single-threaded (see single_threaded_opencv): it is made so here, before any fork.
+        with single_threaded_opencv():
+            self._run_forked(pipeline, refs, record, progress)
+
+    def _run_forked(self, pipeline, refs, record, progress):
         context = multiprocessing.get_context("fork")
         loop = choose_loop(self.loop, min(self.jobs, len(refs)), pipeline.rails is not None)
         waiting: deque[tuple[RecordingRef, list[str]]] = deque((ref, []) for ref in refs)

@@ -263,8 +263,15 @@ def single_threaded_opencv() -> Iterator[None]:
     hot-spot detector alone took 2.3 ms a frame single-threaded against 2.7 with OpenCV's
     threads on two cores, and the plain and threaded loops ran 0-23 % faster. Where lanes run at
     once (the threaded loop's, the rail finder's process, which inherits the setting) the threads
-    would only take CPU from the other lane; ``--jobs`` is how a batch uses more cores."""
+    would only take CPU from the other lane; ``--jobs`` is how a batch uses more cores.
+
+    Nothing is called when OpenCV is single-threaded already: in a process forked from one
+    whose OpenCV had worker threads, resizing its pool waits for good on the threads the fork
+    did not copy (so processes are forked inside this, see executors.LocalProcesses)."""
     opencv_threads = cv2.getNumThreads()
+    if opencv_threads == 1:
+        yield
+        return
     cv2.setNumThreads(1)
     try:
         yield
