@@ -128,7 +128,16 @@ def sample_band(
     map_y = map_y.astype(np.float32)
     band = cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     h, w = image.shape[:2]
-    inside = (map_x >= 0) & (map_x <= w - 1) & (map_y >= 0) & (map_y <= h - 1)
+    # Along a row the samples lie on a straight line (float32 rounding keeps them in order):
+    # a row whose two end samples are inside is inside throughout. Only the other rows
+    # (near the image's edges) are tested sample by sample.
+    ends_x, ends_y = map_x[:, :: 2 * half], map_y[:, :: 2 * half]
+    ends_inside = (ends_x >= 0) & (ends_x <= w - 1) & (ends_y >= 0) & (ends_y <= h - 1)
+    inside = np.ones(map_x.shape, dtype=bool)
+    edge = (~(ends_inside[:, 0] & ends_inside[:, -1])).nonzero()[0]
+    if edge.size:
+        ex, ey = map_x[edge], map_y[edge]
+        inside[edge] = (ex >= 0) & (ex <= w - 1) & (ey >= 0) & (ey <= h - 1)
     return band, inside
 
 
@@ -290,7 +299,8 @@ def _search_prepared(
                 # ... and of the smoothed image itself (from neighbouring pixels' differences).
                 noise[_LEVEL + key] = robust_sigma(np.diff(sm[:, outer], axis=1)) / np.sqrt(2.0)
             own = slice(rows.start - lo, rows.stop - lo) if isinstance(rows, slice) else rows - lo
-            response[rows] = sign * r[own] / noise[key]
+            # sign * r / noise, one pass fewer (sign is +-1: the same numbers).
+            response[rows] = r[own] / (sign * noise[key])
             sm = sm[own]
             smooth[rows] = sm
             level_noise[rows] = noise[_LEVEL + key]
@@ -381,7 +391,11 @@ def _rail_like(
     flank: there one side is no darker than the centre. In the dark gap between two people
     both sides are far brighter than the ground. A rail right beside a person passes: its
     other side is ballast."""
-    dip_left, dip_right = sign * (smooth - left), sign * (smooth - right)
+    # sign * (smooth - left) with sign +-1, one pass fewer: the same numbers.
+    if sign > 0:
+        dip_left, dip_right = smooth - left, smooth - right
+    else:
+        dip_left, dip_right = left - smooth, right - smooth
     dip = np.minimum(dip_left, dip_right)
     near_side = np.where(dip_left <= dip_right, left, right)
     ground = ground[:, None]
