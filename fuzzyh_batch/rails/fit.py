@@ -9,6 +9,8 @@ far from a first fit (a person standing on the rail, a sleeper end).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -20,12 +22,12 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
 
     Returns the fitted u on every row, and the total weight used (0 -> no data, NaN fit).
     ``u`` and ``weight`` may hold several rails on the same rows, one per row of a 2-D array
-    (each fitted on its own, the same numbers as one at a time).
+    (each fitted on its own, the same numbers as one at a time). ``weight`` may be a hit
+    mask (bool): the same numbers as its 0/1 weights, cheaper.
     """
     n = len(v)
-    w = np.where(weight > 0, weight, 0.0)
-    uu = np.where(w > 0, u, 0.0)
     x = v - v[0]  # small numbers keep the sums well conditioned
+    rails = weight.shape[:-1]  # () or (number of rails,)
 
     idx = np.arange(n)
     h = np.rint(half_window).astype(np.int64)
@@ -34,22 +36,33 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
     # Powers of x: whole numbers (consecutive rows), so exact however they are computed.
     x2 = x * x
     x3, x4 = x2 * x, x2 * x2
-    # The window sums of w x^k (k = 0..4) and w u x^k (k = 0..2), all from one cumulative
-    # sum (row by row, as separate ones would add).
-    wu = w * uu
-    terms = np.empty((8,) + w.shape)
-    terms[0] = w
-    np.multiply(w, x, out=terms[1])
-    np.multiply(w, x2, out=terms[2])
-    np.multiply(w, x3, out=terms[3])
-    np.multiply(w, x4, out=terms[4])
-    terms[5] = wu
-    np.multiply(wu, x, out=terms[6])
-    np.multiply(wu, x2, out=terms[7])
-    c = np.zeros((8,) + w.shape[:-1] + (n + 1,))
-    np.cumsum(terms, axis=-1, out=c[..., 1:])
-    sums = c[..., hi] - c[..., lo]
-    R, Q = sums[:5], sums[5:]
+    if weight.dtype == np.bool_ and 16 * n**5 < 2**53 and v[-1] - v[0] == n - 1:
+        # 0/1 weights: the window sums of w x^k (k = 0..4) are whole numbers below 2^53, as
+        # are the moments C below (at most 16 n^5): exact in any order, so summed as
+        # integers (a cumulative integer sum is several times cheaper than a float one).
+        int_powers, float_powers = _row_powers(n)
+        R = _window_sums(np.multiply(weight, int_powers[:, None, :] if rails else int_powers), lo, hi)
+        R = R.astype(np.float64)
+        # The window sums of u x^k (k = 0..2): float cumulative sums, row by row as before.
+        uu = np.where(weight, u, 0.0)
+        Q = _window_sums(np.multiply(uu, float_powers[:, None, :] if rails else float_powers), lo, hi)
+    else:
+        w = np.where(weight > 0, weight, 0.0)
+        uu = np.where(w > 0, u, 0.0)
+        # The window sums of w x^k (k = 0..4) and w u x^k (k = 0..2), all from one cumulative
+        # sum (row by row, as separate ones would add).
+        wu = w * uu
+        terms = np.empty((8,) + w.shape)
+        terms[0] = w
+        np.multiply(w, x, out=terms[1])
+        np.multiply(w, x2, out=terms[2])
+        np.multiply(w, x3, out=terms[3])
+        np.multiply(w, x4, out=terms[4])
+        terms[5] = wu
+        np.multiply(wu, x, out=terms[6])
+        np.multiply(wu, x2, out=terms[7])
+        sums = _window_sums(terms, lo, hi)
+        R, Q = sums[:5], sums[5:]
     # Moments about row i itself (binomial expansion of (x - a)^k).
     a = x
     C0 = R[0]
@@ -66,8 +79,9 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
         det2 = C0 * C2 - C1 * C1
         line = (D0 * C2 - C1 * D1) / det2
         # Parabola, by Cramer's rule for its value at row i.
-        det3 = C0 * (C2 * C4 - C3 * C3) - C1 * (C1 * C4 - C3 * C2) + C2 * (C1 * C3 - C2 * C2)
-        num3 = D0 * (C2 * C4 - C3 * C3) - C1 * (D1 * C4 - C3 * D2) + C2 * (D1 * C3 - C2 * D2)
+        minor = C2 * C4 - C3 * C3
+        det3 = C0 * minor - C1 * (C1 * C4 - C3 * C2) + C2 * (C1 * C3 - C2 * C2)
+        num3 = D0 * minor - C1 * (D1 * C4 - C3 * D2) + C2 * (D1 * C3 - C2 * D2)
         quad = num3 / det3
         # Enough spread for a line: variance > 1/4 row^2; for a parabola: at least 5 hits
         # and a well-conditioned system.
@@ -82,6 +96,30 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
     return fit, C0
 
 
+def _window_sums(terms: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Sums of ``terms`` (..., n) over the rows [lo_i, hi_i) of every row i, from their
+    cumulative sums along the last axis (each row of terms summed in order, as np.cumsum
+    does; on a 2-D view, where it is cheaper)."""
+    n = terms.shape[-1]
+    flat = terms.reshape(-1, n)
+    c = np.zeros((flat.shape[0], n + 1), dtype=terms.dtype)
+    np.cumsum(flat, axis=1, out=c[:, 1:])
+    ends = c.take(np.concatenate([hi, lo]), axis=1)  # take: one gather, cheaper than indexing
+    return (ends[:, :n] - ends[:, n:]).reshape(terms.shape)
+
+
+@functools.lru_cache(maxsize=64)
+def _row_powers(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """x^0..x^4 as integers and x^0..x^2 as floats for x = 0..n-1 (local_fit's rows; the
+    same few lengths every frame), read-only."""
+    x = np.arange(n, dtype=np.int64)
+    int_powers = np.stack([np.ones(n, dtype=np.int64), x, x * x, x**3, x**4])
+    float_powers = int_powers[:3].astype(np.float64)
+    int_powers.flags.writeable = False
+    float_powers.flags.writeable = False
+    return int_powers, float_powers
+
+
 def robust_smooth(
     v: np.ndarray, u: np.ndarray, found: np.ndarray, half_window: np.ndarray, reject_px: np.ndarray | float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -92,7 +130,7 @@ def robust_smooth(
     if u.ndim == 1:
         fit, inliers = robust_smooth(v, u[None], found[None], half_window, reject_px)
         return fit[0], inliers[0]
-    fit, _ = local_fit(v, u, found.astype(np.float64), half_window)
+    fit, _ = local_fit(v, u, found, half_window)
     inliers = found.copy()
     pending = list(range(len(u)))
     for _ in range(2):
@@ -111,7 +149,7 @@ def robust_smooth(
             again.append(i)
         if not again:
             break
-        fit[again] = local_fit(v, u[again], inliers[again].astype(np.float64), half_window)[0]
+        fit[again] = local_fit(v, u[again], inliers[again], half_window)[0]
         pending = again
     return fit, inliers
 

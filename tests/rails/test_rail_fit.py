@@ -35,6 +35,22 @@ def test_local_fit_bridges_missing_rows_and_reports_no_data():
     assert np.isnan(fit).all() and (weight == 0).all()
 
 
+def test_local_fit_of_a_hit_mask_gives_the_numbers_of_its_weights():
+    # A mask is summed as integers (cheaper): the same numbers, to the bit, for one rail
+    # and for several on the same rows, with gaps and noisy far rows.
+    rng = np.random.default_rng(3)
+    v = np.arange(40, 440, dtype=float)
+    u = np.stack([0.0004 * (v - 300) ** 2 + 0.8 * v, 640 - 0.9 * v]) + rng.normal(0, 0.3, (2, len(v)))
+    found = rng.random((2, len(v))) > 0.3
+    half = np.clip(0.05 * (v - 30), 3.0, 50.0)
+    for rails in (found, found[:1]):
+        by_mask = local_fit(v, u[: len(rails)], rails, half)
+        by_weight = local_fit(v, u[: len(rails)], rails.astype(float), half)
+        for a, b in zip(by_mask, by_weight):
+            assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    one = local_fit(v, u[1], found[1], half)
+    assert one[0].tobytes() == local_fit(v, u, found, half)[0][1].tobytes()
+
 def test_robust_smooth_drops_a_cluster_of_wrong_hits():
     rng = np.random.default_rng(1)
     v = np.arange(200, dtype=float)
