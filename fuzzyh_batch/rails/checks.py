@@ -57,7 +57,8 @@ def gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: floa
     slope = 0.5 * (gradient(ul) + gradient(ur)) if len(v) > 1 else np.zeros(len(v))
     gauge = (ur - ul) / np.sqrt(1.0 + slope * slope)
     reliable = gauge >= reliable_px
-    if reliable.sum() < 20 or reliable.all():
+    n_reliable = np.count_nonzero(reliable)
+    if n_reliable < 20 or n_reliable == len(reliable):
         return None
     # Going up (towards index 0): the least gauge seen below each row.
     below = np.minimum.accumulate(gauge[::-1])[::-1]
@@ -66,7 +67,7 @@ def gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: floa
     fit, _ = robust_smooth(v, gauge, np.ones(len(v), dtype=bool), np.clip(gauge, 3.0, 50.0), np.maximum(1.5, 0.2 * gauge))
     steps = np.abs(gauge - fit) > np.maximum(1.5, 0.2 * fit)
     bad = ~reliable & (grows | steps)
-    if not bad.any():
+    if not np.count_nonzero(bad):
         return None
     return int(v[bad.nonzero()[0][-1]] + 1)
 

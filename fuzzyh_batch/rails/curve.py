@@ -54,9 +54,9 @@ class RailCurve:
         n = len(self.u)
         out = interp(v, np.arange(self.v0, self.v0 + n, dtype=np.float64), self.u)
         above, below = v < self.v0, v > self.v0 + n - 1
-        if above.any():
+        if np.count_nonzero(above):
             out[above] = self._end_line(0, min(end_rows, n), v[above])
-        if below.any():
+        if np.count_nonzero(below):
             out[below] = self._end_line(max(n - end_rows, 0), n, v[below])
         return out
 

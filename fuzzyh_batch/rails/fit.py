@@ -138,7 +138,7 @@ def robust_smooth(
         for i in pending:
             resid = np.abs(u[i] - fit[i])
             ok = inliers[i] & np.isfinite(resid)
-            if ok.sum() < 3:
+            if np.count_nonzero(ok) < 3:
                 continue
             sigma = 1.4826 * median(resid[ok])
             limit = np.maximum(reject_px, 3.0 * sigma)
@@ -292,7 +292,7 @@ def nan_to_zero(values) -> np.ndarray:
     """np.nan_to_num(values, nan=0.0) as float64, without its cost when all are finite (the
     usual case: a frame asks for it a few dozen times)."""
     a = np.asarray(values, dtype=np.float64)
-    return a if np.isfinite(a).all() else np.nan_to_num(a, nan=0.0)
+    return a if np.count_nonzero(np.isfinite(a)) == a.size else np.nan_to_num(a, nan=0.0)
 
 
 _EPS = float(np.finfo(np.float64).eps)

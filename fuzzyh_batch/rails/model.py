@@ -63,7 +63,7 @@ class GroundMap:
         """The plane the rails span on rows v (both rails known there): the gauge in pixels
         as a line in the row, and the centre line's u where that line reaches zero."""
         ok = np.isfinite(ul) & np.isfinite(ur)
-        if ok.sum() < MIN_FIT_ROWS:
+        if np.count_nonzero(ok) < MIN_FIT_ROWS:
             return None
         v, g, uc = v[ok], (ur - ul)[ok], 0.5 * (ul + ur)[ok]
         line = robust_line(v, g, min_points=MIN_FIT_ROWS)
@@ -128,7 +128,7 @@ class TrackModel:
         side, u, vv, g = [], [], [], []
         for s, us in ((-1.0, ul), (1.0, ur)):
             ok = np.isfinite(us) & np.isfinite(gauge_px) & (gauge_px > 0)
-            side.append(np.full(int(ok.sum()), s))
+            side.append(np.full(np.count_nonzero(ok), s))
             u.append(us[ok])
             vv.append(v[ok])
             g.append(gauge_px[ok])
@@ -137,7 +137,7 @@ class TrackModel:
             return None
         x, y, front = ground.to_plane(u, vv)
         ok = np.isfinite(x) & np.isfinite(y) & (front > 0) & (y > 0)
-        if ok.sum() < MIN_FIT_ROWS:
+        if np.count_nonzero(ok) < MIN_FIT_ROWS:
             return None
         side, u, vv, g, x, y = side[ok], u[ok], vv[ok], g[ok], x[ok], y[ok]
         y_ref = float(y.max())
@@ -156,7 +156,7 @@ class TrackModel:
         keep = np.ones(len(x), dtype=bool)
         coef = None
         for _ in range(3):
-            if keep.sum() < MIN_FIT_ROWS:
+            if np.count_nonzero(keep) < MIN_FIT_ROWS:
                 return None
             wts = px_per_m[keep]
             coef = lstsq(design[keep] * wts[:, None], x[keep] * wts)
@@ -246,7 +246,7 @@ def fit_far_models(
     ``approach-hilly`` found to 300 m, the calibration's plane put the extrapolated track
     13 px off at 600 m and 50 px at 1200 m, the rails' own within 2 px)."""
     both = np.isfinite(ul) & np.isfinite(ur) & (ur > ul)
-    if both.sum() < MIN_FIT_ROWS:
+    if np.count_nonzero(both) < MIN_FIT_ROWS:
         return [None] * len(far_parts)
     gauge = interp(v, v[both], (ur - ul)[both])  # across a hidden rail: from the rows around
     top_gauge = float(gauge[both.nonzero()[0][0]])
@@ -254,7 +254,7 @@ def fit_far_models(
     models = []
     for far_part in far_parts:
         far = (gauge <= max(far_part * top_gauge, top_gauge + 12.0)) & (np.isfinite(ul) | np.isfinite(ur))
-        if (far & both).sum() < MIN_FIT_ROWS:  # a short far part: the top rows where both are known
+        if np.count_nonzero(far & both) < MIN_FIT_ROWS:  # a short far part: the top rows where both are known
             far = np.zeros(len(v), dtype=bool)
             far[both.nonzero()[0][: 2 * MIN_FIT_ROWS]] = True
             far[: far.nonzero()[0][-1]] = True

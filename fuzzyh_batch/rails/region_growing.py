@@ -112,7 +112,7 @@ class _Measured:
         near = (c[np.minimum(idx + reach + 1, len(idx))] - c[np.maximum(idx - reach, 0)]) > 0
         u = np.where(near, self.fit, np.nan)[top : bottom + 1]
         ok = np.isfinite(u)
-        if not ok.any():
+        if not np.count_nonzero(ok):
             return None
         vv = self.v[top : bottom + 1]
         return RailCurve(int(vv[0]), interp(vv, vv[ok], u[ok]))
@@ -235,15 +235,17 @@ class RailTracker:
             sure = ends[k] if margin > 0 and len(rail.u) - margin >= CHECK_ROWS else None
             extra = min(EXTEND_ROWS, rail.top) if sure is not None else 0
             v = np.arange(rail.top - extra, rail.top + n, dtype=np.float64)
-            u = rail.at(v)
+            on_curve = rail.at(v)
+            u = on_curve
             if sure is not None:
+                u = on_curve.copy()
                 u[: extra + margin] = sure.at(v[: extra + margin])
             gauge = np.abs(whole[1 - k].at(v) - u)
             slope = gradient(u) if len(v) > 1 else np.zeros(len(v))
             # Steep by the curve too (where a curve bends, the line and the curve part).
-            steepest = np.maximum(np.abs(slope), np.abs(gradient(rail.at(v)))) if sure is not None else np.abs(slope)
+            steepest = np.maximum(np.abs(slope), np.abs(gradient(on_curve))) if sure is not None else np.abs(slope)
             usable = (gauge <= CONFIRM_GAUGE_PX) & (steepest <= 1.0)
-            if usable.any():  # else nothing to confirm: the unsure rows are left out
+            if np.count_nonzero(usable):  # else nothing to confirm: the unsure rows are left out
                 checks.append((k, margin, extra, v, u, gauge, slope, usable, steepest <= 1.0))
         if not checks:
             return ends
@@ -263,7 +265,7 @@ class RailTracker:
             unsure = extra + margin  # rows of vk beyond the sure part
             pulled = found & usable & (off > 2.0 * CONFIRM_PX) & (strength >= 2.0 * self.p.threshold_sigma)
             pulled[:unsure] = False
-            if pulled.any():
+            if np.count_nonzero(pulled):
                 ends[k] = rail.below(int(vk[pulled.nonzero()[0][-1]]) + 1)
                 continue
             if unsure <= 0:
@@ -348,7 +350,7 @@ class RailTracker:
             strength = np.zeros(len(v))
             found = np.zeros(len(v), dtype=bool)
             u[rows], strength[rows], found[rows] = g.u, g.strength, g.found
-            if not rows.all():  # rows skipped between measured ones: strength as on the nearest
+            if np.count_nonzero(rows) < len(rows):  # rows skipped between measured ones: strength as on the nearest
                 idx = rows.nonzero()[0]
                 strength = interp(np.arange(len(v)), idx, strength[idx])
             out.append(RidgeHits(v, u, strength, found, rows))
@@ -401,7 +403,7 @@ class RailTracker:
             rows[:] = True
         near = gauge >= 8.0
         hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0))
-        if near.sum() >= 8 and not all(self._on_target(hh, u, near & rows) for hh, u in zip(hits, (ul, ur))):
+        if np.count_nonzero(near) >= 8 and not all(self._on_target(hh, u, near & rows) for hh, u in zip(hits, (ul, ur))):
             # The frame moved more than the band allows: measure the shift with a wide search
             # on the near rows, then search again around the shifted prediction.
             shift_l, shift_r = self._shift(image, v, (ul, ur), gauge, near, sign, max_shift)
@@ -409,7 +411,7 @@ class RailTracker:
             gauge = ur - ul
             hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0))
         left, right = self._smooth(v, hits, gauge)
-        if left.found.sum() < self.p.min_rows // 2 or right.found.sum() < self.p.min_rows // 2:
+        if np.count_nonzero(left.found) < self.p.min_rows // 2 or np.count_nonzero(right.found) < self.p.min_rows // 2:
             return None
         if grow:
             left, right = self._grow(image, left, right, sign, None if not look_above else LOOK_ABOVE_ROWS // 2)
@@ -463,7 +465,7 @@ class RailTracker:
         """Whether a search found the rail on most of the (measured) near rows, centred in
         its band."""
         ok = near & hits.found
-        if ok.sum() < 0.3 * max(near.sum(), 1):
+        if np.count_nonzero(ok) < 0.3 * max(np.count_nonzero(near), 1):
             return False
         return abs(float(median(hits.u[ok] - u_pred[ok]))) < 0.75
 
@@ -568,7 +570,7 @@ class RailTracker:
                 bands = [p[2][0] for p in planned]
                 for (k, searched_top, (band, whole_gap)), hits in zip(planned, self._measure_all(image, bands, sign)):
                     grown = self._grown(rails[k], band, hits, searched_top)
-                    if not grown.found[: searched_top - int(grown.v[0])].any():
+                    if not np.count_nonzero(grown.found[: searched_top - int(grown.v[0])]):
                         # Nothing found in the chunk: the top hit and the curve through the top
                         # hits are those of the rail before it (the same hits), not computed again.
                         known[k] = (grown, known[k][1])
@@ -608,7 +610,7 @@ class RailTracker:
         if idx.size >= 12 and np.ptp(vv) >= 12:
             resid = np.abs(uu - (line[0] + line[1] * vv))
             keep = resid <= max(3.0 * 1.4826 * median(resid), 1.0)
-            if keep.sum() >= 10:
+            if np.count_nonzero(keep) >= 10:
                 return polyfit(vv[keep] - vv[0], uu[keep], 2) @ _shift_matrix(vv[0])
         return np.array([0.0, line[1], line[0]])
 
@@ -656,7 +658,7 @@ class RailTracker:
         # Gauge on every row from the first fit of each rail (straight across its gaps, and
         # on from the top hit on grown rows).
         gauge = _fill(np.where(np.isfinite(gr), gr, ur)) - _fill(np.where(np.isfinite(gl), gl, ul))
-        if not np.isfinite(gauge).any():
+        if not np.count_nonzero(np.isfinite(gauge)):
             return None
         gauge = np.where(np.isfinite(gauge), gauge, 0.0)
         out, strong = [], []
@@ -727,7 +729,7 @@ class RailTracker:
             return None
         vv = np.arange(lo, hi + 1, dtype=np.float64)
         ul, ur = left_c.at(vv), right_c.at(vv)
-        if np.any(ur - ul <= 0):
+        if np.count_nonzero(ur - ul <= 0):
             return None
         cut = gauge_break(vv, ul, ur)
         if cut is not None:
@@ -802,7 +804,7 @@ def _first_finite(u: np.ndarray) -> float:
 
 def _fill(u: np.ndarray) -> np.ndarray:
     ok = np.isfinite(u)
-    if not ok.any():
+    if not np.count_nonzero(ok):
         return u
     idx = np.arange(len(u))
     return interp(idx, idx[ok], u[ok])

@@ -293,7 +293,7 @@ def _search_prepared(
             key = s if along else _UNSMOOTHED + s
             if key not in noise:
                 outer = np.abs(np.arange(width) - half) > p.search_max + int(np.ceil(2.0 * SCALES[s]))
-                if outer.sum() * len(r) < 60:
+                if np.count_nonzero(outer) * len(r) < 60:
                     outer[:] = True
                 noise[key] = robust_sigma(r[:, outer])
                 # ... and of the smoothed image itself (from neighbouring pixels' differences).
