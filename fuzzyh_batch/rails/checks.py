@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fuzzyh_batch.rails.curve import RailCurve
-from fuzzyh_batch.rails.fit import gradient, median, polyfit, robust_smooth
+from fuzzyh_batch.rails.fit import clip, gradient, median, polyfit, robust_smooth
 
 
 def reaches_towards_vanishing_point(left: RailCurve, right: RailCurve, fraction: float = 0.25) -> bool:
@@ -64,7 +64,7 @@ def gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: floa
     below = np.minimum.accumulate(gauge[::-1])[::-1]
     below = np.concatenate([below[1:], [gauge[-1]]])
     grows = gauge > below + np.maximum(0.3, 0.05 * below)
-    fit, _ = robust_smooth(v, gauge, np.ones(len(v), dtype=bool), np.clip(gauge, 3.0, 50.0), np.maximum(1.5, 0.2 * gauge))
+    fit, _ = robust_smooth(v, gauge, np.ones(len(v), dtype=bool), clip(gauge, 3.0, 50.0), np.maximum(1.5, 0.2 * gauge))
     steps = np.abs(gauge - fit) > np.maximum(1.5, 0.2 * fit)
     bad = ~reliable & (grows | steps)
     if not np.count_nonzero(bad):

@@ -261,8 +261,9 @@ def gradient(f: np.ndarray, x: np.ndarray | None = None, step: float = 1.0) -> n
     f = np.asarray(f, dtype=np.float64)
     out = np.empty_like(f)
     if x is not None:
-        dx = np.diff(np.asarray(x, dtype=np.float64))
-        if (dx == dx[0]).all():
+        x = np.asarray(x, dtype=np.float64)
+        dx = x[1:] - x[:-1]  # np.diff
+        if np.count_nonzero(dx == dx[0]) == len(dx):
             x, step = None, dx[0]  # np.gradient's shortcut for even spacing
     if x is None:
         out[1:-1] = (f[2:] - f[:-2]) / (2.0 * step)
@@ -286,6 +287,20 @@ def polyval_at(p: np.ndarray, x: float) -> float:
     for c in p.tolist():
         y = y * x + c
     return y
+
+
+def polyval(p: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """np.polyval of a float array: the same Horner steps from zeros, without its wrapper."""
+    y = np.zeros_like(x)
+    for c in p.tolist():
+        y = y * x + c
+    return y
+
+
+def clip(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """np.clip of a float array (lo <= hi): the same numbers, NaN kept, without its dispatch
+    (a frame clips a few dozen small arrays)."""
+    return np.minimum(np.maximum(values, lo), hi)
 
 
 def nan_to_zero(values) -> np.ndarray:

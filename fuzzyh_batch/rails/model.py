@@ -30,7 +30,7 @@ import numpy as np
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.calibration.homography import fit_least_squares
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.rails.fit import gradient, interp, lstsq, median, polyval_at, robust_line
+from fuzzyh_batch.rails.fit import gradient, interp, lstsq, median, polyval, polyval_at, robust_line
 
 MIN_FIT_ROWS = 10  # rows of found rails a model needs
 MAX_SLOPE = 30.0  # |du/dv| of a model rail beyond which the track is not extrapolated
@@ -173,8 +173,8 @@ class TrackModel:
 
     def plane_rails(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Plane x of the left and right rail at y = t * y_ref, and the width there."""
-        c = np.polyval(self.centre, t)
-        w = np.polyval(self.width, t)
+        c = polyval(self.centre, t)
+        w = polyval(self.width, t)
         return c - 0.5 * w, c + 0.5 * w, w
 
     def rails_on_rows(

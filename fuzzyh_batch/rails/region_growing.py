@@ -20,6 +20,8 @@ See docs/rails.md for the equations and the figures.
 
 from __future__ import annotations
 
+import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,12 +36,14 @@ from fuzzyh_batch.rails.checks import (
 from fuzzyh_batch.rails.common import RidgeFinderParams, ground_reach, rails_with_extrapolation, sign_options
 from fuzzyh_batch.rails.curve import RailCurve
 from fuzzyh_batch.rails.fit import (
+    clip,
     extent_from_bottom,
     gradient,
     interp,
     median,
     nan_to_zero,
     polyfit,
+    polyval,
     polyval_at,
     robust_line,
     robust_smooth,
@@ -358,8 +362,8 @@ class RailTracker:
 
     def _smooth(self, v, hits: list[RidgeHits], gauge) -> list[_Measured]:
         """The robust fit of each rail's hits on rows v (all fitted together)."""
-        half = np.clip(0.5 * gauge, 3.0, 50.0)
-        reject = np.clip(0.15 * gauge, 0.75, 3.0)
+        half = clip(0.5 * gauge, 3.0, 50.0)
+        reject = clip(0.15 * gauge, 0.75, 3.0)
         u = np.stack([h.u for h in hits])
         fit, inliers = robust_smooth(v, u, np.stack([h.found for h in hits]), half, reject)
         return [
@@ -369,6 +373,12 @@ class RailTracker:
 
     def _max_gap(self, gauge: np.ndarray) -> np.ndarray:
         return np.maximum(6.0, self.p.max_gap_gauges * nan_to_zero(gauge))
+
+    def _max_gap_at(self, gauge: float) -> float:
+        """``_max_gap`` of one gauge, in Python floats (the same number: NaN counts as 0,
+        an infinite gauge as the largest float, as np.nan_to_num makes them)."""
+        gauge = 0.0 if math.isnan(gauge) else min(max(gauge, -sys.float_info.max), sys.float_info.max)
+        return max(6.0, self.p.max_gap_gauges * gauge)
 
     def _follow(
         self, image, pred_l: RailCurve, pred_r: RailCurve, sign: float, max_shift: float,
@@ -402,14 +412,14 @@ class RailTracker:
         if not look_above:  # a seed's few rows: every one of them
             rows[:] = True
         near = gauge >= 8.0
-        hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0))
+        hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, clip(0.3 * gauge, 1.0, 4.0))
         if np.count_nonzero(near) >= 8 and not all(self._on_target(hh, u, near & rows) for hh, u in zip(hits, (ul, ur))):
             # The frame moved more than the band allows: measure the shift with a wide search
             # on the near rows, then search again around the shifted prediction.
             shift_l, shift_r = self._shift(image, v, (ul, ur), gauge, near, sign, max_shift)
             ul, ur = ul + shift_l, ur + shift_r
             gauge = ur - ul
-            hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0))
+            hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, clip(0.3 * gauge, 1.0, 4.0))
         left, right = self._smooth(v, hits, gauge)
         if np.count_nonzero(left.found) < self.p.min_rows // 2 or np.count_nonzero(right.found) < self.p.min_rows // 2:
             return None
@@ -451,7 +461,7 @@ class RailTracker:
             u_other = interp(v, other.v, fits[1 - k])
             gauge = np.abs(u_other - u_pred)
             searches.append((k, rows))
-            bands.append((v, u_pred, gauge, np.clip(0.2 * gauge, 1.0, 2.0)))
+            bands.append((v, u_pred, gauge, clip(0.2 * gauge, 1.0, 2.0)))
         out = [left, right]
         for (k, rows), hits in zip(searches, self._measure_all(image, bands, sign) if bands else []):
             m = out[k]
@@ -473,7 +483,7 @@ class RailTracker:
         """Each prediction's error on every row (``preds``: u per row of each rail), as a line
         in v fitted to the near rows' hits."""
         vv, gg = v[rows][::3], gauge[rows][::3]
-        search = np.clip(0.4 * gg, 2.0, max_shift)
+        search = clip(0.4 * gg, 2.0, max_shift)
         uus = [u[rows][::3] for u in preds]
         out = []
         for uu, hits in zip(uus, self._measure_all(image, [(vv, uu, gg, search) for uu in uus], sign)):
@@ -518,7 +528,7 @@ class RailTracker:
             # Cheap test first: a rail that ended well below the searched rows is done.
             g = abs(float(_first_finite(rails[1].fit) - _first_finite(rails[0].fit)))
             for k, r in enumerate(rails):
-                if active[k] and tops[k] - r.v[0] > self._max_gap(np.array([g]))[0] + 2:
+                if active[k] and tops[k] - r.v[0] > self._max_gap_at(g) + 2:
                     active[k] = False
             if not any(active):
                 break
@@ -534,7 +544,7 @@ class RailTracker:
             gauge_top = polyval_at(curves[1], v_top) - polyval_at(curves[0], v_top)
             if gauge_top < self.p.min_gauge_px:
                 break
-            chunk = int(np.clip(round(0.3 * gauge_top), 2, 16))
+            chunk = min(max(round(0.3 * gauge_top), 2), 16)
             searched = [int(r.v[0]) for r in rails]
             planned = []  # (rail index, searched top, its chunk's band): both searched in one go
             for k, r in enumerate(rails):
@@ -544,7 +554,7 @@ class RailTracker:
                 hit_top = int(tops[k])
                 if active[1 - k] and searched_top < searched[1 - k] - chunk:
                     continue  # the other rail, behind, first: its curve up here would be a guess
-                max_gap = float(self._max_gap(np.array([gauge_top]))[0])
+                max_gap = self._max_gap_at(gauge_top)
                 gap = hit_top - searched_top
                 if searched_top <= 0 or gap > max_gap:
                     active[k] = False
@@ -622,13 +632,13 @@ class RailTracker:
         new_top = max(searched_top - chunk, 0)
         context = 6
         v = np.arange(new_top, searched_top + context, dtype=np.float64)
-        u_pred = np.polyval(curve, v)
+        u_pred = polyval(curve, v)
         if abs(polyval_at(np.polyder(curve), new_top)) > MAX_SLOPE:
             return None  # the rail turns too flat to be followed row by row
-        gauge = np.abs(np.polyval(other_curve, v) - u_pred)
+        gauge = np.abs(polyval(other_curve, v) - u_pred)
         if gauge[0] < self.p.min_gauge_px or u_pred[0] < 0 or u_pred[0] > image.shape[1] - 1:
             return None
-        return v, u_pred, gauge, np.clip(0.35 * gauge, 1.0, 4.0)
+        return v, u_pred, gauge, clip(0.35 * gauge, 1.0, 4.0)
 
     def _grown(self, r: _Measured, band, hits: RidgeHits, searched_top: int) -> _Measured:
         """The rail with the new rows of its chunk's search (``band``, ``hits``) on top."""
