@@ -304,11 +304,9 @@ def _search_prepared(
             sm = sm[own]
             smooth[rows] = sm
             level_noise[rows] = noise[_LEVEL + key]
-            d = min(_SIDE_PX[s], width - 1)
-            left_of[rows, d:] = sm[:, : width - d]
-            left_of[rows, :d] = sm[:, :1]
-            right_of[rows, : width - d] = sm[:, d:]
-            right_of[rows, width - d :] = sm[:, -1:]
+            left_cols, right_cols = _side_columns(width, min(_SIDE_PX[s], width - 1))
+            left_of[rows] = sm.take(left_cols, axis=1)
+            right_of[rows] = sm.take(right_cols, axis=1)
         start = stop
     offset = np.abs(np.arange(width) - half)
     window = (offset[None, :] <= search[:, None]) & inside
@@ -342,14 +340,25 @@ def _search_prepared(
     return out
 
 
+@functools.lru_cache(maxsize=256)
+def _side_columns(width: int, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Columns d to the left and to the right of each of a band's columns, held at its edges
+    (the band's own first or last column beyond them)."""
+    cols = np.arange(width)
+    left, right = np.maximum(cols - d, 0), np.minimum(cols + d, width - 1)
+    left.flags.writeable = False
+    right.flags.writeable = False
+    return left, right
+
+
 def _scale_blocks(scales: np.ndarray, offset: int = 0):
     """(scale index, rows) for each scale present: rows a slice where that scale's rows are
     consecutive (the usual case, one block per scale), else an index array; rows counted
     from ``offset``."""
     n = len(scales)
-    if n and (n == 1 or bool((scales[1:] >= scales[:-1]).all())):
-        edges = (scales[1:] != scales[:-1]).nonzero()[0] + 1
-        bounds = [0, *edges.tolist(), n]
+    steps = scales[1:] - scales[:-1]
+    if n and np.count_nonzero(steps < 0) == 0:
+        bounds = [0, *(steps.nonzero()[0] + 1).tolist(), n]
         return [(int(scales[a]), slice(a + offset, b + offset)) for a, b in zip(bounds[:-1], bounds[1:])]
     return [(int(s), (scales == s).nonzero()[0] + offset) for s in np.unique(scales)]
 
