@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fuzzyh_batch.rails.curve import RailCurve
-from fuzzyh_batch.rails.fit import clip, gradient, median, polyfit, robust_smooth
+from fuzzyh_batch.rails.fit import clip, gradient, median, polyfit, robust_smooth, std
 
 
 def reaches_towards_vanishing_point(left: RailCurve, right: RailCurve, fraction: float = 0.25) -> bool:
@@ -35,8 +35,8 @@ def obstacle_above(image: np.ndarray, rail: RailCurve, rows: int = 8, half_width
     below = image[top : top + rows, u - half_width - 6 : u + half_width + 7]
     ground = float(median(below))
     above = image[top - rows : top, u - half_width : u + half_width + 1]
-    peak = float(np.max(np.abs(above - ground)))
-    spread = float(np.std(below))
+    peak = float(np.maximum.reduce(np.abs(above - ground), axis=None))  # np.max, without its dispatch
+    spread = float(std(below))
     if peak <= 3.0 * spread:  # the contrast is at least the spread: no need to measure the rail's
         return False
     on_rail = image[np.arange(top, top + rows), np.rint(rail.u[:rows]).astype(np.int64)]

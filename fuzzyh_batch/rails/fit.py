@@ -214,6 +214,20 @@ def median(values) -> np.floating:
     return part[k] if n % 2 else (part[k - 1] + part[k]) / 2
 
 
+def std(values: np.ndarray) -> np.floating:
+    """np.std of a float array (all of it): the steps of numpy's own (numpy/_core/_methods.py
+    _var and _std, ddof 0), so the same number, without its dispatch and checks."""
+    a = np.asarray(values)
+    count = np.intp(a.size)
+    mean = np.add.reduce(a, axis=None, keepdims=True)
+    mean = np.true_divide(mean, count, out=mean, casting="unsafe", subok=False)
+    dev = np.subtract(a, mean)
+    np.square(dev, out=dev)
+    var = np.add.reduce(dev, axis=None)
+    var = var.dtype.type(var / count)
+    return var.dtype.type(np.sqrt(var))
+
+
 def robust_line(x: np.ndarray, y: np.ndarray, min_points: int = 4) -> tuple[float, float] | None:
     """Least-squares line y = a + b x after dropping points beyond 3 robust sigmas of a first
     fit; None with too few points."""
@@ -360,7 +374,13 @@ def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> 
         scale[scale == 0] = 1
         c = lstsq(powers.T / scale, y, len(x) * _EPS)
         return (c.T / scale).T
-    lhs = np.vander(x, deg + 1)
+    # np.vander(x, deg + 1): x^deg .. x^0, each power the one after it times x.
+    lhs = np.empty((len(x), deg + 1))
+    lhs[:, deg] = 1.0
+    if deg >= 1:
+        lhs[:, deg - 1] = x
+    for k in range(deg - 2, -1, -1):
+        np.multiply(lhs[:, k + 1], x, out=lhs[:, k])
     scale = np.sqrt((lhs * lhs).sum(axis=0))
     lhs /= scale
     c = lstsq(lhs, y, len(x) * _EPS)

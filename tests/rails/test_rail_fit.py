@@ -3,14 +3,17 @@
 import numpy as np
 
 from fuzzyh_batch.rails.fit import (
+    clip,
     extent_from_bottom,
     gradient,
     local_fit,
     nan_to_zero,
     polyfit,
+    polyval,
     robust_line,
     robust_smooth,
     sharpen_end,
+    std,
     trim_sparse_top,
 )
 
@@ -159,6 +162,17 @@ def test_local_fit_with_uneven_weights_matches_a_direct_weighted_fit():
         assert abs(fit[i] - c[-1]) < 1e-8
         assert abs(weight[i] - w[lo:hi].sum()) < 1e-9
 
+
+def test_std_polyval_and_clip_give_numpys_numbers():
+    rng = np.random.default_rng(6)
+    image = (rng.random((40, 60)) * 255.0).astype(np.float32)
+    for patch in (image[3:11, 5:26], image[:1, :1], image.astype(np.float64)[10:18, :7]):
+        assert std(patch).dtype == np.std(patch).dtype and std(patch) == np.std(patch)
+    x = rng.normal(size=50) * 100.0
+    x[3] = np.nan
+    for p in (np.array([2.0]), np.array([0.5, -3.0]), np.array([1e-4, 0.3, -7.0])):
+        assert np.array_equal(polyval(p, x), np.polyval(p, x), equal_nan=True)
+    assert np.array_equal(clip(x, -20.0, 40.0), np.clip(x, -20.0, 40.0), equal_nan=True)
 
 def test_nan_to_zero():
     assert np.array_equal(nan_to_zero([1.0, np.nan, 3.0]), [1.0, 0.0, 3.0])
