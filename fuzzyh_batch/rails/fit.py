@@ -103,7 +103,7 @@ def _window_sums(terms: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarra
     n = terms.shape[-1]
     flat = terms.reshape(-1, n)
     c = np.zeros((flat.shape[0], n + 1), dtype=terms.dtype)
-    np.cumsum(flat, axis=1, out=c[:, 1:])
+    flat.cumsum(axis=1, out=c[:, 1:])
     ends = c.take(np.concatenate([hi, lo]), axis=1)  # take: one gather, cheaper than indexing
     return (ends[:, :n] - ends[:, n:]).reshape(terms.shape)
 
@@ -143,7 +143,7 @@ def robust_smooth(
             sigma = 1.4826 * median(resid[ok])
             limit = np.maximum(reject_px, 3.0 * sigma)
             new = found[i] & np.isfinite(resid) & (resid <= limit)
-            if np.array_equal(new, inliers[i]):
+            if not np.count_nonzero(new != inliers[i]):  # np.array_equal
                 continue
             inliers[i] = new
             again.append(i)
@@ -188,8 +188,8 @@ def trim_sparse_top(
         return n
     measured = np.ones(n, dtype=bool) if measured is None else measured
     hits, rows = np.zeros(n + 1), np.zeros(n + 1)
-    np.cumsum(found, out=hits[1:])
-    np.cumsum(measured, out=rows[1:])
+    found.cumsum(out=hits[1:])
+    measured.cumsum(out=rows[1:])
     idx = np.arange(top, n)
     hi = np.minimum(idx + window, n)
     density = (hits[hi] - hits[idx]) / np.maximum(rows[hi] - rows[idx], 1)
@@ -352,9 +352,9 @@ def lstsq(a: np.ndarray, b: np.ndarray, rcond: float | None = None) -> np.ndarra
         m, n = a.shape
         if m > 0 and n > 0 and m == len(b):
             rc = _EPS * max(m, n) if rcond is None else rcond
-            x = _umath_linalg.lstsq(a, b[:, None], rc, signature="ddd->ddid")[0][:, 0]
-            if np.isfinite(x).all():
-                return x.copy()
+            x = _umath_linalg.lstsq(a, b[:, None], rc, signature="ddd->ddid")[0].ravel()  # a fresh array
+            if np.count_nonzero(np.isfinite(x)) == n:
+                return x
     return np.linalg.lstsq(a, b, rcond=rcond)[0]
 
 

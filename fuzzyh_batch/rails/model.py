@@ -163,7 +163,7 @@ class TrackModel:
             resid = np.abs(design @ coef - x) * px_per_m  # pixels
             limit = max(reject_px, 3.0 * 1.4826 * float(median(resid[keep])))
             new = resid <= limit
-            if np.array_equal(new, keep):
+            if not np.count_nonzero(new != keep):  # np.array_equal
                 break
             keep = new
         centre, width = coef[: dc + 1], coef[dc + 1 :]
@@ -198,7 +198,7 @@ class TrackModel:
             if len(vv) < 2:
                 out.append(np.full(len(v), np.nan))
                 continue
-            falling = (np.diff(vv) >= 0).nonzero()[0]
+            falling = (vv[1:] - vv[:-1] >= 0).nonzero()[0]  # np.diff
             stop = int(falling[0]) + 1 if falling.size else len(vv)
             u, vv = u[:stop], vv[:stop]
             # Rows strictly falling with distance up to ``stop``: ascending, they are reversed.

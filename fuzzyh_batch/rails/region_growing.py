@@ -111,7 +111,7 @@ class _Measured:
         if bottom < top:
             return None
         c = np.zeros(len(self.found) + 1)
-        np.cumsum(self.found, out=c[1:])
+        self.found.cumsum(out=c[1:])
         idx = np.arange(len(self.found))
         near = (c[np.minimum(idx + reach + 1, len(idx))] - c[np.maximum(idx - reach, 0)]) > 0
         u = np.where(near, self.fit, np.nan)[top : bottom + 1]
@@ -763,7 +763,7 @@ def _while_strong(pair, strong: np.ndarray, v0: int, alone_below: int, window: i
     if hi <= lo:
         return pair
     c = np.zeros(len(strong) + 1)
-    np.cumsum(strong, out=c[1:])
+    strong.cumsum(out=c[1:])
     idx = np.arange(lo, hi)
     dense = (c[np.minimum(idx + window, len(strong))] - c[idx]) >= 0.5 * window
     weak = (~dense).nonzero()[0]

@@ -52,7 +52,7 @@ def working_image(frame_or_image) -> np.ndarray:
 def scale_index(rail_width_px: np.ndarray) -> np.ndarray:
     """Index into SCALES for rails of the given width (px): sigma ~ width / 2, at least the
     smallest scale (thin rails are blurred by the optics anyway)."""
-    return np.searchsorted(_SCALE_EDGES, np.asarray(rail_width_px, dtype=np.float64) * 0.5)
+    return _SCALE_EDGES.searchsorted(np.asarray(rail_width_px, dtype=np.float64) * 0.5)
 
 
 def _kernels(sigma: float) -> np.ndarray:
