@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fuzzyh_batch.rails.curve import RailCurve
-from fuzzyh_batch.rails.fit import clip, gradient, median, polyfit, robust_smooth, std
+from fuzzyh_batch.rails.fit import clip, count_true, gradient, median, polyfit, robust_smooth, std
 
 
 def reaches_towards_vanishing_point(left: RailCurve, right: RailCurve, fraction: float = 0.25) -> bool:
@@ -57,7 +57,7 @@ def gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: floa
     slope = 0.5 * (gradient(ul) + gradient(ur)) if len(v) > 1 else np.zeros(len(v))
     gauge = (ur - ul) / np.sqrt(1.0 + slope * slope)
     reliable = gauge >= reliable_px
-    n_reliable = np.count_nonzero(reliable)
+    n_reliable = count_true(reliable)
     if n_reliable < 20 or n_reliable == len(reliable):
         return None
     # Going up (towards index 0): the least gauge seen below each row.
@@ -67,7 +67,7 @@ def gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: floa
     fit, _ = robust_smooth(v, gauge, np.ones(len(v), dtype=bool), clip(gauge, 3.0, 50.0), np.maximum(1.5, 0.2 * gauge))
     steps = np.abs(gauge - fit) > np.maximum(1.5, 0.2 * fit)
     bad = ~reliable & (grows | steps)
-    if not np.count_nonzero(bad):
+    if not count_true(bad):
         return None
     return int(v[bad.nonzero()[0][-1]] + 1)
 
@@ -122,7 +122,7 @@ def continue_hidden_rail(
     # The ratio must hold where both rails are known (three times the fitted rows): lens
     # distortion or a curve bends it, and then it does not carry the hidden rail either.
     check = np.arange(first, min(first + 3 * fit_rows, seen.bottom, hidden.bottom) + 1, dtype=np.float64)
-    if np.max(np.abs(u_vp + rho * (seen.at(check) - u_vp) - hidden.at(check))) > max_ratio_error_px:
+    if np.maximum.reduce(np.abs(u_vp + rho * (seen.at(check) - u_vp) - hidden.at(check))) > max_ratio_error_px:
         return None
     rows = np.arange(seen.top, top, dtype=np.float64)  # the rows the seen rail has alone
     u_seen = seen.at(rows)

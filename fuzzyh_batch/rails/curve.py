@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fuzzyh_batch.rails.fit import interp, polyfit
+from fuzzyh_batch.rails.fit import count_true, interp, polyfit
 
 
 @dataclass(slots=True)
@@ -54,9 +54,9 @@ class RailCurve:
         n = len(self.u)
         out = interp(v, np.arange(self.v0, self.v0 + n, dtype=np.float64), self.u)
         above, below = v < self.v0, v > self.v0 + n - 1
-        if np.count_nonzero(above):
+        if count_true(above):
             out[above] = self._end_line(0, min(end_rows, n), v[above])
-        if np.count_nonzero(below):
+        if count_true(below):
             out[below] = self._end_line(max(n - end_rows, 0), n, v[below])
         return out
 

@@ -14,6 +14,13 @@ import functools
 import numpy as np
 
 
+# np.count_nonzero of a whole array is this compiled function: called directly (a frame counts
+# the hits of a hundred masks, where np.count_nonzero's wrapper is most of the cost).
+try:
+    from numpy._core.multiarray import count_nonzero as count_true
+except ImportError:  # pragma: no cover - another numpy layout: np.count_nonzero itself
+    count_true = np.count_nonzero
+
 def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Local quadratic fit on consecutive rows ``v`` (ascending, step 1): on every row i,
     the weighted least-squares parabola through the hits of rows [i - h_i, i + h_i],
@@ -138,12 +145,12 @@ def robust_smooth(
         for i in pending:
             resid = np.abs(u[i] - fit[i])
             ok = inliers[i] & np.isfinite(resid)
-            if np.count_nonzero(ok) < 3:
+            if count_true(ok) < 3:
                 continue
             sigma = 1.4826 * median(resid[ok])
             limit = np.maximum(reject_px, 3.0 * sigma)
             new = found[i] & np.isfinite(resid) & (resid <= limit)
-            if not np.count_nonzero(new != inliers[i]):  # np.array_equal
+            if not count_true(new != inliers[i]):  # np.array_equal
                 continue
             inliers[i] = new
             again.append(i)
@@ -277,7 +284,7 @@ def gradient(f: np.ndarray, x: np.ndarray | None = None, step: float = 1.0) -> n
     if x is not None:
         x = np.asarray(x, dtype=np.float64)
         dx = x[1:] - x[:-1]  # np.diff
-        if np.count_nonzero(dx == dx[0]) == len(dx):
+        if count_true(dx == dx[0]) == len(dx):
             x, step = None, dx[0]  # np.gradient's shortcut for even spacing
     if x is None:
         out[1:-1] = (f[2:] - f[:-2]) / (2.0 * step)
@@ -321,7 +328,7 @@ def nan_to_zero(values) -> np.ndarray:
     """np.nan_to_num(values, nan=0.0) as float64, without its cost when all are finite (the
     usual case: a frame asks for it a few dozen times)."""
     a = np.asarray(values, dtype=np.float64)
-    return a if np.count_nonzero(np.isfinite(a)) == a.size else np.nan_to_num(a, nan=0.0)
+    return a if count_true(np.isfinite(a)) == a.size else np.nan_to_num(a, nan=0.0)
 
 
 _EPS = float(np.finfo(np.float64).eps)
@@ -353,7 +360,7 @@ def lstsq(a: np.ndarray, b: np.ndarray, rcond: float | None = None) -> np.ndarra
         if m > 0 and n > 0 and m == len(b):
             rc = _EPS * max(m, n) if rcond is None else rcond
             x = _umath_linalg.lstsq(a, b[:, None], rc, signature="ddd->ddid")[0].ravel()  # a fresh array
-            if np.count_nonzero(np.isfinite(x)) == n:
+            if count_true(np.isfinite(x)) == n:
                 return x
     return np.linalg.lstsq(a, b, rcond=rcond)[0]
 

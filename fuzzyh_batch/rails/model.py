@@ -30,7 +30,7 @@ import numpy as np
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.calibration.homography import fit_least_squares
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.rails.fit import gradient, interp, lstsq, median, polyval, polyval_at, robust_line
+from fuzzyh_batch.rails.fit import count_true, gradient, interp, lstsq, median, polyval, polyval_at, robust_line
 
 MIN_FIT_ROWS = 10  # rows of found rails a model needs
 MAX_SLOPE = 30.0  # |du/dv| of a model rail beyond which the track is not extrapolated
@@ -63,7 +63,7 @@ class GroundMap:
         """The plane the rails span on rows v (both rails known there): the gauge in pixels
         as a line in the row, and the centre line's u where that line reaches zero."""
         ok = np.isfinite(ul) & np.isfinite(ur)
-        if np.count_nonzero(ok) < MIN_FIT_ROWS:
+        if count_true(ok) < MIN_FIT_ROWS:
             return None
         v, g, uc = v[ok], (ur - ul)[ok], 0.5 * (ul + ur)[ok]
         line = robust_line(v, g, min_points=MIN_FIT_ROWS)
@@ -128,7 +128,7 @@ class TrackModel:
         side, u, vv, g = [], [], [], []
         for s, us in ((-1.0, ul), (1.0, ur)):
             ok = np.isfinite(us) & np.isfinite(gauge_px) & (gauge_px > 0)
-            side.append(np.full(np.count_nonzero(ok), s))
+            side.append(np.full(count_true(ok), s))
             u.append(us[ok])
             vv.append(v[ok])
             g.append(gauge_px[ok])
@@ -137,7 +137,7 @@ class TrackModel:
             return None
         x, y, front = ground.to_plane(u, vv)
         ok = np.isfinite(x) & np.isfinite(y) & (front > 0) & (y > 0)
-        if np.count_nonzero(ok) < MIN_FIT_ROWS:
+        if count_true(ok) < MIN_FIT_ROWS:
             return None
         side, u, vv, g, x, y = side[ok], u[ok], vv[ok], g[ok], x[ok], y[ok]
         y_ref = float(y.max())
@@ -156,14 +156,14 @@ class TrackModel:
         keep = np.ones(len(x), dtype=bool)
         coef = None
         for _ in range(3):
-            if np.count_nonzero(keep) < MIN_FIT_ROWS:
+            if count_true(keep) < MIN_FIT_ROWS:
                 return None
             wts = px_per_m[keep]
             coef = lstsq(design[keep] * wts[:, None], x[keep] * wts)
             resid = np.abs(design @ coef - x) * px_per_m  # pixels
             limit = max(reject_px, 3.0 * 1.4826 * float(median(resid[keep])))
             new = resid <= limit
-            if not np.count_nonzero(new != keep):  # np.array_equal
+            if not count_true(new != keep):  # np.array_equal
                 break
             keep = new
         centre, width = coef[: dc + 1], coef[dc + 1 :]
@@ -246,7 +246,7 @@ def fit_far_models(
     ``approach-hilly`` found to 300 m, the calibration's plane put the extrapolated track
     13 px off at 600 m and 50 px at 1200 m, the rails' own within 2 px)."""
     both = np.isfinite(ul) & np.isfinite(ur) & (ur > ul)
-    if np.count_nonzero(both) < MIN_FIT_ROWS:
+    if count_true(both) < MIN_FIT_ROWS:
         return [None] * len(far_parts)
     gauge = interp(v, v[both], (ur - ul)[both])  # across a hidden rail: from the rows around
     top_gauge = float(gauge[both.nonzero()[0][0]])
@@ -254,7 +254,7 @@ def fit_far_models(
     models = []
     for far_part in far_parts:
         far = (gauge <= max(far_part * top_gauge, top_gauge + 12.0)) & (np.isfinite(ul) | np.isfinite(ur))
-        if np.count_nonzero(far & both) < MIN_FIT_ROWS:  # a short far part: the top rows where both are known
+        if count_true(far & both) < MIN_FIT_ROWS:  # a short far part: the top rows where both are known
             far = np.zeros(len(v), dtype=bool)
             far[both.nonzero()[0][: 2 * MIN_FIT_ROWS]] = True
             far[: far.nonzero()[0][-1]] = True

@@ -37,6 +37,7 @@ from fuzzyh_batch.rails.common import RidgeFinderParams, ground_reach, rails_wit
 from fuzzyh_batch.rails.curve import RailCurve
 from fuzzyh_batch.rails.fit import (
     clip,
+    count_true,
     extent_from_bottom,
     gradient,
     interp,
@@ -116,7 +117,7 @@ class _Measured:
         near = (c[np.minimum(idx + reach + 1, len(idx))] - c[np.maximum(idx - reach, 0)]) > 0
         u = np.where(near, self.fit, np.nan)[top : bottom + 1]
         ok = np.isfinite(u)
-        if not np.count_nonzero(ok):
+        if not count_true(ok):
             return None
         vv = self.v[top : bottom + 1]
         return RailCurve(int(vv[0]), interp(vv, vv[ok], u[ok]))
@@ -249,7 +250,7 @@ class RailTracker:
             # Steep by the curve too (where a curve bends, the line and the curve part).
             steepest = np.maximum(np.abs(slope), np.abs(gradient(on_curve))) if sure is not None else np.abs(slope)
             usable = (gauge <= CONFIRM_GAUGE_PX) & (steepest <= 1.0)
-            if np.count_nonzero(usable):  # else nothing to confirm: the unsure rows are left out
+            if count_true(usable):  # else nothing to confirm: the unsure rows are left out
                 checks.append((k, margin, extra, v, u, gauge, slope, usable, steepest <= 1.0))
         if not checks:
             return ends
@@ -269,7 +270,7 @@ class RailTracker:
             unsure = extra + margin  # rows of vk beyond the sure part
             pulled = found & usable & (off > 2.0 * CONFIRM_PX) & (strength >= 2.0 * self.p.threshold_sigma)
             pulled[:unsure] = False
-            if np.count_nonzero(pulled):
+            if count_true(pulled):
                 ends[k] = rail.below(int(vk[pulled.nonzero()[0][-1]]) + 1)
                 continue
             if unsure <= 0:
@@ -354,7 +355,7 @@ class RailTracker:
             strength = np.zeros(len(v))
             found = np.zeros(len(v), dtype=bool)
             u[rows], strength[rows], found[rows] = g.u, g.strength, g.found
-            if np.count_nonzero(rows) < len(rows):  # rows skipped between measured ones: strength as on the nearest
+            if count_true(rows) < len(rows):  # rows skipped between measured ones: strength as on the nearest
                 idx = rows.nonzero()[0]
                 strength = interp(np.arange(len(v)), idx, strength[idx])
             out.append(RidgeHits(v, u, strength, found, rows))
@@ -413,7 +414,7 @@ class RailTracker:
             rows[:] = True
         near = gauge >= 8.0
         hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, clip(0.3 * gauge, 1.0, 4.0))
-        if np.count_nonzero(near) >= 8 and not all(self._on_target(hh, u, near & rows) for hh, u in zip(hits, (ul, ur))):
+        if count_true(near) >= 8 and not all(self._on_target(hh, u, near & rows) for hh, u in zip(hits, (ul, ur))):
             # The frame moved more than the band allows: measure the shift with a wide search
             # on the near rows, then search again around the shifted prediction.
             shift_l, shift_r = self._shift(image, v, (ul, ur), gauge, near, sign, max_shift)
@@ -421,7 +422,7 @@ class RailTracker:
             gauge = ur - ul
             hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, clip(0.3 * gauge, 1.0, 4.0))
         left, right = self._smooth(v, hits, gauge)
-        if np.count_nonzero(left.found) < self.p.min_rows // 2 or np.count_nonzero(right.found) < self.p.min_rows // 2:
+        if count_true(left.found) < self.p.min_rows // 2 or count_true(right.found) < self.p.min_rows // 2:
             return None
         if grow:
             left, right = self._grow(image, left, right, sign, None if not look_above else LOOK_ABOVE_ROWS // 2)
@@ -475,7 +476,7 @@ class RailTracker:
         """Whether a search found the rail on most of the (measured) near rows, centred in
         its band."""
         ok = near & hits.found
-        if np.count_nonzero(ok) < 0.3 * max(np.count_nonzero(near), 1):
+        if count_true(ok) < 0.3 * max(count_true(near), 1):
             return False
         return abs(float(median(hits.u[ok] - u_pred[ok]))) < 0.75
 
@@ -580,7 +581,7 @@ class RailTracker:
                 bands = [p[2][0] for p in planned]
                 for (k, searched_top, (band, whole_gap)), hits in zip(planned, self._measure_all(image, bands, sign)):
                     grown = self._grown(rails[k], band, hits, searched_top)
-                    if not np.count_nonzero(grown.found[: searched_top - int(grown.v[0])]):
+                    if not count_true(grown.found[: searched_top - int(grown.v[0])]):
                         # Nothing found in the chunk: the top hit and the curve through the top
                         # hits are those of the rail before it (the same hits), not computed again.
                         known[k] = (grown, known[k][1])
@@ -617,10 +618,10 @@ class RailTracker:
         line = robust_line(vv, uu, min_points=3)
         if line is None:
             return None
-        if idx.size >= 12 and np.ptp(vv) >= 12:
+        if idx.size >= 12 and vv[-1] - vv[0] >= 12:  # np.ptp: the rows are ascending
             resid = np.abs(uu - (line[0] + line[1] * vv))
             keep = resid <= max(3.0 * 1.4826 * median(resid), 1.0)
-            if np.count_nonzero(keep) >= 10:
+            if count_true(keep) >= 10:
                 return polyfit(vv[keep] - vv[0], uu[keep], 2) @ _shift_matrix(vv[0])
         return np.array([0.0, line[1], line[0]])
 
@@ -668,7 +669,7 @@ class RailTracker:
         # Gauge on every row from the first fit of each rail (straight across its gaps, and
         # on from the top hit on grown rows).
         gauge = _fill(np.where(np.isfinite(gr), gr, ur)) - _fill(np.where(np.isfinite(gl), gl, ul))
-        if not np.count_nonzero(np.isfinite(gauge)):
+        if not count_true(np.isfinite(gauge)):
             return None
         gauge = np.where(np.isfinite(gauge), gauge, 0.0)
         out, strong = [], []
@@ -739,7 +740,7 @@ class RailTracker:
             return None
         vv = np.arange(lo, hi + 1, dtype=np.float64)
         ul, ur = left_c.at(vv), right_c.at(vv)
-        if np.count_nonzero(ur - ul <= 0):
+        if count_true(ur - ul <= 0):
             return None
         cut = gauge_break(vv, ul, ur)
         if cut is not None:
@@ -779,7 +780,7 @@ def _found_above(m: _Measured, top: int) -> bool:
     """Whether the search found the rail on more than END_MARGIN_ROWS rows above ``top``:
     farther than the smear of the last frame's end (the rail reaches farther now)."""
     above = m.v < top
-    return int(np.count_nonzero(m.found[above])) > END_MARGIN_ROWS
+    return int(count_true(m.found[above])) > END_MARGIN_ROWS
 
 
 def _shift_matrix(v0: float) -> np.ndarray:
@@ -814,7 +815,7 @@ def _first_finite(u: np.ndarray) -> float:
 
 def _fill(u: np.ndarray) -> np.ndarray:
     ok = np.isfinite(u)
-    if not np.count_nonzero(ok):
+    if not count_true(ok):
         return u
     idx = np.arange(len(u))
     return interp(idx, idx[ok], u[ok])

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from fuzzyh_batch.rails.fit import gradient, median
+from fuzzyh_batch.rails.fit import count_true, gradient, median
 from fuzzyh_batch.types import Frame
 
 # Scales (Gaussian sigma, pixels) of the across-rail second-derivative filter. Each row uses
@@ -293,7 +293,7 @@ def _search_prepared(
             key = s if along else _UNSMOOTHED + s
             if key not in noise:
                 outer = np.abs(np.arange(width) - half) > p.search_max + int(np.ceil(2.0 * SCALES[s]))
-                if np.count_nonzero(outer) * len(r) < 60:
+                if count_true(outer) * len(r) < 60:
                     outer[:] = True
                 noise[key] = robust_sigma(r[:, outer])
                 # ... and of the smoothed image itself (from neighbouring pixels' differences).
@@ -357,7 +357,7 @@ def _scale_blocks(scales: np.ndarray, offset: int = 0):
     from ``offset``."""
     n = len(scales)
     steps = scales[1:] - scales[:-1]
-    if n and np.count_nonzero(steps < 0) == 0:
+    if n and count_true(steps < 0) == 0:
         bounds = [0, *(steps.nonzero()[0] + 1).tolist(), n]
         return [(int(scales[a]), slice(a + offset, b + offset)) for a, b in zip(bounds[:-1], bounds[1:])]
     return [(int(s), (scales == s).nonzero()[0] + offset) for s in np.unique(scales)]
