@@ -235,26 +235,41 @@ def std(values: np.ndarray) -> np.floating:
     return var.dtype.type(np.sqrt(var))
 
 
+def _sum(a: np.ndarray) -> np.floating:
+    """a.sum(): the reduction it comes down to, without the method's wrapper."""
+    return np.add.reduce(a, axis=None)
+
+
+def _max(a: np.ndarray) -> np.floating:
+    """a.max(), likewise."""
+    return np.maximum.reduce(a, axis=None)
+
+
+def _min(a: np.ndarray) -> np.floating:
+    """a.min(), likewise."""
+    return np.minimum.reduce(a, axis=None)
+
+
 def robust_line(x: np.ndarray, y: np.ndarray, min_points: int = 4) -> tuple[float, float] | None:
     """Least-squares line y = a + b x after dropping points beyond 3 robust sigmas of a first
     fit; None with too few points."""
     ok = np.isfinite(x) & np.isfinite(y)
     x, y = x[ok], y[ok]
-    if len(x) < min_points or x.max() - x.min() <= 0:
+    if len(x) < min_points or _max(x) - _min(x) <= 0:
         return None
     a, b = _line(x, y)
     resid = np.abs(y - (a + b * x))
     keep = resid <= max(3.0 * 1.4826 * median(resid), 0.5)
     x, y = x[keep], y[keep]
-    if len(x) >= min_points and x.max() - x.min() > 0:
+    if len(x) >= min_points and _max(x) - _min(x) > 0:
         a, b = _line(x, y)
     return a, b
 
 
 def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
-    mx, my = x.sum() / len(x), y.sum() / len(y)  # np.mean's sum and division, without its overhead
+    mx, my = _sum(x) / len(x), _sum(y) / len(y)  # np.mean's sum and division, without its overhead
     dx = x - mx
-    b = float((dx * (y - my)).sum() / (dx * dx).sum())
+    b = float(_sum(dx * (y - my)) / _sum(dx * dx))
     return float(my - b * mx), b
 
 
@@ -377,7 +392,7 @@ def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> 
         powers[0] = x * 0 + 1
         for k in range(1, deg + 1):
             powers[k] = x if k == 1 else powers[k - 1] * x
-        scale = np.sqrt(np.square(powers).sum(1))
+        scale = np.sqrt(np.add.reduce(np.square(powers), axis=1))
         scale[scale == 0] = 1
         c = lstsq(powers.T / scale, y, len(x) * _EPS)
         return (c.T / scale).T
@@ -388,7 +403,7 @@ def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> 
         lhs[:, deg - 1] = x
     for k in range(deg - 2, -1, -1):
         np.multiply(lhs[:, k + 1], x, out=lhs[:, k])
-    scale = np.sqrt((lhs * lhs).sum(axis=0))
+    scale = np.sqrt(np.add.reduce(lhs * lhs, axis=0))
     lhs /= scale
     c = lstsq(lhs, y, len(x) * _EPS)
     return (c.T / scale).T

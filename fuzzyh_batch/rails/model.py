@@ -140,9 +140,9 @@ class TrackModel:
         if count_true(ok) < MIN_FIT_ROWS:
             return None
         side, u, vv, g, x, y = side[ok], u[ok], vv[ok], g[ok], x[ok], y[ok]
-        y_ref = float(y.max())
+        y_ref = float(np.maximum.reduce(y, axis=None))  # y.max(), without its wrapper (and likewise t's)
         t = y / y_ref
-        span = float(t.max() / max(t.min(), 1e-9))
+        span = float(np.maximum.reduce(t, axis=None) / max(np.minimum.reduce(t, axis=None), 1e-9))
         dc = CENTRE_DEGREE if span >= 1.5 else 1
         dw = WIDTH_DEGREE if span >= 1.3 else 0
         # Columns: centre terms, then width terms (times -+1/2 by side).

@@ -215,7 +215,7 @@ def _prepare(b: Band, half: int | None) -> _Prepared:
     search = np.rint(np.asarray(b.search_px, dtype=np.float64) / stretch)
     np.maximum(search, 1, out=search)
     search = search.astype(np.int64)
-    search_max = int(search.max())
+    search_max = int(np.maximum.reduce(search, axis=None))  # search.max(), without its wrapper
     if half is None:
         half = search_max + _D2_REACH + 1
     np.minimum(search, half - 1, out=search)
