@@ -125,14 +125,15 @@ class TrackModel:
         across); points farther than ``reject_px`` (or 3 robust deviations) from a first fit
         are dropped and the fit repeated. None with too few points or where the rails are not
         in front of the plane's camera."""
-        side, u, vv, g = [], [], [], []
-        for s, us in ((-1.0, ul), (1.0, ur)):
-            ok = np.isfinite(us) & np.isfinite(gauge_px) & (gauge_px > 0)
-            side.append(np.full(count_true(ok), s))
-            u.append(us[ok])
-            vv.append(v[ok])
-            g.append(gauge_px[ok])
-        side, u, vv, g = (np.concatenate(a) for a in (side, u, vv, g))
+        # The left rail's points, then the right one's.
+        usable = np.isfinite(gauge_px) & (gauge_px > 0)
+        ok_l, ok_r = np.isfinite(ul) & usable, np.isfinite(ur) & usable
+        n_left = count_true(ok_l)
+        side = np.empty(n_left + count_true(ok_r))
+        side[:n_left], side[n_left:] = -1.0, 1.0
+        u = np.concatenate((ul[ok_l], ur[ok_r]))
+        vv = np.concatenate((v[ok_l], v[ok_r]))
+        g = np.concatenate((gauge_px[ok_l], gauge_px[ok_r]))
         if len(u) < MIN_FIT_ROWS:
             return None
         x, y, front = ground.to_plane(u, vv)
@@ -145,25 +146,30 @@ class TrackModel:
         span = float(np.maximum.reduce(t, axis=None) / max(np.minimum.reduce(t, axis=None), 1e-9))
         dc = CENTRE_DEGREE if span >= 1.5 else 1
         dw = WIDTH_DEGREE if span >= 1.3 else 0
-        # Columns: centre terms, then width terms (times -+1/2 by side).
+        # Columns: centre terms, then width terms (times -+1/2 by side): powers t^k, k down
+        # to 0 (t^2 as t * t, t^1 as t, t^0 as 1: what t**k gives).
         design = np.empty((len(t), dc + dw + 2))
-        for col, k in enumerate(range(dc, -1, -1)):
-            design[:, col] = t**k
         half_side = 0.5 * side
+        for col, k in enumerate(range(dc, -1, -1)):
+            design[:, col] = t * t if k == 2 else t if k == 1 else 1.0
         for col, k in enumerate(range(dw, -1, -1), start=dc + 1):
-            design[:, col] = half_side * t**k
+            design[:, col] = half_side * t if k == 1 else half_side
         px_per_m = g / gauge_m  # pixels per metre across the track at each point
-        keep = np.ones(len(x), dtype=bool)
+        keep = None  # every point, in the first pass
         coef = None
         for _ in range(3):
-            if count_true(keep) < MIN_FIT_ROWS:
-                return None
-            wts = px_per_m[keep]
-            coef = lstsq(design[keep] * wts[:, None], x[keep] * wts)
+            if keep is None:
+                coef = lstsq(design * px_per_m[:, None], x * px_per_m)
+            else:
+                if count_true(keep) < MIN_FIT_ROWS:
+                    return None
+                wts = px_per_m[keep]
+                coef = lstsq(design[keep] * wts[:, None], x[keep] * wts)
             resid = np.abs(design @ coef - x) * px_per_m  # pixels
-            limit = max(reject_px, 3.0 * 1.4826 * float(median(resid[keep])))
+            limit = max(reject_px, 3.0 * 1.4826 * float(median(resid if keep is None else resid[keep])))
             new = resid <= limit
-            if not count_true(new != keep):  # np.array_equal
+            unchanged = count_true(new) == len(new) if keep is None else not count_true(new != keep)
+            if unchanged:
                 break
             keep = new
         centre, width = coef[: dc + 1], coef[dc + 1 :]
@@ -188,9 +194,10 @@ class TrackModel:
         t = _log_spaced(t_min, t_max, samples)
         xl, xr, w = self.plane_rails(t)
         ok = w > 0
+        y = t[ok] * self.y_ref
         out = []
         for x in (xl, xr):
-            u, vv = self.ground.to_image(x[ok], t[ok] * self.y_ref)
+            u, vv = self.ground.to_image(x[ok], y)
             good = np.isfinite(u) & np.isfinite(vv)
             u, vv = u[good], vv[good]
             # The part of the curve where the row keeps rising (decreasing v) with distance,
@@ -252,8 +259,9 @@ def fit_far_models(
     top_gauge = float(gauge[both.nonzero()[0][0]])
     own = GroundMap.from_rails(v[both], ul[both], ur[both], gauge_m)
     models = []
+    either = np.isfinite(ul) | np.isfinite(ur)
     for far_part in far_parts:
-        far = (gauge <= max(far_part * top_gauge, top_gauge + 12.0)) & (np.isfinite(ul) | np.isfinite(ur))
+        far = (gauge <= max(far_part * top_gauge, top_gauge + 12.0)) & either
         if count_true(far & both) < MIN_FIT_ROWS:  # a short far part: the top rows where both are known
             far = np.zeros(len(v), dtype=bool)
             far[both.nonzero()[0][: 2 * MIN_FIT_ROWS]] = True
