@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fuzzyh_batch.rails.fit import count_true, interp, polyfit
+from fuzzyh_batch.rails.fit import count_true, interp, polyfit_rows
 
 
 @dataclass(slots=True)
@@ -64,13 +64,14 @@ class RailCurve:
         key = (self.v0 + first, self.v0 + stop)
         line = self._end_lines.get(key)
         if line is None:
-            vv, uu = self.v[first:stop], self.u[first:stop]
-            if len(vv) < 2:
+            uu = self.u[first:stop]
+            if len(uu) < 2:
                 line = (uu[0] if len(uu) else np.nan, None, None)
             else:
-                # The curve is already a smooth fit: plain least squares continues it.
-                b, a = polyfit(vv - vv[0], uu, 1, low_first=True)[::-1]
-                line = (a, b, vv[0])
+                # The curve is already a smooth fit: plain least squares continues it (u
+                # against the rows from the first one).
+                b, a = polyfit_rows(uu, 1)[::-1]
+                line = (a, b, float(self.v0 + first))
             self._end_lines[key] = line
         a, b, v_first = line
         if b is None:

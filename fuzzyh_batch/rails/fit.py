@@ -387,14 +387,9 @@ def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> 
     the cost of a fit to a dozen points, which a frame does dozens of times)."""
     x = np.asarray(x, dtype=np.float64) + 0.0
     y = np.asarray(y, dtype=np.float64) + 0.0
-    if low_first:  # as numpy.polynomial: polyvander, column norms along its rows
-        powers = np.empty((deg + 1, len(x)))
-        powers[0] = x * 0 + 1
-        for k in range(1, deg + 1):
-            powers[k] = x if k == 1 else powers[k - 1] * x
-        scale = np.sqrt(np.add.reduce(np.square(powers), axis=1))
-        scale[scale == 0] = 1
-        c = lstsq(powers.T / scale, y, len(x) * _EPS)
+    if low_first:
+        lhs, scale = _low_first_design(x, deg)
+        c = lstsq(lhs, y, len(x) * _EPS)
         return (c.T / scale).T
     # np.vander(x, deg + 1): x^deg .. x^0, each power the one after it times x.
     lhs = np.empty((len(x), deg + 1))
@@ -407,3 +402,33 @@ def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> 
     lhs /= scale
     c = lstsq(lhs, y, len(x) * _EPS)
     return (c.T / scale).T
+
+
+def _low_first_design(x: np.ndarray, deg: int) -> tuple[np.ndarray, np.ndarray]:
+    """The scaled matrix and column scales of np.polynomial.polynomial.polyfit(x, ., deg)
+    (polyvander, column norms along its rows)."""
+    powers = np.empty((deg + 1, len(x)))
+    powers[0] = x * 0 + 1
+    for k in range(1, deg + 1):
+        powers[k] = x if k == 1 else powers[k - 1] * x
+    scale = np.sqrt(np.add.reduce(np.square(powers), axis=1))
+    scale[scale == 0] = 1
+    return powers.T / scale, scale
+
+
+def polyfit_rows(y: np.ndarray, deg: int) -> np.ndarray:
+    """polyfit(np.arange(len(y)), y, deg, low_first=True), lowest power first: the same
+    numbers, the matrix made once per length (a curve's end lines are fitted to its first
+    or last dozen rows, a few times a frame)."""
+    lhs, scale = _rows_design(len(y), deg)
+    c = lstsq(lhs, np.asarray(y, dtype=np.float64) + 0.0, len(y) * _EPS)
+    return (c.T / scale).T
+
+
+@functools.lru_cache(maxsize=64)
+def _rows_design(n: int, deg: int) -> tuple[np.ndarray, np.ndarray]:
+    """_low_first_design of the rows 0..n-1, read-only."""
+    lhs, scale = _low_first_design(np.arange(n, dtype=np.float64), deg)
+    lhs.flags.writeable = False
+    scale.flags.writeable = False
+    return lhs, scale

@@ -9,6 +9,7 @@ from fuzzyh_batch.rails.fit import (
     local_fit,
     nan_to_zero,
     polyfit,
+    polyfit_rows,
     polyval,
     robust_line,
     robust_smooth,
@@ -142,6 +143,8 @@ def test_polyfit_gives_numpys_coefficients():
         y = 200.0 + 0.3 * x + rng.normal(size=n)
         assert np.array_equal(polyfit(x, y, deg), np.polyfit(x, y, deg))
         assert np.array_equal(polyfit(x, y, deg, low_first=True), np.polynomial.polynomial.polyfit(x, y, deg))
+        rows = np.arange(n, dtype=np.float64)
+        assert np.array_equal(polyfit_rows(y, deg), np.polynomial.polynomial.polyfit(rows, y, deg))
     # a line is recovered, highest power first or last
     x = np.arange(10.0)
     assert np.allclose(polyfit(x, 3.0 + 2.0 * x, 1), [2.0, 3.0])
