@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fuzzyh_batch.rails.curve import RailCurve
-from fuzzyh_batch.rails.fit import clip, count_true, gradient, median, polyfit, robust_smooth, std
+from fuzzyh_batch.rails.fit import clip, count_true, gradient, median, polyfit_each, robust_smooth, std
 
 
 def reaches_towards_vanishing_point(left: RailCurve, right: RailCurve, fraction: float = 0.25) -> bool:
@@ -17,8 +17,7 @@ def reaches_towards_vanishing_point(left: RailCurve, right: RailCurve, fraction:
     v = np.arange(max(lo, hi - 30), hi + 1, dtype=np.float64)
     if len(v) < 2:
         return False
-    bl, al = polyfit(v, left.at(v), 1)
-    br, ar = polyfit(v, right.at(v), 1)
+    (bl, al), (br, ar) = polyfit_each(v, (left.at(v), right.at(v)), 1)
     if br - bl <= 1e-6:  # not converging going up
         return False
     v_meet = hi - ((ar + br * hi) - (al + bl * hi)) / (br - bl)
@@ -107,8 +106,7 @@ def continue_hidden_rail(
     v = np.arange(first, min(first + fit_rows, seen.bottom, hidden.bottom) + 1, dtype=np.float64)
     if len(v) < 4:
         return None
-    bs, as_ = polyfit(v, seen.at(v), 1)
-    bh, ah = polyfit(v, hidden.at(v), 1)
+    (bs, as_), (bh, ah) = polyfit_each(v, (seen.at(v), hidden.at(v)), 1)
     if abs(bs - bh) < 1e-6:
         return None
     v_vp = (ah - as_) / (bs - bh)

@@ -391,7 +391,22 @@ def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> 
         lhs, scale = _low_first_design(x, deg)
         c = lstsq(lhs, y, len(x) * _EPS)
         return (c.T / scale).T
-    # np.vander(x, deg + 1): x^deg .. x^0, each power the one after it times x.
+    lhs, scale = _high_first_design(x, deg)
+    c = lstsq(lhs, y, len(x) * _EPS)
+    return (c.T / scale).T
+
+
+def polyfit_each(x: np.ndarray, ys, deg: int) -> list[np.ndarray]:
+    """polyfit(x, y, deg) of each y in ``ys`` on the same x: the same numbers, the scaled
+    matrix made once (both rails fitted on the same rows)."""
+    x = np.asarray(x, dtype=np.float64) + 0.0
+    lhs, scale = _high_first_design(x, deg)
+    return [(lstsq(lhs, np.asarray(y, dtype=np.float64) + 0.0, len(x) * _EPS).T / scale).T for y in ys]
+
+
+def _high_first_design(x: np.ndarray, deg: int) -> tuple[np.ndarray, np.ndarray]:
+    """The scaled matrix and column scales of np.polyfit(x, ., deg): np.vander(x, deg + 1)
+    (x^deg .. x^0, each power the one after it times x), divided by its column norms."""
     lhs = np.empty((len(x), deg + 1))
     lhs[:, deg] = 1.0
     if deg >= 1:
@@ -400,8 +415,7 @@ def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> 
         np.multiply(lhs[:, k + 1], x, out=lhs[:, k])
     scale = np.sqrt(np.add.reduce(lhs * lhs, axis=0))
     lhs /= scale
-    c = lstsq(lhs, y, len(x) * _EPS)
-    return (c.T / scale).T
+    return lhs, scale
 
 
 def _low_first_design(x: np.ndarray, deg: int) -> tuple[np.ndarray, np.ndarray]:

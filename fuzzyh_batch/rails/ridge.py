@@ -128,16 +128,7 @@ def sample_band(
     map_y = map_y.astype(np.float32)
     band = cv2.remap(image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     h, w = image.shape[:2]
-    # Along a row the samples lie on a straight line (float32 rounding keeps them in order):
-    # a row whose two end samples are inside is inside throughout. Only the other rows
-    # (near the image's edges) are tested sample by sample.
-    ends_x, ends_y = map_x[:, :: 2 * half], map_y[:, :: 2 * half]
-    ends_inside = (ends_x >= 0) & (ends_x <= w - 1) & (ends_y >= 0) & (ends_y <= h - 1)
-    inside = np.ones(map_x.shape, dtype=bool)
-    edge = (~(ends_inside[:, 0] & ends_inside[:, -1])).nonzero()[0]
-    if edge.size:
-        ex, ey = map_x[edge], map_y[edge]
-        inside[edge] = (ex >= 0) & (ex <= w - 1) & (ey >= 0) & (ey <= h - 1)
+    inside = (map_x >= 0) & (map_x <= w - 1) & (map_y >= 0) & (map_y <= h - 1)
     return band, inside
 
 

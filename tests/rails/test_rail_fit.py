@@ -9,6 +9,7 @@ from fuzzyh_batch.rails.fit import (
     local_fit,
     nan_to_zero,
     polyfit,
+    polyfit_each,
     polyfit_rows,
     polyval,
     robust_line,
@@ -143,6 +144,8 @@ def test_polyfit_gives_numpys_coefficients():
         y = 200.0 + 0.3 * x + rng.normal(size=n)
         assert np.array_equal(polyfit(x, y, deg), np.polyfit(x, y, deg))
         assert np.array_equal(polyfit(x, y, deg, low_first=True), np.polynomial.polynomial.polyfit(x, y, deg))
+        other = 100.0 - 0.2 * x + rng.normal(size=n)
+        assert all(np.array_equal(a, np.polyfit(x, b, deg)) for a, b in zip(polyfit_each(x, (y, other), deg), (y, other)))
         rows = np.arange(n, dtype=np.float64)
         assert np.array_equal(polyfit_rows(y, deg), np.polynomial.polynomial.polyfit(rows, y, deg))
     # a line is recovered, highest power first or last
