@@ -199,7 +199,7 @@ def trim_sparse_top(
     measured.cumsum(out=rows[1:])
     idx = np.arange(top, n)
     hi = np.minimum(idx + window, n)
-    density = (hits[hi] - hits[idx]) / np.maximum(rows[hi] - rows[idx], 1)
+    density = (hits.take(hi) - hits[top:n]) / np.maximum(rows.take(hi) - rows[top:n], 1)  # hits[idx], rows[idx]
     good = (found[top:] & (density >= min_fraction)).nonzero()[0]
     return int(top + good[0]) if good.size else n
 

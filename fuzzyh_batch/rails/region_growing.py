@@ -114,7 +114,7 @@ class _Measured:
         c = np.zeros(len(self.found) + 1)
         self.found.cumsum(out=c[1:])
         idx = np.arange(len(self.found))
-        near = (c[np.minimum(idx + reach + 1, len(idx))] - c[np.maximum(idx - reach, 0)]) > 0
+        near = (c.take(np.minimum(idx + reach + 1, len(idx))) - c.take(np.maximum(idx - reach, 0))) > 0
         u = np.where(near, self.fit, np.nan)[top : bottom + 1]
         ok = np.isfinite(u)
         if not count_true(ok):
@@ -766,7 +766,7 @@ def _while_strong(pair, strong: np.ndarray, v0: int, alone_below: int, window: i
     c = np.zeros(len(strong) + 1)
     strong.cumsum(out=c[1:])
     idx = np.arange(lo, hi)
-    dense = (c[np.minimum(idx + window, len(strong))] - c[idx]) >= 0.5 * window
+    dense = (c.take(np.minimum(idx + window, len(strong))) - c[lo:hi]) >= 0.5 * window  # c[lo:hi]: c[idx]
     weak = (~dense).nonzero()[0]
     if not weak.size:
         return pair
