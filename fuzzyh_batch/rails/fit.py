@@ -33,17 +33,18 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
     mask (bool): the same numbers as its 0/1 weights, cheaper.
     """
     n = len(v)
-    x = v - v[0]  # small numbers keep the sums well conditioned
     rails = weight.shape[:-1]  # () or (number of rails,)
 
     idx = np.arange(n)
     h = np.rint(half_window).astype(np.int64)
     lo = np.minimum(np.maximum(idx - h, 0), n)
     hi = np.minimum(np.maximum(idx + h + 1, 0), n)
-    # Powers of x: whole numbers (consecutive rows), so exact however they are computed.
-    x2 = x * x
-    x3, x4 = x2 * x, x2 * x2
-    if weight.dtype == np.bool_ and 16 * n**5 < 2**53 and v[-1] - v[0] == n - 1:
+    mask_path = weight.dtype == np.bool_ and 16 * n**5 < 2**53 and v[-1] - v[0] == n - 1
+    # x = v - v[0] (small numbers keep the sums well conditioned), its powers and the
+    # multiples the moments below take: whole numbers (consecutive rows), so exact however
+    # they are computed; for a mask, those of rows 0..n-1, made once per length.
+    x, x2, x3, x4, x_2, x_3, x_4, x2_3, x2_6, x3_4 = _row_terms(n) if mask_path else _terms_of(v - v[0])
+    if mask_path:
         # 0/1 weights: the window sums of w x^k (k = 0..4) are whole numbers below 2^53, as
         # are the moments C below (at most 16 n^5): exact in any order, so summed as
         # integers (a cumulative integer sum is several times cheaper than a float one).
@@ -71,15 +72,16 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
         sums = _window_sums(terms, lo, hi)
         R, Q = sums[:5], sums[5:]
     # Moments about row i itself (binomial expansion of (x - a)^k).
+    # (x_k is k x, x2_k is k x^2, and so on.)
     a = x
     C0 = R[0]
     C1 = R[1] - a * R[0]
-    C2 = R[2] - 2 * a * R[1] + x2 * R[0]
-    C3 = R[3] - 3 * a * R[2] + 3 * x2 * R[1] - x3 * R[0]
-    C4 = R[4] - 4 * a * R[3] + 6 * x2 * R[2] - 4 * x3 * R[1] + x4 * R[0]
+    C2 = R[2] - x_2 * R[1] + x2 * R[0]
+    C3 = R[3] - x_3 * R[2] + x2_3 * R[1] - x3 * R[0]
+    C4 = R[4] - x_4 * R[3] + x2_6 * R[2] - x3_4 * R[1] + x4 * R[0]
     D0 = Q[0]
     D1 = Q[1] - a * Q[0]
-    D2 = Q[2] - 2 * a * Q[1] + x2 * Q[0]
+    D2 = Q[2] - x_2 * Q[1] + x2 * Q[0]
     with np.errstate(divide="ignore", invalid="ignore"):
         mean = D0 / C0
         # Line: u = c0 + c1 (v - v_i).
@@ -113,6 +115,22 @@ def _window_sums(terms: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarra
     flat.cumsum(axis=1, out=c[:, 1:])
     ends = c.take(np.concatenate([hi, lo]), axis=1)  # take: one gather, cheaper than indexing
     return (ends[:, :n] - ends[:, n:]).reshape(terms.shape)
+
+
+def _terms_of(x: np.ndarray) -> tuple[np.ndarray, ...]:
+    """x, x^2, x^3, x^4, 2x, 3x, 4x, 3x^2, 6x^2, 4x^3 (local_fit's moments)."""
+    x2 = x * x
+    x3, x4 = x2 * x, x2 * x2
+    return x, x2, x3, x4, 2 * x, 3 * x, 4 * x, 3 * x2, 6 * x2, 4 * x3
+
+
+@functools.lru_cache(maxsize=64)
+def _row_terms(n: int) -> tuple[np.ndarray, ...]:
+    """_terms_of the rows 0..n-1 as floats, read-only."""
+    terms = _terms_of(np.arange(n, dtype=np.float64))
+    for t in terms:
+        t.flags.writeable = False
+    return terms
 
 
 @functools.lru_cache(maxsize=64)
