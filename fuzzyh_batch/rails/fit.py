@@ -190,14 +190,14 @@ def extent_from_bottom(found: np.ndarray, max_gap: np.ndarray | int) -> int:
     hits = found.nonzero()[0]
     if hits.size == 0:
         return n
-    gap_limit = np.broadcast_to(np.asarray(max_gap), (n,))
-    # Rows between consecutive hits (scanning from the bottom), and the gap below the lowest.
+    gap_limit = np.asarray(max_gap)
+    # Rows between consecutive hits (scanning from the bottom); none below the lowest hit
+    # (the rail may enter the image from a side above the bottom row).
     rev = hits[::-1]
     gaps = np.empty(rev.size, dtype=np.int64)
-    gaps[0] = n - 1 - rev[0]
     gaps[1:] = rev[:-1] - rev[1:] - 1
-    gaps[0] = 0  # the rail may enter the image from a side above the bottom row
-    too_long = gaps > gap_limit[rev]
+    gaps[0] = 0
+    too_long = gaps > (gap_limit.take(rev) if gap_limit.size > 1 else gap_limit)  # per row, or one for all
     broken = too_long.nonzero()[0]
     return int(rev[broken[0] - 1]) if broken.size else int(rev[-1])
 
