@@ -349,15 +349,20 @@ class RailTracker:
         """``_measure_all`` of each rail predicted on rows v (``preds``, u per row) on the
         selected rows, as hits on all rows v (nothing on the others)."""
         got = self._measure_all(image, [(v[rows], u[rows], gauge[rows], search[rows]) for u in preds], sign)
+        # Rows skipped between measured ones: strength as on the nearest (interpolated).
+        skipped = count_true(rows) < len(rows)
+        if skipped:
+            all_rows, measured = np.arange(len(v)), rows.nonzero()[0]
         out = []
         for g in got:
             u = np.full(len(v), np.nan)
-            strength = np.zeros(len(v))
             found = np.zeros(len(v), dtype=bool)
-            u[rows], strength[rows], found[rows] = g.u, g.strength, g.found
-            if count_true(rows) < len(rows):  # rows skipped between measured ones: strength as on the nearest
-                idx = rows.nonzero()[0]
-                strength = interp(np.arange(len(v)), idx, strength[idx])
+            u[rows], found[rows] = g.u, g.found
+            if skipped:
+                strength = interp(all_rows, measured, g.strength)
+            else:
+                strength = np.zeros(len(v))
+                strength[rows] = g.strength
             out.append(RidgeHits(v, u, strength, found, rows))
         return out
 
