@@ -639,7 +639,8 @@ class RailTracker:
         context = 6
         v = np.arange(new_top, searched_top + context, dtype=np.float64)
         u_pred = polyval(curve, v)
-        if abs(polyval_at(np.polyder(curve), new_top)) > MAX_SLOPE:
+        du_dv = curve[:-1] * np.arange(len(curve) - 1, 0, -1)  # np.polyder(curve)
+        if abs(polyval_at(du_dv, new_top)) > MAX_SLOPE:
             return None  # the rail turns too flat to be followed row by row
         gauge = np.abs(polyval(other_curve, v) - u_pred)
         if gauge[0] < self.p.min_gauge_px or u_pred[0] < 0 or u_pred[0] > image.shape[1] - 1:
@@ -849,5 +850,8 @@ class RegionGrowingFinder:
             return None
         left, right = found
         top = max(left.top, right.top)
-        v = np.arange(top, min(left.bottom, right.bottom) + 1, dtype=np.float64)
-        return rails_with_extrapolation(v, left.at(v), right.at(v), self.params, self.gauge_m, self._ground)
+        bottom = min(left.bottom, right.bottom)
+        v = np.arange(top, bottom + 1, dtype=np.float64)
+        # Rows both curves hold: their own u there (what .at gives on them).
+        ul, ur = left.u[top - left.top : bottom + 1 - left.top], right.u[top - right.top : bottom + 1 - right.top]
+        return rails_with_extrapolation(v, ul, ur, self.params, self.gauge_m, self._ground)
