@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from fuzzyh_batch.rails.curve import RailCurve
-from fuzzyh_batch.rails.fit import gradient, median, polyfit, robust_smooth
+from fuzzyh_batch.rails.fit import clip, count_true, gradient, median, polyfit_each, robust_smooth, std
 
 
 def reaches_towards_vanishing_point(left: RailCurve, right: RailCurve, fraction: float = 0.25) -> bool:
@@ -17,8 +17,7 @@ def reaches_towards_vanishing_point(left: RailCurve, right: RailCurve, fraction:
     v = np.arange(max(lo, hi - 30), hi + 1, dtype=np.float64)
     if len(v) < 2:
         return False
-    bl, al = polyfit(v, left.at(v), 1)
-    br, ar = polyfit(v, right.at(v), 1)
+    (bl, al), (br, ar) = polyfit_each(v, (left.at(v), right.at(v)), 1)
     if br - bl <= 1e-6:  # not converging going up
         return False
     v_meet = hi - ((ar + br * hi) - (al + bl * hi)) / (br - bl)
@@ -35,8 +34,8 @@ def obstacle_above(image: np.ndarray, rail: RailCurve, rows: int = 8, half_width
     below = image[top : top + rows, u - half_width - 6 : u + half_width + 7]
     ground = float(median(below))
     above = image[top - rows : top, u - half_width : u + half_width + 1]
-    peak = float(np.max(np.abs(above - ground)))
-    spread = float(np.std(below))
+    peak = float(np.maximum.reduce(np.abs(above - ground), axis=None))  # np.max, without its dispatch
+    spread = float(std(below))
     if peak <= 3.0 * spread:  # the contrast is at least the spread: no need to measure the rail's
         return False
     on_rail = image[np.arange(top, top + rows), np.rint(rail.u[:rows]).astype(np.int64)]
@@ -57,16 +56,17 @@ def gauge_break(v: np.ndarray, ul: np.ndarray, ur: np.ndarray, reliable_px: floa
     slope = 0.5 * (gradient(ul) + gradient(ur)) if len(v) > 1 else np.zeros(len(v))
     gauge = (ur - ul) / np.sqrt(1.0 + slope * slope)
     reliable = gauge >= reliable_px
-    if reliable.sum() < 20 or reliable.all():
+    n_reliable = count_true(reliable)
+    if n_reliable < 20 or n_reliable == len(reliable):
         return None
     # Going up (towards index 0): the least gauge seen below each row.
     below = np.minimum.accumulate(gauge[::-1])[::-1]
     below = np.concatenate([below[1:], [gauge[-1]]])
     grows = gauge > below + np.maximum(0.3, 0.05 * below)
-    fit, _ = robust_smooth(v, gauge, np.ones(len(v), dtype=bool), np.clip(gauge, 3.0, 50.0), np.maximum(1.5, 0.2 * gauge))
+    fit, _ = robust_smooth(v, gauge, np.ones(len(v), dtype=bool), clip(gauge, 3.0, 50.0), np.maximum(1.5, 0.2 * gauge))
     steps = np.abs(gauge - fit) > np.maximum(1.5, 0.2 * fit)
     bad = ~reliable & (grows | steps)
-    if not bad.any():
+    if not count_true(bad):
         return None
     return int(v[bad.nonzero()[0][-1]] + 1)
 
@@ -106,8 +106,7 @@ def continue_hidden_rail(
     v = np.arange(first, min(first + fit_rows, seen.bottom, hidden.bottom) + 1, dtype=np.float64)
     if len(v) < 4:
         return None
-    bs, as_ = polyfit(v, seen.at(v), 1)
-    bh, ah = polyfit(v, hidden.at(v), 1)
+    (bs, as_), (bh, ah) = polyfit_each(v, (seen.at(v), hidden.at(v)), 1)
     if abs(bs - bh) < 1e-6:
         return None
     v_vp = (ah - as_) / (bs - bh)
@@ -121,7 +120,7 @@ def continue_hidden_rail(
     # The ratio must hold where both rails are known (three times the fitted rows): lens
     # distortion or a curve bends it, and then it does not carry the hidden rail either.
     check = np.arange(first, min(first + 3 * fit_rows, seen.bottom, hidden.bottom) + 1, dtype=np.float64)
-    if np.max(np.abs(u_vp + rho * (seen.at(check) - u_vp) - hidden.at(check))) > max_ratio_error_px:
+    if np.maximum.reduce(np.abs(u_vp + rho * (seen.at(check) - u_vp) - hidden.at(check))) > max_ratio_error_px:
         return None
     rows = np.arange(seen.top, top, dtype=np.float64)  # the rows the seen rail has alone
     u_seen = seen.at(rows)

@@ -20,6 +20,8 @@ See docs/rails.md for the equations and the figures.
 
 from __future__ import annotations
 
+import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,12 +36,15 @@ from fuzzyh_batch.rails.checks import (
 from fuzzyh_batch.rails.common import RidgeFinderParams, ground_reach, rails_with_extrapolation, sign_options
 from fuzzyh_batch.rails.curve import RailCurve
 from fuzzyh_batch.rails.fit import (
+    clip,
+    count_true,
     extent_from_bottom,
     gradient,
     interp,
     median,
     nan_to_zero,
     polyfit,
+    polyval,
     polyval_at,
     robust_line,
     robust_smooth,
@@ -107,12 +112,12 @@ class _Measured:
         if bottom < top:
             return None
         c = np.zeros(len(self.found) + 1)
-        np.cumsum(self.found, out=c[1:])
+        self.found.cumsum(out=c[1:])
         idx = np.arange(len(self.found))
-        near = (c[np.minimum(idx + reach + 1, len(idx))] - c[np.maximum(idx - reach, 0)]) > 0
+        near = (c.take(np.minimum(idx + reach + 1, len(idx))) - c.take(np.maximum(idx - reach, 0))) > 0
         u = np.where(near, self.fit, np.nan)[top : bottom + 1]
         ok = np.isfinite(u)
-        if not ok.any():
+        if not count_true(ok):
             return None
         vv = self.v[top : bottom + 1]
         return RailCurve(int(vv[0]), interp(vv, vv[ok], u[ok]))
@@ -235,15 +240,17 @@ class RailTracker:
             sure = ends[k] if margin > 0 and len(rail.u) - margin >= CHECK_ROWS else None
             extra = min(EXTEND_ROWS, rail.top) if sure is not None else 0
             v = np.arange(rail.top - extra, rail.top + n, dtype=np.float64)
-            u = rail.at(v)
+            on_curve = rail.at(v)
+            u = on_curve
             if sure is not None:
+                u = on_curve.copy()
                 u[: extra + margin] = sure.at(v[: extra + margin])
             gauge = np.abs(whole[1 - k].at(v) - u)
             slope = gradient(u) if len(v) > 1 else np.zeros(len(v))
             # Steep by the curve too (where a curve bends, the line and the curve part).
-            steepest = np.maximum(np.abs(slope), np.abs(gradient(rail.at(v)))) if sure is not None else np.abs(slope)
+            steepest = np.maximum(np.abs(slope), np.abs(gradient(on_curve))) if sure is not None else np.abs(slope)
             usable = (gauge <= CONFIRM_GAUGE_PX) & (steepest <= 1.0)
-            if usable.any():  # else nothing to confirm: the unsure rows are left out
+            if count_true(usable):  # else nothing to confirm: the unsure rows are left out
                 checks.append((k, margin, extra, v, u, gauge, slope, usable, steepest <= 1.0))
         if not checks:
             return ends
@@ -263,7 +270,7 @@ class RailTracker:
             unsure = extra + margin  # rows of vk beyond the sure part
             pulled = found & usable & (off > 2.0 * CONFIRM_PX) & (strength >= 2.0 * self.p.threshold_sigma)
             pulled[:unsure] = False
-            if pulled.any():
+            if count_true(pulled):
                 ends[k] = rail.below(int(vk[pulled.nonzero()[0][-1]]) + 1)
                 continue
             if unsure <= 0:
@@ -342,22 +349,27 @@ class RailTracker:
         """``_measure_all`` of each rail predicted on rows v (``preds``, u per row) on the
         selected rows, as hits on all rows v (nothing on the others)."""
         got = self._measure_all(image, [(v[rows], u[rows], gauge[rows], search[rows]) for u in preds], sign)
+        # Rows skipped between measured ones: strength as on the nearest (interpolated).
+        skipped = count_true(rows) < len(rows)
+        if skipped:
+            all_rows, measured = np.arange(len(v)), rows.nonzero()[0]
         out = []
         for g in got:
             u = np.full(len(v), np.nan)
-            strength = np.zeros(len(v))
             found = np.zeros(len(v), dtype=bool)
-            u[rows], strength[rows], found[rows] = g.u, g.strength, g.found
-            if not rows.all():  # rows skipped between measured ones: strength as on the nearest
-                idx = rows.nonzero()[0]
-                strength = interp(np.arange(len(v)), idx, strength[idx])
+            u[rows], found[rows] = g.u, g.found
+            if skipped:
+                strength = interp(all_rows, measured, g.strength)
+            else:
+                strength = np.zeros(len(v))
+                strength[rows] = g.strength
             out.append(RidgeHits(v, u, strength, found, rows))
         return out
 
     def _smooth(self, v, hits: list[RidgeHits], gauge) -> list[_Measured]:
         """The robust fit of each rail's hits on rows v (all fitted together)."""
-        half = np.clip(0.5 * gauge, 3.0, 50.0)
-        reject = np.clip(0.15 * gauge, 0.75, 3.0)
+        half = clip(0.5 * gauge, 3.0, 50.0)
+        reject = clip(0.15 * gauge, 0.75, 3.0)
         u = np.stack([h.u for h in hits])
         fit, inliers = robust_smooth(v, u, np.stack([h.found for h in hits]), half, reject)
         return [
@@ -367,6 +379,12 @@ class RailTracker:
 
     def _max_gap(self, gauge: np.ndarray) -> np.ndarray:
         return np.maximum(6.0, self.p.max_gap_gauges * nan_to_zero(gauge))
+
+    def _max_gap_at(self, gauge: float) -> float:
+        """``_max_gap`` of one gauge, in Python floats (the same number: NaN counts as 0,
+        an infinite gauge as the largest float, as np.nan_to_num makes them)."""
+        gauge = 0.0 if math.isnan(gauge) else min(max(gauge, -sys.float_info.max), sys.float_info.max)
+        return max(6.0, self.p.max_gap_gauges * gauge)
 
     def _follow(
         self, image, pred_l: RailCurve, pred_r: RailCurve, sign: float, max_shift: float,
@@ -400,16 +418,16 @@ class RailTracker:
         if not look_above:  # a seed's few rows: every one of them
             rows[:] = True
         near = gauge >= 8.0
-        hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0))
-        if near.sum() >= 8 and not all(self._on_target(hh, u, near & rows) for hh, u in zip(hits, (ul, ur))):
+        hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, clip(0.3 * gauge, 1.0, 4.0))
+        if count_true(near) >= 8 and not all(self._on_target(hh, u, near & rows) for hh, u in zip(hits, (ul, ur))):
             # The frame moved more than the band allows: measure the shift with a wide search
             # on the near rows, then search again around the shifted prediction.
             shift_l, shift_r = self._shift(image, v, (ul, ur), gauge, near, sign, max_shift)
             ul, ur = ul + shift_l, ur + shift_r
             gauge = ur - ul
-            hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0))
+            hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, clip(0.3 * gauge, 1.0, 4.0))
         left, right = self._smooth(v, hits, gauge)
-        if left.found.sum() < self.p.min_rows // 2 or right.found.sum() < self.p.min_rows // 2:
+        if count_true(left.found) < self.p.min_rows // 2 or count_true(right.found) < self.p.min_rows // 2:
             return None
         if grow:
             left, right = self._grow(image, left, right, sign, None if not look_above else LOOK_ABOVE_ROWS // 2)
@@ -449,7 +467,7 @@ class RailTracker:
             u_other = interp(v, other.v, fits[1 - k])
             gauge = np.abs(u_other - u_pred)
             searches.append((k, rows))
-            bands.append((v, u_pred, gauge, np.clip(0.2 * gauge, 1.0, 2.0)))
+            bands.append((v, u_pred, gauge, clip(0.2 * gauge, 1.0, 2.0)))
         out = [left, right]
         for (k, rows), hits in zip(searches, self._measure_all(image, bands, sign) if bands else []):
             m = out[k]
@@ -463,7 +481,7 @@ class RailTracker:
         """Whether a search found the rail on most of the (measured) near rows, centred in
         its band."""
         ok = near & hits.found
-        if ok.sum() < 0.3 * max(near.sum(), 1):
+        if count_true(ok) < 0.3 * max(count_true(near), 1):
             return False
         return abs(float(median(hits.u[ok] - u_pred[ok]))) < 0.75
 
@@ -471,7 +489,7 @@ class RailTracker:
         """Each prediction's error on every row (``preds``: u per row of each rail), as a line
         in v fitted to the near rows' hits."""
         vv, gg = v[rows][::3], gauge[rows][::3]
-        search = np.clip(0.4 * gg, 2.0, max_shift)
+        search = clip(0.4 * gg, 2.0, max_shift)
         uus = [u[rows][::3] for u in preds]
         out = []
         for uu, hits in zip(uus, self._measure_all(image, [(vv, uu, gg, search) for uu in uus], sign)):
@@ -516,7 +534,7 @@ class RailTracker:
             # Cheap test first: a rail that ended well below the searched rows is done.
             g = abs(float(_first_finite(rails[1].fit) - _first_finite(rails[0].fit)))
             for k, r in enumerate(rails):
-                if active[k] and tops[k] - r.v[0] > self._max_gap(np.array([g]))[0] + 2:
+                if active[k] and tops[k] - r.v[0] > self._max_gap_at(g) + 2:
                     active[k] = False
             if not any(active):
                 break
@@ -532,7 +550,7 @@ class RailTracker:
             gauge_top = polyval_at(curves[1], v_top) - polyval_at(curves[0], v_top)
             if gauge_top < self.p.min_gauge_px:
                 break
-            chunk = int(np.clip(round(0.3 * gauge_top), 2, 16))
+            chunk = min(max(round(0.3 * gauge_top), 2), 16)
             searched = [int(r.v[0]) for r in rails]
             planned = []  # (rail index, searched top, its chunk's band): both searched in one go
             for k, r in enumerate(rails):
@@ -542,7 +560,7 @@ class RailTracker:
                 hit_top = int(tops[k])
                 if active[1 - k] and searched_top < searched[1 - k] - chunk:
                     continue  # the other rail, behind, first: its curve up here would be a guess
-                max_gap = float(self._max_gap(np.array([gauge_top]))[0])
+                max_gap = self._max_gap_at(gauge_top)
                 gap = hit_top - searched_top
                 if searched_top <= 0 or gap > max_gap:
                     active[k] = False
@@ -568,7 +586,7 @@ class RailTracker:
                 bands = [p[2][0] for p in planned]
                 for (k, searched_top, (band, whole_gap)), hits in zip(planned, self._measure_all(image, bands, sign)):
                     grown = self._grown(rails[k], band, hits, searched_top)
-                    if not grown.found[: searched_top - int(grown.v[0])].any():
+                    if not count_true(grown.found[: searched_top - int(grown.v[0])]):
                         # Nothing found in the chunk: the top hit and the curve through the top
                         # hits are those of the rail before it (the same hits), not computed again.
                         known[k] = (grown, known[k][1])
@@ -605,10 +623,10 @@ class RailTracker:
         line = robust_line(vv, uu, min_points=3)
         if line is None:
             return None
-        if idx.size >= 12 and np.ptp(vv) >= 12:
+        if idx.size >= 12 and vv[-1] - vv[0] >= 12:  # np.ptp: the rows are ascending
             resid = np.abs(uu - (line[0] + line[1] * vv))
             keep = resid <= max(3.0 * 1.4826 * median(resid), 1.0)
-            if keep.sum() >= 10:
+            if count_true(keep) >= 10:
                 return polyfit(vv[keep] - vv[0], uu[keep], 2) @ _shift_matrix(vv[0])
         return np.array([0.0, line[1], line[0]])
 
@@ -620,13 +638,14 @@ class RailTracker:
         new_top = max(searched_top - chunk, 0)
         context = 6
         v = np.arange(new_top, searched_top + context, dtype=np.float64)
-        u_pred = np.polyval(curve, v)
-        if abs(polyval_at(np.polyder(curve), new_top)) > MAX_SLOPE:
+        u_pred = polyval(curve, v)
+        du_dv = curve[:-1] * np.arange(len(curve) - 1, 0, -1)  # np.polyder(curve)
+        if abs(polyval_at(du_dv, new_top)) > MAX_SLOPE:
             return None  # the rail turns too flat to be followed row by row
-        gauge = np.abs(np.polyval(other_curve, v) - u_pred)
+        gauge = np.abs(polyval(other_curve, v) - u_pred)
         if gauge[0] < self.p.min_gauge_px or u_pred[0] < 0 or u_pred[0] > image.shape[1] - 1:
             return None
-        return v, u_pred, gauge, np.clip(0.35 * gauge, 1.0, 4.0)
+        return v, u_pred, gauge, clip(0.35 * gauge, 1.0, 4.0)
 
     def _grown(self, r: _Measured, band, hits: RidgeHits, searched_top: int) -> _Measured:
         """The rail with the new rows of its chunk's search (``band``, ``hits``) on top."""
@@ -656,7 +675,7 @@ class RailTracker:
         # Gauge on every row from the first fit of each rail (straight across its gaps, and
         # on from the top hit on grown rows).
         gauge = _fill(np.where(np.isfinite(gr), gr, ur)) - _fill(np.where(np.isfinite(gl), gl, ul))
-        if not np.isfinite(gauge).any():
+        if not count_true(np.isfinite(gauge)):
             return None
         gauge = np.where(np.isfinite(gauge), gauge, 0.0)
         out, strong = [], []
@@ -727,7 +746,7 @@ class RailTracker:
             return None
         vv = np.arange(lo, hi + 1, dtype=np.float64)
         ul, ur = left_c.at(vv), right_c.at(vv)
-        if np.any(ur - ul <= 0):
+        if count_true(ur - ul <= 0):
             return None
         cut = gauge_break(vv, ul, ur)
         if cut is not None:
@@ -751,9 +770,9 @@ def _while_strong(pair, strong: np.ndarray, v0: int, alone_below: int, window: i
     if hi <= lo:
         return pair
     c = np.zeros(len(strong) + 1)
-    np.cumsum(strong, out=c[1:])
+    strong.cumsum(out=c[1:])
     idx = np.arange(lo, hi)
-    dense = (c[np.minimum(idx + window, len(strong))] - c[idx]) >= 0.5 * window
+    dense = (c.take(np.minimum(idx + window, len(strong))) - c[lo:hi]) >= 0.5 * window  # c[lo:hi]: c[idx]
     weak = (~dense).nonzero()[0]
     if not weak.size:
         return pair
@@ -767,7 +786,7 @@ def _found_above(m: _Measured, top: int) -> bool:
     """Whether the search found the rail on more than END_MARGIN_ROWS rows above ``top``:
     farther than the smear of the last frame's end (the rail reaches farther now)."""
     above = m.v < top
-    return int(np.count_nonzero(m.found[above])) > END_MARGIN_ROWS
+    return int(count_true(m.found[above])) > END_MARGIN_ROWS
 
 
 def _shift_matrix(v0: float) -> np.ndarray:
@@ -802,7 +821,7 @@ def _first_finite(u: np.ndarray) -> float:
 
 def _fill(u: np.ndarray) -> np.ndarray:
     ok = np.isfinite(u)
-    if not ok.any():
+    if not count_true(ok):
         return u
     idx = np.arange(len(u))
     return interp(idx, idx[ok], u[ok])
@@ -831,5 +850,8 @@ class RegionGrowingFinder:
             return None
         left, right = found
         top = max(left.top, right.top)
-        v = np.arange(top, min(left.bottom, right.bottom) + 1, dtype=np.float64)
-        return rails_with_extrapolation(v, left.at(v), right.at(v), self.params, self.gauge_m, self._ground)
+        bottom = min(left.bottom, right.bottom)
+        v = np.arange(top, bottom + 1, dtype=np.float64)
+        # Rows both curves hold: their own u there (what .at gives on them).
+        ul, ur = left.u[top - left.top : bottom + 1 - left.top], right.u[top - right.top : bottom + 1 - right.top]
+        return rails_with_extrapolation(v, ul, ur, self.params, self.gauge_m, self._ground)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from fuzzyh_batch.rails.fit import gradient, median
+from fuzzyh_batch.rails.fit import count_true, gradient, median
 from fuzzyh_batch.types import Frame
 
 # Scales (Gaussian sigma, pixels) of the across-rail second-derivative filter. Each row uses
@@ -52,7 +52,7 @@ def working_image(frame_or_image) -> np.ndarray:
 def scale_index(rail_width_px: np.ndarray) -> np.ndarray:
     """Index into SCALES for rails of the given width (px): sigma ~ width / 2, at least the
     smallest scale (thin rails are blurred by the optics anyway)."""
-    return np.searchsorted(_SCALE_EDGES, np.asarray(rail_width_px, dtype=np.float64) * 0.5)
+    return _SCALE_EDGES.searchsorted(np.asarray(rail_width_px, dtype=np.float64) * 0.5)
 
 
 def _kernels(sigma: float) -> np.ndarray:
@@ -206,7 +206,7 @@ def _prepare(b: Band, half: int | None) -> _Prepared:
     search = np.rint(np.asarray(b.search_px, dtype=np.float64) / stretch)
     np.maximum(search, 1, out=search)
     search = search.astype(np.int64)
-    search_max = int(search.max())
+    search_max = int(np.maximum.reduce(search, axis=None))  # search.max(), without its wrapper
     if half is None:
         half = search_max + _D2_REACH + 1
     np.minimum(search, half - 1, out=search)
@@ -284,21 +284,20 @@ def _search_prepared(
             key = s if along else _UNSMOOTHED + s
             if key not in noise:
                 outer = np.abs(np.arange(width) - half) > p.search_max + int(np.ceil(2.0 * SCALES[s]))
-                if outer.sum() * len(r) < 60:
+                if count_true(outer) * len(r) < 60:
                     outer[:] = True
                 noise[key] = robust_sigma(r[:, outer])
                 # ... and of the smoothed image itself (from neighbouring pixels' differences).
                 noise[_LEVEL + key] = robust_sigma(np.diff(sm[:, outer], axis=1)) / np.sqrt(2.0)
             own = slice(rows.start - lo, rows.stop - lo) if isinstance(rows, slice) else rows - lo
-            response[rows] = sign * r[own] / noise[key]
+            # sign * r / noise, one pass fewer (sign is +-1: the same numbers).
+            response[rows] = r[own] / (sign * noise[key])
             sm = sm[own]
             smooth[rows] = sm
             level_noise[rows] = noise[_LEVEL + key]
-            d = min(_SIDE_PX[s], width - 1)
-            left_of[rows, d:] = sm[:, : width - d]
-            left_of[rows, :d] = sm[:, :1]
-            right_of[rows, : width - d] = sm[:, d:]
-            right_of[rows, width - d :] = sm[:, -1:]
+            left_cols, right_cols = _side_columns(width, min(_SIDE_PX[s], width - 1))
+            left_of[rows] = sm.take(left_cols, axis=1)
+            right_of[rows] = sm.take(right_cols, axis=1)
         start = stop
     offset = np.abs(np.arange(width) - half)
     window = (offset[None, :] <= search[:, None]) & inside
@@ -332,14 +331,25 @@ def _search_prepared(
     return out
 
 
+@functools.lru_cache(maxsize=256)
+def _side_columns(width: int, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Columns d to the left and to the right of each of a band's columns, held at its edges
+    (the band's own first or last column beyond them)."""
+    cols = np.arange(width)
+    left, right = np.maximum(cols - d, 0), np.minimum(cols + d, width - 1)
+    left.flags.writeable = False
+    right.flags.writeable = False
+    return left, right
+
+
 def _scale_blocks(scales: np.ndarray, offset: int = 0):
     """(scale index, rows) for each scale present: rows a slice where that scale's rows are
     consecutive (the usual case, one block per scale), else an index array; rows counted
     from ``offset``."""
     n = len(scales)
-    if n and (n == 1 or bool((scales[1:] >= scales[:-1]).all())):
-        edges = (scales[1:] != scales[:-1]).nonzero()[0] + 1
-        bounds = [0, *edges.tolist(), n]
+    steps = scales[1:] - scales[:-1]
+    if n and count_true(steps < 0) == 0:
+        bounds = [0, *(steps.nonzero()[0] + 1).tolist(), n]
         return [(int(scales[a]), slice(a + offset, b + offset)) for a, b in zip(bounds[:-1], bounds[1:])]
     return [(int(s), (scales == s).nonzero()[0] + offset) for s in np.unique(scales)]
 
@@ -381,7 +391,11 @@ def _rail_like(
     flank: there one side is no darker than the centre. In the dark gap between two people
     both sides are far brighter than the ground. A rail right beside a person passes: its
     other side is ballast."""
-    dip_left, dip_right = sign * (smooth - left), sign * (smooth - right)
+    # sign * (smooth - left) with sign +-1, one pass fewer: the same numbers.
+    if sign > 0:
+        dip_left, dip_right = smooth - left, smooth - right
+    else:
+        dip_left, dip_right = left - smooth, right - smooth
     dip = np.minimum(dip_left, dip_right)
     near_side = np.where(dip_left <= dip_right, left, right)
     ground = ground[:, None]

@@ -3,14 +3,19 @@
 import numpy as np
 
 from fuzzyh_batch.rails.fit import (
+    clip,
     extent_from_bottom,
     gradient,
     local_fit,
     nan_to_zero,
     polyfit,
+    polyfit_each,
+    polyfit_rows,
+    polyval,
     robust_line,
     robust_smooth,
     sharpen_end,
+    std,
     trim_sparse_top,
 )
 
@@ -34,6 +39,22 @@ def test_local_fit_bridges_missing_rows_and_reports_no_data():
     fit, weight = local_fit(v, u, np.zeros(50), np.full(50, 3.0))
     assert np.isnan(fit).all() and (weight == 0).all()
 
+
+def test_local_fit_of_a_hit_mask_gives_the_numbers_of_its_weights():
+    # A mask is summed as integers (cheaper): the same numbers, to the bit, for one rail
+    # and for several on the same rows, with gaps and noisy far rows.
+    rng = np.random.default_rng(3)
+    v = np.arange(40, 440, dtype=float)
+    u = np.stack([0.0004 * (v - 300) ** 2 + 0.8 * v, 640 - 0.9 * v]) + rng.normal(0, 0.3, (2, len(v)))
+    found = rng.random((2, len(v))) > 0.3
+    half = np.clip(0.05 * (v - 30), 3.0, 50.0)
+    for rails in (found, found[:1]):
+        by_mask = local_fit(v, u[: len(rails)], rails, half)
+        by_weight = local_fit(v, u[: len(rails)], rails.astype(float), half)
+        for a, b in zip(by_mask, by_weight):
+            assert a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    one = local_fit(v, u[1], found[1], half)
+    assert one[0].tobytes() == local_fit(v, u, found, half)[0][1].tobytes()
 
 def test_robust_smooth_drops_a_cluster_of_wrong_hits():
     rng = np.random.default_rng(1)
@@ -123,6 +144,10 @@ def test_polyfit_gives_numpys_coefficients():
         y = 200.0 + 0.3 * x + rng.normal(size=n)
         assert np.array_equal(polyfit(x, y, deg), np.polyfit(x, y, deg))
         assert np.array_equal(polyfit(x, y, deg, low_first=True), np.polynomial.polynomial.polyfit(x, y, deg))
+        other = 100.0 - 0.2 * x + rng.normal(size=n)
+        assert all(np.array_equal(a, np.polyfit(x, b, deg)) for a, b in zip(polyfit_each(x, (y, other), deg), (y, other)))
+        rows = np.arange(n, dtype=np.float64)
+        assert np.array_equal(polyfit_rows(y, deg), np.polynomial.polynomial.polyfit(rows, y, deg))
     # a line is recovered, highest power first or last
     x = np.arange(10.0)
     assert np.allclose(polyfit(x, 3.0 + 2.0 * x, 1), [2.0, 3.0])
@@ -143,6 +168,17 @@ def test_local_fit_with_uneven_weights_matches_a_direct_weighted_fit():
         assert abs(fit[i] - c[-1]) < 1e-8
         assert abs(weight[i] - w[lo:hi].sum()) < 1e-9
 
+
+def test_std_polyval_and_clip_give_numpys_numbers():
+    rng = np.random.default_rng(6)
+    image = (rng.random((40, 60)) * 255.0).astype(np.float32)
+    for patch in (image[3:11, 5:26], image[:1, :1], image.astype(np.float64)[10:18, :7]):
+        assert std(patch).dtype == np.std(patch).dtype and std(patch) == np.std(patch)
+    x = rng.normal(size=50) * 100.0
+    x[3] = np.nan
+    for p in (np.array([2.0]), np.array([0.5, -3.0]), np.array([1e-4, 0.3, -7.0])):
+        assert np.array_equal(polyval(p, x), np.polyval(p, x), equal_nan=True)
+    assert np.array_equal(clip(x, -20.0, 40.0), np.clip(x, -20.0, 40.0), equal_nan=True)
 
 def test_nan_to_zero():
     assert np.array_equal(nan_to_zero([1.0, np.nan, 3.0]), [1.0, 0.0, 3.0])
