@@ -26,6 +26,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from fuzzyh_batch import yamlfile
 from fuzzyh_batch.calibration.marks import RailMarks
 from fuzzyh_batch.errors import CalibrationError
 from fuzzyh_batch.stages import Detector, RailFinder
@@ -64,7 +65,7 @@ def load_stand_points(path: str | Path) -> list[StandPoint]:
         where = lambda i: f"row {i + 2}"  # noqa: E731 - header is row 1
     else:
         try:
-            data = yaml.safe_load(text)
+            data = yamlfile.safe_load(text)
         except yaml.YAMLError as exc:
             raise CalibrationError(f"{path}: not valid YAML: {str(exc).splitlines()[0]}") from None
         rows = data.get("points") if isinstance(data, dict) else data

@@ -22,6 +22,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from fuzzyh_batch import yamlfile
 from fuzzyh_batch.errors import CalibrationError
 
 Point = tuple[float, float]
@@ -94,7 +95,7 @@ def read_yaml_mapping(path: str | Path, what: str, keys: str) -> dict:
     the file (``what``/``keys`` word the messages)."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yamlfile.safe_load(path.read_text())
     except OSError as exc:
         raise CalibrationError(f"{path}: cannot read {what}: {exc.strerror or exc}") from None
     except yaml.YAMLError as exc:

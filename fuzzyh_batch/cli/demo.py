@@ -19,6 +19,7 @@ from pathlib import Path
 import click
 import yaml
 
+from fuzzyh_batch import yamlfile
 from fuzzyh_batch.errors import PipelineError
 from fuzzyh_batch.pipeline.model import LIST_STAGE_KEYS, SINGLE_STAGE_KEYS
 
@@ -27,7 +28,7 @@ REPO_PIPELINES = Path(__file__).resolve().parents[2] / "pipelines"
 
 def calibration_overrides(pipeline_file: Path, calibration: Path) -> list[str]:
     """``--set`` strings pointing every stage parameter named ``calibration`` at one file."""
-    data = yaml.safe_load(pipeline_file.read_text()) or {}
+    data = yamlfile.safe_load(pipeline_file.read_text()) or {}
     sets = []
     for key in SINGLE_STAGE_KEYS:
         stage = data.get(key)

@@ -16,6 +16,7 @@ from typing import Any, Iterable, Sequence
 import yaml
 from pydantic import ValidationError
 
+from fuzzyh_batch import yamlfile
 from fuzzyh_batch.errors import PipelineError
 from fuzzyh_batch.motion.pitch import MotionParams
 from fuzzyh_batch.params import BASE_DIR_KEY, nested_model
@@ -65,7 +66,7 @@ def load_pipeline(
 
 def parse_yaml(text: str, source: str) -> dict[str, Any]:
     try:
-        data = yaml.safe_load(text)
+        data = yamlfile.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
@@ -300,7 +301,7 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str], source: str)
             raise PipelineError(f"--set {text!r}: expected KEY=VALUE, e.g. detector.threshold=5")
         key, _, raw_value = text.partition("=")
         try:
-            value = yaml.safe_load(raw_value) if raw_value.strip() else ""
+            value = yamlfile.safe_load(raw_value) if raw_value.strip() else ""
         except yaml.YAMLError:
             value = raw_value
         parts = [p for p in key.strip().split(".") if p]

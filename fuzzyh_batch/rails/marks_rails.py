@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from fuzzyh_batch import yamlfile
 from fuzzyh_batch.calibration import RailMarks, load_calibration
 from fuzzyh_batch.calibration.marks import load_track_marks
 from fuzzyh_batch.errors import StageError
@@ -22,7 +23,7 @@ def load_rail_marks(path: str | Path) -> RailMarks:
     a calibration file is loaded whole, so that a broken one is reported as such."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yamlfile.safe_load(path.read_text())
     except (OSError, yaml.YAMLError):
         data = None  # the loader below words the error
     if isinstance(data, dict) and "matrices" in data:

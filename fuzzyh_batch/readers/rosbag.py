@@ -20,6 +20,7 @@ from rosbags.rosbag2 import ReaderError as Ros2ReaderError
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_typestore
 
+from fuzzyh_batch import yamlfile
 from fuzzyh_batch.errors import RecordingError
 from fuzzyh_batch.readers.common import FrameRangeParams, FrameSourceBase, natural_key, recording_id
 from fuzzyh_batch.readers.ros_images import (
@@ -240,7 +241,7 @@ def _storage_files(path: Path) -> list[Path]:
     if path.is_file():
         return [path]
     try:
-        meta = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        meta = yamlfile.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
         files = [path / Path(p).name for p in meta["relative_file_paths"]]
     except (OSError, yaml.YAMLError, KeyError, TypeError):
         files = sorted((*path.glob("*.mcap"), *path.glob("*.db3")), key=natural_key)

@@ -12,6 +12,7 @@ from pathlib import Path
 import yaml
 from pydantic import Field, ValidationInfo, field_validator
 
+from fuzzyh_batch import yamlfile
 from fuzzyh_batch.errors import RecordingError
 from fuzzyh_batch.params import BASE_DIR_KEY, StageParams
 from fuzzyh_batch.synth.render import Renderer
@@ -91,7 +92,7 @@ class SyntheticReader:
 
 def _looks_like_scenario(path: Path) -> bool:
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yamlfile.safe_load(path.read_text())
     except (OSError, yaml.YAMLError):
         return True  # let opening it report the problem
     return isinstance(data, dict) and set(data) <= set(Scenario.model_fields) and bool(set(data) & _SCENARIO_PARTS)

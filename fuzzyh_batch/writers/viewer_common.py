@@ -11,6 +11,7 @@ from typing import Literal
 import yaml
 from pydantic import Field
 
+from fuzzyh_batch import yamlfile
 from fuzzyh_batch.errors import StageError
 from fuzzyh_batch.params import InputPath, StageParams
 from fuzzyh_batch.writers.images import ImageSource
@@ -42,7 +43,7 @@ def load_calibration(stage: str, path: Path) -> tuple[bytes, dict]:
     """The calibration file's bytes and its YAML content (a mapping)."""
     try:
         raw = Path(path).read_bytes()
-        content = yaml.safe_load(raw)
+        content = yamlfile.safe_load(raw)
     except (OSError, yaml.YAMLError) as exc:
         raise StageError(f"{stage}: cannot read calibration file {path} (key 'calibration'): {exc}") from None
     if not isinstance(content, dict):
