@@ -154,7 +154,12 @@ def rail_centres(image: np.ndarray, rails: Rails, v: np.ndarray, rail_width_m: f
     sub-pixel position and blur, and the window can stay narrow (little of the background's
     noise in it). NaN where the window leaves the image, the contrast is not clearly above the
     background's scatter, the two rails' contrasts have opposite signs, or the centre is more
-    than 1.5 px from the polyline."""
+    than 1.5 px from the polyline.
+
+    The sums over a window's pixels are products of its weights with the columns 1, o, o^2
+    (o: the pixel's offset from where the row's samples start), of the pixel values and of o
+    times them: the background line and the centroid follow from those moments, half the
+    array operations of computing them pixel by pixel."""
     h, w = image.shape[:2]
     ul, ur = rails.u_at(v)
     u = np.concatenate([ul, ur])  # both rails in one pass
@@ -166,37 +171,42 @@ def rail_centres(image: np.ndarray, rails: Rails, v: np.ndarray, rail_width_m: f
     inside = (start - reach >= 0) & (start + reach < w)
     cols = np.clip(start[:, None] + offsets[None, :], 0, w - 1).astype(np.int64)
     values = image[rows[:, None], cols].astype(np.float64)
-    x = start[:, None] + offsets[None, :]
-    centre = np.where(inside, u, start)
+    # Positions from each row's ``start`` (o, whole pixels): every pixel-weighted sum below is
+    # a product with the columns 1, o, o^2.
+    powers = np.stack([np.ones_like(offsets), offsets, offsets * offsets], axis=1)  # (width, 3)
+    low, high = offsets - 0.5, offsets + 0.5  # each pixel's edges
 
-    x_low, x_high = x - 0.5, x + 0.5  # each pixel's edges
-
-    def share(lo, hi):  # of each pixel inside [lo, hi] (per row)
-        part = np.minimum(x_high, hi[:, None])
-        part -= np.maximum(x_low, lo[:, None])
+    def share(lo, hi):  # of each pixel inside [lo, hi] (per row, from start)
+        part = np.minimum(high, hi[:, None])
+        part -= np.maximum(low, lo[:, None])
         return np.minimum(np.maximum(part, 0.0, out=part), 1.0, out=part)
 
-    # rows where a rail is not known (NaN) have an empty window: NaN through, dropped below
+    centre = np.where(inside, u, start) - start
+    gap = BACKGROUND_GAP_PX
     with np.errstate(invalid="ignore", divide="ignore"):
         for _ in range(CENTROID_STEPS):
             lo, hi = centre - half, centre + half
             weight = share(lo, hi)
-            back = share(lo - BACKGROUND_GAP_PX - 2.0, lo - BACKGROUND_GAP_PX)
-            back += share(hi + BACKGROUND_GAP_PX, hi + BACKGROUND_GAP_PX + 2.0)
-            # the background line, least squares over the pixels beyond the window (weighted)
-            bw = back.sum(axis=1)
-            xm = (back * x).sum(axis=1) / bw
-            above = values - (back * values).sum(axis=1)[:, None] / bw[:, None]
-            dx = x - xm[:, None]
-            back_dx = back * dx
-            slope = (back_dx * above).sum(axis=1) / (back_dx * dx).sum(axis=1)
-            profile = weight * (above - slope[:, None] * dx)
-            total = profile.sum(axis=1)
-            centre = centre + (profile * (x - centre[:, None])).sum(axis=1) / total
-            centre = np.where(np.isfinite(centre), centre, start)
-    residual = above - slope[:, None] * dx
-    noise = np.sqrt((back * residual**2).sum(axis=1) / np.maximum(bw - 2.0, 1.0))
-    clear = np.abs(total) > 4.0 * np.maximum(noise, 0.5) * np.sqrt(weight.sum(axis=1))
+            # the background beyond the window each side: [lo - gap - 2, lo - gap], [hi + gap, hi + gap + 2]
+            back = share(lo - gap - 2.0, hi + gap + 2.0)
+            back -= share(lo - gap, hi + gap)
+            b0, b1, b2 = (back @ powers).T
+            by, boy = ((back * values) @ powers[:, :2]).T
+            w0, w1, w2 = (weight @ powers).T
+            wy, woy = ((weight * values) @ powers[:, :2]).T
+            # the background line y = ym + slope (o - om), least squares over its pixels (weighted)
+            om, ym = b1 / b0, by / b0
+            sxy = boy - b1 * ym
+            slope = sxy / (b2 - b1 * om)
+            # the window's contrast above that line: its sum, and its first moment
+            total = wy - ym * w0 - slope * (w1 - om * w0)
+            first = woy - ym * w1 - slope * (w2 - om * w1)
+            centre = first / total
+            centre = np.where(np.isfinite(centre), centre, 0.0)
+    byy = np.einsum("ij,ij->i", back * values, values)
+    noise = np.sqrt(np.maximum((byy - by * ym) - slope * sxy, 0.0) / np.maximum(b0 - 2.0, 1.0))
+    clear = np.abs(total) > 4.0 * np.maximum(noise, 0.5) * np.sqrt(w0)
+    centre = centre + start
     ok = inside & clear & (np.abs(centre - u) <= 1.5)
     centre = np.where(ok, centre, np.nan)
     n = len(v)
