@@ -48,7 +48,7 @@ from fuzzyh_batch.rails.fit import (
 )
 from fuzzyh_batch.rails.marks_rails import check_image_size, load_rail_marks, rails_from_marks
 from fuzzyh_batch.rails.model import GroundMap
-from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, Band, RidgeHits, search_band, search_bands, working_image
+from fuzzyh_batch.rails.ridge import ALONG_SIGMAS, Band, RidgeHits, scale_index, search_band, search_bands, working_image
 from fuzzyh_batch.rails.seeds import find_seed_pairs
 from fuzzyh_batch.types import Frame, Rails
 
@@ -66,6 +66,11 @@ GROW_RETRY_FRAMES = 5
 NOISE_EVERY_FRAMES = 10
 MAX_ACQUIRE_WAIT = 7
 SEED_STRIPS = 6  # strips of seed_rows rows tried, from the bottom of the frame up (lower half)
+RECENTRE_MIN_PX = 0.05  # the far rows are searched again where the near rows moved them this much
+RECENTRE_NEAR_GAUGES = 3.0  # near rows within this many times the far rows' widest gauge tell the move
+RECENTRE_MIN_ROWS = 6
+RECENTRE_RATIO_MAX = 1.5  # ... when the far rows' own offset is the same way, at most this share of it
+RECENTRE_AGREE_PX = 0.5  # a far row's centre measured again replaces the first only this close to it
 
 
 class RegionGrowingParams(RidgeFinderParams):
@@ -408,6 +413,7 @@ class RailTracker:
             ul, ur = ul + shift_l, ur + shift_r
             gauge = ur - ul
             hits = self._measure_rows(image, v, rows, (ul, ur), gauge, sign, np.clip(0.3 * gauge, 1.0, 4.0))
+        hits = self._recentre_thin(image, v, rows, (ul, ur), gauge, sign, hits)
         left, right = self._smooth(v, hits, gauge)
         if left.found.sum() < self.p.min_rows // 2 or right.found.sum() < self.p.min_rows // 2:
             return None
@@ -457,6 +463,55 @@ class RailTracker:
             u_hit[rows], found[rows], strength[rows], measured[rows] = hits.u, hits.found, hits.strength, True
             out[k] = _Measured(m.v, u_hit, found, m.fit, strength, measured)
         return out[0], out[1]
+
+    def _recentre_thin(self, image, v, rows, preds, gauge, sign, hits: list[RidgeHits]) -> list[RidgeHits]:
+        """The far rows searched again, in a band moved onto the rail by what the near rows
+        show, where the frame moved since the last one.
+
+        The sub-pixel centre of a thin rail (the smallest ridge scale: a peak barely wider
+        than a sample) is pulled towards the nearest sample of the band by up to 0.15 px (the
+        parabola through three samples of a narrow peak). The band's samples sit on the
+        prediction, the last frame's rails; where the camera pitched or turned since, a
+        straight rail is off it by the same amount on every row, so every far row is pulled
+        the same way, and smoothing along the rail cannot average it out: the far gauge is
+        then off by a few per cent (both rails pulled towards, or away from, each other).
+        The near rows, wide rails on a smooth wide peak, are not: their offset from the
+        prediction (a line in v per rail, exact for a small rotation of the camera over
+        straight track) moves the far rows' band onto the rail, where the pull is nil."""
+        thin = rows & (scale_index(self._rail_width(gauge)) == 0)
+        if not thin.any():
+            return hits
+        near = rows & ~thin & (gauge <= RECENTRE_NEAR_GAUGES * gauge[thin].max())
+        moved = []
+        for h, u in zip(hits, preds):
+            ok = near & h.found
+            line = robust_line(v[ok], h.u[ok] - u[ok], min_points=RECENTRE_MIN_ROWS) if ok.sum() >= RECENTRE_MIN_ROWS else None
+            move = None if line is None else line[0] + line[1] * v[thin]
+            seen = h.found[thin]
+            if move is not None and seen.any():
+                # The far hits moved the same way, less (pulled back towards the samples):
+                # else the far rails moved otherwise than the near ones (a curve, the train
+                # moving on along it), and the line does not tell where they are.
+                far, expected = float(median(h.u[thin][seen] - u[thin][seen])), float(median(move[seen]))
+                same_way = far * expected >= 0.0 and abs(far) <= RECENTRE_RATIO_MAX * abs(expected)
+                move = move if same_way else None
+            moved.append(move)
+        if all(m is None or np.abs(m).max() < RECENTRE_MIN_PX for m in moved):
+            return hits
+        shifted = [u[thin] + (0.0 if m is None else m) for u, m in zip(preds, moved)]
+        # Only the rail's centre is measured again, on the rows it was found on: a pixel
+        # either side of the moved band's centre, kept where it lies within half a pixel of
+        # the first hit (beside a person the moved band may reach the person's flank).
+        again = self._measure_all(image, [(v[thin], u, gauge[thin], np.ones(int(thin.sum()))) for u in shifted], sign)
+        out = []
+        for h, a in zip(hits, again):
+            first = h.u[thin]
+            with np.errstate(invalid="ignore"):
+                keep = h.found[thin] & a.found & (np.abs(a.u - first) <= RECENTRE_AGREE_PX)
+            u = h.u.copy()
+            u[thin] = np.where(keep, a.u, first)
+            out.append(RidgeHits(h.v, u, h.strength, h.found, h.measured))
+        return out
 
     @staticmethod
     def _on_target(hits: RidgeHits, u_pred: np.ndarray, near: np.ndarray) -> bool:

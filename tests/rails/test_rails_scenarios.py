@@ -140,3 +140,19 @@ def test_extrapolation_stops_where_the_track_changes_shape():
         err = np.maximum(np.abs(beyond[0][:, 0] - tl), np.abs(beyond[1][:, 0] - tr))
         known = np.isfinite(err)
         assert np.all(err[known] <= 1.5 * (tr - tl)[known]), (i, float(np.nanmax(err)))
+
+
+@pytest.mark.e2e
+def test_far_gauge_holds_after_the_camera_pitched():
+    """Frame 253 of `approach` is pitched 3.5 px from frame 252, the finder's prediction: the
+    far rails' gauge is measured, not pulled towards the last frame's rails (before the far
+    rows were searched again on the rails, 1.3 % off on average; on a fresh start 0.3 %)."""
+    r = Renderer(load_scenario("approach"))
+    finder = region_growing()
+    finder.find(r.frame(252, people=False))
+    found, truth = finder.find(r.frame(253, people=False)).found(), r.rails(253)
+    v = np.arange(np.ceil(found.top_row), 250.0)
+    true_gauge = truth.gauge_px(v)
+    far = (true_gauge >= 6) & (true_gauge < 20)  # 230-750 m
+    error = np.abs(found.gauge_px(v[far]) / true_gauge[far] - 1)
+    assert np.isfinite(error).mean() > 0.9 and np.nanmean(error) < 0.006
