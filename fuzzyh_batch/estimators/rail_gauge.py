@@ -11,6 +11,19 @@ measurement), else from the calibration's marks: g is linear in the image row on
 interpolated linearly between the marks (and extrapolated from the two end marks beyond them),
 at the foot row corrected for the frame's pitch (``compensate``; the frame's own rails moved
 with the picture and need no correction).
+
+Where the foot row lies beside a detected person (from a row above the box's top to
+``person_margin_rows`` below its bottom, where the box reaches within half a gauge of the
+rails), the found rails there are not trusted as they stand: a warm body just inside or
+outside a rail pulls its ridge aside, and a finder's smoothing along the rail carries that
+a few rows on, so the found rails at a person's feet flare by up to a pixel (on
+``approach``, 10-15 % of the gauge at 550-700 m). The ``clear_rows`` found rows nearest the
+feet that lie beside no one (of those whose gauge is within ``clear_span`` times the foot
+row's: the same stretch of track) are compared with the marks (corrected for the frame's
+pitch): where their median gauge is within MARKS_AGREE of the marks', the track there is
+where the marks put it, and the marks' gauge stands for the feet; where it is not (a grade
+or a curve the marks were not taken on), the found gauge at the foot row stands, as
+without people (so it does with too few clear rows, or without marks).
 A gauge of zero or less is at or above the vanishing point: NaN, ``above_horizon``. Distances
 outside the marked distances are ``extrapolated``; with neither rails at that row nor a
 calibration, NaN with ``no_rails``. How often each happened goes to the run's manifest
@@ -39,6 +52,10 @@ from fuzzyh_batch.types import (
 )
 
 
+CLEAR_MIN_ROWS = 6  # found rows clear of people that tell whether the rails near the feet follow the marks
+MARKS_AGREE = 0.02  # ... they do where their gauge is this close to the marks' (median; per row they scatter 1 %)
+
+
 class RailGaugeParams(Compensated):
     calibration: CalibrationFile | None = Field(
         None, description="calibration file: its rail marks give the gauge-to-distance law and the gauge where the frame has no rails"
@@ -46,6 +63,13 @@ class RailGaugeParams(Compensated):
     focal_px: float | None = Field(None, gt=0, description="focal length, pixels: d = focal_px * gauge_m / gauge_px (default: fitted to the marks)")
     gauge_m: float | None = Field(None, gt=0, description="distance between the rails, metres (default: the calibration's, else 1.435)")
     use_frame_rails: bool = Field(True, description="measure the gauge on the frame's rails where they are found")
+    clear_rows: int = Field(
+        12, ge=CLEAR_MIN_ROWS, description="at the feet of a person beside the rails: found rows clear of people, nearest the feet, compared with the marks ..."
+    )
+    clear_span: float = Field(3.0, gt=1.0, description="... of those whose gauge is within this factor of the foot row's")
+    person_margin_rows: float = Field(
+        4.0, ge=0.0, description="rows below a detection's box that count as beside it where the box reaches the rails"
+    )
 
     @model_validator(mode="after")
     def _need_law(self):
@@ -82,6 +106,9 @@ class RailGaugeEstimator:
             raise CalibrationError(f"{cal.source}: rail-gauge needs rail marks at two or more distances, or focal_px")
         self.gauge_m = params.gauge_m or (cal.gauge_m if cal else 1.435)
         self.use_frame_rails = params.use_frame_rails
+        self.clear_rows = params.clear_rows
+        self.clear_span = params.clear_span
+        self.person_margin_rows = params.person_margin_rows
         self._counts = {"gauge_from_rails": 0, "gauge_from_marks": 0, "no_gauge": 0}
         self.compensate = params.compensate
         self.mark_gauge = MarkGauge(cal.marks) if marked else None
@@ -94,11 +121,12 @@ class RailGaugeEstimator:
             design = np.stack([1.0 / g, np.ones_like(g)], axis=1)
             (self.a, self.b), *_ = np.linalg.lstsq(design, self.mark_gauge.distances, rcond=None)
 
-    def gauge_px(self, v: np.ndarray, rails: Rails | None) -> np.ndarray:
+    def gauge_px(self, v: np.ndarray, rails: Rails | None, boxes: np.ndarray | None = None) -> np.ndarray:
         """Gauge at each row: the frame's rails where the finder found them at that row (not
         where it extrapolated them; they moved with the picture), else the marks' at the row
-        corrected for the frame's pitch (NaN if neither)."""
-        return self._or_marks(self.found_gauge_px(v, rails), v, rails)
+        corrected for the frame's pitch (NaN if neither). ``boxes`` (N, 4): the frame's
+        detections, whose rows are left out of the found rails' fit."""
+        return self._or_marks(self.found_gauge_px(v, rails, boxes), v, rails)
 
     def _or_marks(self, found: np.ndarray, v: np.ndarray, rails: Rails | None) -> np.ndarray:
         """``found`` (the found rails' gauge), the marks' where it is NaN."""
@@ -106,20 +134,55 @@ class RailGaugeEstimator:
             return found
         return np.where(np.isnan(found), self.mark_gauge(v - frame_offset(rails, self.compensate)), found)
 
-    def found_gauge_px(self, v: np.ndarray, rails: Rails | None) -> np.ndarray:
-        """Gauge measured on the frame's found rails at each row (NaN where they were not found)."""
-        if rails is None or not self.use_frame_rails:
+    def found_gauge_px(self, v: np.ndarray, rails: Rails | None, boxes: np.ndarray | None = None) -> np.ndarray:
+        """Gauge measured on the frame's found rails at each row v: NaN where they were not
+        found there, and where the row lies beside one of ``boxes`` (N, 4: x1, y1, x2, y2) while
+        the found rows clear of them nearby follow the marks (see the module docstring; the
+        marks' gauge is taken there)."""
+        v = np.asarray(v, dtype=np.float64)
+        if rails is None or not self.use_frame_rails or not len(v):
             return np.full(len(v), np.nan)
-        return rails.found().gauge_px(v)
+        found = rails.found()
+        out = found.gauge_px(v)
+        if boxes is None or not len(boxes) or self.mark_gauge is None or not np.isfinite(out).any():
+            return out
+        rows = np.arange(math.ceil(found.top_row), math.floor(found.bottom_row) + 1, dtype=np.float64)
+        ul, ur = found.u_at(rows)
+        gauge = ur - ul
+        beside = self._beside(np.asarray(boxes, dtype=np.float64), rows, ul, ur, gauge)
+        clear = np.isfinite(gauge) & (gauge > 0) & ~beside
+        at_row = np.clip(np.rint(v - rows[0]).astype(np.int64), 0, len(rows) - 1)
+        offset = frame_offset(rails, self.compensate)
+        for i in np.flatnonzero(np.isfinite(out) & beside[at_row]):
+            with np.errstate(invalid="ignore"):
+                near = np.flatnonzero(clear & (gauge <= self.clear_span * out[i]) & (gauge >= out[i] / self.clear_span))
+            near = near[np.argsort(np.abs(rows[near] - v[i]), kind="stable")[: self.clear_rows]]
+            if len(near) < CLEAR_MIN_ROWS:
+                continue
+            # The rails just clear of the people where the marks put them: so is the track at
+            # the feet, and the marks' gauge is the better measure there.
+            if np.median(np.abs(gauge[near] / self.mark_gauge(rows[near] - offset) - 1.0)) <= MARKS_AGREE:
+                out[i] = np.nan
+        return out
+
+    def _beside(self, boxes, rows, ul, ur, gauge) -> np.ndarray:
+        """Rows where a box reaches the rails (within half a gauge outside them), from a row
+        above its top down to ``person_margin_rows`` below its bottom."""
+        with np.errstate(invalid="ignore"):
+            in_rows = (rows[None, :] >= boxes[:, 1:2] - 1.0) & (rows[None, :] <= boxes[:, 3:4] + self.person_margin_rows)
+            reach = 0.5 * gauge[None, :]
+            in_cols = (boxes[:, 2:3] >= ul[None, :] - reach) & (boxes[:, 0:1] <= ur[None, :] + reach)
+        return (in_rows & in_cols).any(axis=0)
 
     def counts(self) -> dict[str, int]:
         """For the manifest: detections whose gauge came from the frame's found rails, from
-        the calibration's marks (the rails were not found at their foot row), or from neither."""
+        the calibration's marks (the rails were not found at their foot row, or it lies beside
+        a person where the rails clear of people follow the marks), or from neither."""
         return dict(self._counts)
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
         v = detections.foot_points[:, 1]
-        found = self.found_gauge_px(v, rails)  # once: taking the found part of the rails is most of the work
+        found = self.found_gauge_px(v, rails, detections.xyxy)  # once: taking the found part of the rails is most of the work
         g = self._or_marks(found, v, rails)
         measured = int(np.isfinite(found).sum()) if len(v) else 0
         known = int(np.isfinite(g).sum())
@@ -136,3 +199,4 @@ class RailGaugeEstimator:
         reasons[np.isnan(g)] = REASON_NO_RAILS
         d[reasons == REASON_ABOVE_HORIZON] = np.nan
         return DistanceEstimates("rail-gauge", d, reasons).sanitised()
+

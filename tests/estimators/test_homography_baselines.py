@@ -161,3 +161,45 @@ def test_rail_gauge_counts_where_its_gauge_came_from(cal_path):
     no_marks = build("rail-gauge", focal_px=4000.0)
     no_marks.estimate(FRAME, boxes_at(d), rails)
     assert no_marks.counts() == {"gauge_from_rails": 2, "gauge_from_marks": 0, "no_gauge": 1}
+
+
+def flared_at(rails: Rails, v_foot: float, rows: float = 5.0, px: float = 0.7) -> Rails:
+    """The rails from ``v_foot`` down, bent outwards over ``rows`` rows (``px`` at the foot
+    row, falling off linearly), as a warm person standing just inside them makes a finder
+    report them."""
+    v = np.concatenate([[v_foot], np.arange(np.ceil(v_foot), rails.bottom_row)])
+    bend = px * np.clip(1 - (v - v_foot) / rows, 0, 1)
+    ul, ur = rails.u_at(v)
+    return Rails(np.c_[ul - bend, v], np.c_[ur + bend, v])
+
+
+def test_rail_gauge_at_feet_beside_the_rails_takes_the_marks_where_the_rails_follow_them(cal_path):
+    """A person standing on the track, just inside a rail: the found rails flare at the feet.
+    The rows clear of the person follow the marks, so the marks' gauge stands for the feet;
+    with no one there, the found rails' own gauge at that row."""
+    est = build("rail-gauge", calibration=cal_path)
+    person = boxes_at(np.array([700.0]), lateral=0.45)
+    v_foot = float(person.foot_points[0, 1])
+    rails = flared_at(frame_rails(150, 1000), v_foot)
+    assert est.estimate(FRAME, person, rails).metres[0] == pytest.approx(700, rel=1e-3)
+    assert est.counts() == {"gauge_from_rails": 0, "gauge_from_marks": 1, "no_gauge": 0}
+    # The same rails with only a person 6 m beside the track at that row: the flared row counts.
+    aside = boxes_at(np.array([700.0]), lateral=6.0)
+    assert est.estimate(FRAME, aside, rails).metres[0] < 0.92 * 700
+    assert est.counts()["gauge_from_rails"] == 1
+
+
+def test_rail_gauge_at_feet_beside_the_rails_keeps_a_frame_that_leaves_the_marks(cal_path):
+    """The track where the frame's rails are 10 % wider than the marks say (a grade, a camera
+    mounted otherwise): the rails clear of the person do not follow the marks, so the frame's
+    own gauge at the feet stands, and so it does without marks to compare with."""
+    rails = frame_rails(150, 1000)
+    centre = (rails.left + rails.right) / 2
+    wide = Rails(centre + (rails.left - centre) * 1.1, centre + (rails.right - centre) * 1.1)
+    person = boxes_at(np.array([700.0]), lateral=0.45)
+    est = build("rail-gauge", calibration=cal_path)
+    assert est.estimate(FRAME, person, wide).metres[0] == pytest.approx(700 / 1.1, rel=0.01)
+    assert est.counts()["gauge_from_rails"] == 1
+    no_marks = build("rail-gauge", focal_px=CAM.focal_px)
+    flared = flared_at(frame_rails(150, 1000), float(person.foot_points[0, 1]))
+    assert no_marks.estimate(FRAME, person, flared).metres[0] < 0.92 * depth(np.array([700.0]))[0]
