@@ -70,6 +70,7 @@ RECENTRE_MIN_PX = 0.05  # the far rows are searched again where the near rows mo
 RECENTRE_NEAR_GAUGES = 3.0  # near rows within this many times the far rows' widest gauge tell the move
 RECENTRE_MIN_ROWS = 6
 RECENTRE_RATIO_MAX = 1.5  # ... when the far rows' own offset is the same way, at most this share of it
+THIN_HALF = 8  # half width of the band searched again there: the smallest scale's kernel and the ground beside it
 RECENTRE_AGREE_PX = 0.5  # a far row's centre measured again replaces the first only this close to it
 
 
@@ -337,11 +338,12 @@ class RailTracker:
     def _rail_width(self, gauge_px: np.ndarray) -> np.ndarray:
         return np.maximum(gauge_px, 0.0) * (self.p.rail_width_m / self.gauge_m)
 
-    def _measure_all(self, image, bands, sign) -> list[RidgeHits]:
+    def _measure_all(self, image, bands, sign, half: int | None = None) -> list[RidgeHits]:
         """The ridge hits of several rails' rows, ``bands`` of (v, u_pred, gauge, search),
-        in one search (the same hits as one search per rail)."""
+        in one search (the same hits as one search per rail); ``half``: the bands' half
+        width (default: wide enough for the widest ridge scale)."""
         bands = [Band(v, u, search, self._rail_width(g), ground_reach(g)) for v, u, g, search in bands]
-        return search_bands(image, bands, sign, self.p.threshold_sigma, noise=self._noise)
+        return search_bands(image, bands, sign, self.p.threshold_sigma, half=half, noise=self._noise)
 
     def _measure_rows(self, image, v, rows, preds, gauge, sign, search) -> list[RidgeHits]:
         """``_measure_all`` of each rail predicted on rows v (``preds``, u per row) on the
@@ -481,19 +483,24 @@ class RailTracker:
         thin = rows & (scale_index(self._rail_width(gauge)) == 0)
         if not thin.any():
             return hits
+        # The far hits' own offset from the prediction: where the rails moved, the far hits
+        # moved the same way, less (pulled back towards the samples); where they barely
+        # moved, there is nothing to do (the cheap test that spares most still frames).
+        far = [float(median(h.u[thin & h.found] - u[thin & h.found])) if (thin & h.found).any() else 0.0 for h, u in zip(hits, preds)]
+        if max(abs(f) for f in far) < 0.5 * RECENTRE_MIN_PX:
+            return hits
         near = rows & ~thin & (gauge <= RECENTRE_NEAR_GAUGES * gauge[thin].max())
         moved = []
-        for h, u in zip(hits, preds):
+        for h, u, far_offset in zip(hits, preds, far):
             ok = near & h.found
             line = robust_line(v[ok], h.u[ok] - u[ok], min_points=RECENTRE_MIN_ROWS) if ok.sum() >= RECENTRE_MIN_ROWS else None
             move = None if line is None else line[0] + line[1] * v[thin]
             seen = h.found[thin]
             if move is not None and seen.any():
-                # The far hits moved the same way, less (pulled back towards the samples):
-                # else the far rails moved otherwise than the near ones (a curve, the train
+                # Else the far rails moved otherwise than the near ones (a curve, the train
                 # moving on along it), and the line does not tell where they are.
-                far, expected = float(median(h.u[thin][seen] - u[thin][seen])), float(median(move[seen]))
-                same_way = far * expected >= 0.0 and abs(far) <= RECENTRE_RATIO_MAX * abs(expected)
+                expected = float(median(move[seen]))
+                same_way = far_offset * expected >= 0.0 and abs(far_offset) <= RECENTRE_RATIO_MAX * abs(expected)
                 move = move if same_way else None
             moved.append(move)
         if all(m is None or np.abs(m).max() < RECENTRE_MIN_PX for m in moved):
@@ -502,7 +509,7 @@ class RailTracker:
         # Only the rail's centre is measured again, on the rows it was found on: a pixel
         # either side of the moved band's centre, kept where it lies within half a pixel of
         # the first hit (beside a person the moved band may reach the person's flank).
-        again = self._measure_all(image, [(v[thin], u, gauge[thin], np.ones(int(thin.sum()))) for u in shifted], sign)
+        again = self._measure_all(image, [(v[thin], u, gauge[thin], np.ones(int(thin.sum()))) for u in shifted], sign, half=THIN_HALF)
         out = []
         for h, a in zip(hits, again):
             first = h.u[thin]
