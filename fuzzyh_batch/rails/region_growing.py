@@ -11,7 +11,8 @@
 4. Ends: where the ridge fades (half its strength), less unsure rows at the end, and only as
    far as both rails agree on the gauge.
 5. Next frame: this frame's rails are the prediction. Every row is searched at once in a
-   band around it (after measuring the frame's shift if the rails are off it); growing above
+   band around it (after measuring the frame's shift if the rails are off it), the far thin
+   rows again in a band moved by the near rows' offset where the camera moved; growing above
    the top is retried every few frames. When the rails are lost, the finder starts again
    from seeds in the same frame, and less often while they stay lost.
 
