@@ -479,7 +479,7 @@ class HotspotDetector:
                 keep = np.repeat(tall_enough, ends - starts)
                 xs, ys, lab = xs[keep], ys[keep], lab[keep]
                 ends = np.cumsum((ends - starts)[tall_enough])
-                starts = np.r_[0, ends[:-1]]
+                starts = np.concatenate(([0], ends[:-1]))
         smoothed = contrast[ys, xs].astype(np.float32)
         raw = tophat[ys, xs].astype(np.float32)
         if self.params.core_level < 1:
@@ -496,7 +496,7 @@ class HotspotDetector:
         # Every candidate keeps at least its raw peak pixel, so there is still one run per candidate.
         strong = raw >= np.repeat(extent * raw_peak, ends - starts)
         ends = np.cumsum(np.add.reduceat(strong, starts, dtype=np.intp))
-        starts = np.r_[0, ends[:-1]]
+        starts = np.concatenate(([0], ends[:-1]))
         xs, ys = xs[strong], ys[strong]
         peak = peak.astype(np.float64)
         if self.params.split_ratio > 0 and not crowd:  # the crowd level puts fragments together, it does not cut
@@ -691,7 +691,8 @@ class HotspotDetector:
             ratio = np.maximum(xyxy[:, 3] - xyxy[:, 1], 1e-9) / np.maximum(expected, 1e-9)
             ok = (ratio >= p.height_range[0]) & (ratio <= p.height_range[1])
             shape_terms.append(np.exp(-0.5 * (np.log(ratio) / HEIGHT_SPREAD) ** 2))
-        s_shape = np.prod(shape_terms, axis=0) ** (1.0 / len(shape_terms))
+        # The terms multiplied in turn, as np.prod would, without stacking them into an array first.
+        s_shape = functools.reduce(np.multiply, shape_terms) ** (1.0 / len(shape_terms))
         score = np.sqrt(s_contrast * s_shape)
         ok &= score >= p.min_score
         return Detections(xyxy[ok], score[ok], np.full(int(ok.sum()), p.label, dtype=object))
@@ -945,8 +946,8 @@ def _cut_ratios(widths: np.ndarray, heights: np.ndarray) -> np.ndarray:
     h = np.asarray(heights)[:, None]
     ok = (rows >= h / 3) & (rows <= h - h / 3) & (rows >= 1)
     rel = np.full(widths.shape, np.inf)
-    with np.errstate(divide="ignore", invalid="ignore"):  # (rows past a blob's bottom: 0 / 0, not ok anyway)
-        rel[:, 1:] = widths[:, 1:] / np.minimum(above[:, :-1], below[:, 1:])
+    narrower = np.minimum(above[:, :-1], below[:, 1:])  # 0 only past a blob's bottom (not ok anyway): left inf
+    np.divide(widths[:, 1:], narrower, out=rel[:, 1:], where=narrower > 0)
     rel[~ok] = np.inf
     return rel
 
