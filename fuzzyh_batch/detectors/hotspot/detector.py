@@ -835,7 +835,8 @@ def _leg_row_below(pixels: np.ndarray, labels: np.ndarray, component: np.ndarray
     row = np.minimum(y2 + 1, labels.shape[0] - 1)[:, None]
     candidate = inside & ((labels[row, cols] == component[:, None]) & in_box).any(axis=1)
     if contrast is not None:
-        sums = [(contrast[r, cols].astype(np.float64) * in_box).sum(axis=1) for r in (y2[:, None], row)]
+        # The box's bottom row and the row below gathered at once (fewer calls on these few pixels).
+        sums = (contrast[np.stack((y2[:, None], row)), cols].astype(np.float64) * in_box).sum(axis=2)
         candidate &= sums[1] >= LEG_ROW_LEVEL * sums[0]
     return np.flatnonzero(candidate)
 

@@ -189,7 +189,9 @@ def _masked_median(values: np.ndarray, mask: np.ndarray, axis: int) -> np.ndarra
     data = np.where(mask, values, np.inf)
     data.sort(axis=axis)  # the entries left out last
     n = mask.sum(axis=axis)
-    low, high = np.maximum(n - 1, 0) // 2, np.minimum(n // 2, values.shape[axis] - 1)
+    # With no entry (n = 0) low is -1, a valid index whose value np.where below discards;
+    # high = n // 2 never passes the last entry (n is at most the axis' length).
+    low, high = (n - 1) // 2, n // 2
     # The two middle entries picked by plain indexing (take_along_axis costs more than the
     # arithmetic at these sizes: a few patches of some hundred entries).
     patch = np.arange(data.shape[0])[:, None]
