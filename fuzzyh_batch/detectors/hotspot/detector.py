@@ -945,7 +945,7 @@ def _cut_ratios(widths: np.ndarray, heights: np.ndarray) -> np.ndarray:
     below = np.maximum.accumulate(widths[:, ::-1], axis=1)[:, ::-1]  # at or below (rows past a blob's bottom are empty)
     rows = np.arange(widths.shape[1])[None, :]
     h = np.asarray(heights)[:, None]
-    ok = (rows >= h / 3) & (rows <= h - h / 3) & (rows >= 1)
+    ok = (rows >= h / 3) & (rows <= h - h / 3)  # (not the top row: rel[:, 0] stays inf)
     rel = np.full(widths.shape, np.inf)
     narrower = np.minimum(above[:, :-1], below[:, 1:])  # 0 only past a blob's bottom (not ok anyway): left inf
     np.divide(widths[:, 1:], narrower, out=rel[:, 1:], where=narrower > 0)

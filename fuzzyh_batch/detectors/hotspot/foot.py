@@ -60,6 +60,7 @@ MAX_SHIFT = 2.0  # pixels: the most a sub-pixel correction moves the box edge (t
 # Patch rows whose contrast is looked at: the row r0 and the background rows below the window.
 _PATCH_ROWS = np.arange(FULL_ROWS + ROWS_ABOVE + ROWS_BELOW + BACKGROUND_ROWS)
 _TO_PIXELS = np.array([0.5, 0.5, 0.5, -0.5])  # pixel-edge box to its first column and row, one past its last column, and its last row
+_DILATE_3X3 = np.ones((3, 3), dtype=np.uint8)
 CONTRAST_ROWS = np.r_[FULL_ROWS - 1, FULL_ROWS + ROWS_ABOVE + ROWS_BELOW : FULL_ROWS + ROWS_ABOVE + ROWS_BELOW + BACKGROUND_ROWS]
 
 
@@ -128,7 +129,7 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     # Pixels of another detected blob (a nearer person just below) are neither background nor feet.
     own = labels[np.arange(n), FULL_ROWS - 1, np.argmax(reference, axis=1)]
     other = ctx.candidate[labels] & (labels != own[:, None, None])
-    if other.any():
+    if np.count_nonzero(other):  # (cheaper than .any() on these small arrays)
         other = _dilated(other)  # and its blurred rim
 
     valid = row_ok[:, :, None] & col_ok[:, None, :]
@@ -137,10 +138,11 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
     row_term, col_term = _median_polish(grey, known)
     foreground = np.where(other | ~valid, 0.0, grey - row_term[:, :, None] - col_term[:, None, :])
     full_row = row_ok & (j[None, :] < FULL_ROWS)
-    weights = np.maximum((foreground * full_row[:, :, None]).sum(axis=1) / full_row.sum(axis=1)[:, None], 0.0) * legs
+    full_count = full_row.sum(axis=1)
+    weights = np.maximum((foreground * full_row[:, :, None]).sum(axis=1) / full_count[:, None], 0.0) * legs
     total = weights.sum(axis=1)
     mass = (foreground * weights[:, None, :]).sum(axis=2) / np.maximum(total, 1e-12)[:, None]
-    full = (mass * full_row).sum(axis=1) / full_row.sum(axis=1)
+    full = (mass * full_row).sum(axis=1) / full_count
     tail = mass[:, FULL_ROWS:first_bg].sum(axis=1)
     full_or_one = np.where(full > 0, full, 1.0)
     first = r0 + 0.5 + tail / full_or_one
@@ -160,15 +162,14 @@ def refine_bottoms(ctx: FootContext, box: np.ndarray) -> np.ndarray:
 
 def _dilated(mask: np.ndarray) -> np.ndarray:
     """Each patch's mask (patches x rows x columns) grown by one pixel in the 8 directions,
-    within the patch: a 3 x 3 maximum, done as a 3-wide one along the columns, then along
-    the rows (a few in-place ORs of the small patches, no stacking for an image filter)."""
-    across = mask.copy()
-    across[:, :, 1:] |= mask[:, :, :-1]
-    across[:, :, :-1] |= mask[:, :, 1:]
-    grown = across.copy()
-    grown[:, 1:] |= across[:, :-1]
-    grown[:, :-1] |= across[:, 1:]
-    return grown
+    within the patch: one 3 x 3 dilation of the patches stacked into one image, an empty row
+    after each keeping it from reaching into the next patch (one OpenCV call costs less
+    than the half dozen NumPy ORs of shifted views it replaces)."""
+    n, rows, cols = mask.shape
+    stacked = np.zeros((n, rows + 1, cols), dtype=np.uint8)
+    stacked[:, :rows] = mask
+    grown = cv2.dilate(stacked.reshape(n * (rows + 1), cols), _DILATE_3X3)
+    return grown.reshape(n, rows + 1, cols)[:, :rows].view(bool)
 
 
 def _median_polish(values: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -197,5 +198,6 @@ def _masked_median(values: np.ndarray, mask: np.ndarray, axis: int) -> np.ndarra
     patch = np.arange(data.shape[0])[:, None]
     other = np.arange(data.shape[3 - axis])[None, :]
     pair = (data[patch, low, other], data[patch, high, other]) if axis == 1 else (data[patch, other, low], data[patch, other, high])
-    med = 0.5 * (pair[0].astype(np.float64) + pair[1])
+    med = np.add(pair[0], pair[1], dtype=np.float64)  # in float64: exact
+    med *= 0.5
     return np.where(n > 0, med, 0.0)
