@@ -499,8 +499,12 @@ class HotspotDetector:
         starts = np.concatenate(([0], ends[:-1]))
         xs, ys = xs[strong], ys[strong]
         peak = peak.astype(np.float64)
+        # Each blob's pixels per row, counted once for the stacked split and the head width.
+        row_counts = _row_counts(ys, starts, ends, ys[starts], ys[ends - 1] - ys[starts] + 1)
         if self.params.split_ratio > 0 and not crowd:  # the crowd level puts fragments together, it does not cut
-            starts, ends, peak, xs, ys, part = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom)
+            starts, ends, peak, xs, ys, part = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom, row_counts)
+            if part is not None:  # blobs were cut: other runs, counted again
+                row_counts = None
         else:
             part = None
         # Each blob's pixels are in raster order: its first is on its top row, its last on its bottom row.
@@ -525,7 +529,7 @@ class HotspotDetector:
                 body = area.copy()
                 body[short] = _part_pixels_inside(box[short], short if part is None else part[short], grown)
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
-        return box, area, body, peak, _head_width(xs, ys, starts, ends)
+        return box, area, body, peak, _head_width(xs, ys, starts, ends, row_counts)
 
     def _split_side_by_side(self, xs, ys, lab, value, starts, ends, crowd=False):
         """Labels that split blobs holding several people side by side. The cores of a blob
@@ -606,7 +610,7 @@ class HotspotDetector:
                 return False
         return True
 
-    def _split_stacked(self, starts, ends, peak, xs, ys, origin, scale, grown_bottom):
+    def _split_stacked(self, starts, ends, peak, xs, ys, origin, scale, grown_bottom, row_counts):
         """Split blobs that are people standing one behind the other (the far one's feet
         touching the near one's head in the image) at the narrowest row between them: a row
         at most ``split_ratio`` as wide as the widest rows above and below it, with at least
@@ -616,12 +620,13 @@ class HotspotDetector:
         is not cut at when what lies below it, down to the blob's ``grown_bottom`` row (its
         pixels under the extent level included), is less than 1 / ``stack_ratio`` of a person
         standing there: that is one person's cooler, narrower legs, not a nearer person.
-        Also returns the blob (run) each new run was cut from (None: every run its own)."""
+        ``row_counts``: each blob's pixels per row (_row_counts). Also returns the blob (run)
+        each new run was cut from (None: every run its own)."""
         top = ys[starts]  # pixels in raster order
         heights = ys[ends - 1] - top + 1
         tall = heights >= 2 * max(self.params.min_height_px, 4)
         if self._person_height(origin, scale) is None:  # only a narrow row can split a blob
-            tall &= _narrowest_row(ys, starts, ends, top, heights) <= self.params.split_ratio
+            tall &= _narrowest_row(row_counts, heights) <= self.params.split_ratio
         tall = np.flatnonzero(tall)
         if len(tall) == 0:
             return starts, ends, peak, xs, ys, None
@@ -757,17 +762,18 @@ def _runs(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(([0], change)), np.concatenate((change, [len(values)]))
 
 
-def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, counts: np.ndarray | None = None) -> np.ndarray:
     """Per blob (pixel runs ``starts:ends``, each in raster order), the median pixels per row of
     its top sixth over the width of its widest quarter of rows (the least of them): about a
     third for a person's head, 1 for a rectangle. Medians, not the mean and the widest row: a
     person's shoulders and arms span about a third of the height, and a blob's first row
     (its noise fringe) or one row a pixel wider is no part of its shape; on a narrow blob
     one such row moved the measure by a fifth (a lit window's top sixth 0.81 of its widest
-    row, 0.92 of its widest quarter)."""
+    row, 0.92 of its widest quarter). ``counts``: _row_counts of the blobs, when known."""
     top = ys[starts]  # pixels in raster order
     height = ys[ends - 1] - top + 1
-    counts = _row_counts(ys, starts, ends, top, height)
+    if counts is None:
+        counts = _row_counts(ys, starts, ends, top, height)
     tall = counts.shape[1]
     rows = np.arange(tall)[None, :]
     head_rows = np.maximum(1, np.round(height / 6.0)).astype(np.intp)
@@ -921,11 +927,11 @@ def _geodesic_parts(cols: np.ndarray, rows: np.ndarray, core_labels, big, group,
     return parts[rows, cols].astype(np.int64)
 
 
-def _narrowest_row(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np.ndarray, heights: np.ndarray) -> np.ndarray:
-    """Per blob (pixel runs ``starts:ends``, top row ``top``, ``heights`` rows), the least
+def _narrowest_row(row_counts: np.ndarray, heights: np.ndarray) -> np.ndarray:
+    """Per blob (its pixels in each row from the top, ``row_counts``; ``heights`` rows), the least
     width of a row that _split_rows may cut at, relative to the widest rows above and below
     it (inf where none): what its first cut is decided on, for all blobs at once."""
-    return _cut_ratios(_row_counts(ys, starts, ends, top, heights).astype(np.float64), heights).min(axis=1)
+    return _cut_ratios(row_counts.astype(np.float64), heights).min(axis=1)
 
 
 def _row_counts(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np.ndarray, heights: np.ndarray) -> np.ndarray:
