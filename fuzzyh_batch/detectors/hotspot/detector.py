@@ -586,9 +586,10 @@ class HotspotDetector:
         strong = value >= self.params.core_level * np.maximum.reduceat(value, starts)[run]
         x0, y0 = int(xs.min()), int(ys.min())
         cores = np.zeros((int(ys.max()) - y0 + 1, int(xs.max()) - x0 + 1), dtype=np.uint8)
-        cores[ys[strong] - y0, xs[strong] - x0] = 1
+        strong_rows, strong_cols = ys[strong] - y0, xs[strong] - x0
+        cores[strong_rows, strong_cols] = 1
         count, core_labels = cv2.connectedComponentsWithAlgorithm(cores, 8, cv2.CV_32S, cv2.CCL_GRANA)
-        core = core_labels[ys[strong] - y0, xs[strong] - x0]
+        core = core_labels[strong_rows, strong_cols]
         blob_of_core = np.zeros(count, dtype=np.int64)
         blob_of_core[core] = run[strong]
         area, blob_of_core = np.bincount(core, minlength=count)[1:], blob_of_core[1:]
