@@ -440,7 +440,7 @@ class HotspotDetector:
             grow = grow[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0]
             count, window = cv2.connectedComponentsWithAlgorithm(grow, 8, cv2.CV_32S, cv2.CCL_GRANA)
             candidate = np.zeros(count, dtype=bool)
-            candidate[window[seed_points[:, 1] - y0, seed_points[:, 0] - x0]] = True
+            candidate[window.reshape(-1)[(seed_points[:, 1] - y0) * window.shape[1] + (seed_points[:, 0] - x0)]] = True  # flat: cheaper
             candidate[0] = False  # label 0 is the background
             if whole:
                 break
@@ -462,7 +462,10 @@ class HotspotDetector:
         them); the body, which min_fill judges, on the halved images also the part's cooler
         pixels inside the box (elsewhere it is the area)."""
         xs, ys = points[:, 0], points[:, 1]
-        lab = labels[ys, xs]
+        # Image values at the pixels read through flat indices (the images are contiguous):
+        # NumPy's indexing by rows and columns costs several times as much.
+        width = labels.shape[1]
+        lab = labels.reshape(-1)[ys * width + xs]
         sel = candidate[lab]
         if not sel.any():
             return None
@@ -480,8 +483,9 @@ class HotspotDetector:
                 xs, ys, lab = xs[keep], ys[keep], lab[keep]
                 ends = np.cumsum((ends - starts)[tall_enough])
                 starts = np.concatenate(([0], ends[:-1]))
-        smoothed = contrast[ys, xs].astype(np.float32)
-        raw = tophat[ys, xs].astype(np.float32)
+        pixel = ys * width + xs
+        smoothed = contrast.reshape(-1)[pixel].astype(np.float32)
+        raw = tophat.reshape(-1)[pixel].astype(np.float32)
         if self.params.core_level < 1:
             parts = self._split_side_by_side(xs, ys, lab, raw, starts, ends, crowd)
             if parts is not None:  # some blob was split: its parts' pixels go together, each in raster order
@@ -554,7 +558,8 @@ class HotspotDetector:
             shape = (int(py.max()) - y0 + 1, int(px.max()) - x0 + 1)
             cores = np.zeros(shape, dtype=np.uint8)
             strong = val >= self.params.core_level * val.max()
-            cores[py[strong] - y0, px[strong] - x0] = 1
+            box_pixel = (py - y0) * shape[1] + (px - x0)  # flat indices in the blob's box (cheaper than rows and columns)
+            cores.reshape(-1)[box_pixel[strong]] = 1
             n, core_labels, stats, _ = cv2.connectedComponentsWithStats(cores, connectivity=8)
             area = stats[1:, cv2.CC_STAT_AREA]
             big = np.flatnonzero(area >= max(2, CORE_FRACTION * area.max())) + 1
@@ -570,7 +575,7 @@ class HotspotDetector:
                 new[idx] += _geodesic_parts(px - x0, py - y0, core_labels, big, group, nearest)
                 continue
             seeds, seed_group = _with_small_cores(stats, big, group)
-            part = _nearest_group(n, core_labels, stats, seeds, seed_group)[py - y0, px - x0]
+            part = _nearest_group(n, core_labels, stats, seeds, seed_group).reshape(-1)[box_pixel]
             if part.min() >= 1 and self._upright_parts(px, py, part, shape[0]):
                 if new is None:
                     new = lab.astype(np.int64) * MAX_PARTS
@@ -585,11 +590,12 @@ class HotspotDetector:
         run = np.repeat(np.arange(len(starts)), ends - starts)
         strong = value >= self.params.core_level * np.maximum.reduceat(value, starts)[run]
         x0, y0 = int(xs.min()), int(ys.min())
-        cores = np.zeros((int(ys.max()) - y0 + 1, int(xs.max()) - x0 + 1), dtype=np.uint8)
-        strong_rows, strong_cols = ys[strong] - y0, xs[strong] - x0
-        cores[strong_rows, strong_cols] = 1
+        width = int(xs.max()) - x0 + 1
+        cores = np.zeros((int(ys.max()) - y0 + 1, width), dtype=np.uint8)
+        strong_pixel = (ys[strong] - y0) * width + (xs[strong] - x0)  # flat indices: cheaper than rows and columns
+        cores.reshape(-1)[strong_pixel] = 1
         count, core_labels = cv2.connectedComponentsWithAlgorithm(cores, 8, cv2.CV_32S, cv2.CCL_GRANA)
-        core = core_labels[strong_rows, strong_cols]
+        core = core_labels.reshape(-1)[strong_pixel]
         blob_of_core = np.zeros(count, dtype=np.int64)
         blob_of_core[core] = run[strong]
         area, blob_of_core = np.bincount(core, minlength=count)[1:], blob_of_core[1:]
