@@ -440,7 +440,7 @@ class HotspotDetector:
             grow = grow[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0]
             count, window = cv2.connectedComponentsWithAlgorithm(grow, 8, cv2.CV_32S, cv2.CCL_GRANA)
             candidate = np.zeros(count, dtype=bool)
-            candidate[window[seed_points[:, 1] - y0, seed_points[:, 0] - x0]] = True
+            candidate[window.reshape(-1)[(seed_points[:, 1] - y0) * window.shape[1] + (seed_points[:, 0] - x0)]] = True  # flat: cheaper
             candidate[0] = False  # label 0 is the background
             if whole:
                 break
@@ -462,7 +462,10 @@ class HotspotDetector:
         them); the body, which min_fill judges, on the halved images also the part's cooler
         pixels inside the box (elsewhere it is the area)."""
         xs, ys = points[:, 0], points[:, 1]
-        lab = labels[ys, xs]
+        # Image values at the pixels read through flat indices (the images are contiguous):
+        # NumPy's indexing by rows and columns costs several times as much.
+        width = labels.shape[1]
+        lab = labels.reshape(-1)[ys * width + xs]
         sel = candidate[lab]
         if not sel.any():
             return None
@@ -479,9 +482,10 @@ class HotspotDetector:
                 keep = np.repeat(tall_enough, ends - starts)
                 xs, ys, lab = xs[keep], ys[keep], lab[keep]
                 ends = np.cumsum((ends - starts)[tall_enough])
-                starts = np.r_[0, ends[:-1]]
-        smoothed = contrast[ys, xs].astype(np.float32)
-        raw = tophat[ys, xs].astype(np.float32)
+                starts = np.concatenate(([0], ends[:-1]))
+        pixel = ys * width + xs
+        smoothed = contrast.reshape(-1)[pixel].astype(np.float32)
+        raw = tophat.reshape(-1)[pixel].astype(np.float32)
         if self.params.core_level < 1:
             parts = self._split_side_by_side(xs, ys, lab, raw, starts, ends, crowd)
             if parts is not None:  # some blob was split: its parts' pixels go together, each in raster order
@@ -496,11 +500,15 @@ class HotspotDetector:
         # Every candidate keeps at least its raw peak pixel, so there is still one run per candidate.
         strong = raw >= np.repeat(extent * raw_peak, ends - starts)
         ends = np.cumsum(np.add.reduceat(strong, starts, dtype=np.intp))
-        starts = np.r_[0, ends[:-1]]
+        starts = np.concatenate(([0], ends[:-1]))
         xs, ys = xs[strong], ys[strong]
         peak = peak.astype(np.float64)
+        # Each blob's pixels per row, counted once for the stacked split and the head width.
+        row_counts = _row_counts(ys, starts, ends, ys[starts], ys[ends - 1] - ys[starts] + 1)
         if self.params.split_ratio > 0 and not crowd:  # the crowd level puts fragments together, it does not cut
-            starts, ends, peak, xs, ys, part = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom)
+            starts, ends, peak, xs, ys, part = self._split_stacked(starts, ends, peak, xs, ys, origin, scale, grown_bottom, row_counts)
+            if part is not None:  # blobs were cut: other runs, counted again
+                row_counts = None
         else:
             part = None
         # Each blob's pixels are in raster order: its first is on its top row, its last on its bottom row.
@@ -525,7 +533,7 @@ class HotspotDetector:
                 body = area.copy()
                 body[short] = _part_pixels_inside(box[short], short if part is None else part[short], grown)
         box += np.array([-0.5, -0.5, 0.5, 0.5])  # pixel centres are at integers: a box spans its pixels' edges
-        return box, area, body, peak, _head_width(xs, ys, starts, ends)
+        return box, area, body, peak, _head_width(xs, ys, starts, ends, row_counts)
 
     def _split_side_by_side(self, xs, ys, lab, value, starts, ends, crowd=False):
         """Labels that split blobs holding several people side by side. The cores of a blob
@@ -550,7 +558,8 @@ class HotspotDetector:
             shape = (int(py.max()) - y0 + 1, int(px.max()) - x0 + 1)
             cores = np.zeros(shape, dtype=np.uint8)
             strong = val >= self.params.core_level * val.max()
-            cores[py[strong] - y0, px[strong] - x0] = 1
+            box_pixel = (py - y0) * shape[1] + (px - x0)  # flat indices in the blob's box (cheaper than rows and columns)
+            cores.reshape(-1)[box_pixel[strong]] = 1
             n, core_labels, stats, _ = cv2.connectedComponentsWithStats(cores, connectivity=8)
             area = stats[1:, cv2.CC_STAT_AREA]
             big = np.flatnonzero(area >= max(2, CORE_FRACTION * area.max())) + 1
@@ -566,7 +575,7 @@ class HotspotDetector:
                 new[idx] += _geodesic_parts(px - x0, py - y0, core_labels, big, group, nearest)
                 continue
             seeds, seed_group = _with_small_cores(stats, big, group)
-            part = _nearest_group(n, core_labels, stats, seeds, seed_group)[py - y0, px - x0]
+            part = _nearest_group(n, core_labels, stats, seeds, seed_group).reshape(-1)[box_pixel]
             if part.min() >= 1 and self._upright_parts(px, py, part, shape[0]):
                 if new is None:
                     new = lab.astype(np.int64) * MAX_PARTS
@@ -581,10 +590,12 @@ class HotspotDetector:
         run = np.repeat(np.arange(len(starts)), ends - starts)
         strong = value >= self.params.core_level * np.maximum.reduceat(value, starts)[run]
         x0, y0 = int(xs.min()), int(ys.min())
-        cores = np.zeros((int(ys.max()) - y0 + 1, int(xs.max()) - x0 + 1), dtype=np.uint8)
-        cores[ys[strong] - y0, xs[strong] - x0] = 1
+        width = int(xs.max()) - x0 + 1
+        cores = np.zeros((int(ys.max()) - y0 + 1, width), dtype=np.uint8)
+        strong_pixel = (ys[strong] - y0) * width + (xs[strong] - x0)  # flat indices: cheaper than rows and columns
+        cores.reshape(-1)[strong_pixel] = 1
         count, core_labels = cv2.connectedComponentsWithAlgorithm(cores, 8, cv2.CV_32S, cv2.CCL_GRANA)
-        core = core_labels[ys[strong] - y0, xs[strong] - x0]
+        core = core_labels.reshape(-1)[strong_pixel]
         blob_of_core = np.zeros(count, dtype=np.int64)
         blob_of_core[core] = run[strong]
         area, blob_of_core = np.bincount(core, minlength=count)[1:], blob_of_core[1:]
@@ -606,7 +617,7 @@ class HotspotDetector:
                 return False
         return True
 
-    def _split_stacked(self, starts, ends, peak, xs, ys, origin, scale, grown_bottom):
+    def _split_stacked(self, starts, ends, peak, xs, ys, origin, scale, grown_bottom, row_counts):
         """Split blobs that are people standing one behind the other (the far one's feet
         touching the near one's head in the image) at the narrowest row between them: a row
         at most ``split_ratio`` as wide as the widest rows above and below it, with at least
@@ -616,12 +627,13 @@ class HotspotDetector:
         is not cut at when what lies below it, down to the blob's ``grown_bottom`` row (its
         pixels under the extent level included), is less than 1 / ``stack_ratio`` of a person
         standing there: that is one person's cooler, narrower legs, not a nearer person.
-        Also returns the blob (run) each new run was cut from (None: every run its own)."""
+        ``row_counts``: each blob's pixels per row (_row_counts). Also returns the blob (run)
+        each new run was cut from (None: every run its own)."""
         top = ys[starts]  # pixels in raster order
         heights = ys[ends - 1] - top + 1
         tall = heights >= 2 * max(self.params.min_height_px, 4)
         if self._person_height(origin, scale) is None:  # only a narrow row can split a blob
-            tall &= _narrowest_row(ys, starts, ends, top, heights) <= self.params.split_ratio
+            tall &= _narrowest_row(row_counts, heights) <= self.params.split_ratio
         tall = np.flatnonzero(tall)
         if len(tall) == 0:
             return starts, ends, peak, xs, ys, None
@@ -691,7 +703,8 @@ class HotspotDetector:
             ratio = np.maximum(xyxy[:, 3] - xyxy[:, 1], 1e-9) / np.maximum(expected, 1e-9)
             ok = (ratio >= p.height_range[0]) & (ratio <= p.height_range[1])
             shape_terms.append(np.exp(-0.5 * (np.log(ratio) / HEIGHT_SPREAD) ** 2))
-        s_shape = np.prod(shape_terms, axis=0) ** (1.0 / len(shape_terms))
+        # The terms multiplied in turn, as np.prod would, without stacking them into an array first.
+        s_shape = functools.reduce(np.multiply, shape_terms) ** (1.0 / len(shape_terms))
         score = np.sqrt(s_contrast * s_shape)
         ok &= score >= p.min_score
         return Detections(xyxy[ok], score[ok], np.full(int(ok.sum()), p.label, dtype=object))
@@ -756,17 +769,18 @@ def _runs(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(([0], change)), np.concatenate((change, [len(values)]))
 
 
-def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+def _head_width(xs: np.ndarray, ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, counts: np.ndarray | None = None) -> np.ndarray:
     """Per blob (pixel runs ``starts:ends``, each in raster order), the median pixels per row of
     its top sixth over the width of its widest quarter of rows (the least of them): about a
     third for a person's head, 1 for a rectangle. Medians, not the mean and the widest row: a
     person's shoulders and arms span about a third of the height, and a blob's first row
     (its noise fringe) or one row a pixel wider is no part of its shape; on a narrow blob
     one such row moved the measure by a fifth (a lit window's top sixth 0.81 of its widest
-    row, 0.92 of its widest quarter)."""
+    row, 0.92 of its widest quarter). ``counts``: _row_counts of the blobs, when known."""
     top = ys[starts]  # pixels in raster order
     height = ys[ends - 1] - top + 1
-    counts = _row_counts(ys, starts, ends, top, height)
+    if counts is None:
+        counts = _row_counts(ys, starts, ends, top, height)
     tall = counts.shape[1]
     rows = np.arange(tall)[None, :]
     head_rows = np.maximum(1, np.round(height / 6.0)).astype(np.intp)
@@ -834,7 +848,8 @@ def _leg_row_below(pixels: np.ndarray, labels: np.ndarray, component: np.ndarray
     row = np.minimum(y2 + 1, labels.shape[0] - 1)[:, None]
     candidate = inside & ((labels[row, cols] == component[:, None]) & in_box).any(axis=1)
     if contrast is not None:
-        sums = [(contrast[r, cols].astype(np.float64) * in_box).sum(axis=1) for r in (y2[:, None], row)]
+        # The box's bottom row and the row below gathered at once (fewer calls on these few pixels).
+        sums = (contrast[np.stack((y2[:, None], row)), cols].astype(np.float64) * in_box).sum(axis=2)
         candidate &= sums[1] >= LEG_ROW_LEVEL * sums[0]
     return np.flatnonzero(candidate)
 
@@ -919,11 +934,11 @@ def _geodesic_parts(cols: np.ndarray, rows: np.ndarray, core_labels, big, group,
     return parts[rows, cols].astype(np.int64)
 
 
-def _narrowest_row(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np.ndarray, heights: np.ndarray) -> np.ndarray:
-    """Per blob (pixel runs ``starts:ends``, top row ``top``, ``heights`` rows), the least
+def _narrowest_row(row_counts: np.ndarray, heights: np.ndarray) -> np.ndarray:
+    """Per blob (its pixels in each row from the top, ``row_counts``; ``heights`` rows), the least
     width of a row that _split_rows may cut at, relative to the widest rows above and below
     it (inf where none): what its first cut is decided on, for all blobs at once."""
-    return _cut_ratios(_row_counts(ys, starts, ends, top, heights).astype(np.float64), heights).min(axis=1)
+    return _cut_ratios(row_counts.astype(np.float64), heights).min(axis=1)
 
 
 def _row_counts(ys: np.ndarray, starts: np.ndarray, ends: np.ndarray, top: np.ndarray, heights: np.ndarray) -> np.ndarray:
@@ -943,10 +958,10 @@ def _cut_ratios(widths: np.ndarray, heights: np.ndarray) -> np.ndarray:
     below = np.maximum.accumulate(widths[:, ::-1], axis=1)[:, ::-1]  # at or below (rows past a blob's bottom are empty)
     rows = np.arange(widths.shape[1])[None, :]
     h = np.asarray(heights)[:, None]
-    ok = (rows >= h / 3) & (rows <= h - h / 3) & (rows >= 1)
+    ok = (rows >= h / 3) & (rows <= h - h / 3)  # (not the top row: rel[:, 0] stays inf)
     rel = np.full(widths.shape, np.inf)
-    with np.errstate(divide="ignore", invalid="ignore"):  # (rows past a blob's bottom: 0 / 0, not ok anyway)
-        rel[:, 1:] = widths[:, 1:] / np.minimum(above[:, :-1], below[:, 1:])
+    narrower = np.minimum(above[:, :-1], below[:, 1:])  # 0 only past a blob's bottom (not ok anyway): left inf
+    np.divide(widths[:, 1:], narrower, out=rel[:, 1:], where=narrower > 0)
     rel[~ok] = np.inf
     return rel
 
