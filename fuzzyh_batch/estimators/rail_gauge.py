@@ -125,7 +125,8 @@ class RailGaugeEstimator:
         """Gauge at each row: the frame's rails where the finder found them at that row (not
         where it extrapolated them; they moved with the picture), else the marks' at the row
         corrected for the frame's pitch (NaN if neither). ``boxes`` (N, 4): the frame's
-        detections, whose rows are left out of the found rails' fit."""
+        detections; at a row beside one, the marks' gauge where the found rows clear of
+        them follow the marks (see :meth:`found_gauge_px`)."""
         return self._or_marks(self.found_gauge_px(v, rails, boxes), v, rails)
 
     def _or_marks(self, found: np.ndarray, v: np.ndarray, rails: Rails | None) -> np.ndarray:
@@ -152,8 +153,13 @@ class RailGaugeEstimator:
         beside = self._beside(np.asarray(boxes, dtype=np.float64), rows, ul, ur, gauge)
         clear = np.isfinite(gauge) & (gauge > 0) & ~beside
         at_row = np.clip(np.rint(v - rows[0]).astype(np.int64), 0, len(rows) - 1)
-        offset = frame_offset(rails, self.compensate)
-        for i in np.flatnonzero(np.isfinite(out) & beside[at_row]):
+        feet = np.flatnonzero(np.isfinite(out) & beside[at_row])
+        if not feet.size:
+            return out
+        # Each found row's departure from the marks (corrected for the pitch), once for all feet.
+        with np.errstate(invalid="ignore"):
+            off_marks = np.abs(gauge / self.mark_gauge(rows - frame_offset(rails, self.compensate)) - 1.0)
+        for i in feet:
             with np.errstate(invalid="ignore"):
                 near = np.flatnonzero(clear & (gauge <= self.clear_span * out[i]) & (gauge >= out[i] / self.clear_span))
             near = near[np.argsort(np.abs(rows[near] - v[i]), kind="stable")[: self.clear_rows]]
@@ -161,7 +167,7 @@ class RailGaugeEstimator:
                 continue
             # The rails just clear of the people where the marks put them: so is the track at
             # the feet, and the marks' gauge is the better measure there.
-            if np.median(np.abs(gauge[near] / self.mark_gauge(rows[near] - offset) - 1.0)) <= MARKS_AGREE:
+            if np.median(off_marks[near]) <= MARKS_AGREE:
                 out[i] = np.nan
         return out
 
@@ -199,4 +205,3 @@ class RailGaugeEstimator:
         reasons[np.isnan(g)] = REASON_NO_RAILS
         d[reasons == REASON_ABOVE_HORIZON] = np.nan
         return DistanceEstimates("rail-gauge", d, reasons).sanitised()
-

@@ -21,6 +21,7 @@ try:
 except ImportError:  # pragma: no cover - another numpy layout: np.count_nonzero itself
     count_true = np.count_nonzero
 
+
 def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Local quadratic fit on consecutive rows ``v`` (ascending, step 1): on every row i,
     the weighted least-squares parabola through the hits of rows [i - h_i, i + h_i],

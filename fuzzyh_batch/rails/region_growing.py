@@ -505,7 +505,10 @@ class RailTracker:
         # The far hits' own offset from the prediction: where the rails moved, the far hits
         # moved the same way, less (pulled back towards the samples); where they barely
         # moved, there is nothing to do (the cheap test that spares most still frames).
-        far = [float(median(h.u[thin & h.found] - u[thin & h.found])) if (thin & h.found).any() else 0.0 for h, u in zip(hits, preds)]
+        far = []
+        for h, u in zip(hits, preds):
+            found_thin = thin & h.found
+            far.append(float(median(h.u[found_thin] - u[found_thin])) if count_true(found_thin) else 0.0)
         if max(abs(f) for f in far) < 0.5 * RECENTRE_MIN_PX:
             return hits
         near = rows & ~thin & (gauge <= RECENTRE_NEAR_GAUGES * gauge[thin].max())
