@@ -187,6 +187,11 @@ class Rails:
     ``gauge_px`` and ``contains`` use the whole polylines, found and extrapolated; whoever
     measures on the rails (a gauge, a mark) takes ``found()``.
 
+    ``gauge_top_row`` is the farthest row on which the finder measured both rails. Between it
+    and ``found_top_row`` one rail was hidden (a person stands beside it) and follows the
+    other, seen one towards their vanishing point: the track is found there, but its gauge is
+    the finder's model, not a measurement. Left at None it is ``found_top_row``.
+
     ``pitch_offset_px`` is how far this frame's picture has moved vertically against the
     calibration, in pixels: ``v_observed = v_calibrated + pitch_offset_px`` (+ = the scene
     appears lower, the camera pitched up), so a foot row corrected for the camera's pitch is
@@ -201,6 +206,7 @@ class Rails:
     found_top_row: float | None = None
     pitch_offset_px: float | None = None
     pitch_reason: str | None = None
+    gauge_top_row: float | None = None
 
     def __post_init__(self):
         self.left = _sorted_polyline(self.left)
@@ -208,6 +214,8 @@ class Rails:
         top = self.top_row
         found = top if self.found_top_row is None else float(self.found_top_row)
         self.found_top_row = float(min(max(found, top), self.bottom_row))
+        paired = self.found_top_row if self.gauge_top_row is None else float(self.gauge_top_row)
+        self.gauge_top_row = float(min(max(paired, self.found_top_row), self.bottom_row))
 
     @property
     def top_row(self) -> float:
@@ -231,7 +239,7 @@ class Rails:
         left, right = (_clip_above(p, self.found_top_row) for p in (self.left, self.right))
         return Rails(
             left, right, gauge_m=self.gauge_m, clearance_m=self.clearance_m,
-            pitch_offset_px=self.pitch_offset_px, pitch_reason=self.pitch_reason,
+            pitch_offset_px=self.pitch_offset_px, pitch_reason=self.pitch_reason, gauge_top_row=self.gauge_top_row,
         )  # fmt: skip
 
     def extrapolated_part(self) -> tuple[np.ndarray, np.ndarray] | None:

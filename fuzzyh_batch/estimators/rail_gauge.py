@@ -6,7 +6,8 @@ otherwise a and b are fitted (least squares) to the calibration's rail marks, wh
 up the camera's pitch and height (on a flat straight track d is exactly a / g + b).
 
 The gauge at the foot row comes from the frame's rails when the rail finder found them at that
-row (rows it only extrapolated do not count: their gauge is the finder's model, not a
+row (rows it only extrapolated do not count, nor rows where one rail was hidden and follows
+the other, above ``Rails.gauge_top_row``: their gauge is the finder's model, not a
 measurement), else from the calibration's marks: g is linear in the image row on a flat track, so it is
 interpolated linearly between the marks (and extrapolated from the two end marks beyond them),
 at the foot row corrected for the frame's pitch (``compensate``; the frame's own rails moved
@@ -145,13 +146,14 @@ class RailGaugeEstimator:
             return np.full(len(v), np.nan)
         found = rails.found()
         out = found.gauge_px(v)
+        out[v < found.gauge_top_row] = np.nan  # one rail hidden there: its gauge is not measured
         if boxes is None or not len(boxes) or self.mark_gauge is None or not np.isfinite(out).any():
             return out
         rows = np.arange(math.ceil(found.top_row), math.floor(found.bottom_row) + 1, dtype=np.float64)
         ul, ur = found.u_at(rows)
         gauge = ur - ul
         beside = self._beside(np.asarray(boxes, dtype=np.float64), rows, ul, ur, gauge)
-        clear = np.isfinite(gauge) & (gauge > 0) & ~beside
+        clear = np.isfinite(gauge) & (gauge > 0) & ~beside & (rows >= found.gauge_top_row)
         at_row = np.clip(np.rint(v - rows[0]).astype(np.int64), 0, len(rows) - 1)
         feet = np.flatnonzero(np.isfinite(out) & beside[at_row])
         if not feet.size:

@@ -74,10 +74,12 @@ def rails_with_extrapolation(
     params: "RidgeFinderParams",
     gauge_m: float,
     ground: GroundMap | None = None,
+    gauge_top: float | None = None,
 ) -> Rails:
     """The Rails of found rails, both known on rows v (ascending), continued beyond their top
     from the track model fitted to their far part (when ``params.extrapolate``), with
-    ``found_top_row`` where the found rails end."""
+    ``found_top_row`` where the found rails end (and ``gauge_top_row``, ``gauge_top``, where
+    both were measured)."""
     left, right = points(ul, v), points(ur, v)
     found_top = float(v[0])
     if params.extrapolate:
@@ -96,7 +98,7 @@ def rails_with_extrapolation(
             beyond = _while_agreeing(beyond, mine)
         if beyond is not None:
             left, right = np.vstack([beyond[0][:-1], left]), np.vstack([beyond[1][:-1], right])
-    return Rails(left, right, gauge_m=gauge_m, clearance_m=params.clearance_m, found_top_row=found_top)
+    return Rails(left, right, gauge_m=gauge_m, clearance_m=params.clearance_m, found_top_row=found_top, gauge_top_row=gauge_top)
 
 
 # The model fitted near the top of the found rails only: where the gauge is at most this times

@@ -917,7 +917,8 @@ class RegionGrowingFinder:
         left, right = found
         top = max(left.top, right.top)
         bottom = min(left.bottom, right.bottom)
+        both_measured = max(left.top + left.derived_rows, right.top + right.derived_rows)
         v = np.arange(top, bottom + 1, dtype=np.float64)
         # Rows both curves hold: their own u there (what .at gives on them).
         ul, ur = left.u[top - left.top : bottom + 1 - left.top], right.u[top - right.top : bottom + 1 - right.top]
-        return rails_with_extrapolation(v, ul, ur, self.params, self.gauge_m, self._ground)
+        return rails_with_extrapolation(v, ul, ur, self.params, self.gauge_m, self._ground, gauge_top=both_measured)

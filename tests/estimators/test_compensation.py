@@ -8,7 +8,7 @@ import pytest
 from calib_flat_track import FlatTrackCamera, build_estimator as build
 
 from fuzzyh_batch.calibration import calibrate
-from fuzzyh_batch.types import Frame
+from fuzzyh_batch.types import Frame, Rails
 
 CAL = FlatTrackCamera(focal_px=4200.0, camera_height_m=2.4, pitch_deg=1.5)
 SHAKEN = replace(CAL, pitch_deg=CAL.pitch_deg - 0.04)  # pitched up: the scene 2.9 px lower
@@ -64,6 +64,26 @@ def test_rail_gauge_on_the_frame_s_rails_needs_no_correction(cal_path):
     for compensate in ("rails", "none"):
         got = build("rail-gauge", calibration=cal_path, compensate=compensate).estimate(FRAME, people, rails)
         np.testing.assert_allclose(got.metres, DISTANCES, rtol=2e-3)
+
+
+def test_rail_gauge_measures_only_where_both_rails_were_found(cal_path):
+    """Above ``gauge_top_row`` one rail was hidden (behind a person) and follows the seen one:
+    its gauge there is the finder's model, not a measurement. A model 10 % narrow there does
+    not reach the distances: the marks' gauge (corrected for the pitch) stands for them."""
+    people = SHAKEN.person_boxes(DISTANCES)
+    seen = SHAKEN.rails(far_m=2000.0)
+    feet = people.foot_points[:, 1]
+    cut = float(feet[2])  # the feet of the person at 700 m: both rails measured from there down
+    rows = seen.right[:, 1]
+    ul, ur = seen.u_at(rows)
+    right = seen.right.copy()
+    right[rows < cut, 0] = (ul + 0.9 * (ur - ul))[rows < cut]
+    for gauge_top, good in ((cut, True), (None, False)):
+        rails = Rails(seen.left, right, gauge_m=seen.gauge_m, gauge_top_row=gauge_top)
+        rails.pitch_offset_px = OFFSET
+        got = build("rail-gauge", calibration=cal_path).estimate(FRAME, people, rails).metres
+        np.testing.assert_allclose(got[:3], DISTANCES[:3], rtol=2e-3)
+        assert (np.abs(got[3:] / DISTANCES[3:] - 1).max() < 2e-3) == good
 
 
 def test_pinhole_height_is_not_a_ground_plane_method(cal_path):

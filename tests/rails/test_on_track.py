@@ -43,6 +43,17 @@ def test_extrapolated_rows_count_for_on_track_but_not_as_found():
     assert Rails(LEFT, RIGHT, found_top_row=900.0).found_top_row == 400.0
 
 
+def test_rows_with_one_rail_hidden_are_found_but_not_measured():
+    # Both rails measured from row 250 down; from 200 to 250 one of them followed the other.
+    rails = Rails(LEFT, RIGHT, found_top_row=200.0, gauge_top_row=250.0)
+    assert rails.gauge_top_row == 250.0 and rails.found().gauge_top_row == 250.0
+    assert rails.found().top_row == 200.0  # found all the same
+    # Unset it is the found top; it is kept between the found top and the bottom row.
+    assert Rails(LEFT, RIGHT, found_top_row=200.0).gauge_top_row == 200.0
+    assert Rails(LEFT, RIGHT, found_top_row=200.0, gauge_top_row=150.0).gauge_top_row == 200.0
+    assert Rails(LEFT, RIGHT, gauge_top_row=900.0).gauge_top_row == 400.0
+
+
 def test_positional_construction_is_unchanged():
     rails = Rails(LEFT, RIGHT, 1.5, 0.25)
     assert (rails.gauge_m, rails.clearance_m, rails.found_top_row) == (1.5, 0.25, 100.0)

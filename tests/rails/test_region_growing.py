@@ -172,3 +172,18 @@ def test_found_rails_reach_the_feet_of_people_standing_on_them(distance_m, scene
     v = np.arange(found.top_row, found.top_row + 6)
     err = np.abs(np.stack(found.u_at(v)) - np.stack(scene.truth().u_at(v)))
     assert err.max() < 0.35, err
+
+
+def test_past_a_person_hiding_one_rail_the_other_is_followed_but_not_measured_as_a_pair(scene_factory):
+    """A person on the right rail at 500 m hides it from the feet up; the left rail is seen
+    beyond and the hidden one follows it towards their vanishing point: the track is found
+    past the person, and ``gauge_top_row`` says from where only one rail was measured."""
+    scene = scene_factory(contrast=-20.0, noise=1.0, people=((500.0, 0.6),))
+    feet = scene.row_of(500.0)
+    rails = finder().find(scene.frame())
+    assert rails.found_top_row < scene.row_of(700.0)  # found far past the person
+    assert feet - 0.5 <= rails.gauge_top_row <= feet + 6.0, (rails.gauge_top_row, feet)
+    found = rails.found()
+    v = np.arange(found.top_row, feet - 1.0)
+    err = np.abs(np.stack(found.u_at(v)) - np.stack(scene.truth().u_at(v)))
+    assert err.max() < 0.5, err
