@@ -55,6 +55,22 @@ HELD_OUT = {
     ),
     "approach-hilly-seed12-f4600": ("approach-hilly", {"seed": 12, "camera": {"fx": 4600, "height_m": 2.6}}),
 }
+
+
+def _both_rails_hidden() -> dict:
+    """`approach` with its second person staying on the track: from 20 s on both people are
+    within 800 m, each hiding the rail beside it, and no rail is in view to 800 m (this was
+    `approach` until stop 25: its reach is bounded by the scene, not by the finder)."""
+    from fuzzyh_batch.synth import load_scenario
+
+    people = load_scenario("approach").model_dump()["people"]
+    for person in people:
+        if person["id"] == 2:
+            person["trajectory"] = [{"t": 0.0, "distance_m": 1250.0, "lateral_m": -0.45}]
+    return {"people": people}
+
+
+HELD_OUT["approach-both-hidden"] = ("approach", _both_rails_hidden())
 SETS = {"shipped": SHIPPED, "held-out": HELD_OUT}
 
 

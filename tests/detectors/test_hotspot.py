@@ -353,7 +353,7 @@ def test_long_range_finds_people_under_eight_pixels(far_site, score):
 
 def test_calibration_bound_follows_the_frames_camera_pitch(tmp_path):
     # approach, frame 559: the train's camera has pitched so that the scene stands 9 px higher
-    # than calibrated; its five people at 690-800 m are 8-12 px tall, 13-16 px below the
+    # than calibrated; its five people at 600-900 m are 8-12 px tall, 13-16 px below the
     # horizon, where 9 px of pitch halve the calibration's height. With the frame's offset on
     # the rails hint (as the runner passes it) each is one box of their height, feet to head.
     renderer = Renderer(load_scenario("approach"))
