@@ -12,8 +12,13 @@ plus the matrices computed from it::
                  H: [[h11, h12, h13], [h21, h22, h23], [h31, h32, 1.0]]}
       H400-600: {...}
     camera: {...}                    # optional: the camera model it was made from (calibrate-camera)
+    centreline: {shape: curved, start_m: 100, curvature_per_m: 0.0005, ...}   # only on a curve
 
 ``H`` maps the track plane (x, y, 1) to the image (u, v, 1), x across the track, y = distance.
+With a ``centreline`` block (marks taken on a curve, see :mod:`fuzzyh_batch.calibration.centreline`)
+``H`` maps the ground plane (X, Y, 1) instead, and the centre line converts its points to the
+track's (lateral, distance along the track): :meth:`NamedMatrix.world` and ``distance`` give
+track coordinates either way.
 With a ``camera`` block (see :mod:`fuzzyh_batch.calibration.camera`) whose lens distorts, the
 marks stay where the rails are in the frames and the matrices map to the ideal (undistorted)
 image: :meth:`Calibration.to_ideal` takes image points there before they meet a matrix.
@@ -32,11 +37,16 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from fuzzyh_batch.calibration import homography
 from fuzzyh_batch.calibration.camera import CameraModel
+from fuzzyh_batch.calibration.centreline import Centreline, fit_curved, looks_curved, track_points
 from fuzzyh_batch.calibration.marks import RailMark, RailMarks, read_yaml_model
 from fuzzyh_batch.errors import CalibrationError
 
 Method = Literal["ends", "lstsq"]
 METHODS: tuple[str, ...] = ("ends", "lstsq")
+# How calibrate treats the track the marks were taken on: auto = curved where the marks show a
+# curve (centreline.looks_curved), else straight.
+TrackShape = Literal["auto", "straight", "curved"]
+TRACK_SHAPES: tuple[str, ...] = ("auto", "straight", "curved")
 
 # The paper's baseline matrix and its five range matrices (metres).
 PAPER_FULL_RANGE: tuple[float, float] = (400.0, 950.0)
@@ -61,11 +71,17 @@ class NamedMatrix:
     inverses can be blended. Because that scaling may flip the sign of the homogeneous
     coordinate, ``front_sign`` (+1 or -1) is the sign of ``(H_inv @ (u, v, 1))[2]`` for image
     points of the track in front of the camera; the other sign is above the horizon.
+
+    ``centreline`` (None on straight track): the curved centre line; then ``H`` maps the ground
+    plane and :meth:`world` converts its points to track coordinates (see the module docstring).
     """
 
-    __slots__ = ("name", "H", "H_inv", "range_m", "method", "marks_m", "front_sign", "_horizon")
+    __slots__ = ("name", "H", "H_inv", "range_m", "method", "marks_m", "front_sign", "centreline", "_horizon")
 
-    def __init__(self, name: str, H, range_m: Sequence[float], method: str = "ends", marks_m: Sequence[float] = ()):
+    def __init__(
+        self, name: str, H, range_m: Sequence[float], method: str = "ends", marks_m: Sequence[float] = (),
+        centreline: Centreline | None = None,
+    ):  # fmt: skip
         h = np.asarray(H, dtype=np.float64)
         if h.shape != (3, 3) or not np.all(np.isfinite(h)):
             raise CalibrationError("H must be a 3x3 matrix of finite numbers")
@@ -78,10 +94,11 @@ class NamedMatrix:
         self.range_m = (near, far)
         self.method = method
         self.marks_m = tuple(float(d) for d in marks_m)
+        self.centreline = centreline
         # H_inv @ H = k * I; world points in front of the camera project with the sign of the
         # homogeneous coordinate that the range's own centre line has.
         k = (self.H_inv @ self.H)[2, 2]
-        ends = homography.apply(self.H, np.array([[0.0, near], [0.0, far]]))[:, 2]
+        ends = homography.apply(self.H, self.to_ground([[0.0, near], [0.0, far]]))[:, 2]
         if np.sign(ends[0]) != np.sign(ends[1]) or ends[0] == 0:
             raise CalibrationError("its range ends lie on both sides of the horizon")
         self.front_sign = float(np.sign(k) * np.sign(ends[0]))
@@ -101,9 +118,16 @@ class NamedMatrix:
     def centre_m(self) -> float:
         return 0.5 * (self.range_m[0] + self.range_m[1])
 
+    def to_ground(self, track) -> np.ndarray:
+        """The plane points ``H`` maps of track points (N, 2) = (lateral, distance along the
+        track): the same points on straight track, the centre line's ground points on a curve."""
+        if self.centreline is None:
+            return track
+        return self.centreline.to_ground(track)
+
     def project(self, xy) -> np.ndarray:
-        """Image points (N, 2) of track-plane points (N, 2) = (x across, y along)."""
-        q = homography.apply(self.H, xy)
+        """Image points (N, 2) of track points (N, 2) = (x across, y along)."""
+        q = homography.apply(self.H, self.to_ground(xy))
         with np.errstate(divide="ignore", invalid="ignore"):
             return q[:, :2] / q[:, 2:3]
 
@@ -113,15 +137,22 @@ class NamedMatrix:
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         return self.front_sign * (uv @ self._horizon[:2] + self._horizon[2])
 
-    def world(self, uv) -> np.ndarray:
-        """Track-plane points (N, 2) = (x, y) of image points (N, 2); NaN rows where the point
-        is at or above the horizon or maps behind the camera (y <= 0)."""
+    def ground(self, uv) -> np.ndarray:
+        """Plane points (N, 2) of image points (N, 2), as ``H_inv`` maps them; NaN rows where
+        the point is at or above the horizon or maps behind the camera (y <= 0)."""
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         return _to_plane(homography.apply(self.H_inv, uv), self.horizon_offset(uv))
 
+    def world(self, uv) -> np.ndarray:
+        """Track points (N, 2) = (x across, y along the track) of image points (N, 2): the
+        plane points, through the centre line on a curve (:func:`to_track`); NaN rows as
+        :meth:`ground`."""
+        return to_track(self.ground(uv), self.centreline)
+
     def distance(self, uv) -> np.ndarray:
         """Distance along the track (N,) in metres of image foot points (N, 2): the y of
-        ``H_inv @ (u, v, 1)``; NaN at/above the horizon or behind the camera."""
+        ``H_inv @ (u, v, 1)`` (on a curve, its chainage on the centre line); NaN at/above the
+        horizon or behind the camera."""
         return self.world(uv)[:, 1]
 
     def horizon_v(self, u) -> np.ndarray:
@@ -147,6 +178,15 @@ class NamedMatrix:
         }
 
 
+def to_track(ground: np.ndarray, centreline: Centreline | None) -> np.ndarray:
+    """Track points (lateral, distance along the track) of plane points (N, 2): the points
+    themselves on straight track, the nearest centre line point's offset and chainage on a
+    curve. The one conversion after the matrices, for every calibrated estimator."""
+    if centreline is None:
+        return ground
+    return centreline.to_track(ground)
+
+
 def _to_plane(q: np.ndarray, horizon_offset: np.ndarray) -> np.ndarray:
     """(x, y) from homogeneous track-plane points q (N, 3); NaN rows at or above the horizon
     (offset within the margin or negative) and behind the camera (y <= 0)."""
@@ -163,6 +203,10 @@ class MatrixSet:
 
     def __init__(self, matrices: Sequence[NamedMatrix]):
         self.matrices = list(matrices)
+        lines = {id(m.centreline): m.centreline for m in self.matrices}
+        if len(lines) > 1 and len({None if c is None else (c.start_m, c.curvature_per_m) for c in lines.values()}) > 1:
+            raise CalibrationError("the matrices of a matrix set must share one centre line")
+        self.centreline = self.matrices[0].centreline if self.matrices else None
         self._h_inv = np.stack([m.H_inv for m in self.matrices])
         self._lines = np.stack([m.front_sign * m._horizon for m in self.matrices])
 
@@ -170,11 +214,12 @@ class MatrixSet:
         return len(self.matrices)
 
     def world(self, which: np.ndarray, uv) -> np.ndarray:
-        """Track-plane points (N, 2); NaN rows as :meth:`NamedMatrix.world`."""
+        """Track points (N, 2); NaN rows as :meth:`NamedMatrix.world`."""
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         p = np.c_[uv, np.ones(len(uv))]
         which = np.asarray(which, dtype=np.intp)
-        return _to_plane(np.einsum("nij,nj->ni", self._h_inv[which], p), (self._lines[which] * p).sum(axis=1))
+        plane = _to_plane(np.einsum("nij,nj->ni", self._h_inv[which], p), (self._lines[which] * p).sum(axis=1))
+        return to_track(plane, self.centreline)
 
 
 @dataclass
@@ -187,6 +232,7 @@ class Calibration:
     full_range_name: str
     source: Path | None = field(default=None, compare=False)
     camera: CameraModel | None = None
+    centreline: Centreline | None = None  # the curved centre line; None on straight track
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -248,6 +294,23 @@ class Calibration:
         ]
         return self.marks.model_copy(update={"marks": marks})
 
+    def rail_gauges_by_row(self, step_m: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, gauges in pixels): the gauge between the two rails of the track as calibrated
+        along every whole image row they cross, from 1 m to the farthest mark, by the full-range
+        matrix (on a curve through the centre line: its rails bend in the image, and the gauge
+        along a row is not the straight-track law's). Each rail is sampled every ``step_m``
+        along the track and its column interpolated at the rows."""
+        far = float(self.marks.distances.max()) if self.marks.marks else self.full_range.range_m[1]
+        s = np.arange(1.0, far + step_m, step_m)
+        half = self.gauge_m / 2.0
+        rails = [self.full_range.project(np.c_[np.full_like(s, side), s]) for side in (-half, half)]
+        # rows fall with distance: np.interp wants them rising
+        top = max(np.nanmin(r[:, 1]) for r in rails)
+        bottom = min(np.nanmax(r[:, 1]) for r in rails)
+        rows = np.arange(math.ceil(top), math.floor(bottom) + 1, dtype=np.float64)
+        ul, ur = (np.interp(rows, r[::-1, 1], r[::-1, 0]) for r in rails)
+        return rows, ur - ul
+
     def to_dict(self) -> dict:
         m = self.marks
         return {
@@ -260,6 +323,7 @@ class Calibration:
             "full_range": self.full_range_name,
             "matrices": {name: mat.to_dict() for name, mat in self.matrices.items()},
             **({"camera": self.camera.to_dict()} if self.camera is not None else {}),
+            **({"centreline": self.centreline.to_dict()} if self.centreline is not None else {}),
         }
 
     def save(self, path: str | Path) -> None:
@@ -313,9 +377,18 @@ def _point_label(marks: RailMarks, index: int) -> str:
     return f"{marks.marks[index // 2].distance_m:g} m {'left' if index % 2 == 0 else 'right'}"
 
 
-def fit_range(marks: RailMarks, near: float, far: float, method: str = "ends") -> NamedMatrix:
+def world_points(marks: RailMarks, centreline: Centreline | None = None) -> np.ndarray:
+    """(2M, 2) plane points of the marks' rail points (as ``marks.image_points()``): (-+gauge/2,
+    distance_m) on straight track, those track points on the centre line's ground on a curve."""
+    if centreline is None:
+        return marks.world_points()
+    return centreline.to_ground(track_points(marks))
+
+
+def fit_range(marks: RailMarks, near: float, far: float, method: str = "ends", centreline: Centreline | None = None) -> NamedMatrix:
     """The matrix for one range: from the marks at its two ends (``ends``, the paper's way) or
-    from every mark inside it by least squares (``lstsq``)."""
+    from every mark inside it by least squares (``lstsq``); on a curve (``centreline``) to the
+    marks' points on the ground plane."""
     name = matrix_name(near, far)
     if not near < far:
         raise CalibrationError(f"range {near:g}-{far:g} m: near must be less than far")
@@ -323,16 +396,16 @@ def fit_range(marks: RailMarks, near: float, far: float, method: str = "ends") -
         if method == "ends":
             used = RailMarks(image_size=marks.image_size, gauge_m=marks.gauge_m, marks=[marks.at(near), marks.at(far)])
             labels = [_point_label(used, i) for i in range(4)]
-            H = homography.fit_exact(used.world_points(), used.image_points(), labels)
+            H = homography.fit_exact(world_points(used, centreline), used.image_points(), labels)
         elif method == "lstsq":
             inside = [k for k in marks.marks if near - 1e-6 <= k.distance_m <= far + 1e-6]
             if len({k.distance_m for k in inside}) < 2:
                 raise CalibrationError(f"least squares needs marks at two or more distances inside {near:g}-{far:g} m")
             used = RailMarks(image_size=marks.image_size, gauge_m=marks.gauge_m, marks=inside)
-            H = homography.fit_least_squares(used.world_points(), used.image_points())
+            H = homography.fit_least_squares(world_points(used, centreline), used.image_points())
         else:
             raise CalibrationError(f"unknown method {method!r}; use one of: {', '.join(METHODS)}")
-        return NamedMatrix(name, H, (near, far), method, [k.distance_m for k in used.marks])
+        return NamedMatrix(name, H, (near, far), method, [k.distance_m for k in used.marks], centreline)
     except CalibrationError as exc:
         raise CalibrationError(f"{name}: {exc}") from None
 
@@ -350,17 +423,27 @@ def calibrate(
     method: str = "ends",
     consecutive: bool = False,
     source: str | Path | None = None,
+    track: str = "auto",
 ) -> Calibration:
     """Compute the full-range matrix and the range matrices from rail marks.
 
     ``full_range`` None: the paper's 400-950 m if there are marks at both ends, else the
     nearest to the farthest mark. ``ranges`` None: the paper's five ranges if there are marks at
     all their ends, else none. ``consecutive`` adds a matrix for every pair of consecutive marks.
-    ``source`` (the marks file) prefixes error messages.
+    ``source`` (the marks file) prefixes error messages. ``track``: ``straight`` takes the
+    marks as points of a straight track (the paper's way); ``curved`` fits a centre line
+    (straight, then an arc) jointly with the ground plane first and fits every matrix to the
+    marks' ground points (:func:`fit_centreline`); ``auto`` is ``curved`` where the marks show a
+    curve (:func:`fuzzyh_batch.calibration.centreline.looks_curved`), else ``straight``.
     """
     try:
+        if track not in TRACK_SHAPES:
+            raise CalibrationError(f"unknown track shape {track!r}; use one of: {', '.join(TRACK_SHAPES)}")
         validate_marks(marks)
         marks = marks.sorted()
+        centreline = None
+        if track == "curved" or (track == "auto" and looks_curved(marks)):
+            centreline = fit_centreline(marks)
         have = set(marks.distances.tolist())
         if full_range is None:
             full_range = PAPER_FULL_RANGE if set(PAPER_FULL_RANGE) <= have else (min(have), max(have))
@@ -373,12 +456,23 @@ def calibrate(
         for near, far in wanted:
             name = matrix_name(near, far)
             if name not in matrices:
-                matrices[name] = fit_range(marks, near, far, method)
+                matrices[name] = fit_range(marks, near, far, method, centreline)
     except CalibrationError as exc:
         if source is None:
             raise
         raise CalibrationError(f"{source}: {exc}") from None
-    return Calibration(marks, matrices, matrix_name(*wanted[0]))
+    return Calibration(marks, matrices, matrix_name(*wanted[0]), centreline=centreline)
+
+
+def fit_centreline(marks: RailMarks) -> Centreline:
+    """The curved centre line of sorted, valid marks (:func:`fit_curved`), started from the
+    straight fit of the two nearest marks (else of them all)."""
+    near = marks.model_copy(update={"marks": marks.marks[:2]})
+    try:
+        start = homography.fit_exact(near.world_points(), near.image_points(), [_point_label(near, i) for i in range(4)])
+    except CalibrationError:
+        start = homography.fit_least_squares(marks.world_points(), marks.image_points())
+    return fit_curved(marks, start)[1]
 
 
 # ---------------------------------------------------------------- the calibration file
@@ -400,6 +494,16 @@ class _MatrixEntry(BaseModel):
         return h
 
 
+class _CentrelineEntry(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    shape: Literal["curved"] = Field("curved", description="straight to start_m, then a circular arc")
+    start_m: float = Field(ge=0, description="distance along the track where the arc begins, metres")
+    curvature_per_m: float = Field(description="1 / radius of the arc, per metre (+ = turning right); not zero")
+    radius_m: float | None = Field(None, description="1 / curvature_per_m, metres (written for the reader; not read)")
+    fit_rms_px: float | None = Field(None, ge=0, description="RMS reprojection error of the marks on the fitted centre line, pixels")
+
+
 class _CalibrationFile(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -409,6 +513,7 @@ class _CalibrationFile(BaseModel):
     full_range: str | None = None
     matrices: dict[str, _MatrixEntry]
     camera: CameraModel | None = None
+    centreline: _CentrelineEntry | None = None
 
 
 def load_calibration(path: str | Path) -> Calibration:
@@ -423,10 +528,17 @@ def load_calibration(path: str | Path) -> Calibration:
             validate_marks(marks)
     except CalibrationError as exc:
         raise CalibrationError(f"{path}: marks: {exc}") from None
+    centreline = None
+    if parsed.centreline is not None:
+        c = parsed.centreline
+        try:
+            centreline = Centreline(c.start_m, c.curvature_per_m, c.fit_rms_px)
+        except CalibrationError as exc:
+            raise CalibrationError(f"{path}: {exc}") from None
     matrices = {}
     for name, entry in parsed.matrices.items():
         try:
-            matrices[name] = NamedMatrix(name, entry.H, entry.range_m, entry.method, entry.marks_m)
+            matrices[name] = NamedMatrix(name, entry.H, entry.range_m, entry.method, entry.marks_m, centreline)
         except CalibrationError as exc:
             raise CalibrationError(f"{path}: matrices.{name}: {exc}") from None
     full = parsed.full_range or next(iter(matrices))
@@ -434,4 +546,4 @@ def load_calibration(path: str | Path) -> Calibration:
         raise CalibrationError(f"{path}: full_range: no matrix named {full!r}; matrices: {', '.join(matrices)}")
     # Full-range matrix first, then the others in file order.
     matrices = {full: matrices[full], **{n: m for n, m in matrices.items() if n != full}}
-    return Calibration(marks, matrices, full, source=path, camera=parsed.camera)
+    return Calibration(marks, matrices, full, source=path, camera=parsed.camera, centreline=centreline)

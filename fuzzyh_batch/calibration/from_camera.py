@@ -135,6 +135,6 @@ def calibrate_camera(
 
     fitted = calibrate(
         marks_of(ideal), full_range=full_range or PAPER_FULL_RANGE, ranges=ranges, method=method,
-        consecutive=consecutive, source=source,
+        consecutive=consecutive, source=source, track="straight",  # synthesised on a straight track
     )
     return Calibration(marks_of(seen), fitted.matrices, fitted.full_range_name, source=None, camera=camera)

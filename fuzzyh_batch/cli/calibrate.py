@@ -9,6 +9,7 @@ import click
 import numpy as np
 
 from fuzzyh_batch.calibration import Calibration, calibrate as compute_calibration, load_marks
+from fuzzyh_batch.calibration.calibration import TRACK_SHAPES
 from fuzzyh_batch.errors import FuzzyhError
 
 
@@ -66,7 +67,21 @@ def matrix_options(command):
     return command
 
 
+track_option = click.option(
+    "--track", type=click.Choice(TRACK_SHAPES), default="auto", show_default=True, metavar="SHAPE",
+    help="auto, straight or curved. straight: the marks are points of a straight track (the paper's way); "
+         "curved: fit a centre line (straight, then an arc) jointly with the ground plane, distances along it; "
+         "auto: curved where the marks' centre points leave a straight image line by more than 1 px.",
+)  # fmt: skip
+
+
 def _write(cal: Calibration, output: Path) -> None:
+    if cal.centreline is not None:
+        c = cal.centreline
+        click.echo(
+            f"curved track: straight to {c.start_m:.1f} m, then radius {c.radius_m:.1f} m "
+            f"({'right' if c.radius_m > 0 else 'left'}-hand); marks fitted to {c.rms_px:.3f} px RMS"
+        )
     for line in format_report(cal):
         click.echo(line)
     cal.save(output)
@@ -76,7 +91,8 @@ def _write(cal: Calibration, output: Path) -> None:
 @click.command()
 @click.argument("marks_file", metavar="MARKS", type=click.Path(dir_okay=False, path_type=Path))
 @matrix_options
-def calibrate(marks_file: Path, output: Path, full_range, ranges, consecutive: bool, method: str):
+@track_option
+def calibrate(marks_file: Path, output: Path, full_range, ranges, consecutive: bool, method: str, track: str):
     """Compute the named homography matrices from a rail marks file and write a calibration
     file. Prints, for every matrix and every mark, the distance the matrix gives and its error."""
     marks = load_marks(marks_file)
@@ -87,6 +103,7 @@ def calibrate(marks_file: Path, output: Path, full_range, ranges, consecutive: b
         method=method,
         consecutive=consecutive,
         source=marks_file,
+        track=track,
     )
     _write(cal, output)
 
@@ -170,8 +187,9 @@ def calibrate_camera(camera_file: Path | None, openlabel: Path | None, stream: s
               help="Continue the rails as straight lines beyond the farthest row the rail finder reached (straight track only).")
 @click.option("--calibration", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Also compute a calibration file from the marks (default matrices, as `calibrate` does).")
+@track_option
 def calibrate_footage(pipeline: Path, points_file: Path, output: Path, inputs, overrides, label: str, gauge, clearance: float,
-                      extend_rails: bool, calibration):
+                      extend_rails: bool, calibration, track: str):
     """Turn frames where people stand on the track at known distances into a rail marks file.
 
     POINTS lists (frame, distance_m) pairs, YAML or CSV. The PIPELINE's reader opens the one
@@ -212,8 +230,4 @@ def calibrate_footage(pipeline: Path, points_file: Path, output: Path, inputs, o
     marks.save(output)
     click.echo(f"wrote {output} ({len(marks.marks)} marks at {', '.join(f'{d:g}' for d in marks.distances)} m)")
     if calibration is not None:
-        cal = compute_calibration(marks, source=output)
-        for line in format_report(cal):
-            click.echo(line)
-        cal.save(calibration)
-        click.echo(f"wrote {calibration} ({len(cal.matrices)} matrices: {', '.join(cal.matrices)})")
+        _write(compute_calibration(marks, source=output, track=track), calibration)

@@ -9,6 +9,11 @@ Per foot point (u, v):
    ranges' end lines (this project's equations; see docs/method.md);
 4. distance = y of (sum_i K_i H_i^-1) (u, v, 1), normalised.
 
+On a curve (a calibration with a centre line) the matrices map the ground plane: dh and the
+blended point are taken to the track's (lateral, distance along the track) by the calibration's
+centre line (:func:`fuzzyh_batch.calibration.calibration.to_track`), and the split between the
+ranges compares the ranges' ground Y with the ground Y of the centre line at the breakpoints.
+
 Everything (sets, rules, breakpoints, ranges) comes from the parameters; every table is built
 once, in the constructor, so that a call is a short fixed sequence of numpy operations.
 """
@@ -249,6 +254,10 @@ class RangeBlend:
     one matrix ``project`` (3, C) gives, per point, every column needed: the numerator and
     homogeneous coordinate of each range inverse, of the full-range inverse, the signed pixel
     distance from the full-range horizon, and num_j - b_k den_j for each breakpoint.
+
+    On a curve (``full.centreline``) the breakpoints are the ground Y of the centre line at the
+    ranges' ends, and ``project_x`` (3, R + 1) gives the numerators of X of each range inverse
+    (scaled as its Y) and of the full-range one, for the conversion to track coordinates.
     """
 
     def __init__(self, ranges: list[NamedMatrix], full: NamedMatrix):
@@ -264,6 +273,9 @@ class RangeBlend:
         if len(ranges) > 2 and np.any(near[2:] < far[:-2]):
             i = int(np.flatnonzero(near[2:] < far[:-2])[0])
             raise PipelineError(f"{NAME}: ranges {names[i]}, {names[i + 1]} and {names[i + 2]} overlap: at most two may")
+        self.centreline = full.centreline
+        if self.centreline is not None:  # the ranges' ends where the matrices' Y has them: on the ground
+            near, far = (self.centreline.to_ground(np.c_[np.zeros(len(e)), e])[:, 1] for e in (near, far))
         self.near, self.far = near, far
         self.breaks = breaks = np.unique(np.concatenate([near, far]))
         r = len(ranges)
@@ -290,14 +302,16 @@ class RangeBlend:
         # its homogeneous coordinate is +1 at a common reference point (the track centre at the
         # middle of the full range): blending then weighs the ranges by K alike.
         ref = full.project([[0.0, full.centre_m]])[0]
-        rows = []
+        rows, x_rows = [], []
         for m in ranges:
             h = m.H_inv[1:3]
             w = h[1] @ (ref[0], ref[1], 1.0)
             if not w * m.front_sign > 0:
                 raise CalibrationError(f"{m.name}: the reference point ({ref[0]:.1f}, {ref[1]:.1f}) is above its horizon")
             rows.append(h / w)
+            x_rows.append(m.H_inv[0] / w)
         self.rows = np.array(rows)  # (R, 2, 3)
+        self.project_x = np.array([*x_rows, full.H_inv[0]]).T.copy()  # (3, R + 1), used on a curve
         horizon = full.H_inv[2] * full.front_sign
         line = horizon / np.hypot(horizon[0], horizon[1])  # signed pixels from the horizon, + in front
         owner = [int(np.flatnonzero((near == b) | (far == b))[0]) for b in breaks]  # exact at b
@@ -389,7 +403,8 @@ class FuzzyhEstimator:
         self.engine = MamdaniEngine(self.system)
         self.compensate = params.compensate
         blend = self.blend
-        self.range_m = (float(blend.breaks[0]), float(blend.breaks[-1]))
+        self.centreline = blend.centreline
+        self.range_m = (float(blend.ranges[0].range_m[0]), float(blend.ranges[-1].range_m[1]))
         # Boxes (x1, y1, x2, y2) straight to the projected columns: the foot point is
         # ((x1 + x2) / 2, y2), so q = xyxy @ (foot @ project[:2]) + project[2].
         foot = np.array([[0.5, 0.0], [0.0, 0.0], [0.5, 0.0], [0.0, 1.0]])
@@ -409,18 +424,33 @@ class FuzzyhEstimator:
         above the horizon, behind the camera)."""
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         with np.errstate(divide="ignore", invalid="ignore"):
-            d, ok, seg, kd = self._distances(self.project(uv), uv[:, 1])
+            d, ok, seg, kd = self._distances(self.project(uv), uv[:, 1], self._project_x(uv))
         return d, np.ones(len(d), dtype=bool) if ok is None else ok, seg, kd
 
-    def _distances(self, q: np.ndarray, v: np.ndarray):
-        """(metres, ok or None when all are, interval, Kd) for (N, C) projected points."""
+    def _project_x(self, uv: np.ndarray) -> np.ndarray | None:
+        """On a curve, the (N, R + 1) X numerators of (N, 2) foot points (see RangeBlend)."""
+        if self.centreline is None:
+            return None
+        return np.concatenate([uv, np.ones((len(uv), 1))], axis=1) @ self.blend.project_x
+
+    def _distances(self, q: np.ndarray, v: np.ndarray, qx: np.ndarray | None = None):
+        """(metres, ok or None when all are, interval, Kd) for (N, C) projected points (and on
+        a curve their (N, R + 1) X numerators ``qx``)."""
         b = self.blend
-        kd = self.engine.defuzzify(self.engine.output_cuts(q[:, b.col_dh] / q[:, b.col_dh + 1], v))
+        dh = q[:, b.col_dh] / q[:, b.col_dh + 1]
+        if qx is not None:  # on a curve: the full-range matrix's ground point, to its chainage
+            dh = self.centreline.to_track(np.c_[qx[:, -1] / q[:, b.col_dh + 1], dh])[:, 1]
+        kd = self.engine.defuzzify(self.engine.output_cuts(dh, v))
         seg, vals, w = b.split(q, kd)
         lo = vals[:, 4:7]
         # (num, den) of sum_i K_i H_i^-1 (u, v, 1), and the pixels from the full-range horizon
         blended = lo + w[:, None] * (vals[:, 7:] - lo)
         d = blended[:, 0] / blended[:, 1]
+        if qx is not None:  # on a curve: X blended alike, the ground point to its chainage
+            rows = np.arange(len(qx))
+            x_lo = qx[rows, b.lower[seg]]
+            x = x_lo + w * (qx[rows, b.upper[seg]] - x_lo)
+            d = self.centreline.to_track(np.c_[x / blended[:, 1], d])[:, 1]
         # ok: in front of the full-range horizon, W > 0 and Y > 0 (so d > 0)
         ok = np.greater(blended, self._ok_above(len(blended)))
         if np.logical_and.reduce(ok, axis=None):
@@ -431,15 +461,16 @@ class FuzzyhEstimator:
 
     def estimate(self, frame: Frame, detections: Detections, rails: Rails | None) -> DistanceEstimates:
         xyxy = compensated_boxes(detections.xyxy, frame_offset(rails, self.compensate))
-        if self.calibration.corrects_distortion:  # the matrices map the undistorted image
+        qx = None
+        if self.calibration.corrects_distortion or self.centreline is not None:  # undistorted, or on a curve
             uv = self.calibration.to_ideal(np.stack([(xyxy[:, 0] + xyxy[:, 2]) * 0.5, xyxy[:, 3]], axis=1))
-            q, v = self.project(uv), uv[:, 1]
+            q, v, qx = self.project(uv), uv[:, 1], self._project_x(uv)
         else:
             q = xyxy @ self._box_project
             q += self._box_offset(len(q))
             v = xyxy[:, 3]
         with np.errstate(divide="ignore", invalid="ignore"):
-            metres, ok, seg, _ = self._distances(q, v)
+            metres, ok, seg, _ = self._distances(q, v, qx)
         reasons = self._reasons.take(seg)
         if ok is not None:
             reasons[~ok] = REASON_ABOVE_HORIZON

@@ -45,7 +45,7 @@ class MultiHomographyEstimator:
         self.calibration = cal
         if params.ranges == "consecutive":
             marks = cal.ideal_marks()  # where the matrices see the rails (undistorted)
-            found = [fit_range(marks, near, far, "ends") for near, far in consecutive_ranges(marks)]
+            found = [fit_range(marks, near, far, "ends", cal.centreline) for near, far in consecutive_ranges(marks)]
         elif params.matrices:
             found = sorted((cal.matrix(n) for n in params.matrices), key=lambda m: m.range_m)
         else:

@@ -6,7 +6,9 @@ the horizon of the track plane under the camera). Near the camera the rails are 
 on hundreds of rows: their centres, measured on the image across each rail around the finder's
 polylines (an intensity centroid, a few hundredths of a pixel on each row), give that line, and
 ``v0``, to a hundredth of a pixel or two in every frame. The calibration's rail marks give the
-same line for the camera as calibrated. A small pitch of the camera shifts the whole image by
+same line for the camera as calibrated (on a curve, where the gauge along a row is not that
+line, the calibrated rails' gauge on the frame's own rows, fitted alike: ``GaugeLaw.reference``).
+A small pitch of the camera shifts the whole image by
 about ``f x angle`` rows: the rails' line moves by it, and so does every foot point. So
 
     pitch_offset_px = v0(frame) - v0(calibration)
@@ -21,7 +23,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -30,7 +32,7 @@ from pydantic import Field
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.errors import CalibrationError, StageError
 from fuzzyh_batch.params import InputPath, StageParams
-from fuzzyh_batch.rails.marks_rails import load_rail_marks
+from fuzzyh_batch.rails.marks_rails import load_rail_calibration, load_rail_marks
 from fuzzyh_batch.rails.ridge import working_image
 from fuzzyh_batch.types import Frame, Rails
 
@@ -98,10 +100,40 @@ class MotionParams(StageParams):
 
 @dataclass(frozen=True)
 class GaugeLaw:
-    """``g(v) = slope * (v - vanishing_row)``: the gauge in pixels between the rails at row v."""
+    """``g(v) = slope * (v - vanishing_row)``: the gauge in pixels between the rails at row v.
+
+    On a curve (``rows`` and ``gauges`` set: the calibrated rails' gauge along each image row,
+    :meth:`fuzzyh_batch.calibration.Calibration.rail_gauges_by_row`) the gauge is not linear in
+    the row, and a line fitted to it depends on the rows it is fitted over: :meth:`reference`
+    fits it over the rows the frame's fit used, so that the two are compared like for like."""
 
     slope: float
     vanishing_row: float
+    rows: np.ndarray | None = field(default=None, compare=False)
+    gauges: np.ndarray | None = field(default=None, compare=False)
+
+    @classmethod
+    def from_calibration(cls, path, min_gauge_px: float) -> "GaugeLaw":
+        """:meth:`from_marks` of a rail marks or calibration file, with the calibrated rails'
+        gauge by row when the calibration is of a curve."""
+        cal = load_rail_calibration(path)
+        marks = cal.marks if cal is not None else load_rail_marks(path)
+        law = cls.from_marks(marks, min_gauge_px)
+        if cal is None or cal.centreline is None:
+            return law
+        rows, gauges = cal.rail_gauges_by_row()
+        return cls(law.slope, law.vanishing_row, rows, gauges)
+
+    def reference(self, v: np.ndarray) -> tuple[float, float]:
+        """(vanishing_row, slope) of the camera as calibrated, for a frame's law fitted on rows v."""
+        if self.rows is None:
+            return self.vanishing_row, self.slope
+        g = np.interp(v, self.rows, self.gauges, left=np.nan, right=np.nan)
+        ok = np.isfinite(g)
+        if ok.sum() < 2:
+            return self.vanishing_row, self.slope
+        slope, intercept = _line(v[ok], g[ok])
+        return -intercept / slope, slope
 
     @classmethod
     def from_marks(cls, marks: RailMarks, min_gauge_px: float) -> "GaugeLaw":
@@ -123,12 +155,14 @@ class GaugeLaw:
 
 @dataclass(frozen=True)
 class PitchFit:
-    """One frame's near-rail gauge law: its vanishing row, slope, RMS residual, rows used."""
+    """One frame's near-rail gauge law: its vanishing row, slope, RMS residual, rows used
+    (their number, and the rows themselves)."""
 
     vanishing_row: float
     slope: float
     residual_px: float
     rows: int
+    used: np.ndarray | None = field(default=None, compare=False, repr=False)
 
 
 def near_rows(rails: Rails, min_gauge_px: float) -> np.ndarray:
@@ -235,7 +269,7 @@ def fit_gauge_law(v: np.ndarray, g: np.ndarray, min_rows: int) -> PitchFit | Non
     if not slope > 0:
         return None
     rms = float(np.sqrt(np.mean((g[keep] - (slope * v[keep] + intercept)) ** 2)))
-    return PitchFit(float(-intercept / slope), float(slope), rms, int(keep.sum()))
+    return PitchFit(float(-intercept / slope), float(slope), rms, int(keep.sum()), v[keep])
 
 
 def _line(x: np.ndarray, y: np.ndarray) -> tuple[float, float]:
@@ -286,7 +320,7 @@ class RailPitch:
         """From the pipeline's motion section (its calibration must be set)."""
         marks = load_rail_marks(params.calibration)
         try:
-            law = GaugeLaw.from_marks(marks, params.min_gauge_px)
+            law = GaugeLaw.from_calibration(params.calibration, params.min_gauge_px)
         except ValueError as exc:
             raise CalibrationError(f"{params.calibration}: {exc}") from None
         return cls(law, params, tuple(marks.image_size))
@@ -334,6 +368,7 @@ class RailPitch:
         fit = fit_gauge_law(*near_gauges(rails, p, image), max(5, math.ceil(p.min_rows / p.row_step)))
         if fit is None:
             return PitchEstimate(None, PITCH_FEW_ROWS)
-        if fit.residual_px > p.max_residual_px or abs(fit.slope / self.law.slope - 1.0) > p.max_slope_change:
+        vanishing_row, slope = self.law.reference(fit.used)
+        if fit.residual_px > p.max_residual_px or abs(fit.slope / slope - 1.0) > p.max_slope_change:
             return PitchEstimate(None, PITCH_POOR_FIT)
-        return PitchEstimate(fit.vanishing_row - self.law.vanishing_row)
+        return PitchEstimate(fit.vanishing_row - vanishing_row)

@@ -12,7 +12,7 @@ import numpy as np
 import yaml
 
 from fuzzyh_batch import yamlfile
-from fuzzyh_batch.calibration import RailMarks, load_calibration
+from fuzzyh_batch.calibration import Calibration, RailMarks, load_calibration
 from fuzzyh_batch.calibration.marks import load_track_marks
 from fuzzyh_batch.errors import StageError
 from fuzzyh_batch.types import Rails
@@ -21,14 +21,21 @@ from fuzzyh_batch.types import Rails
 def load_rail_marks(path: str | Path) -> RailMarks:
     """The rail marks of a marks file or of a calibration file (one-line CalibrationError);
     a calibration file is loaded whole, so that a broken one is reported as such."""
+    cal = load_rail_calibration(path)
+    return cal.marks if cal is not None else load_track_marks(path)
+
+
+def load_rail_calibration(path: str | Path) -> Calibration | None:
+    """The whole calibration when ``path`` is a calibration file (one-line CalibrationError
+    when it is a broken one), None when it is not one (a rail marks file, say)."""
     path = Path(path)
     try:
         data = yamlfile.safe_load(path.read_text())
     except (OSError, yaml.YAMLError):
-        data = None  # the loader below words the error
+        return None  # the marks loader words the error
     if isinstance(data, dict) and "matrices" in data:
-        return load_calibration(path).marks
-    return load_track_marks(path)
+        return load_calibration(path)
+    return None
 
 
 def check_image_size(marks: RailMarks, frame_width: int, frame_height: int, source: Path | str, stage: str) -> None:

@@ -70,3 +70,22 @@ def test_a_written_calibration_reproduces_the_marks(tmp_path):
     d = np.array([420.0, 777.0, 940.0])
     # The marks file keeps 4 decimals of a pixel: ~1 cm at 950 m.
     np.testing.assert_allclose(cal.full_range.distance(cam.ground([0.2, -0.5, 1.0], d)), d, atol=0.05)
+
+
+def test_calibrate_tells_a_curve_and_can_be_told_the_track_s_shape(tmp_path):
+    from calib_flat_track import CurvedTrackCamera
+
+    marks, out = tmp_path / "marks.yaml", tmp_path / "cal.yaml"
+    CurvedTrackCamera().marks(range(50, 601, 50)).save(marks)
+    result = run("calibrate", marks, "-o", out)
+    assert result.exit_code == 0, result.output
+    assert result.output.startswith("curved track: straight to 100.0 m, then radius 2000.0 m (right-hand); marks fitted to 0.000 px RMS")
+    # every matrix reproduces every mark, distances along the curve (the file's marks are
+    # rounded to 1e-4 px: a few centimetres at 600 m)
+    table = [line.split() for line in result.output.splitlines() if line.startswith("H") and " m, rows " not in line]
+    assert max(abs(float(row[3])) for row in table) < 0.05
+    assert load_calibration(out).centreline.radius_m > 0
+    result = run("calibrate", marks, "-o", out, "--track", "straight")
+    assert result.exit_code == 0 and "curved track" not in result.output and load_calibration(out).centreline is None
+    result = run("calibrate", marks, "-o", out, "--track", "bent")
+    assert result.exit_code == 2 and "'bent' is not one of 'auto', 'straight', 'curved'" in result.output

@@ -168,3 +168,24 @@ def test_a_rail_s_centre_is_measured_on_the_image_whatever_its_sub_pixel_positio
     np.testing.assert_allclose(got[:, 0], left, atol=0.03)
     np.testing.assert_allclose(got[:, 1], right, atol=0.03)
     assert np.sqrt(np.mean((got - np.c_[left, right]) ** 2)) < 0.012
+
+
+@pytest.mark.parametrize("pitch_deg", [0.0, 0.03, -0.04])
+def test_on_a_curve_the_calibrated_rails_are_compared_on_the_frame_s_own_rows(tmp_path, pitch_deg):
+    """Along an image row the gauge of a curve is not the straight law's: the marks' line and
+    the frame's near rows' line differ by 0.08 px on a camera that did not move (the ``curved``
+    scenario's rails gave -0.09 px). The calibrated rails fitted over the frame's rows do not."""
+    from calib_flat_track import CurvedTrackCamera
+
+    from fuzzyh_batch.calibration import calibrate
+
+    curve = CurvedTrackCamera()
+    path = tmp_path / "cal.yaml"
+    calibrate(curve.marks(range(50, 601, 50))).save(path)
+    tilted = replace(curve, pitch_deg=curve.pitch_deg - pitch_deg)
+    expected = float(tilted.vanishing_point([0, 1, 0])[1] - curve.vanishing_point([0, 1, 0])[1])
+    params = MotionParams(calibration=path)
+    estimate = RailPitch.from_params(params).measure(tilted.rails(near_m=20.0, far_m=600.0))
+    assert estimate.reason is None and estimate.offset_px == pytest.approx(expected, abs=0.005)
+    straight_law = RailPitch(GaugeLaw.from_marks(curve.marks(range(50, 601, 50)), params.min_gauge_px), params)
+    assert abs(straight_law.measure(tilted.rails(near_m=20.0, far_m=600.0)).offset_px - expected) > 0.05

@@ -99,3 +99,41 @@ def build_estimator(name: str, **params):
     """An estimator built through the registry from its validated parameters, as a pipeline would."""
     spec = get_registry().get("estimator", name)
     return spec.build(spec.params.model_validate(params))
+
+
+@dataclass(frozen=True)
+class CurvedTrackCamera(FlatTrackCamera):
+    """The same camera over a flat track that runs straight to ``curve_start_m``, then turns on
+    a circular arc of ``radius_m`` (+ = to the right), like the ``curved`` scenario. Track
+    points are (lateral, chainage): the point at arc length ``chainage`` along the centre line,
+    moved ``lateral`` to the right of it."""
+
+    focal_px: float = 3535.0
+    camera_height_m: float = 3.5
+    pitch_deg: float = 2.2
+    yaw_deg: float = -1.5  # as the `curved` scenario sees it: the track in view to 600 m
+    curve_start_m: float = 100.0
+    radius_m: float = 2000.0
+
+    def plan(self, lateral, chainage) -> np.ndarray:
+        """(N, 2) ground-plane points (x right, y ahead) of track points."""
+        lateral, s = np.broadcast_arrays(np.asarray(lateral, float).ravel(), np.asarray(chainage, float).ravel())
+        r = self.radius_m
+        heading = np.maximum(s - self.curve_start_m, 0.0) / r
+        x = r * (1.0 - np.cos(heading)) + lateral * np.cos(heading)
+        y = np.minimum(s, self.curve_start_m) + r * np.sin(heading) - lateral * np.sin(heading)
+        return np.stack([x, y], axis=1)
+
+    def ground(self, x, y) -> np.ndarray:
+        """Image points of track points (x = lateral, y = chainage)."""
+        p = self.plan(x, y)
+        return self.project(np.c_[p, np.zeros(len(p))])
+
+    def person_boxes(self, distances, lateral=0.0, height_m: float = 1.75) -> Detections:
+        d = np.asarray(distances, dtype=float).reshape(-1)
+        x = np.broadcast_to(np.asarray(lateral, dtype=float), d.shape)
+        p = self.plan(x, d)
+        foot = self.project(np.c_[p, np.zeros(len(d))])
+        head = self.project(np.c_[p, np.full(d.shape, height_m)])
+        half = 0.125 * (foot[:, 1] - head[:, 1])
+        return Detections(np.c_[foot[:, 0] - half, head[:, 1], foot[:, 0] + half, foot[:, 1]], label=["person"] * len(d))
