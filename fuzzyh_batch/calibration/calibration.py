@@ -203,8 +203,7 @@ class MatrixSet:
 
     def __init__(self, matrices: Sequence[NamedMatrix]):
         self.matrices = list(matrices)
-        lines = {id(m.centreline): m.centreline for m in self.matrices}
-        if len(lines) > 1 and len({None if c is None else (c.start_m, c.curvature_per_m) for c in lines.values()}) > 1:
+        if len({None if m.centreline is None else (m.centreline.start_m, m.centreline.curvature_per_m) for m in self.matrices}) > 1:
             raise CalibrationError("the matrices of a matrix set must share one centre line")
         self.centreline = self.matrices[0].centreline if self.matrices else None
         self._h_inv = np.stack([m.H_inv for m in self.matrices])
@@ -423,7 +422,7 @@ def calibrate(
     method: str = "ends",
     consecutive: bool = False,
     source: str | Path | None = None,
-    track: str = "auto",
+    track: TrackShape = "auto",
 ) -> Calibration:
     """Compute the full-range matrix and the range matrices from rail marks.
 

@@ -29,7 +29,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field
 
-from fuzzyh_batch.calibration import RailMarks
+from fuzzyh_batch.calibration import Calibration, RailMarks
 from fuzzyh_batch.errors import CalibrationError, StageError
 from fuzzyh_batch.params import InputPath, StageParams
 from fuzzyh_batch.rails.marks_rails import load_rail_calibration, load_rail_marks
@@ -113,13 +113,11 @@ class GaugeLaw:
     gauges: np.ndarray | None = field(default=None, compare=False)
 
     @classmethod
-    def from_calibration(cls, path, min_gauge_px: float) -> "GaugeLaw":
-        """:meth:`from_marks` of a rail marks or calibration file, with the calibrated rails'
-        gauge by row when the calibration is of a curve."""
-        cal = load_rail_calibration(path)
-        marks = cal.marks if cal is not None else load_rail_marks(path)
-        law = cls.from_marks(marks, min_gauge_px)
-        if cal is None or cal.centreline is None:
+    def from_calibration(cls, cal: Calibration, min_gauge_px: float) -> "GaugeLaw":
+        """:meth:`from_marks` of a calibration's marks, with the calibrated rails' gauge by
+        row when the calibration is of a curve."""
+        law = cls.from_marks(cal.marks, min_gauge_px)
+        if cal.centreline is None:
             return law
         rows, gauges = cal.rail_gauges_by_row()
         return cls(law.slope, law.vanishing_row, rows, gauges)
@@ -318,9 +316,13 @@ class RailPitch:
     @classmethod
     def from_params(cls, params: MotionParams) -> "RailPitch":
         """From the pipeline's motion section (its calibration must be set)."""
-        marks = load_rail_marks(params.calibration)
+        cal = load_rail_calibration(params.calibration)  # None for a rail marks file
+        marks = cal.marks if cal is not None else load_rail_marks(params.calibration)
         try:
-            law = GaugeLaw.from_calibration(params.calibration, params.min_gauge_px)
+            if cal is not None:
+                law = GaugeLaw.from_calibration(cal, params.min_gauge_px)
+            else:
+                law = GaugeLaw.from_marks(marks, params.min_gauge_px)
         except ValueError as exc:
             raise CalibrationError(f"{params.calibration}: {exc}") from None
         return cls(law, params, tuple(marks.image_size))

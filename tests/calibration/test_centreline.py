@@ -52,10 +52,10 @@ def test_straight_marks_of_a_curve_would_be_biased_between_the_marks():
 
 def test_noisy_marks_give_distances_to_a_fraction_of_a_percent():
     rng = np.random.default_rng(3)
-    noisy = MARKS.model_copy(update={"marks": [
-        k.model_copy(update={"left": tuple(np.add(k.left, rng.normal(0, 0.05, 2))), "right": tuple(np.add(k.right, rng.normal(0, 0.05, 2)))})
-        for k in MARKS.marks
-    ]})  # fmt: skip
+    def jitter(point):
+        return tuple(np.add(point, rng.normal(0, 0.05, 2)))
+
+    noisy = MARKS.model_copy(update={"marks": [k.model_copy(update={"left": jitter(k.left), "right": jitter(k.right)}) for k in MARKS.marks]})
     cal = calibrate(noisy, method="lstsq")
     assert cal.centreline.radius_m == pytest.approx(2000.0, rel=0.02)
     uv = CURVE.ground(np.zeros(5), [125.0, 275.0, 425.0, 525.0, 575.0])
