@@ -7,6 +7,9 @@ For the ``paper-site`` and ``hilly`` scenarios: calibrate from the scenario's ra
 centre line every 50 m from 400 to 950 m (exact boxes from the scenario's projection, the rails
 of the undisturbed camera), and print for each true distance every estimator's estimate, its
 absolute error (m) and relative error (%); then each estimator's largest errors over a 10 m grid.
+The same for ``curved`` (marked 50-600 m: the full-range matrix H50-600 and a range matrix for
+every 50 m of marks, as eval_tracking.py calibrates it; its H400-950 column is H50-600), a
+person every 50 m from 100 to 600 m.
 
 Then the speed of ``fuzzyh`` (hilly calibration, best of many repeats: other processes on a
 shared machine only ever add time):
@@ -36,10 +39,10 @@ ESTIMATORS = ("homography", "multi-homography", "fuzzyh", "pinhole-height", "rai
 SHORT = {"homography": "H400-950", "multi-homography": "multi-H", "fuzzyh": "FuzzyH", "pinhole-height": "pinhole", "rail-gauge": "gauge"}
 
 
-def table(scenario: str, tmp: Path):
+def table(scenario: str, tmp: Path, near: float = 400.0, far: float = 950.0, consecutive: bool = False):
     r = Renderer(load_scenario(scenario))
     path = tmp / f"{scenario}.yaml"
-    calibrate(r.marks()).save(path)
+    calibrate(r.marks(), consecutive=consecutive).save(path)
     estimators = {name: build(name, calibration=path) for name in ESTIMATORS}
     rails = r.rails()
 
@@ -47,7 +50,7 @@ def table(scenario: str, tmp: Path):
         dets = people(r, d, np.zeros_like(d))
         return {name: est.estimate(None, dets, rails).metres for name, est in estimators.items()}
 
-    d = np.arange(400.0, 951.0, 50.0)
+    d = np.arange(near, far + 1.0, 50.0)
     got = run(d)
     print(f"\n{scenario}: estimate (m) / absolute error (m) / relative error (%)")
     print(f"{'true_m':>7s} " + " ".join(f"{SHORT[n]:>22s}" for n in ESTIMATORS))
@@ -57,7 +60,7 @@ def table(scenario: str, tmp: Path):
             m = got[name][i]
             cells.append(f"{m:8.1f} {abs(m - true):6.1f} {100 * abs(m - true) / true:5.1f}%")
         print(f"{true:7.0f} " + " ".join(f"{c:>22s}" for c in cells))
-    fine = np.arange(400.0, 951.0, 10.0)
+    fine = np.arange(near, far + 1.0, 10.0)
     got = run(fine)
     print(f"{'max':>7s} " + " ".join(
         f"{np.nanmax(np.abs(got[n] - fine)):15.1f} {100 * np.nanmax(np.abs(got[n] - fine) / fine):5.1f}%" for n in ESTIMATORS
@@ -73,6 +76,7 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp())
     table("paper-site", tmp)
     r, path = table("hilly", tmp)
+    table("curved", tmp, 100.0, 600.0, consecutive=True)
 
     fuzzyh = build("fuzzyh", calibration=path)
     rng = np.random.default_rng(0)
