@@ -194,9 +194,10 @@ def fit_curved(marks, initial_h: np.ndarray) -> tuple[np.ndarray, Centreline]:
         k0 = float(reach @ lateral / (reach @ reach)) if reach @ reach > 0 else 0.0
         if not (math.isfinite(k0) and k0 != 0.0):
             k0 = 1e-4
-        p0 = np.r_[np.delete(g0.ravel(), fixed), start / far, k0 * far]
         lower = np.r_[np.full(8, -np.inf), 0.0, -np.inf]
         upper = np.r_[np.full(8, np.inf), distances[-2] / far, np.inf]
+        # a start on a bound can stall the trust region there: a thousandth inside
+        p0 = np.r_[np.delete(g0.ravel(), fixed), np.clip(start / far, 1e-3, upper[8] - 1e-3), k0 * far]
         try:
             got = least_squares(residuals, p0, bounds=(lower, upper), x_scale="jac", xtol=1e-12, ftol=1e-12, gtol=1e-12)
         except ValueError:  # a start whose curvature is out of reach of the bounds' interior

@@ -121,3 +121,22 @@ def test_track_and_ground_points_convert_both_ways():
     assert ground[4, 0] < -100  # turning left
     np.testing.assert_allclose(line.to_track(ground), track, atol=1e-9)
     assert np.isnan(line.to_track([[np.nan, np.nan]])).all()
+
+
+@pytest.mark.parametrize("start_m, radius_m, yaw_deg", [(100.0, -1500.0, 1.5), (250.0, 3000.0, -1.0), (0.0, 2000.0, -1.5)])
+def test_left_and_right_curves_starting_anywhere_are_recovered(start_m, radius_m, yaw_deg):
+    """A curve that starts before the nearest mark in view (0 m here, marks from 50 m) leaves
+    its start undetermined (the stretch before the marks is not seen): any start up to the
+    nearest mark fits, and the distances from it on are the same."""
+    cam = CurvedTrackCamera(curve_start_m=start_m, radius_m=radius_m, yaw_deg=yaw_deg)
+    marks = cam.marks(range(50, 601, 50))
+    marks = marks.model_copy(update={"marks": [k for k in marks.marks if 0 <= min(k.left[0], k.right[0]) and max(k.left[0], k.right[0]) <= 640]})
+    cal = calibrate(marks)
+    assert cal.centreline.radius_m == pytest.approx(radius_m, rel=1e-6)
+    near = float(marks.distances.min())
+    if start_m >= near:
+        assert cal.centreline.start_m == pytest.approx(start_m, abs=1e-6)
+    else:  # every start up to the nearest mark puts every mark on the arc
+        assert cal.centreline.start_m <= near + 1e-6
+    chainage = np.array([near + 25.0, 333.0, 575.0])
+    np.testing.assert_allclose(cal.full_range.distance(cam.ground([0.0, 1.0, -2.0], chainage)), chainage, atol=1e-6)
