@@ -295,7 +295,7 @@ class Calibration:
 
     def rail_gauges_by_row(self, step_m: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
         """(rows, gauges in pixels): the gauge between the two rails of the track as calibrated
-        along every whole image row they cross, from 1 m to the farthest mark, by the full-range
+        along every whole image row they cross in the image, from 1 m to the farthest mark, by the full-range
         matrix (on a curve through the centre line: its rails bend in the image, and the gauge
         along a row is not the straight-track law's). Each rail is sampled every ``step_m``
         along the track and its column interpolated at the rows."""
@@ -306,7 +306,7 @@ class Calibration:
         # rows fall with distance: np.interp wants them rising
         top = max(np.nanmin(r[:, 1]) for r in rails)
         bottom = min(np.nanmax(r[:, 1]) for r in rails)
-        rows = np.arange(math.ceil(top), math.floor(bottom) + 1, dtype=np.float64)
+        rows = np.arange(max(math.ceil(top), 0), min(math.floor(bottom), self.image_size[1] - 1) + 1, dtype=np.float64)
         ul, ur = (np.interp(rows, r[::-1, 1], r[::-1, 0]) for r in rails)
         return rows, ur - ul
 

@@ -6,7 +6,8 @@ Per frame (see docs/tracking.md for the method and its parameters):
    track) in metres, with the frame's camera pitch compensated (``compensated_foot_points``);
    its measurement covariance is the pixel uncertainty of the foot point propagated through the
    homography (``R = J diag(su^2, sv^2) J^T``), so a far object's along-track uncertainty grows
-   with the square of its distance as its foot row's metres per pixel do. Without a
+   with the square of its distance as its foot row's metres per pixel do (on a curve the plane
+   is the calibration's ground plane, ``H_inv`` as it is: people walk on it). Without a
    calibration, the foot point in pixels, with the model's metres scaled to pixels by the
    object's box height;
 2. every track's constant-velocity Kalman state (x, y, vx, vy) is predicted to the frame's time;
