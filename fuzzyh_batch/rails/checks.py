@@ -14,10 +14,11 @@ def reaches_towards_vanishing_point(left: RailCurve, right: RailCurve, fraction:
     ``fraction`` of the rows between their common bottom and that meeting row (rails run
     far into the distance; two short lines in clutter do not)."""
     lo, hi = max(left.top, right.top), min(left.bottom, right.bottom)
-    v = np.arange(max(lo, hi - 30), hi + 1, dtype=np.float64)
+    first = max(lo, hi - 30)
+    v = np.arange(first, hi + 1, dtype=np.float64)
     if len(v) < 2:
         return False
-    (bl, al), (br, ar) = polyfit_each(v, (left.at(v), right.at(v)), 1)
+    (bl, al), (br, ar) = polyfit_each(v, (left.on_rows(first, hi + 1), right.on_rows(first, hi + 1)), 1)
     if br - bl <= 1e-6:  # not converging going up
         return False
     v_meet = hi - ((ar + br * hi) - (al + bl * hi)) / (br - bl)
@@ -103,10 +104,11 @@ def continue_hidden_rail(
     # The hidden rail's last few rows are its least sure (a person stands there): the lines
     # are fitted below them.
     first = top + END_ROWS
-    v = np.arange(first, min(first + fit_rows, seen.bottom, hidden.bottom) + 1, dtype=np.float64)
+    stop = min(first + fit_rows, seen.bottom, hidden.bottom) + 1
+    v = np.arange(first, stop, dtype=np.float64)
     if len(v) < 4:
         return None
-    (bs, as_), (bh, ah) = polyfit_each(v, (seen.at(v), hidden.at(v)), 1)
+    (bs, as_), (bh, ah) = polyfit_each(v, (seen.on_rows(first, stop), hidden.on_rows(first, stop)), 1)
     if abs(bs - bh) < 1e-6:
         return None
     v_vp = (ah - as_) / (bs - bh)
@@ -119,11 +121,11 @@ def continue_hidden_rail(
     rho = (uh - u_vp) / (us - u_vp)
     # The ratio must hold where both rails are known (three times the fitted rows): lens
     # distortion or a curve bends it, and then it does not carry the hidden rail either.
-    check = np.arange(first, min(first + 3 * fit_rows, seen.bottom, hidden.bottom) + 1, dtype=np.float64)
-    if np.maximum.reduce(np.abs(u_vp + rho * (seen.at(check) - u_vp) - hidden.at(check))) > max_ratio_error_px:
+    stop = min(first + 3 * fit_rows, seen.bottom, hidden.bottom) + 1
+    if np.maximum.reduce(np.abs(u_vp + rho * (seen.on_rows(first, stop) - u_vp) - hidden.on_rows(first, stop))) > max_ratio_error_px:
         return None
     rows = np.arange(seen.top, top, dtype=np.float64)  # the rows the seen rail has alone
-    u_seen = seen.at(rows)
+    u_seen = seen.on_rows(seen.top, top)
     u_hidden = u_vp + rho * (u_seen - u_vp)
     gauge = np.abs(u_hidden - u_seen)
     # Going up from the hidden rail's end: the gauge must keep shrinking (a little noise

@@ -60,6 +60,25 @@ class RailCurve:
             out[below] = self._end_line(max(n - end_rows, 0), n, v[below])
         return out
 
+    def on_rows(self, first: int, stop: int, end_rows: int = 12) -> np.ndarray:
+        """``at`` the rows first, first + 1, ..., stop - 1, without interpolating: on the
+        curve's own rows its own u (what interpolating at its rows gives; a view, to read),
+        beyond them its end lines."""
+        n = len(self.u)
+        lo, hi = first - self.v0, stop - self.v0
+        if lo >= 0 and hi <= n:
+            return self.u[lo:hi] if hi > lo else self.u[:0]
+        if hi <= lo:
+            return np.empty(0)
+        parts = []
+        if lo < 0:
+            parts.append(self._end_line(0, min(end_rows, n), np.arange(first, min(stop, self.v0), dtype=np.float64)))
+        if hi > 0 and lo < n:
+            parts.append(self.u[max(lo, 0) : min(hi, n)])
+        if hi > n:
+            parts.append(self._end_line(max(n - end_rows, 0), n, np.arange(max(first, self.v0 + n), stop, dtype=np.float64)))
+        return np.concatenate(parts)
+
     def _end_line(self, first: int, stop: int, v: np.ndarray) -> np.ndarray:
         key = (self.v0 + first, self.v0 + stop)
         line = self._end_lines.get(key)

@@ -247,12 +247,12 @@ class RailTracker:
             sure = ends[k] if margin > 0 and len(rail.u) - margin >= CHECK_ROWS else None
             extra = min(EXTEND_ROWS, rail.top) if sure is not None else 0
             v = np.arange(rail.top - extra, rail.top + n, dtype=np.float64)
-            on_curve = rail.at(v)
+            on_curve = rail.on_rows(rail.top - extra, rail.top + n)
             u = on_curve
             if sure is not None:
                 u = on_curve.copy()
                 u[: extra + margin] = sure.at(v[: extra + margin])
-            gauge = np.abs(whole[1 - k].at(v) - u)
+            gauge = np.abs(whole[1 - k].on_rows(rail.top - extra, rail.top + n) - u)
             slope = gradient(u) if len(v) > 1 else np.zeros(len(v))
             # Steep by the curve too (where a curve bends, the line and the curve part).
             steepest = np.maximum(np.abs(slope), np.abs(gradient(on_curve))) if sure is not None else np.abs(slope)
@@ -411,7 +411,7 @@ class RailTracker:
             # line continued far up would leave a curve.)
             v_top = max(v_top - LOOK_ABOVE_ROWS, 0)
         v = np.arange(v_top, h, dtype=np.float64)
-        ul, ur = pred_l.at(v), pred_r.at(v)
+        ul, ur = pred_l.on_rows(v_top, h), pred_r.on_rows(v_top, h)
         gauge = ur - ul
         usable = (gauge >= self.p.min_gauge_px).nonzero()[0]
         if usable.size < self.p.min_rows // 2:
@@ -811,7 +811,7 @@ class RailTracker:
         if hi - lo + 1 < self.p.min_rows:
             return None
         vv = np.arange(lo, hi + 1, dtype=np.float64)
-        ul, ur = left_c.at(vv), right_c.at(vv)
+        ul, ur = left_c.on_rows(lo, hi + 1), right_c.on_rows(lo, hi + 1)
         if count_true(ur - ul <= 0):
             return None
         cut = gauge_break(vv, ul, ur)
