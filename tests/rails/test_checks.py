@@ -54,3 +54,13 @@ def test_a_curve_continues_along_the_lines_through_its_end_rows():
     np.testing.assert_array_equal(bent.at(np.array([150.0, 300.0])), bent.u[[0, 150]])
     short = RailCurve(10, np.array([5.0]))
     np.testing.assert_array_equal(short.at(np.array([5.0, 10.0, 20.0])), [5.0, 5.0, 5.0])
+
+
+def test_a_curve_on_a_run_of_rows_is_what_at_gives_there():
+    bent = rail(220.0, 150, bend=lambda v: 1e-4 * (v - 150.0) ** 2)
+    # Inside, above, below, across either end and across both, one row, none.
+    for first, stop in [(200, 260), (120, 140), (420, 450), (130, 170), (390, 420), (100, 460), (150, 151), (200, 200)]:
+        rows = np.arange(first, stop, dtype=np.float64)
+        np.testing.assert_array_equal(bent.on_rows(first, stop), bent.at(rows))
+    short = RailCurve(10, np.array([5.0]))
+    np.testing.assert_array_equal(short.on_rows(5, 12), [5.0] * 7)
