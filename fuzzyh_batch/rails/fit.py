@@ -273,7 +273,8 @@ def robust_line(x: np.ndarray, y: np.ndarray, min_points: int = 4) -> tuple[floa
     """Least-squares line y = a + b x after dropping points beyond 3 robust sigmas of a first
     fit; None with too few points."""
     ok = np.isfinite(x) & np.isfinite(y)
-    x, y = x[ok], y[ok]
+    if count_true(ok) < len(ok):  # all finite (the usual case): as they are
+        x, y = x[ok], y[ok]
     if len(x) < min_points or _max(x) - _min(x) <= 0:
         return None
     a, b = _line(x, y)
@@ -312,7 +313,9 @@ def sharpen_end(found: np.ndarray, strength: np.ndarray, top: int, blur_rows: in
 def gradient(f: np.ndarray, x: np.ndarray | None = None, step: float = 1.0) -> np.ndarray:
     """np.gradient of a 1-D float array (at least 2 values), on the coordinates ``x`` or
     ``step`` apart: the same numbers, the same arithmetic, without its generic overhead
-    (a frame takes a few dozen gradients of a few hundred values)."""
+    (a frame takes a few dozen gradients of a few hundred values). Evenly spaced (no ``x``),
+    ``f`` may hold several arrays, one per row of a 2-D array: each one's gradient, the same
+    numbers as one at a time."""
     f = np.asarray(f, dtype=np.float64)
     out = np.empty_like(f)
     if x is not None:
@@ -321,9 +324,9 @@ def gradient(f: np.ndarray, x: np.ndarray | None = None, step: float = 1.0) -> n
         if count_true(dx == dx[0]) == len(dx):
             x, step = None, dx[0]  # np.gradient's shortcut for even spacing
     if x is None:
-        out[1:-1] = (f[2:] - f[:-2]) / (2.0 * step)
-        out[0] = (f[1] - f[0]) / step
-        out[-1] = (f[-1] - f[-2]) / step
+        out[..., 1:-1] = (f[..., 2:] - f[..., :-2]) / (2.0 * step)
+        out[..., 0] = (f[..., 1] - f[..., 0]) / step
+        out[..., -1] = (f[..., -1] - f[..., -2]) / step
         return out
     dx1, dx2 = dx[:-1], dx[1:]
     a = -(dx2) / (dx1 * (dx1 + dx2))
@@ -397,6 +400,17 @@ def lstsq(a: np.ndarray, b: np.ndarray, rcond: float | None = None) -> np.ndarra
             if count_true(np.isfinite(x)) == n:
                 return x
     return np.linalg.lstsq(a, b, rcond=rcond)[0]
+
+
+def inv(a: np.ndarray) -> np.ndarray:
+    """np.linalg.inv of a float64 matrix: the same LAPACK call, without its checks and
+    error-state set-up. Where that gives anything but finite numbers (a singular matrix),
+    np.linalg.inv itself (which raises)."""
+    if _umath_linalg is not None and a.dtype == np.float64 and a.ndim == 2:
+        out = _umath_linalg.inv(a, signature="d->d")
+        if count_true(np.isfinite(out)) == out.size:
+            return out
+    return np.linalg.inv(a)
 
 
 def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> np.ndarray:

@@ -30,7 +30,7 @@ import numpy as np
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.calibration.homography import fit_least_squares
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.rails.fit import count_true, gradient, interp, lstsq, median, polyval, polyval_at, robust_line
+from fuzzyh_batch.rails.fit import count_true, gradient, interp, inv, lstsq, median, polyval, polyval_at, robust_line
 
 MIN_FIT_ROWS = 10  # rows of found rails a model needs
 MAX_SLOPE = 30.0  # |du/dv| of a model rail beyond which the track is not extrapolated
@@ -43,7 +43,7 @@ class GroundMap:
 
     def __init__(self, to_image: np.ndarray):
         self.H = np.asarray(to_image, dtype=np.float64)
-        self.H_inv = np.linalg.inv(self.H)
+        self.H_inv = inv(self.H)
         # The homogeneous scale of an image point is 1 / (that of its plane point): its sign
         # is the same for every point in front of the camera, e.g. the plane's (0, 1).
         self._front = float(np.sign((self.H @ np.array([0.0, 1.0, 1.0]))[2])) or 1.0
@@ -63,9 +63,12 @@ class GroundMap:
         """The plane the rails span on rows v (both rails known there): the gauge in pixels
         as a line in the row, and the centre line's u where that line reaches zero."""
         ok = np.isfinite(ul) & np.isfinite(ur)
-        if count_true(ok) < MIN_FIT_ROWS:
+        n_ok = count_true(ok)
+        if n_ok < MIN_FIT_ROWS:
             return None
-        v, g, uc = v[ok], (ur - ul)[ok], 0.5 * (ul + ur)[ok]
+        g, uc = ur - ul, 0.5 * (ul + ur)
+        if n_ok < len(ok):  # all finite (the usual case): as they are
+            v, g, uc = v[ok], g[ok], uc[ok]
         line = robust_line(v, g, min_points=MIN_FIT_ROWS)
         if line is None or line[1] <= 1e-6:  # the gauge must grow down the image
             return None
@@ -74,7 +77,7 @@ class GroundMap:
         u0 = centre[0] if centre is not None else float(median(uc))
         # (x, y, 1) ~ (G (u - u0), G, a + b v)
         to_plane = np.array([[gauge_m, 0.0, -gauge_m * u0], [0.0, 0.0, gauge_m], [0.0, b, a]])
-        return cls(np.linalg.inv(to_plane))
+        return cls(inv(to_plane))
 
     def to_plane(self, u, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x, y, w): plane coordinates of image points, and the homogeneous scale (> 0 for
@@ -165,6 +168,8 @@ class TrackModel:
                     return None
                 wts = px_per_m[keep]
                 coef = lstsq(design[keep] * wts[:, None], x[keep] * wts)
+            if _ == 2:
+                break  # the last pass: its points are not tested again
             resid = np.abs(design @ coef - x) * px_per_m  # pixels
             limit = max(reject_px, 3.0 * 1.4826 * float(median(resid if keep is None else resid[keep])))
             new = resid <= limit
@@ -196,8 +201,11 @@ class TrackModel:
         ok = w > 0
         y = t[ok] * self.y_ref
         out = []
-        for x in (xl, xr):
-            u, vv = self.ground.to_image(x[ok], y)
+        # Both rails mapped in one go (one product per rail, as one at a time).
+        xs = np.empty((2, count_true(ok)))
+        xs[0], xs[1] = xl[ok], xr[ok]
+        us, vvs = self.ground.to_image(xs, y)
+        for u, vv in zip(us, vvs):
             good = np.isfinite(u) & np.isfinite(vv)
             u, vv = u[good], vv[good]
             # The part of the curve where the row keeps rising (decreasing v) with distance,
@@ -288,14 +296,17 @@ def extrapolate(
     ml, mr = model.rails_on_rows(rows, t_max=reach, t_min=0.5, samples=400)
     if not (np.isfinite(ml[0]) and np.isfinite(mr[0])):
         return None
-    ml, mr = ml + (u_top[0] - ml[0]), mr + (u_top[1] - mr[0])
+    both = np.empty((2, len(rows)))
+    np.add(ml, u_top[0] - ml[0], out=both[0])
+    np.add(mr, u_top[1] - mr[0], out=both[1])
+    ml, mr = both
     ok = np.isfinite(ml) & np.isfinite(mr) & (mr - ml >= to_gauge_px)
     if len(rows) > 1:
         # Where a curve turns the rails flatter than MAX_SLOPE px per row, a fraction of a
         # row (a foot point's precision) spans the whole track and then some: no farther.
         with np.errstate(invalid="ignore"):
-            flat = (np.abs(gradient(ml, step=step)) > MAX_SLOPE) | (np.abs(gradient(mr, step=step)) > MAX_SLOPE)
-        ok &= ~flat
+            flat = np.abs(gradient(both, step=step)) > MAX_SLOPE  # both rails' at once
+        ok &= ~(flat[0] | flat[1])
     stop = (~ok).nonzero()[0]
     n = int(stop[0]) if stop.size else len(rows)
     if n < 2:

@@ -1,11 +1,13 @@
 """The fitting helpers behind the rail finders: local fit, outliers, extent, rail ends."""
 
 import numpy as np
+import pytest
 
 from fuzzyh_batch.rails.fit import (
     clip,
     extent_from_bottom,
     gradient,
+    inv,
     local_fit,
     nan_to_zero,
     polyfit,
@@ -184,3 +186,18 @@ def test_nan_to_zero():
     assert np.array_equal(nan_to_zero([1.0, np.nan, 3.0]), [1.0, 0.0, 3.0])
     finite = np.array([1.0, 2.0])
     assert nan_to_zero(finite) is finite  # nothing to replace: no copy
+
+
+def test_gradients_of_several_arrays_at_once_are_each_ones_own():
+    rng = np.random.default_rng(3)
+    rows = rng.normal(size=(2, 50)).cumsum(axis=1)
+    both = gradient(rows, step=0.5)
+    for k in range(2):
+        np.testing.assert_array_equal(both[k], np.gradient(rows[k], 0.5))
+
+
+def test_inv_is_numpys_and_raises_on_a_singular_matrix():
+    a = np.array([[2.0, 0.0, 1.0], [0.0, 3.0, 0.0], [0.5, 0.0, 4.0]])
+    np.testing.assert_array_equal(inv(a), np.linalg.inv(a))
+    with pytest.raises(np.linalg.LinAlgError):
+        inv(np.ones((3, 3)))
