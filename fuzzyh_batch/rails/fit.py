@@ -402,17 +402,6 @@ def lstsq(a: np.ndarray, b: np.ndarray, rcond: float | None = None) -> np.ndarra
     return np.linalg.lstsq(a, b, rcond=rcond)[0]
 
 
-def inv(a: np.ndarray) -> np.ndarray:
-    """np.linalg.inv of a float64 matrix: the same LAPACK call, without its checks and
-    error-state set-up. Where that gives anything but finite numbers (a singular matrix),
-    np.linalg.inv itself (which raises)."""
-    if _umath_linalg is not None and a.dtype == np.float64 and a.ndim == 2:
-        out = _umath_linalg.inv(a, signature="d->d")
-        if count_true(np.isfinite(out)) == out.size:
-            return out
-    return np.linalg.inv(a)
-
-
 def polyfit(x: np.ndarray, y: np.ndarray, deg: int, low_first: bool = False) -> np.ndarray:
     """np.polyfit(x, y, deg) (highest power first), or with ``low_first``
     np.polynomial.polynomial.polyfit(x, y, deg) (lowest first): the same least squares on

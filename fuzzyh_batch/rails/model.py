@@ -30,7 +30,7 @@ import numpy as np
 from fuzzyh_batch.calibration import RailMarks
 from fuzzyh_batch.calibration.homography import fit_least_squares
 from fuzzyh_batch.errors import CalibrationError
-from fuzzyh_batch.rails.fit import count_true, gradient, interp, inv, lstsq, median, polyval, polyval_at, robust_line
+from fuzzyh_batch.rails.fit import count_true, gradient, interp, lstsq, median, polyval, polyval_at, robust_line
 
 MIN_FIT_ROWS = 10  # rows of found rails a model needs
 MAX_SLOPE = 30.0  # |du/dv| of a model rail beyond which the track is not extrapolated
@@ -43,7 +43,7 @@ class GroundMap:
 
     def __init__(self, to_image: np.ndarray):
         self.H = np.asarray(to_image, dtype=np.float64)
-        self.H_inv = inv(self.H)
+        self.H_inv = np.linalg.inv(self.H)
         # The homogeneous scale of an image point is 1 / (that of its plane point): its sign
         # is the same for every point in front of the camera, e.g. the plane's (0, 1).
         self._front = float(np.sign((self.H @ np.array([0.0, 1.0, 1.0]))[2])) or 1.0
@@ -77,7 +77,7 @@ class GroundMap:
         u0 = centre[0] if centre is not None else float(median(uc))
         # (x, y, 1) ~ (G (u - u0), G, a + b v)
         to_plane = np.array([[gauge_m, 0.0, -gauge_m * u0], [0.0, 0.0, gauge_m], [0.0, b, a]])
-        return cls(inv(to_plane))
+        return cls(np.linalg.inv(to_plane))
 
     def to_plane(self, u, v) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(x, y, w): plane coordinates of image points, and the homogeneous scale (> 0 for

@@ -1,13 +1,11 @@
 """The fitting helpers behind the rail finders: local fit, outliers, extent, rail ends."""
 
 import numpy as np
-import pytest
 
 from fuzzyh_batch.rails.fit import (
     clip,
     extent_from_bottom,
     gradient,
-    inv,
     local_fit,
     nan_to_zero,
     polyfit,
@@ -195,9 +193,3 @@ def test_gradients_of_several_arrays_at_once_are_each_ones_own():
     for k in range(2):
         np.testing.assert_array_equal(both[k], np.gradient(rows[k], 0.5))
 
-
-def test_inv_is_numpys_and_raises_on_a_singular_matrix():
-    a = np.array([[2.0, 0.0, 1.0], [0.0, 3.0, 0.0], [0.5, 0.0, 4.0]])
-    np.testing.assert_array_equal(inv(a), np.linalg.inv(a))
-    with pytest.raises(np.linalg.LinAlgError):
-        inv(np.ones((3, 3)))
