@@ -205,7 +205,7 @@ class RailTracker:
             if pair is not None and pair[0] is not None:
                 out[k], out[1 - k] = pair
             else:
-                gauge = abs(float(seen.at(np.array([hidden.top]))[0]) - hidden.u[0])
+                gauge = abs(float(seen.on_rows(hidden.top, hidden.top + 1)[0]) - hidden.u[0])
                 out[k] = seen.below(max(seen.top, hidden.top - int(max(3.0, 0.5 * gauge))))
             break
         return out[0], out[1]
@@ -251,7 +251,7 @@ class RailTracker:
             u = on_curve
             if sure is not None:
                 u = on_curve.copy()
-                u[: extra + margin] = sure.at(v[: extra + margin])
+                u[: extra + margin] = sure.on_rows(rail.top - extra, rail.top + margin)
             gauge = np.abs(whole[1 - k].on_rows(rail.top - extra, rail.top + n) - u)
             slope = gradient(u) if len(v) > 1 else np.zeros(len(v))
             # Steep by the curve too (where a curve bends, the line and the curve part).
