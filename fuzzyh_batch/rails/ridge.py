@@ -110,15 +110,17 @@ class RidgeHits:
 
 
 def sample_band(
-    image: np.ndarray, v: np.ndarray, u_pred: np.ndarray, half: int, slope: np.ndarray
+    image: np.ndarray, v: np.ndarray, u_pred: np.ndarray, half: int, slope: np.ndarray, stretch: np.ndarray | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """The straightened band: (len(v), 2*half+1) bilinear samples on the normal of the
     predicted curve through (u_pred(v), v) (``slope`` = du/dv), one pixel apart, offsets
     -half..half; and a mask of the samples inside the image. A normal offset k is a
-    horizontal offset k * sqrt(1 + slope^2): the rows' direction matters on curves."""
-    stretch = np.sqrt(1.0 + slope * slope)
+    horizontal offset k * sqrt(1 + slope^2) (``stretch``, computed when None): the rows'
+    direction matters on curves."""
+    if stretch is None:
+        stretch = np.sqrt(1.0 + slope * slope)
     nu, nv = 1.0 / stretch, -slope / stretch
-    offsets = np.arange(-half, half + 1, dtype=np.float64)
+    offsets = _offsets(half)[0]
     # u_pred + offset * nu, as float32 maps (products and sums in place: the same numbers).
     map_x = np.multiply.outer(nu, offsets)
     map_x += u_pred[:, None]
@@ -252,16 +254,16 @@ def _search_prepared(
     """The search of bands of one width, as one band (see search_bands)."""
     if len(parts) == 1:
         p = parts[0]
-        v, u_pred, slope, stretch, search, scales, ground_px = p.v, p.u_pred, p.slope, p.stretch, p.search, p.scales, p.ground_px
+        v, u_pred, slope, stretch, search, ground_px = p.v, p.u_pred, p.slope, p.stretch, p.search, p.ground_px
     else:
         cat = np.concatenate
         v, u_pred, slope = cat([p.v for p in parts]), cat([p.u_pred for p in parts]), cat([p.slope for p in parts])
-        stretch, search, scales = cat([p.stretch for p in parts]), cat([p.search for p in parts]), cat([p.scales for p in parts])
+        stretch, search = cat([p.stretch for p in parts]), cat([p.search for p in parts])
         ground_px = None if parts[0].ground_px is None else cat([p.ground_px for p in parts])
     half = parts[0].half
     n = len(v)
     width = 2 * half + 1
-    band, inside = sample_band(image, v, u_pred, half, slope)
+    band, inside = sample_band(image, v, u_pred, half, slope, stretch)  # the stretch _prepare computed
     response = np.empty_like(band)
     smooth = np.empty_like(band)
     # The smoothed band on either side of each pixel, 2 scales + 1 px away (for _rail_like).
@@ -299,7 +301,7 @@ def _search_prepared(
             left_of[rows] = sm.take(left_cols, axis=1)
             right_of[rows] = sm.take(right_cols, axis=1)
         start = stop
-    offset = np.abs(np.arange(width) - half)
+    offset = _offsets(half)[1]
     window = (offset[None, :] <= search[:, None]) & inside
     # The strongest rail-like ridge of each row's window (beside a warm person the
     # strongest ridge is the person's flank, the rail a weaker one next to it).
@@ -329,6 +331,17 @@ def _search_prepared(
         out.append(RidgeHits(v=p.v, u=u[k], strength=strength[k], found=found[k]))
         start = k.stop
     return out
+
+
+@functools.lru_cache(maxsize=64)
+def _offsets(half: int) -> tuple[np.ndarray, np.ndarray]:
+    """A band's column offsets -half..half as floats, and their distances from its centre
+    (integers), read-only: the same few widths every frame."""
+    offsets = np.arange(-half, half + 1, dtype=np.float64)
+    distance = np.abs(np.arange(2 * half + 1) - half)
+    offsets.flags.writeable = False
+    distance.flags.writeable = False
+    return offsets, distance
 
 
 @functools.lru_cache(maxsize=256)
@@ -364,7 +377,7 @@ def _ground_level(smooth: np.ndarray, half: int, ground_px: np.ndarray | None) -
         return np.median(smooth[:, ::3], axis=1)
     reach = np.minimum(np.maximum(np.rint(np.asarray(ground_px, dtype=np.float64)), 3), half)
     reach = reach[:, None] if reach.ndim == 1 else np.broadcast_to(reach, (len(smooth),))[:, None]
-    outside = np.abs(np.arange(2 * half + 1) - half)[None, :] > reach
+    outside = _offsets(half)[1][None, :] > reach
     padded = np.where(outside, _padding(half), smooth)  # float32, as the band: the same middle value
     middle = half  # the band is 2 half + 1 wide: the median is the middle value (np.median's, cheaper)
     padded.partition(middle, axis=1)  # in place: padded is this function's own
