@@ -315,8 +315,9 @@ def _search_prepared(
     right = response[rows, np.minimum(best + 1, 2 * half)]
     local_max = (centre >= left) & (centre >= right) & window[rows, best]
     curvature = left - 2.0 * centre + right
-    with np.errstate(divide="ignore", invalid="ignore"):
-        delta = np.where(curvature < 0, 0.5 * (left - right) / curvature, 0.0)
+    # The parabola's offset where it has a peak (curvature < 0), else 0: divided only there.
+    delta = np.zeros(n, dtype=curvature.dtype)  # the band's float32, as the quotient
+    np.divide(0.5 * (left - right), curvature, out=delta, where=curvature < 0)
     delta = np.minimum(np.maximum(delta, -0.5), 0.5)
     u = u_pred + ((best - half) + delta) * stretch
     finite = np.isfinite(centre)
