@@ -22,7 +22,9 @@ except ImportError:  # pragma: no cover - another numpy layout: np.count_nonzero
     count_true = np.count_nonzero
 
 
-def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def local_fit(
+    v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.ndarray, windows: tuple | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Local quadratic fit on consecutive rows ``v`` (ascending, step 1): on every row i,
     the weighted least-squares parabola through the hits of rows [i - h_i, i + h_i],
     evaluated at row i. Quadratic rather than linear so that a curve bending fast far away
@@ -31,15 +33,13 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
     Returns the fitted u on every row, and the total weight used (0 -> no data, NaN fit).
     ``u`` and ``weight`` may hold several rails on the same rows, one per row of a 2-D array
     (each fitted on its own, the same numbers as one at a time). ``weight`` may be a hit
-    mask (bool): the same numbers as its 0/1 weights, cheaper.
+    mask (bool): the same numbers as its 0/1 weights, cheaper. ``windows``: the windows'
+    bounds (``_window_bounds(half_window, len(v))``) where the caller made them already.
     """
     n = len(v)
     rails = weight.shape[:-1]  # () or (number of rails,)
 
-    idx = np.arange(n)
-    h = np.rint(half_window).astype(np.int64)
-    lo = np.minimum(np.maximum(idx - h, 0), n)
-    hi = np.minimum(np.maximum(idx + h + 1, 0), n)
+    h, ends = windows if windows is not None else _window_bounds(half_window, n)
     mask_path = weight.dtype == np.bool_ and 16 * n**5 < 2**53 and v[-1] - v[0] == n - 1
     # x = v - v[0] (small numbers keep the sums well conditioned), its powers and the
     # multiples the moments below take: whole numbers (consecutive rows), so exact however
@@ -50,11 +50,11 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
         # are the moments C below (at most 16 n^5): exact in any order, so summed as
         # integers (a cumulative integer sum is several times cheaper than a float one).
         int_powers, float_powers = _row_powers(n)
-        R = _window_sums(np.multiply(weight, int_powers[:, None, :] if rails else int_powers), lo, hi)
+        R = _window_sums(np.multiply(weight, int_powers[:, None, :] if rails else int_powers), ends)
         R = R.astype(np.float64)
         # The window sums of u x^k (k = 0..2): float cumulative sums, row by row as before.
         uu = np.where(weight, u, 0.0)
-        Q = _window_sums(np.multiply(uu, float_powers[:, None, :] if rails else float_powers), lo, hi)
+        Q = _window_sums(np.multiply(uu, float_powers[:, None, :] if rails else float_powers), ends)
     else:
         w = np.where(weight > 0, weight, 0.0)
         uu = np.where(w > 0, u, 0.0)
@@ -70,7 +70,7 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
         terms[5] = wu
         np.multiply(wu, x, out=terms[6])
         np.multiply(wu, x2, out=terms[7])
-        sums = _window_sums(terms, lo, hi)
+        sums = _window_sums(terms, ends)
         R, Q = sums[:5], sums[5:]
     # Moments about row i itself (binomial expansion of (x - a)^k).
     # (x_k is k x, x2_k is k x^2, and so on.)
@@ -106,16 +106,26 @@ def local_fit(v: np.ndarray, u: np.ndarray, weight: np.ndarray, half_window: np.
     return fit, C0
 
 
-def _window_sums(terms: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Sums of ``terms`` (..., n) over the rows [lo_i, hi_i) of every row i, from their
-    cumulative sums along the last axis (each row of terms summed in order, as np.cumsum
-    does; on a 2-D view, where it is cheaper)."""
+def _window_bounds(half_window: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """local_fit's half windows in rows, and its windows' ends on rows 0..n-1: [hi, lo]
+    (rows [lo_i, hi_i) around row i), as _window_sums takes them."""
+    idx = np.arange(n)
+    h = np.rint(half_window).astype(np.int64)
+    lo = np.minimum(np.maximum(idx - h, 0), n)
+    hi = np.minimum(np.maximum(idx + h + 1, 0), n)
+    return h, np.concatenate([hi, lo])
+
+
+def _window_sums(terms: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Sums of ``terms`` (..., n) over the rows [lo_i, hi_i) of every row i (``ends``:
+    [hi, lo]), from their cumulative sums along the last axis (each row of terms summed in
+    order, as np.cumsum does; on a 2-D view, where it is cheaper)."""
     n = terms.shape[-1]
     flat = terms.reshape(-1, n)
     c = np.zeros((flat.shape[0], n + 1), dtype=terms.dtype)
     flat.cumsum(axis=1, out=c[:, 1:])
-    ends = c.take(np.concatenate([hi, lo]), axis=1)  # take: one gather, cheaper than indexing
-    return (ends[:, :n] - ends[:, n:]).reshape(terms.shape)
+    at = c.take(ends, axis=1)  # take: one gather, cheaper than indexing
+    return (at[:, :n] - at[:, n:]).reshape(terms.shape)
 
 
 def _terms_of(x: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -156,7 +166,8 @@ def robust_smooth(
     if u.ndim == 1:
         fit, inliers = robust_smooth(v, u[None], found[None], half_window, reject_px)
         return fit[0], inliers[0]
-    fit, _ = local_fit(v, u, found, half_window)
+    windows = _window_bounds(half_window, len(v))  # the same windows for the fits again
+    fit, _ = local_fit(v, u, found, half_window, windows)
     inliers = found.copy()
     pending = list(range(len(u)))
     for _ in range(2):
@@ -175,7 +186,7 @@ def robust_smooth(
             again.append(i)
         if not again:
             break
-        fit[again] = local_fit(v, u[again], inliers[again], half_window)[0]
+        fit[again] = local_fit(v, u[again], inliers[again], half_window, windows)[0]
         pending = again
     return fit, inliers
 
