@@ -30,9 +30,10 @@ import numpy as np
 from pydantic import Field
 
 from fuzzyh_batch.calibration import Calibration, RailMarks
+from fuzzyh_batch.calibration.marks import load_track_marks
 from fuzzyh_batch.errors import CalibrationError, StageError
 from fuzzyh_batch.params import InputPath, StageParams
-from fuzzyh_batch.rails.marks_rails import load_rail_calibration, load_rail_marks
+from fuzzyh_batch.rails.marks_rails import load_rail_calibration
 from fuzzyh_batch.rails.ridge import working_image
 from fuzzyh_batch.types import Frame, Rails
 
@@ -317,7 +318,7 @@ class RailPitch:
     def from_params(cls, params: MotionParams) -> "RailPitch":
         """From the pipeline's motion section (its calibration must be set)."""
         cal = load_rail_calibration(params.calibration)  # None for a rail marks file
-        marks = cal.marks if cal is not None else load_rail_marks(params.calibration)
+        marks = cal.marks if cal is not None else load_track_marks(params.calibration)  # read once
         try:
             if cal is not None:
                 law = GaugeLaw.from_calibration(cal, params.min_gauge_px)
