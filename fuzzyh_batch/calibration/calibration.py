@@ -37,7 +37,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from fuzzyh_batch.calibration import homography
 from fuzzyh_batch.calibration.camera import CameraModel
-from fuzzyh_batch.calibration.centreline import Centreline, fit_curved, looks_curved, track_points
+from fuzzyh_batch.calibration.centreline import Centreline, fit_curved, looks_curved
 from fuzzyh_batch.calibration.marks import RailMark, RailMarks, read_yaml_model
 from fuzzyh_batch.errors import CalibrationError
 
@@ -381,7 +381,7 @@ def world_points(marks: RailMarks, centreline: Centreline | None = None) -> np.n
     distance_m) on straight track, those track points on the centre line's ground on a curve."""
     if centreline is None:
         return marks.world_points()
-    return centreline.to_ground(track_points(marks))
+    return centreline.to_ground(marks.world_points())
 
 
 def fit_range(marks: RailMarks, near: float, far: float, method: str = "ends", centreline: Centreline | None = None) -> NamedMatrix:

@@ -25,6 +25,7 @@ import math
 import numpy as np
 from scipy.optimize import least_squares
 
+from fuzzyh_batch.calibration import homography
 from fuzzyh_batch.errors import CalibrationError
 
 # Marks whose centre points leave the best straight image line by more than this (pixels)
@@ -105,13 +106,6 @@ def _to_ground(track: np.ndarray, start_m: float, k: float) -> np.ndarray:
     return np.stack([x, y], axis=1)
 
 
-def track_points(marks) -> np.ndarray:
-    """(2M, 2) track points (lateral, chainage) of the marks' rail points, in the order of
-    ``marks.image_points()`` (left then right of each mark)."""
-    half = marks.gauge_m / 2.0
-    return np.array([p for m in marks.marks for p in ((-half, m.distance_m), (half, m.distance_m))], dtype=np.float64)
-
-
 def mark_centres(marks) -> np.ndarray:
     """(M, 2) image midpoints of each mark's two rail points."""
     return marks.image_points().reshape(-1, 2, 2).mean(axis=1)
@@ -146,7 +140,7 @@ def _similarity(points: np.ndarray) -> np.ndarray:
 
 
 def _project(h: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    q = xy @ h[:, :2].T + h[:, 2]
+    q = homography.apply(h, xy)
     return q[:, :2] / q[:, 2:3]
 
 
@@ -164,7 +158,7 @@ def fit_curved(marks, initial_h: np.ndarray) -> tuple[np.ndarray, Centreline]:
     if len(np.unique(distances)) < CURVED_MIN_DISTANCES:
         raise CalibrationError(f"a curved track needs rail marks at {CURVED_MIN_DISTANCES} or more distances, got {len(distances)}")
     image = marks.image_points()
-    track = track_points(marks)
+    track = marks.world_points()  # (lateral, chainage) of every rail point
     far = float(distances.max())
     # normalised coordinates: image points to mean 0 / RMS sqrt 2, ground metres / far
     t_img = _similarity(image)
